@@ -1,0 +1,84 @@
+# safeinit: the paper's full experiment (Shih, Rai, El Ghaoui) with the defaults of METHOD.md.
+# Every key is validated against workflow/schemas/config.schema.yaml before any job starts.
+# Units: metres, seconds, radians.
+
+seed: 2021                      # root of every random draw (numpy SeedSequence)
+output_dir: results                # every output lands under this folder
+
+settings:                       # one value grid, data set and model family per setting
+  v6_r4: {speed: 6.0, danger_radius: 4.0}
+  v5_r5: {speed: 5.0, danger_radius: 5.0}
+n_vehicles: [4, 5, 6]           # N of the experiments
+
+vehicle:
+  max_turn_rate: 1.0            # w_max, rad/s
+  goal_radius: 1.0              # a vehicle within this distance of its goal has arrived
+  heading_gain: 5.0             # k_h of the goal controller w = w_max sat(k_h * heading error)
+
+simulation:
+  dt: 0.1                       # s, zero-order hold, exact Dubins arcs
+  t_max: 40.0                   # s; a vehicle still flying then is a timeout
+  threads: 2                    # numba threads of the batch simulator (results never depend on it)
+
+value_grid:
+  x_range: [-25.0, 25.0]        # relative position domain (m); [-20, 20] is too tight head-on
+  y_range: [-25.0, 25.0]
+  n_points: [101, 101, 101]     # grid points in x, y, psi (psi periodic on [-pi, pi))
+  spatial_scheme: eno2          # eno2 | weno5 upwind derivatives
+  time_scheme: tvd_rk2          # tvd_rk2 | tvd_rk3
+  cfl: 0.8                      # Courant number of the local Lax-Friedrichs scheme
+  tolerance: 1.0e-3             # converged when max |V(t) - V(t - residual_window)| < tolerance
+  residual_window: 1.0          # s of simulated time
+  time_limit: 40.0              # s of simulated time; fail loudly if not converged by then
+  threads: 2                    # numba threads of the solver
+
+safety:
+  controller: assignment        # assignment | lowest_value | goal_only
+  threshold: [1.5]              # conflict when min(V_ij, V_ji) <= level; several levels weigh danger
+  objective_order: keep_first   # keep_first: cover > keep partner > low-value direction > indices
+                                # value_first: cover > low-value direction > keep (shows the swap failure)
+  prefer_positive_avoider: false  # right after coverage, prefer avoiders with V > 0 against their partner
+
+scenario:
+  base_radius: 10.0             # nominal start circle radius = base + per_vehicle * (N - 3)
+  radius_per_vehicle: 2.0
+  origin_jitter_xy: 1.0         # uniform +- jitter of the original proposed start (m)
+  origin_jitter_heading: 0.3141592653589793   # +- pi/10
+
+candidates:
+  box_xy: 3.0                   # |dx|, |dy| <= box_xy around the original start
+  box_heading: 0.6283185307179586   # |dth| <= pi/5
+
+data:
+  runs: {"4": 5000, "5": 10000, "6": 10000}   # M simulations per setting and N
+  runs_per_shard: 2500          # shard size; a run's result never depends on it
+
+features:
+  heading_encoding: raw         # raw (th) | cos_sin (cos th, sin th)
+
+training:
+  models: [mlp, logistic, gbm]  # mlp is the paper's network; the others are scikit-learn baselines
+  validation_fraction: 0.2
+  mlp:
+    hidden_units: {"4": 10, "5": 15, "6": 20}
+    learning_rate: 0.01
+    epochs: 60
+    batch_size: 128
+    torch_threads: 1            # fixed so that a retrain is bit-identical
+  logistic:
+    C: 1.0
+  gbm:
+    n_estimators: 200
+    max_depth: 3
+    learning_rate: 0.1
+
+evaluation:
+  model: mlp                    # which trained model chooses the candidate
+  n_runs: 200                   # N_runs per (setting, N, N_fixed)
+  n_candidates: 10              # L candidate start sets per run
+  n_bootstrap: 2000             # bootstrap resamples for the N_col interval
+  confidence: 0.95
+
+mlflow:
+  tracking_uri: sqlite:///results/mlflow/mlflow.db
+  experiment: safeinit

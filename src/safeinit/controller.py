@@ -1,0 +1,178 @@
+"""Turn-rate controllers of one simulation step (METHOD.md 3.3-3.4).
+
+* :func:`goal_turn` -- the goal controller ``w = w_max sat(k_h wrap(bearing - th))``, flying
+  straight while the goal lies inside the minimum turning circle on the side it would turn to;
+* :func:`pair_values` -- ``V_ij`` and the avoidance turn ``w*_ij`` of every ordered pair of
+  flying vehicles, from the value grid;
+* :func:`compute_controls` -- one step of a whole team under one of the controllers
+  ``"assignment"`` (the safety-aware controller: conflicts, integer program, avoiders apply
+  ``w*_ij``, the others their goal controller), ``"lowest_value"`` (each vehicle avoids its
+  lowest-value neighbour when that value is at or below the threshold, no coordination) or
+  ``"goal_only"`` (no safety).
+
+All of them are numba functions: the simulator kernel calls them for every run and step, and the
+reference path of the simulator calls the very same functions (``.py_func`` of the step), so
+there is one implementation of the science.  Units: m, s, rad, rad/s; values in metres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .assignment import NONE, assign_avoiders_nb
+from .dynamics import relative_state
+from .value_grid import avoidance_turn_from_gradient, interpolate
+
+CONTROLLERS = ("assignment", "lowest_value", "goal_only")
+ASSIGNMENT, LOWEST_VALUE, GOAL_ONLY = 0, 1, 2
+
+
+def controller_code(name: str) -> int:
+    """Integer code of a controller name, as the numba functions take it."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
+    return CONTROLLERS.index(name)
+
+
+@njit(cache=True)
+def goal_turn(qx, qy, th, gx, gy, speed, max_turn_rate, heading_gain):
+    """Turn rate (rad/s) of the goal controller for a car at ``(qx, qy, th)`` heading to ``(gx, gy)``.
+
+    ``w = w_max * sat(k_h * wrap(bearing - th))``.  A Dubins car cannot reach a point inside its
+    minimum turning circle (radius ``v / w_max``) on the side it turns to: turning would circle
+    the goal for ever, so it flies straight until the goal is outside that circle.
+    """
+    bearing = np.arctan2(gy - qy, gx - qx)
+    error = (bearing - th + np.pi) % (2.0 * np.pi) - np.pi
+    command = heading_gain * error
+    if command > 1.0:
+        command = 1.0
+    elif command < -1.0:
+        command = -1.0
+    w = max_turn_rate * command
+    if w == 0.0:
+        return 0.0
+    radius = speed / max_turn_rate
+    side = 1.0 if w > 0.0 else -1.0  # +1: turning left (counter-clockwise)
+    cx = qx - side * radius * np.sin(th)
+    cy = qy + side * radius * np.cos(th)
+    if (gx - cx) ** 2 + (gy - cy) ** 2 < radius * radius:
+        return 0.0
+    return w
+
+
+@njit(cache=True)
+def pair_values(states, flying, table, axes_spec, max_turn_rate, values, turns):
+    """Fill ``values[i, j] = V_ij`` and ``turns[i, j] = w*_ij`` for every ordered flying pair.
+
+    ``states[N, 3]``, ``flying[N]`` bool.  Pairs with a non-flying vehicle, the diagonal, and
+    pairs off the grid (far apart) get ``V = +inf`` and turn 0.
+    """
+    n = states.shape[0]
+    for i in range(n):
+        for j in range(n):
+            values[i, j] = np.inf
+            turns[i, j] = 0.0
+            if i == j or not flying[i] or not flying[j]:
+                continue
+            x, y, psi = relative_state(
+                states[i, 0], states[i, 1], states[i, 2], states[j, 0], states[j, 1], states[j, 2]
+            )
+            v, p1, p2, p3 = interpolate(table, axes_spec, x, y, psi)
+            values[i, j] = v
+            if v < np.inf:
+                turns[i, j] = avoidance_turn_from_gradient(x, y, p1, p2, p3, max_turn_rate)
+
+
+@njit(cache=True)
+def lowest_value_partners(values, threshold, partners):
+    """Baseline: each vehicle's lowest-value neighbour if ``V_ij <= threshold``, else ``-1``."""
+    n = values.shape[0]
+    for i in range(n):
+        best = NONE
+        best_value = np.inf
+        for j in range(n):
+            if j != i and values[i, j] < best_value:
+                best_value = values[i, j]
+                best = j
+        partners[i] = best if best_value <= threshold else NONE
+
+
+@njit(cache=True)
+def compute_controls(
+    controller,
+    states,
+    goals,
+    flying,
+    previous,
+    table,
+    axes_spec,
+    speed,
+    max_turn_rate,
+    heading_gain,
+    levels,
+    keep_first,
+    prefer_positive,
+    values,
+    turns,
+    controls,
+    partners,
+):
+    """Turn rates of one step for one team; writes ``controls[N]`` (rad/s) and ``partners[N]``.
+
+    ``controller``: 0 assignment, 1 lowest_value, 2 goal_only (:data:`CONTROLLERS`).
+    ``states[N, 3]``, ``goals[N, 2]``, ``flying[N]`` bool, ``previous[N]`` last step's partners
+    (-1 none; the assignment's memory).  ``levels`` the safety levels (the conflict threshold is
+    their maximum).  ``values``, ``turns`` are ``[N, N]`` work arrays (filled with ``V_ij`` and
+    ``w*_ij``).  Vehicles that are not flying get control 0 and partner -1.
+    """
+    n = states.shape[0]
+    if controller == GOAL_ONLY:
+        for i in range(n):
+            partners[i] = NONE
+    else:
+        pair_values(states, flying, table, axes_spec, max_turn_rate, values, turns)
+        if controller == ASSIGNMENT:
+            assigned = assign_avoiders_nb(values, levels, previous, keep_first, prefer_positive)
+            partners[:] = assigned
+        else:
+            lowest_value_partners(values, levels.max(), partners)
+    for i in range(n):
+        if not flying[i]:
+            controls[i] = 0.0
+            partners[i] = NONE
+        elif partners[i] >= 0:
+            controls[i] = turns[i, partners[i]]
+        else:
+            controls[i] = goal_turn(
+                states[i, 0], states[i, 1], states[i, 2], goals[i, 0], goals[i, 1],
+                speed, max_turn_rate, heading_gain,
+            )
+
+
+def team_controls(states, goals, grid, params, previous=None, flying=None):
+    """One step of the controller for one team, from Python (for tests and inspection).
+
+    ``states[N, 3]``, ``goals[N, 2]``, ``grid`` a :class:`~safeinit.value_grid.ValueGrid`,
+    ``params`` a :class:`~safeinit.simulator.SimulationParams`.  Returns
+    ``(controls[N], partners[N], values[N, N])``.
+    """
+    states = np.ascontiguousarray(states, dtype=np.float64)
+    goals = np.ascontiguousarray(goals, dtype=np.float64)
+    n = states.shape[0]
+    if states.shape != (n, 3) or goals.shape != (n, 2):
+        raise ValueError(f"states must be [N, 3] and goals [N, 2], got {states.shape}, {goals.shape}")
+    flying = np.ones(n, dtype=np.bool_) if flying is None else np.asarray(flying, dtype=np.bool_)
+    previous = np.full(n, NONE, np.int64) if previous is None else np.asarray(previous, np.int64)
+    values = np.empty((n, n))
+    turns = np.empty((n, n))
+    controls = np.empty(n)
+    partners = np.empty(n, dtype=np.int64)
+    compute_controls(
+        controller_code(params.controller), states, goals, flying, previous, grid.table,
+        grid.axes_spec, params.speed, params.max_turn_rate, params.heading_gain,
+        np.asarray(params.thresholds, dtype=np.float64), params.objective_order == "keep_first",
+        params.prefer_positive_avoider, values, turns, controls, partners,
+    )
+    return controls, partners, values

@@ -1,0 +1,279 @@
+"""Scenarios: nominal starts and goals, origin jitter, the neighbourhood box, candidates.
+
+METHOD.md sections 4, 5 and 7. Units: metres and radians. A vehicle state is ``(qx, qy, th)``;
+a batch of runs is ``states[R, N, 3]`` and ``goals[R, N, 2]``. Every random draw comes from a
+``numpy.random.Generator`` passed in by the caller; nothing here touches global random state.
+
+Per-run seeding (ARCHITECTURE.md: every run has its own seed) is the caller's business: call a
+``draw_*`` function with ``count=1`` on each run's generator and concatenate, or with
+``count=R`` on one generator when a single stream is wanted. The order of draws inside each
+function is fixed, so equal generators give equal scenarios.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+# Tolerance (m) for "this goal lies on that start": nominal points sit on a circle of radius
+# >= 10 m with neighbours >= 5 m apart, so anything far below that and far above rounding works.
+_SAME_POINT_TOLERANCE = 1e-6
+
+
+def wrap_angle(angle):
+    """Wrap angles (rad) to ``[-pi, pi)``: ``(a + pi) % (2 pi) - pi`` (the contract of dynamics.py)."""
+    return (np.asarray(angle, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class ScenarioParams:
+    """Geometry of the scenarios and of the neighbourhood box (config keys in brackets).
+
+    base_radius, radius_per_vehicle: nominal circle radius ``base + per_vehicle * (N - 3)`` (m)
+        [``scenario.base_radius``, ``scenario.radius_per_vehicle``].
+    origin_jitter_xy, origin_jitter_heading: half-widths of the uniform jitter of the original
+        proposed start around the nominal start (m, rad) [``scenario.origin_jitter_*``].
+    box_xy, box_heading: half-widths of the neighbourhood box around the original start in which
+        candidates and training states are drawn (m, rad) [``candidates.box_*``].
+    """
+
+    base_radius: float = 10.0
+    radius_per_vehicle: float = 2.0
+    origin_jitter_xy: float = 1.0
+    origin_jitter_heading: float = np.pi / 10.0
+    box_xy: float = 3.0
+    box_heading: float = np.pi / 5.0
+
+    def __post_init__(self) -> None:
+        for name in ("base_radius", "origin_jitter_xy", "origin_jitter_heading", "box_xy",
+                     "box_heading"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"ScenarioParams.{name} must be finite and >= 0, got {value!r}")
+        if not np.isfinite(self.radius_per_vehicle):
+            raise ValueError("ScenarioParams.radius_per_vehicle must be finite")
+
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any]) -> "ScenarioParams":
+        """Read ``config["scenario"]`` and ``config["candidates"]`` (the validated config dict)."""
+        scenario, candidates = config["scenario"], config["candidates"]
+        return cls(
+            base_radius=float(scenario["base_radius"]),
+            radius_per_vehicle=float(scenario["radius_per_vehicle"]),
+            origin_jitter_xy=float(scenario["origin_jitter_xy"]),
+            origin_jitter_heading=float(scenario["origin_jitter_heading"]),
+            box_xy=float(candidates["box_xy"]),
+            box_heading=float(candidates["box_heading"]),
+        )
+
+    def nominal_radius(self, n: int) -> float:
+        """Radius (m) of the nominal start circle for ``n`` vehicles."""
+        return nominal_radius(n, self.base_radius, self.radius_per_vehicle)
+
+
+@dataclass(frozen=True)
+class Scenarios:
+    """The original proposed starts and the goals of ``R`` runs of ``N`` vehicles.
+
+    original_states: ``[R, N, 3]`` nominal start plus origin jitter, headings in ``[-pi, pi)``.
+    goals: ``[R, N, 2]`` goal position of each vehicle (m).
+    start_slots: ``[R, N]`` index of the nominal start each vehicle was assigned to.
+    goal_slots: ``[R, N]`` index of the goal each vehicle was assigned to (goal ``j`` is the
+        antipode of nominal start ``j``).
+    """
+
+    original_states: np.ndarray
+    goals: np.ndarray
+    start_slots: np.ndarray
+    goal_slots: np.ndarray
+
+    def __post_init__(self) -> None:
+        states = self.original_states
+        if states.ndim != 3 or states.shape[2] != 3:
+            raise ValueError(f"original_states must be [R, N, 3], got {states.shape}")
+        r, n = states.shape[:2]
+        if self.goals.shape != (r, n, 2):
+            raise ValueError(f"goals must be [{r}, {n}, 2], got {self.goals.shape}")
+        for name in ("start_slots", "goal_slots"):
+            if getattr(self, name).shape != (r, n):
+                raise ValueError(f"{name} must be [{r}, {n}], got {getattr(self, name).shape}")
+
+    @property
+    def n_runs(self) -> int:
+        return int(self.original_states.shape[0])
+
+    @property
+    def n_vehicles(self) -> int:
+        return int(self.original_states.shape[1])
+
+
+def nominal_radius(n: int, base_radius: float = 10.0, radius_per_vehicle: float = 2.0) -> float:
+    """Radius (m) of the nominal start circle: ``base_radius + radius_per_vehicle * (n - 3)``."""
+    _check_vehicle_count(n)
+    return float(base_radius + radius_per_vehicle * (n - 3))
+
+
+def nominal_starts(n: int, base_radius: float = 10.0, radius_per_vehicle: float = 2.0) -> np.ndarray:
+    """Nominal starts ``[N, 3]``: vehicle ``k`` at polar angle ``2 pi k / N`` (from the +x axis) on
+    the nominal circle, heading to the centre (``angle + pi``, wrapped to ``[-pi, pi)``)."""
+    radius = nominal_radius(n, base_radius, radius_per_vehicle)
+    angle = 2.0 * np.pi * np.arange(n) / n
+    return np.stack([radius * np.cos(angle), radius * np.sin(angle), wrap_angle(angle + np.pi)],
+                    axis=-1)
+
+
+def nominal_goals(n: int, base_radius: float = 10.0, radius_per_vehicle: float = 2.0) -> np.ndarray:
+    """Goals ``[N, 2]``: goal ``j`` is the antipode ``-p_j`` of nominal start ``j`` (m)."""
+    return -nominal_starts(n, base_radius, radius_per_vehicle)[:, :2]
+
+
+def goal_on_start_table(n: int) -> np.ndarray:
+    """``[N, N]`` bool: entry ``[s, g]`` is True when goal ``g`` lies on nominal start ``s``.
+
+    Goal ``g`` is the antipode of start ``g``, which is start ``g + N/2`` when ``N`` is even; for
+    odd ``N`` no goal lies on any start and the table is all False. The table is computed from the
+    geometry (unit circle), not from that formula, so it states what the rule means.
+    """
+    starts = nominal_starts(n, 1.0, 0.0)[:, :2]
+    goals = nominal_goals(n, 1.0, 0.0)
+    distance = np.linalg.norm(starts[:, None, :] - goals[None, :, :], axis=-1)
+    return distance < _SAME_POINT_TOLERANCE
+
+
+def draw_goal_permutation(rng: np.random.Generator, n: int, start_slots=None) -> np.ndarray:
+    """Uniformly random goal assignment ``[N]``: vehicle ``k`` gets goal ``perm[k]``.
+
+    Rule (METHOD 4: "redrawn while some vehicle's goal is its own nominal start"), read as
+    geometry: the permutation is redrawn while some vehicle's goal *location* coincides with the
+    location of the nominal start that vehicle was assigned to (``start_slots[k]``; identity when
+    None). Such a vehicle would start on top of its own goal and take no part in the run.
+
+    Why this reading: the goals are the antipodes of the starts, so "goal equals own start" can
+    only mean a location match; for even N goal ``j`` sits on start ``j + N/2``, so the check
+    removes every permutation with ``perm[k] == (start_slots[k] + N/2) mod N`` for some ``k``
+    (about ``1/e`` of them are kept). For odd N no goal lies on a start and every permutation is
+    accepted. The other reading, "no vehicle may get the antipode of its own start"
+    (``perm[k] != start_slots[k]``), would forbid the straight-across crossings that make the
+    scenario hard and is not what the words say.
+
+    The result is uniform over the accepted permutations (rejection sampling).
+    """
+    _check_vehicle_count(n)
+    slots = np.arange(n) if start_slots is None else np.asarray(start_slots, dtype=int)
+    if slots.shape != (n,) or sorted(slots.tolist()) != list(range(n)):
+        raise ValueError(f"start_slots must be a permutation of 0..{n - 1}, got {slots!r}")
+    forbidden = goal_on_start_table(n)
+    while True:
+        perm = rng.permutation(n)
+        if not forbidden[slots, perm].any():
+            return perm
+
+
+def draw_scenarios(rng: np.random.Generator, n: int, count: int, params: ScenarioParams) -> Scenarios:
+    """Draw ``count`` runs: for each, a uniformly random assignment of vehicles to nominal starts,
+    a goal permutation (``draw_goal_permutation``), then the origin jitter (uniform in
+    ``+-origin_jitter_xy`` in x and y, ``+-origin_jitter_heading`` in heading, wrapped).
+
+    Draw order per run: start assignment, goal permutation (with its redraws), then the jitter of
+    all runs at once.
+    """
+    _check_count(count)
+    starts = nominal_starts(n, params.base_radius, params.radius_per_vehicle)
+    goal_points = nominal_goals(n, params.base_radius, params.radius_per_vehicle)
+    start_slots = np.empty((count, n), dtype=np.int64)
+    goal_slots = np.empty((count, n), dtype=np.int64)
+    for run in range(count):
+        start_slots[run] = rng.permutation(n)
+        goal_slots[run] = draw_goal_permutation(rng, n, start_slots[run])
+    jitter_xy = rng.uniform(-params.origin_jitter_xy, params.origin_jitter_xy, size=(count, n, 2))
+    jitter_th = rng.uniform(-params.origin_jitter_heading, params.origin_jitter_heading,
+                            size=(count, n))
+    nominal = starts[start_slots]
+    original = np.empty((count, n, 3))
+    original[..., :2] = nominal[..., :2] + jitter_xy
+    original[..., 2] = wrap_angle(nominal[..., 2] + jitter_th)
+    return Scenarios(original_states=original, goals=goal_points[goal_slots].copy(),
+                     start_slots=start_slots, goal_slots=goal_slots)
+
+
+def draw_in_box(rng: np.random.Generator, original_states, box_xy: float, box_heading: float,
+                movable_mask=None) -> np.ndarray:
+    """Uniform draw in the neighbourhood box around ``original_states[..., N, 3]``.
+
+    Each movable vehicle gets ``x + U(-box_xy, box_xy)``, ``y + U(-box_xy, box_xy)``,
+    ``th + U(-box_heading, box_heading)`` (wrapped to ``[-pi, pi)``); vehicles where
+    ``movable_mask[..., N]`` (broadcast against the states' leading shape) is False keep their
+    original state exactly. The offsets of all vehicles are drawn whatever the mask, so the
+    random stream does not depend on which vehicles are fixed. Returns an array of the states'
+    shape.
+    """
+    original = np.asarray(original_states, dtype=float)
+    if original.ndim < 2 or original.shape[-1] != 3:
+        raise ValueError(f"original_states must be [..., N, 3], got {original.shape}")
+    offset_xy = rng.uniform(-box_xy, box_xy, size=original.shape[:-1] + (2,))
+    offset_th = rng.uniform(-box_heading, box_heading, size=original.shape[:-1])
+    drawn = np.empty_like(original)
+    drawn[..., :2] = original[..., :2] + offset_xy
+    drawn[..., 2] = wrap_angle(original[..., 2] + offset_th)
+    if movable_mask is None:
+        return drawn
+    movable = np.broadcast_to(np.asarray(movable_mask, dtype=bool), original.shape[:-1])
+    return np.where(movable[..., None], drawn, original)
+
+
+def draw_fixed_mask(rng: np.random.Generator, n: int, n_fixed: int, count: int | None = None) -> np.ndarray:
+    """Which vehicles may not move: ``[count, N]`` bool (``[N]`` when ``count`` is None) with
+    exactly ``n_fixed`` True entries per run, the fixed set uniform over all subsets of that size,
+    drawn independently per run."""
+    _check_vehicle_count(n)
+    if not 0 <= n_fixed <= n:
+        raise ValueError(f"n_fixed must be in 0..{n}, got {n_fixed}")
+    rows = 1 if count is None else _check_count(count)
+    order = np.argsort(rng.random((rows, n)), axis=1)
+    mask = np.zeros((rows, n), dtype=bool)
+    np.put_along_axis(mask, order[:, :n_fixed], True, axis=1)
+    return mask[0] if count is None else mask
+
+
+def draw_candidates(rng: np.random.Generator, original_states, n_candidates: int, n_fixed: int,
+                    params: ScenarioParams) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate start sets for evaluation (METHOD 7).
+
+    original_states: ``[R, N, 3]``. Draws the fixed mask of each run (``draw_fixed_mask``), then
+    ``n_candidates`` (``L``) draws in the box per run; fixed vehicles keep their original state in
+    every candidate. Returns ``(candidates[R, L, N, 3], fixed_mask[R, N])``.
+    """
+    original = np.asarray(original_states, dtype=float)
+    if original.ndim != 3 or original.shape[2] != 3:
+        raise ValueError(f"original_states must be [R, N, 3], got {original.shape}")
+    if n_candidates < 1:
+        raise ValueError(f"n_candidates must be >= 1, got {n_candidates}")
+    runs, n = original.shape[:2]
+    fixed_mask = draw_fixed_mask(rng, n, n_fixed, runs)
+    repeated = np.broadcast_to(original[:, None], (runs, n_candidates, n, 3))
+    candidates = draw_in_box(rng, repeated, params.box_xy, params.box_heading,
+                             movable_mask=~fixed_mask[:, None, :])
+    return candidates, fixed_mask
+
+
+def training_runs(rng: np.random.Generator, n: int, count: int,
+                  params: ScenarioParams) -> tuple[np.ndarray, np.ndarray]:
+    """The data-generation draw of METHOD 5: a scenario (``draw_scenarios``) then a uniform draw
+    in the box for every vehicle, so training states follow the candidates' distribution.
+    Returns ``(initial_states[count, N, 3], goals[count, N, 2])``."""
+    scenarios = draw_scenarios(rng, n, count, params)
+    initial = draw_in_box(rng, scenarios.original_states, params.box_xy, params.box_heading)
+    return initial, scenarios.goals
+
+
+def _check_vehicle_count(n: int) -> None:
+    if int(n) != n or n < 1:
+        raise ValueError(f"number of vehicles must be a positive integer, got {n!r}")
+
+
+def _check_count(count: int) -> int:
+    if int(count) != count or count < 0:
+        raise ValueError(f"count must be a non-negative integer, got {count!r}")
+    return int(count)

@@ -1,0 +1,42 @@
+"""Every random draw of the pipeline flows from the config seed through ``numpy.random.SeedSequence``.
+
+A run's generator is keyed by ``(stage, setting id, N, run index, ...)``, so a run's draws (and a
+shard's content, a range of run indices) never depend on how the work is split into shards or
+spread over cores.
+"""
+
+import zlib
+
+import numpy as np
+
+STAGE_DATA = 1        # training-data simulations
+STAGE_EVALUATION = 2  # evaluation runs
+STAGE_TRAINING = 3    # model initialisation, data split
+
+
+def setting_id(name):
+    """Stable 32-bit integer for a setting name (CRC-32 of its UTF-8 bytes)."""
+    return zlib.crc32(str(name).encode("utf-8"))
+
+
+def seed_sequence(seed, stage, setting, *key):
+    """``SeedSequence(seed, spawn_key=(stage, setting_id(setting), *key))``."""
+    return np.random.SeedSequence(int(seed), spawn_key=(int(stage), setting_id(setting),
+                                                        *(int(k) for k in key)))
+
+
+def run_generator(seed, stage, setting, n_vehicles, run_index, *extra):
+    """The generator of one run: independent of every other run and of shard boundaries."""
+    return np.random.Generator(np.random.PCG64(
+        seed_sequence(seed, stage, setting, n_vehicles, run_index, *extra)))
+
+
+def run_seed_value(seed, stage, setting, n_vehicles, run_index, *extra):
+    """A 64-bit integer recorded beside each run, which identifies its seed sequence."""
+    state = seed_sequence(seed, stage, setting, n_vehicles, run_index, *extra).generate_state(2, np.uint32)
+    return int(state[0]) | (int(state[1]) << 32)
+
+
+def integer_seed(seed, stage, setting, *key):
+    """A 31-bit integer seed (for torch and scikit-learn ``random_state``)."""
+    return int(seed_sequence(seed, stage, setting, *key).generate_state(1, np.uint32)[0] >> 1)

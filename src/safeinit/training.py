@@ -1,0 +1,40 @@
+"""Training one success classifier of one (setting, N) from its shards: split, features, fit, score."""
+
+import time
+
+import numpy as np
+
+from .datasets import states_and_goals
+from .features import feature_vector
+from .models import classification_metrics, make_model, train_val_split
+
+
+def training_matrix(df, n, heading_encoding):
+    """Features ``X[R, 5N or 6N]`` (counter-clockwise order, see features.py) and labels ``y[R]``."""
+    states, goals = states_and_goals(df, n)
+    return feature_vector(states, goals, heading_encoding), df["label"].to_numpy(dtype=np.int64)
+
+
+def train_classifier(df, n, kind, training_config, heading_encoding, random_state):
+    """Fit a ``kind`` model on a data set of N-vehicle runs; hold out a validation split.
+
+    Returns ``(model, report)``; the report holds validation metrics, the per-epoch history, the
+    data set's size and success rate, and the training wall time (s).
+    """
+    X, y = training_matrix(df, n, heading_encoding)
+    rng = np.random.default_rng(random_state)
+    train_idx, val_idx = train_val_split(len(y), training_config["validation_fraction"], rng)
+    model = make_model(kind, n, training_config, random_state)
+    started = time.perf_counter()
+    model.fit(X[train_idx], y[train_idx], X[val_idx], y[val_idx])
+    train_time = time.perf_counter() - started
+    metrics = classification_metrics(y[val_idx], model.predict_proba(X[val_idx])[:, 1])
+    report = {
+        "kind": kind, "n_vehicles": n, "heading_encoding": heading_encoding,
+        "random_state": int(random_state), "validation": metrics,
+        "history": list(model.history_),
+        "dataset": {"size": int(len(y)), "success_rate": float(y.mean()),
+                    "train_size": int(len(train_idx)), "validation_size": int(len(val_idx))},
+        "train_time_s": train_time,
+    }
+    return model, report

@@ -1,0 +1,98 @@
+# Shared helpers: config validation before any job, code hashes, file-name helpers.
+import hashlib
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(workflow.basedir) / "src"))
+
+from safeinit.config import ConfigError, canonical, validate_config
+
+# A --configfile given on the command line replaces config.yaml instead of being merged into it:
+# merging would keep, say, the settings of config.yaml that a small configuration leaves out.
+if workflow.overwrite_configfiles:
+    from snakemake.common.configfile import load_configfile
+    from snakemake.utils import update_config
+
+    _chosen = {}
+    for _path in workflow.overwrite_configfiles:
+        update_config(_chosen, load_configfile(_path))
+    update_config(_chosen, workflow.config_settings.overwrite_config or {})
+    config.clear()
+    config.update(_chosen)
+
+try:
+    _validated = validate_config(config)
+except ConfigError as _error:
+    sys.exit(f"Invalid configuration: {_error}")
+config.clear()
+config.update(_validated)
+
+OUT = config["output_dir"]
+SETTINGS = sorted(config["settings"])
+NS = sorted(config["n_vehicles"])
+PKG = Path(workflow.basedir) / "src" / "safeinit"
+
+
+wildcard_constraints:
+    setting="|".join(SETTINGS),
+    n=r"\d+",
+    shard=r"\d+",
+    fixed=r"\d+",
+    model=r"mlp|logistic|gbm",
+
+
+def code_hash(*modules):
+    """Content hash of package modules a rule's result depends on: an edit reruns that rule,
+    a touch does not (a hash in params, not an mtime input)."""
+    digest = hashlib.sha256()
+    for name in modules:
+        digest.update(name.encode())
+        digest.update((PKG / f"{name}.py").read_bytes())
+    return digest.hexdigest()[:16]
+
+
+# Module dependencies of each stage (the modules that stage imports and what they import).
+GRID_CODE = ("dynamics", "hj_solver", "value_grid", "io")
+SIM_CODE = GRID_CODE[:1] + ("value_grid", "io", "assignment", "controller", "simulator",
+                            "scenarios", "seeding", "datasets")
+TRAIN_CODE = ("features", "models", "datasets", "io", "seeding")
+EVAL_CODE = SIM_CODE + ("features", "models", "evaluation")
+
+
+def setting_params(setting):
+    s = config["settings"][setting]
+    return canonical({"speed": s["speed"], "danger_radius": s["danger_radius"]})
+
+
+def grid_params(setting):
+    grid = {k: v for k, v in config["value_grid"].items() if k != "threads"}
+    return canonical({**grid, **setting_params(setting),
+                      "max_turn_rate": config["vehicle"]["max_turn_rate"]})
+
+
+def simulation_params(setting):
+    sim = {k: v for k, v in config["simulation"].items() if k != "threads"}
+    return canonical({**setting_params(setting), "vehicle": config["vehicle"],
+                      "simulation": sim, "safety": config["safety"]})
+
+
+def n_shards(n):
+    return math.ceil(config["data"]["runs"][str(n)] / config["data"]["runs_per_shard"])
+
+
+def shard_files(setting, n):
+    return [f"{OUT}/data/{setting}/N{n}/shard{k:03d}.parquet" for k in range(n_shards(int(n)))]
+
+
+def all_targets():
+    targets = []
+    for setting in SETTINGS:
+        targets += [f"{OUT}/tables/{setting}_paper_layout.csv", f"{OUT}/tables/{setting}_cells.csv",
+                    f"{OUT}/tables/{setting}_comparison.csv"]
+        for n in NS:
+            targets.append(f"{OUT}/evaluation/{setting}/N{n}/mlflow.json")
+            for model in config["training"]["models"]:
+                targets.append(f"{OUT}/models/{setting}/N{n}/{model}.mlflow.json")
+    targets += figure_targets()
+    return targets

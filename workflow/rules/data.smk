@@ -1,0 +1,29 @@
+# Step 2: labelled simulations, sharded per (setting, N, shard). Run seeds derive from the config
+# seed and the run index alone, so a shard's content never depends on the shard count or cores.
+
+
+def shard_range(wildcards):
+    per = config["data"]["runs_per_shard"]
+    start = int(wildcards.shard) * per
+    return [start, min(start + per, config["data"]["runs"][wildcards.n])]
+
+
+rule data_shard:
+    input:
+        grid=f"{OUT}/value_grids/{{setting}}.npz",
+    output:
+        shard=f"{OUT}/data/{{setting}}/N{{n}}/shard{{shard}}.parquet",
+    log:
+        f"{OUT}/logs/data/{{setting}}/N{{n}}/shard{{shard}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/data/{{setting}}/N{{n}}/shard{{shard}}.tsv"
+    params:
+        seed=config["seed"],
+        runs=shard_range,
+        simulation=lambda w: simulation_params(w.setting),
+        scenario=canonical({**config["scenario"], **config["candidates"]}),
+        grid=lambda w: grid_params(w.setting),
+        code=code_hash(*SIM_CODE),
+    threads: config["simulation"]["threads"]
+    script:
+        "../scripts/data_shard.py"

@@ -1,0 +1,16 @@
+# Step 1: the pairwise Hamilton-Jacobi value grid, once per (speed, danger radius) setting.
+
+
+rule value_grid:
+    output:
+        grid=f"{OUT}/value_grids/{{setting}}.npz",
+    log:
+        f"{OUT}/logs/value_grid/{{setting}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/value_grid/{{setting}}.tsv"
+    params:
+        grid=lambda w: grid_params(w.setting),
+        code=code_hash(*GRID_CODE),
+    threads: config["value_grid"]["threads"]
+    script:
+        "../scripts/value_grid.py"

@@ -1,0 +1,44 @@
+"""Rule evaluate_cell: learned against random choice on one (setting, N, N_fixed) cell."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(snakemake.scriptdir)))
+from _common import run_logged  # noqa: E402
+
+from safeinit.datasets import simulation_config  # noqa: E402
+from safeinit.io import atomic_path, write_json_atomic  # noqa: E402
+from safeinit.models import load_model  # noqa: E402
+from safeinit.online import evaluate_cell  # noqa: E402
+from safeinit.scenarios import ScenarioParams  # noqa: E402
+from safeinit.simulator import SimulationParams  # noqa: E402
+from safeinit.value_grid import load_value_grid  # noqa: E402
+
+
+def main(logger):
+    w, p = snakemake.wildcards, snakemake.params
+    n, n_fixed = int(w.n), int(w.fixed)
+    grid = load_value_grid(snakemake.input.grid, expected={
+        "speed": p.simulation["speed"], "danger_radius": p.simulation["danger_radius"]})
+    model = load_model(snakemake.input.model)
+    sim = SimulationParams.from_config(simulation_config(p.simulation, w.setting), w.setting)
+    scenario = ScenarioParams.from_config({"scenario": p.scenario, "candidates": p.scenario})
+    logger.info("evaluating %s N=%d N_fixed=%d: %d runs x %d candidates", w.setting, n, n_fixed,
+                p.evaluation["n_runs"], p.evaluation["n_candidates"])
+    metrics, timing, runs = evaluate_cell(w.setting, n, n_fixed, p.seed, model, grid, sim,
+                                          scenario, p.evaluation, p.heading_encoding,
+                                          threads=snakemake.threads, progress=logger.info)
+    with atomic_path(snakemake.output.runs, suffix=".npz") as tmp:
+        with open(tmp, "wb") as handle:
+            np.savez(handle, **runs)
+    write_json_atomic(snakemake.output.timing, timing)
+    write_json_atomic(snakemake.output.metrics, metrics)
+    logger.info("learned p_s %.1f%% (N_col %.3f), random %.1f%% (N_col %.3f), oracle %.1f%%, "
+                "McNemar p %.3g", metrics["learned_p_s"], metrics["learned_N_col"],
+                metrics["random_p_s"], metrics["random_N_col"], metrics["oracle_p_s"],
+                metrics["mcnemar_p"])
+
+
+run_logged(snakemake, "evaluate_cell", main)

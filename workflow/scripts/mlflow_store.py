@@ -1,0 +1,22 @@
+"""Rule mlflow_store: create the MLflow store and experiment once, then write a marker file."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(snakemake.scriptdir)))
+from _common import run_logged  # noqa: E402
+
+from safeinit.io import write_json_atomic  # noqa: E402
+from safeinit.tracking import init_store  # noqa: E402
+
+
+def main(logger):
+    p = snakemake.params
+    experiment_id = init_store(p.tracking_uri, p.experiment)
+    logger.info("MLflow store %s, experiment %r (id %s)", p.tracking_uri, p.experiment, experiment_id)
+    write_json_atomic(snakemake.output.marker, {"tracking_uri": p.tracking_uri,
+                                                "experiment": p.experiment,
+                                                "experiment_id": experiment_id})
+
+
+run_logged(snakemake, "mlflow_store", main)

@@ -1,0 +1,32 @@
+"""Rule train_<model>: fit one classifier of one (setting, N) and save it with a report."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(snakemake.scriptdir)))
+from _common import run_logged  # noqa: E402
+
+from safeinit.datasets import read_dataset  # noqa: E402
+from safeinit.io import write_json_atomic  # noqa: E402
+from safeinit.models import MODEL_KINDS, save_model  # noqa: E402
+from safeinit.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
+from safeinit.training import train_classifier  # noqa: E402
+
+
+def main(logger):
+    w, p = snakemake.wildcards, snakemake.params
+    n = int(w.n)
+    df = read_dataset(snakemake.input.shards, n)
+    seed = integer_seed(p.seed, STAGE_TRAINING, w.setting, n, MODEL_KINDS.index(p.kind))
+    logger.info("training %s for %s N=%d on %d runs (success rate %.3f)", p.kind, w.setting, n,
+                len(df), df["label"].mean())
+    model, report = train_classifier(df, n, p.kind, p.training, p.heading_encoding, seed)
+    save_model(model, snakemake.output.model)
+    report["setting"] = w.setting
+    write_json_atomic(snakemake.output.report, report)
+    v = report["validation"]
+    logger.info("validation AUC %.3f, accuracy %.3f, Brier %.4f; trained in %.1f s", v["auc"],
+                v["accuracy"], v["brier"], report["train_time_s"])
+
+
+run_logged(snakemake, "train", main)
