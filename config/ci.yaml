@@ -4,7 +4,7 @@ output_dir: results/ci
 seed: 7
 settings:
   v6_r4: {speed: 6.0, danger_radius: 4.0}
-n_vehicles: [4]
+n_vehicles: [3, 4]
 vehicle: {max_turn_rate: 1.0, goal_radius: 1.0, heading_gain: 5.0}
 simulation: {dt: 0.1, t_max: 40.0, threads: 1}
 value_grid:
@@ -27,14 +27,14 @@ scenario: {base_radius: 10.0, radius_per_vehicle: 2.0, origin_jitter_xy: 1.0,
            origin_jitter_heading: 0.3141592653589793}
 candidates: {box_xy: 3.0, box_heading: 0.6283185307179586}
 data:
-  runs: {"4": 300}
+  runs: {"3": 200, "4": 300}
   runs_per_shard: 150
 features: {heading_encoding: raw}
 training:
   models: [mlp, logistic, gbm]
   validation_fraction: 0.2
   mlp:
-    hidden_units: {"4": 10}
+    hidden_units: {"3": 8, "4": 10}
     learning_rate: 0.01
     epochs: 10
     batch_size: 64

@@ -27,14 +27,14 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
 import torch
 from torch import nn
+
+from .io import DataFileError, atomic_path
 
 MODEL_KINDS = ("mlp", "logistic", "gbm")
 MODEL_FILE_SUFFIXES = {"mlp": ".pt", "logistic": ".skops", "gbm": ".skops"}
@@ -46,8 +46,8 @@ SKOPS_TRUSTED_TYPES = ("sklearn.tree._tree.Tree",)
 _PROBABILITY_CLIP = 1e-15
 
 
-class ModelFileError(ValueError):
-    """A model file is missing, corrupted or inconsistent; the message starts with its path."""
+class ModelFileError(DataFileError):
+    """A model file is missing, corrupted or inconsistent; the message names the file."""
 
     def __init__(self, path, reason: str):
         self.path = Path(path)
@@ -465,16 +465,9 @@ def load_model(path):
 
 
 def _write_atomically(path: Path, write: Callable[[str], None]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    """``write(tmp)`` a temporary file beside ``path``, then rename it onto ``path``."""
+    with atomic_path(path) as tmp:
+        write(str(tmp))
 
 
 def _save_mlp(model: MLPClassifier, tmp: str) -> None:

@@ -59,6 +59,8 @@ def evaluate_cell(setting, n, n_fixed, seed, model, grid, sim_params, scenario_p
     n_runs, n_cand = int(ev["n_runs"]), int(ev["n_candidates"])
     original, goals, candidates, fixed, random_choice = draw_cell(
         seed, setting, n, n_fixed, n_runs, n_cand, scenario_params)
+    # one untimed call first: the first torch forward pays one-off set-up costs
+    score_candidates(model, candidates[:1], goals[:1], heading_encoding)
     started = time.perf_counter()
     probabilities = score_candidates(model, candidates, goals, heading_encoding)
     learned_choice = choose_learned(probabilities)

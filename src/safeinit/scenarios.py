@@ -23,7 +23,9 @@ _SAME_POINT_TOLERANCE = 1e-6
 
 
 def wrap_angle(angle):
-    """Wrap angles (rad) to ``[-pi, pi)``: ``(a + pi) % (2 pi) - pi`` (the contract of dynamics.py)."""
+    """Wrap angles (rad) to ``[-pi, pi)``: ``(a + pi) % (2 pi) - pi``, the formula of
+    ``dynamics.wrap_angle``, kept here in plain numpy so that drawing scenarios does not import
+    numba."""
     return (np.asarray(angle, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 

@@ -297,6 +297,8 @@ def _validate_inputs(initial_states, goals, grid, params):
     if not np.isfinite(goals).all():
         raise ValueError("goals must be finite (found NaN or inf)")
     if params.controller != "goal_only":
+        if grid is None or not hasattr(grid, "table") or not hasattr(grid, "axes_spec"):
+            raise ValueError(f"controller {params.controller!r} needs a ValueGrid, got {grid!r}")
         for key, want in (("speed", params.speed), ("danger_radius", params.danger_radius),
                           ("max_turn_rate", params.max_turn_rate)):
             have = grid.metadata.get(key)
@@ -342,10 +344,16 @@ def _finish(out, record) -> SimulationResult:
     )
 
 
+# goal_only needs no value grid; the kernel still takes a table of the right type
+_NO_GRID_TABLE = np.zeros((2, 2, 2, 4))
+_NO_GRID_AXES = (0.0, 0.0, -np.pi, 1.0, 1.0, np.pi, 2.0, 2.0, 2.0)
+
+
 def _numba_params(grid, params):
     """The positional scalar/array arguments shared by the kernel and the reference path."""
+    table, axes_spec = (_NO_GRID_TABLE, _NO_GRID_AXES) if grid is None else (grid.table, grid.axes_spec)
     return (
-        grid.table, grid.axes_spec, params.speed, params.danger_radius, params.max_turn_rate,
+        table, axes_spec, params.speed, params.danger_radius, params.max_turn_rate,
         params.goal_radius, params.heading_gain, params.dt, params.n_steps,
         np.asarray(params.thresholds, dtype=np.float64), controller_code(params.controller),
         params.objective_order == "keep_first", params.prefer_positive_avoider,
@@ -357,7 +365,7 @@ def simulate(initial_states, goals, grid, params: SimulationParams, record: bool
     """Simulate ``R`` independent runs of ``N`` vehicles with the numba kernel.
 
     ``initial_states[R, N, 3]`` (m, m, rad), ``goals[R, N, 2]`` (m), ``grid`` the pair's
-    :class:`~safeinit.value_grid.ValueGrid` (unused by ``goal_only``), ``params`` a
+    :class:`~safeinit.value_grid.ValueGrid` (may be None for ``goal_only``), ``params`` a
     :class:`SimulationParams`.  ``threads`` sets numba's thread count for the call (restored
     afterwards); results never depend on it.  See the module docstring for the step.
     """

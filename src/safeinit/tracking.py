@@ -272,12 +272,17 @@ class RegisteredModel:
         return np.stack([1.0 - p, p], axis=1)
 
 
-def load_registered_model(tracking_uri: str, name: str, alias: str = DEFAULT_ALIAS) -> RegisteredModel:
-    """Load the version of registered model ``name`` that ``alias`` points at."""
+def load_registered_model(tracking_uri: str, name: str, alias: str = DEFAULT_ALIAS,
+                          version: int | None = None) -> RegisteredModel:
+    """Load version ``version`` of registered model ``name``, or (``version=None``) the version
+    that ``alias`` points at."""
     import mlflow
 
     client = _client(tracking_uri)
-    version = client.get_model_version_by_alias(name, alias)
+    if version is None:
+        version = client.get_model_version_by_alias(name, alias)
+    else:
+        version = client.get_model_version(name, str(int(version)))
     uri = f"models:/{name}/{version.version}"
     flavors = mlflow.models.get_model_info(uri).flavors
     if "pytorch" in flavors:

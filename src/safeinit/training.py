@@ -28,7 +28,8 @@ def train_classifier(df, n, kind, training_config, heading_encoding, random_stat
     started = time.perf_counter()
     model.fit(X[train_idx], y[train_idx], X[val_idx], y[val_idx])
     train_time = time.perf_counter() - started
-    metrics = classification_metrics(y[val_idx], model.predict_proba(X[val_idx])[:, 1])
+    p_val = model.predict_proba(X[val_idx])[:, 1]
+    metrics = classification_metrics(y[val_idx], p_val)
     report = {
         "kind": kind, "n_vehicles": n, "heading_encoding": heading_encoding,
         "random_state": int(random_state), "validation": metrics,
@@ -36,5 +37,17 @@ def train_classifier(df, n, kind, training_config, heading_encoding, random_stat
         "dataset": {"size": int(len(y)), "success_rate": float(y.mean()),
                     "train_size": int(len(train_idx)), "validation_size": int(len(val_idx))},
         "train_time_s": train_time,
+        "validation_roc": roc_points(y[val_idx], p_val),
     }
     return model, report
+
+
+def roc_points(y_true, p, max_points=200):
+    """Validation ROC curve ``{"fpr": [...], "tpr": [...]}``, thinned to at most ``max_points``."""
+    from sklearn.metrics import roc_curve
+
+    if len(np.unique(y_true)) < 2:
+        return {"fpr": [0.0, 1.0], "tpr": [0.0, 1.0]}
+    fpr, tpr, _ = roc_curve(y_true, p)
+    keep = np.unique(np.linspace(0, len(fpr) - 1, min(len(fpr), max_points)).round().astype(int))
+    return {"fpr": [float(v) for v in fpr[keep]], "tpr": [float(v) for v in tpr[keep]]}

@@ -16,6 +16,7 @@ from numba import njit
 from .io import DataFileError, atomic_path, sha256_arrays
 
 FORMAT_VERSION = 1
+EDGE_TOLERANCE = 1e-9  # cells: round-off slack at the x/y edges in interpolate
 
 
 @njit(cache=True)
@@ -32,8 +33,14 @@ def interpolate(table, axes_spec, x, y, psi):
     npsi = int(npsif)
     fx = (x - x0) / dx
     fy = (y - y0) / dy
-    if not (fx >= 0.0 and fx <= nx - 1 and fy >= 0.0 and fy <= ny - 1):
+    # ``dx`` is ``x[1] - x[0]``, so the last node can map a few ulps past ``nx - 1``: accept
+    # (and clamp) positions within ``EDGE_TOLERANCE`` cells of the edge, so the edge nodes are
+    # on the grid.
+    if not (fx >= -EDGE_TOLERANCE and fx <= nx - 1 + EDGE_TOLERANCE
+            and fy >= -EDGE_TOLERANCE and fy <= ny - 1 + EDGE_TOLERANCE):
         return np.inf, 0.0, 0.0, 0.0
+    fx = min(max(fx, 0.0), nx - 1.0)
+    fy = min(max(fy, 0.0), ny - 1.0)
     fp = (psi - psi0) / dpsi
     fp = fp - npsi * np.floor(fp / npsi)
     ix = min(int(fx), nx - 2)

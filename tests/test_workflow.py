@@ -1,0 +1,235 @@
+"""The workflow as a user drives it: end to end, reruns, reproduction, kill and resume, report.
+
+Each test runs Snakemake in a temporary working directory on the tiny configuration of
+``config/ci.yaml`` (outputs under ``results/`` of that directory). One complete run is shared by
+the tests of this module; the reproduction and kill/resume tests make runs of their own.
+"""
+
+import copy
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+SNAKEMAKE = Path(sys.executable).with_name("snakemake")
+TABLES = ("v6_r4_paper_layout.csv", "v6_r4_cells.csv", "v6_r4_comparison.csv")
+
+pytestmark = pytest.mark.slow
+
+
+def tiny_config():
+    config = yaml.safe_load((REPO / "config" / "ci.yaml").read_text())
+    config["output_dir"] = "results"
+    config["mlflow"]["tracking_uri"] = "sqlite:///results/mlflow/mlflow.db"
+    return config
+
+
+def write_config(workdir, config, name="config.yaml"):
+    path = Path(workdir) / name
+    path.write_text(yaml.safe_dump(config, sort_keys=False))
+    return path
+
+
+def snakemake(workdir, *args, config="config.yaml", snakefile=REPO / "Snakefile", check=True,
+              timeout=900):
+    cmd = [str(SNAKEMAKE), "-s", str(snakefile), "-d", str(workdir), "--configfile",
+           str(Path(workdir) / config), "--cores", "2", *args]
+    env = dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true")
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"snakemake {' '.join(args)} failed ({proc.returncode}):\n"
+                             f"{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}")
+    return proc
+
+
+def planned(workdir, config="config.yaml", snakefile=REPO / "Snakefile"):
+    """(rule, output file) pairs that `snakemake --summary` plans to update."""
+    out = snakemake(workdir, "--summary", config=config, snakefile=snakefile).stdout
+    lines = [line.split("\t") for line in out.splitlines() if "\t" in line]
+    header = lines[0]
+    rule_col, plan_col, file_col = header.index("rule"), header.index("plan"), 0
+    return {(row[rule_col], row[file_col]) for row in lines[1:] if row[plan_col] != "no update"}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    workdir = tmp_path_factory.mktemp("tiny_run")
+    write_config(workdir, tiny_config())
+    snakemake(workdir)
+    return workdir
+
+
+def test_end_to_end_builds_tables_models_and_mlflow_runs(tiny_run):
+    tables = tiny_run / "results" / "tables"
+    layout = pd.read_csv(tables / "v6_r4_paper_layout.csv", dtype=str)
+    assert list(layout["strategy"]) == ["Learned", "Random"] * 2
+    assert list(layout["N"]) == ["3", "3", "4", "4"]
+    assert (layout.filter(like="N_fixed=3").iloc[:2] == "-").all().all()  # N=3: no N_fixed=3
+    assert (layout.filter(like="N_fixed=3").iloc[2:] != "-").all().all()
+    cells = pd.read_csv(tables / "v6_r4_cells.csv")
+    assert len(cells) == 3 + 4
+    assert cells["oracle_p_s"].ge(cells["learned_p_s"]).all()
+    comparison = pd.read_csv(tables / "v6_r4_comparison.csv")
+    assert set(comparison["n_vehicles"]) == {4}  # the paper has no N = 3
+    for model in ("mlp", "logistic", "gbm"):
+        info = yaml.safe_load((tiny_run / f"results/models/v6_r4/N4/{model}.mlflow.json").read_text())
+        assert info["model_version"] >= 1 and info["run_id"]
+    assert planned(tiny_run) == set()  # a finished run plans nothing
+
+
+def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
+    figures = sorted((tiny_run / "results" / "figures").rglob("*.png"))
+    assert len(figures) == 2 + 3 * 2
+    for path in figures:
+        data = path.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, path
+    report = tiny_run / "report.html"
+    snakemake(tiny_run, "--report", str(report))
+    assert report.stat().st_size > 100_000
+
+
+def _changed(tiny_run, mutate, name):
+    config = tiny_config()
+    mutate(config)
+    write_config(tiny_run, config, name)
+    return planned(tiny_run, config=name)
+
+
+def test_changing_nothing_or_key_order_plans_nothing(tiny_run):
+    assert _changed(tiny_run, lambda c: None, "same.yaml") == set()
+
+    def reorder(config):
+        config["settings"]["v6_r4"] = dict(reversed(list(config["settings"]["v6_r4"].items())))
+        config["training"]["gbm"] = dict(reversed(list(config["training"]["gbm"].items())))
+        config["vehicle"] = dict(reversed(list(config["vehicle"].items())))
+        config["data"]["runs"] = dict(reversed(list(config["data"]["runs"].items())))
+
+    assert _changed(tiny_run, reorder, "reordered.yaml") == set()
+
+
+def test_changing_n_runs_plans_only_evaluation_and_tables(tiny_run):
+    plan = _changed(tiny_run, lambda c: c["evaluation"].__setitem__("n_runs", 12), "n_runs.yaml")
+    rules = {rule for rule, _ in plan}
+    assert "evaluate_cell" in rules and "tables" in rules
+    assert rules <= {"evaluate_cell", "tables", "track_evaluation", "fig_success",
+                     "fig_chosen_starts", "fig_snapshots"}
+
+
+def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_run):
+    plan = _changed(tiny_run, lambda c: c["training"]["mlp"]["hidden_units"].__setitem__("4", 12),
+                    "hidden.yaml")
+    rules = {rule for rule, _ in plan}
+    assert {"train_mlp", "evaluate_cell", "track_training"} <= rules
+    assert not rules & {"value_grid", "data_shard", "train_logistic", "train_gbm", "mlflow_store"}
+    per_n_files = [f for rule, f in plan if rule not in ("tables", "fig_success")]
+    assert per_n_files and all("/N4/" in f for f in per_n_files), per_n_files
+    assert not any("/N4/logistic" in f or "/N4/gbm" in f for _, f in plan)
+
+
+def test_changing_grid_resolution_plans_everything(tiny_run):
+    plan = _changed(tiny_run, lambda c: c["value_grid"].__setitem__("n_points", [33, 33, 33]),
+                    "grid.yaml")
+    everything = planned(tiny_run, config="grid.yaml") | set()
+    rules = {rule for rule, _ in plan}
+    assert {"value_grid", "data_shard", "train_mlp", "train_gbm", "train_logistic",
+            "evaluate_cell", "tables", "fig_value_grid"} <= rules
+    assert "mlflow_store" not in rules  # the store does not depend on the grid
+    assert plan == everything
+
+
+def test_editing_the_simulator_reruns_shards_but_not_value_grids(tiny_run, tmp_path):
+    copy_root = tmp_path / "repo"
+    for name in ("Snakefile", "workflow", "src"):
+        src = REPO / name
+        if src.is_dir():
+            shutil.copytree(src, copy_root / name, copy_function=shutil.copy2,
+                            ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+        else:
+            shutil.copy2(src, copy_root / name)
+    simulator = copy_root / "src" / "safeinit" / "simulator.py"
+    stat = simulator.stat()
+    simulator.write_text(simulator.read_text() + "\n# an edit\n")
+    os.utime(simulator, (stat.st_atime, stat.st_mtime))
+    plan = planned(tiny_run, snakefile=copy_root / "Snakefile")
+    rules = {rule for rule, _ in plan}
+    assert "data_shard" in rules and "evaluate_cell" in rules
+    assert "value_grid" not in rules and "fig_value_grid" not in rules
+
+
+def _tables(workdir):
+    return {name: (Path(workdir) / "results" / "tables" / name).read_bytes() for name in TABLES}
+
+
+def test_two_runs_from_scratch_give_byte_identical_tables(tiny_run, tmp_path):
+    write_config(tmp_path, tiny_config())
+    snakemake(tmp_path)
+    assert _tables(tmp_path) == _tables(tiny_run)
+
+
+def test_killed_run_resumes_to_the_same_tables(tiny_run, tmp_path):
+    write_config(tmp_path, tiny_config())
+    cmd = [str(SNAKEMAKE), "-s", str(REPO / "Snakefile"), "-d", str(tmp_path), "--configfile",
+           str(tmp_path / "config.yaml"), "--cores", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    data_logs = tmp_path / "results" / "logs" / "data"
+    deadline = time.time() + 300
+    try:
+        while time.time() < deadline and proc.poll() is None:
+            if data_logs.exists() and any(data_logs.rglob("*.log")):
+                break  # data generation has started
+            time.sleep(0.05)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode != 0, "the run finished before it could be killed"
+    assert not (tmp_path / "results" / "tables").exists()
+    # no output may pass for complete: every Parquet shard present must be readable
+    from safeinit.datasets import read_shard
+
+    for shard in (tmp_path / "results" / "data").rglob("*.parquet"):
+        read_shard(shard)
+    snakemake(tmp_path, "--unlock")
+    snakemake(tmp_path, "--rerun-incomplete")
+    assert _tables(tmp_path) == _tables(tiny_run)
+
+
+def test_bad_config_stops_before_any_job(tmp_path):
+    config = tiny_config()
+    config["value_grid"]["n_points"] = [2, 31, 31]
+    write_config(tmp_path, config)
+    proc = snakemake(tmp_path, check=False)
+    assert proc.returncode != 0
+    assert "value_grid.n_points[0]" in proc.stdout + proc.stderr
+    assert not (tmp_path / "results").exists()
+    config = copy.deepcopy(tiny_config())
+    config["evaluation"]["n_candidates"] = 0
+    write_config(tmp_path, config)
+    proc = snakemake(tmp_path, "-n", check=False)
+    assert proc.returncode != 0 and "evaluation.n_candidates" in proc.stdout + proc.stderr
+
+
+def test_corrupted_grid_fails_the_consuming_rule_naming_the_file(tiny_run, tmp_path):
+    work = tmp_path / "work"
+    shutil.copytree(tiny_run, work, symlinks=True, copy_function=shutil.copy2,
+                    ignore=shutil.ignore_patterns("mlflow"))
+    grid = work / "results" / "value_grids" / "v6_r4.npz"
+    data = bytearray(grid.read_bytes())
+    data[len(data) // 2: len(data) // 2 + 64] = bytes(64)
+    grid.write_bytes(bytes(data))
+    stat = (tiny_run / "results" / "value_grids" / "v6_r4.npz").stat()
+    os.utime(grid, (stat.st_atime, stat.st_mtime))  # same date: only the content is bad
+    target = "results/evaluation/v6_r4/N3/fixed0.json"
+    proc = snakemake(work, "--force", target, check=False)
+    assert proc.returncode != 0
+    log = (work / "results" / "logs" / "evaluate" / "v6_r4" / "N3" / "fixed0.log").read_text()
+    assert "value_grids/v6_r4.npz" in log and ("checksum" in log or "not a readable" in log)
