@@ -1,18 +1,37 @@
 """Shared pytest fixtures.
 
 ``small_value_grid``: a real, converged pairwise value grid of the (v=6, R_c=4) setting on a
-41 x 41 x 41 grid over [-25, 25]^2 x [-pi, pi), solved once per test session (seconds).  It is
-coarse but gives the same qualitative simulator results as 101^3 (see tests/test_simulator.py).
+41 x 41 x 41 grid over [-25, 25]^2 x [-pi, pi).  It is solved once and kept in pytest's cache
+directory (``.pytest_cache``, git-ignored), keyed by the solver parameters and the source of
+``hj_solver.py``, so a change of the solver re-solves it; ``pytest --cache-clear`` does too.
+Coarse, but it gives the same qualitative simulator results as 101^3 (see test_simulator.py).
 """
+
+import hashlib
+import json
+from pathlib import Path
 
 import pytest
 
+SMALL_GRID = dict(speed=6.0, danger_radius=4.0, max_turn_rate=1.0, n_points=(41, 41, 41))
+
 
 @pytest.fixture(scope="session")
-def small_value_grid():
-    from safeinit.hj_solver import solve_value_grid
+def small_value_grid(request):
+    from safeinit import hj_solver
+    from safeinit.value_grid import load_value_grid, save_value_grid
 
-    return solve_value_grid(6.0, 4.0, max_turn_rate=1.0, n_points=(41, 41, 41), threads=2)
+    source = Path(hj_solver.__file__).read_bytes()
+    key = hashlib.sha256(source + json.dumps(SMALL_GRID, sort_keys=True).encode()).hexdigest()[:16]
+    path = Path(request.config.cache.mkdir("safeinit_value_grids")) / f"grid_{key}.npz"
+    if path.exists():
+        try:
+            return load_value_grid(path)
+        except Exception:  # a damaged cache file is simply solved again
+            path.unlink()
+    grid = hj_solver.solve_value_grid(**SMALL_GRID, threads=2)
+    save_value_grid(path, grid)
+    return grid
 
 
 @pytest.fixture(scope="session")

@@ -6,6 +6,7 @@ import pytest
 from safeinit.assignment import NONE, assign_avoiders
 from safeinit.controller import (
     compute_controls,
+    conflict_radius,
     controller_code,
     goal_turn,
     pair_values,
@@ -58,8 +59,8 @@ def test_pair_values_match_the_grid_lookup(small_value_grid):
     states[4] = [200.0, 0.0, 0.0]  # far from everybody: off the grid
     flying = np.array([True, True, True, False, True])
     values, turns = np.empty((n, n)), np.empty((n, n))
-    pair_values(states, flying, small_value_grid.table, small_value_grid.axes_spec, W_MAX, values,
-                turns)
+    pair_values(states, flying, small_value_grid.table, small_value_grid.axes_spec, W_MAX, np.inf,
+                values, turns)
     rel = relative_states(states[:, None, :], states[None, :, :])
     expected_v, _ = small_value_grid.lookup(rel)
     expected_turn = small_value_grid.avoidance_turn(rel, W_MAX)
@@ -70,6 +71,26 @@ def test_pair_values_match_the_grid_lookup(small_value_grid):
             else:
                 assert values[i, j] == pytest.approx(expected_v[i, j], abs=1e-12)
                 assert turns[i, j] == expected_turn[i, j]
+
+
+def test_lookup_shortcut_changes_no_decision(small_value_grid):
+    """Pairs beyond the conflict radius are not looked up: same controls, partners, conflicts."""
+    radius = conflict_radius(small_value_grid, (1.5,))
+    assert 15.0 < radius < 25.0
+    rng = np.random.default_rng(24)
+    for controller in ("assignment", "lowest_value"):
+        params = SimulationParams(V, 4.0, controller=controller)
+        for _ in range(300):
+            n = int(rng.integers(2, 7))
+            states = np.column_stack([rng.uniform(-18, 18, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+            goals = rng.uniform(-15, 15, (n, 2))
+            full = team_controls(states, goals, small_value_grid, params)
+            short = team_controls(states, goals, small_value_grid, params, shortcut=True)
+            np.testing.assert_array_equal(full[0], short[0])
+            np.testing.assert_array_equal(full[1], short[1])
+            skipped = short[2] == np.inf
+            assert np.all(full[2][skipped] > 1.5)
+            np.testing.assert_array_equal(full[2][~skipped], short[2][~skipped])
 
 
 def three_in_conflict():
@@ -130,6 +151,7 @@ def test_python_body_gives_the_same_controls_as_the_compiled_function(small_valu
     """The reference path runs ``compute_controls.py_func``: it must agree with the compiled code."""
     rng = np.random.default_rng(23)
     g = small_value_grid
+    radius = conflict_radius(g, (1.5, 3.0))
     for k in range(200):
         n = int(rng.integers(2, 7))
         states = np.column_stack([rng.uniform(-10, 10, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
@@ -142,7 +164,7 @@ def test_python_body_gives_the_same_controls_as_the_compiled_function(small_valu
         for fn in (compute_controls, compute_controls.py_func):
             values, turns, controls = np.empty((n, n)), np.empty((n, n)), np.empty(n)
             partners = np.empty(n, dtype=np.int64)
-            fn(code, states, goals, flying, previous, g.table, g.axes_spec, V, W_MAX, K_H,
+            fn(code, states, goals, flying, previous, g.table, g.axes_spec, radius, V, W_MAX, K_H,
                np.array([1.5, 3.0]), True, bool(k % 2), values, turns, controls, partners)
             outs.append((controls, partners))
         np.testing.assert_array_equal(outs[0][1], outs[1][1])

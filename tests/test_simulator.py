@@ -207,15 +207,28 @@ def test_keep_first_order_resolves_two_vehicle_crossings_and_value_first_does_no
 
 
 def test_three_vehicle_guarantee_and_its_residue(small_value_grid):
-    """METHOD 3.5 on 1500 hard three-vehicle runs (antipodal goals, origin jitter, box draw).
+    """METHOD 3.5 on 1500 hard three-vehicle runs (own antipodal goals, jitter, box draw).
 
     Runs that start with some pair at ``V <= 0`` are counted apart; on the runs that start with
-    every pairwise value above the threshold 1.5 the default controller keeps a small residue
-    of violations.  Its cause: when the conflict graph becomes a triangle the directed 3-cycle
-    can hand a pair to the avoider whose value is already <= 0, and a conflict released at 1.5
-    can drop by more than 1 m of value in one 0.1 s step.  ``prefer_positive_avoider`` with a
-    second, higher level (1.5, 3.0) removes the residue.  Measured on 10,000 runs with a 101^3
-    grid (both settings) and here on 41^3; see the simulator report for the numbers.
+    every pairwise value above the threshold 1.5 the default controller keeps a small residue.
+    Its causes: (1) when the conflict graph becomes a triangle, the directed 3-cycle can hand a
+    pair to the avoider whose own value is already <= 0 (``prefer_positive_avoider`` addresses
+    this); (2) a conflict released just above 1.5 lets the goal controller drop the value by
+    more than 1 m in one 0.1 s step, leaving an avoider at V ~ 0 that grid error then leaks
+    below zero (a second level at 3.0, or dt = 0.05, addresses this).  Measured on 10,000 runs
+    (runs with a violation / runs that start above the threshold):
+
+    ========================  ==============  ==============  ==============  ==============
+    option                    41^3 v6_r4      61^3 v6_r4      101^3 v6_r4     101^3 v5_r5
+    ========================  ==============  ==============  ==============  ==============
+    default                   152 / 3926      88 / 3642       68 / 3506       54 / 3876
+    prefer_positive           99 / 3926       44 / 3642       18 / 3506       4 / 3876
+    levels (1.5, 3.0)         16 / 3926       13 / 3642       13 / 3506       18 / 3876
+    levels + prefer_positive  1 / 3926        0 / 3642        0 / 3506        0 / 3876
+    dt 0.05 + prefer_pos.     0 / 3926        0 / 3642        0 / 3506        0 / 3876
+    ========================  ==============  ==============  ==============  ==============
+
+    This test asserts the same picture on the session's 41^3 grid.
     """
     states, goals = circle_runs(np.random.default_rng(36), 3, 1500, antipodal_own=True)
     min_value = initial_min_value(small_value_grid, states)
@@ -231,10 +244,12 @@ def test_three_vehicle_guarantee_and_its_residue(small_value_grid):
 
     default = runs_with_violations()
     positive = runs_with_violations(prefer_positive_avoider=True)
-    fixed = runs_with_violations(prefer_positive_avoider=True, thresholds=(1.5, 3.0))
+    levels = runs_with_violations(prefer_positive_avoider=True, thresholds=(1.5, 3.0))
+    fine_steps = runs_with_violations(prefer_positive_avoider=True, dt=0.05)
     assert 0 < default <= 0.06 * safe_start.sum()  # the residue METHOD.md announces
     assert positive < default
-    assert fixed == 0
+    assert levels <= 0.0025 * safe_start.sum()  # 1 in 3926 on 41^3, none on 61^3 and 101^3
+    assert fine_steps == 0
 
 
 def test_assignment_beats_both_baselines_for_five_vehicles(small_value_grid):
@@ -289,3 +304,16 @@ def test_invalid_inputs_are_rejected(small_value_grid):
         simulate(states, goals, small_value_grid, SimulationParams(5.0, R_C))
     with pytest.raises(ValueError, match="threads"):
         simulate(states, goals, small_value_grid, params, threads=0)
+
+
+def test_compiled_caches_track_the_files_they_call_into():
+    """numba's own cache check sees only the function's file; ours adds its callees' sources."""
+    import hashlib
+
+    from safeinit import assignment, controller, dynamics, simulator, value_grid
+
+    digest = hashlib.sha256()
+    for module in (controller, assignment, dynamics, value_grid):
+        digest.update(Path(module.__file__).read_bytes())
+    stamp = simulator._simulate_kernel._cache._cache_file._source_stamp
+    assert stamp[1] == digest.hexdigest()

@@ -33,9 +33,11 @@ def grid(small_value_grid):
 
 @pytest.fixture(scope="module")
 def coarse_grid():
-    """The same setting on a 31^3 grid (for the refinement test)."""
+    """The same setting on a 31^3 grid (for the refinement test). One thread: the result does
+    not depend on the thread count, and on a busy 2-core machine numba's parallel regions made
+    two threads several times slower than one."""
     return solve_value_grid(SPEED, DANGER_RADIUS, max_turn_rate=W_MAX, n_points=(31, 31, 31),
-                            threads=2)
+                            threads=1)
 
 
 def _target(grid):
@@ -194,7 +196,8 @@ def test_closed_loop_safety(grid, disturbance):
     matters; farther states are easier), 15 s of exact Dubins arcs with dt = 0.1 s, both cars at
     6 m/s, i applying the grid's avoidance turn and j the worst-case turn ``-w_max sign(p3)`` or
     a random one: no run comes within R_c = 4 m, checked at 10 points per step, and ``V`` never
-    drops to 0 (it may fall by grid error, measured below 0.65 m on the 41^3 grid).
+    drops to 0 (it does fall, by grid error: up to 0.87 m measured on 41^3 over 3000
+    adversarial runs, 0.6 m on 61^3).
 
     Measured on this 41^3 grid (seeds 1-2, 1000 states each): closest approach 4.87 m
     (adversarial), 5.51 m (random). From ``0.05 < V < 0.5`` the same loop does collide (about
@@ -433,10 +436,14 @@ def test_non_finite_values_rejected(tmp_path):
 # solver
 # ----------------------------------------------------------------------------------------------
 
-def test_solver_metadata(grid):
+@pytest.mark.parametrize("which", ["fixture_41", "fresh_31"])
+def test_solver_metadata(which, grid, coarse_grid):
+    """The solve records its steps, simulated time, final residual (< tolerance) and wall time.
+    ``fixture_41`` may come from the session cache; ``fresh_31`` is solved in this session."""
+    grid, n = (grid, 41) if which == "fixture_41" else (coarse_grid, 31)
     m = grid.metadata
     assert m["speed"] == SPEED and m["danger_radius"] == DANGER_RADIUS
-    assert m["n_points"] == [41, 41, 41]
+    assert m["n_points"] == [n, n, n]
     assert m["spatial_scheme"] == "eno2" and m["time_scheme"] == "tvd_rk2"
     assert m["time_steps"] > 0 and isinstance(m["time_steps"], int)
     assert m["simulated_time"] > 0

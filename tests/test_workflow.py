@@ -129,7 +129,9 @@ def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_
     rules = {rule for rule, _ in plan}
     assert {"train_mlp", "evaluate_cell", "track_training"} <= rules
     assert not rules & {"value_grid", "data_shard", "train_logistic", "train_gbm", "mlflow_store"}
-    per_n_files = [f for rule, f in plan if rule not in ("tables", "fig_success")]
+    # the setting's tables hold every N, so they and what logs them (every N's MLflow evaluation
+    # run carries the tables as artifacts) rerun; every other planned file is of N = 4
+    per_n_files = [f for rule, f in plan if rule not in ("tables", "fig_success", "track_evaluation")]
     assert per_n_files and all("/N4/" in f for f in per_n_files), per_n_files
     assert not any("/N4/logistic" in f or "/N4/gbm" in f for _, f in plan)
 
@@ -147,6 +149,7 @@ def test_changing_grid_resolution_plans_everything(tiny_run):
 
 def test_editing_the_simulator_reruns_shards_but_not_value_grids(tiny_run, tmp_path):
     copy_root = tmp_path / "repo"
+    copy_root.mkdir()
     for name in ("Snakefile", "workflow", "src"):
         src = REPO / name
         if src.is_dir():
@@ -231,5 +234,5 @@ def test_corrupted_grid_fails_the_consuming_rule_naming_the_file(tiny_run, tmp_p
     target = "results/evaluation/v6_r4/N3/fixed0.json"
     proc = snakemake(work, "--force", target, check=False)
     assert proc.returncode != 0
-    log = (work / "results" / "logs" / "evaluate" / "v6_r4" / "N3" / "fixed0.log").read_text()
-    assert "value_grids/v6_r4.npz" in log and ("checksum" in log or "not a readable" in log)
+    output = proc.stdout + proc.stderr
+    assert "DataFileError: results/value_grids/v6_r4.npz: not a readable value grid" in output

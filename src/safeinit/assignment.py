@@ -82,6 +82,18 @@ def conflict_matrix(values, levels):
 
 
 @njit(cache=True)
+def _any_conflict(values, levels):
+    """True when some pair has ``min(V_ij, V_ji) <= max(levels)``."""
+    level = levels.max()
+    n = values.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            if min(values[i, j], values[j, i]) <= level:
+                return True
+    return False
+
+
+@njit(cache=True)
 def _term_weights(n, n_levels, keep_first, prefer_positive):
     """Integer weights ``(w_cover, w_positive, w_keep, w_lowdir)`` that scalarise the program.
 
@@ -203,8 +215,8 @@ def assign_avoiders_nb(values, levels, previous, keep_first, prefer_positive):
     """
     n = values.shape[0]
     partner = np.full(n, NONE, dtype=np.int64)
-    if n < 2:
-        return partner
+    if not _any_conflict(values, levels):
+        return partner  # the common case in a simulation step: nothing to solve
     danger = conflict_matrix(values, levels)
     w_cover, w_positive, w_keep, w_lowdir = _term_weights(
         n, levels.shape[0], keep_first, prefer_positive

@@ -17,15 +17,40 @@ there is one implementation of the science.  Units: m, s, rad, rad/s; values in 
 
 from __future__ import annotations
 
+import hashlib
+import warnings
+from pathlib import Path
+
 import numpy as np
 from numba import njit
 
+from . import assignment, dynamics, value_grid
 from .assignment import NONE, assign_avoiders_nb
 from .dynamics import relative_state
 from .value_grid import avoidance_turn_from_gradient, interpolate
 
 CONTROLLERS = ("assignment", "lowest_value", "goal_only")
 ASSIGNMENT, LOWEST_VALUE, GOAL_ONLY = 0, 1, 2
+
+
+def cache_tracks_sources(dispatcher, *modules):
+    """Make ``dispatcher``'s on-disk numba cache stale when any of ``modules`` changes.
+
+    numba (``cache=True``) checks only the source file of the cached function itself, yet the
+    cached machine code contains the functions it calls from other files: editing, say,
+    ``assignment.py`` would leave the simulator running the old assignment.  Adding a digest of
+    the callees' sources to the cache index's stamp closes that gap.  Returns ``dispatcher``.
+    """
+    index = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    if index is None or not hasattr(index, "_source_stamp"):
+        warnings.warn(f"numba cache internals changed: {dispatcher.__name__}'s cache does not "
+                      "track the files it calls into; clear __pycache__ after editing them")
+        return dispatcher
+    digest = hashlib.sha256()
+    for module in modules:
+        digest.update(Path(module.__file__).read_bytes())
+    index._source_stamp = (index._source_stamp, digest.hexdigest())
+    return dispatcher
 
 
 def controller_code(name: str) -> int:
@@ -62,19 +87,43 @@ def goal_turn(qx, qy, th, gx, gy, speed, max_turn_rate, heading_gain):
     return w
 
 
+def conflict_radius(grid, thresholds) -> float:
+    """Distance (m) beyond which no pair can be in conflict at any of the ``thresholds``.
+
+    The largest ``sqrt(x^2 + y^2)`` of a grid node with ``V <= max(thresholds)``, plus one cell
+    diagonal: a relative position farther away lies in a cell whose corners all have
+    ``V > max(thresholds)``, and trilinear interpolation (a convex combination of the corners)
+    is then above it too.  Pairs beyond it need no lookup; the controllers' decisions are the
+    same as with the lookup.  ``inf`` disables the shortcut.
+    """
+    level = float(np.max(thresholds))
+    near = (grid.values <= level).any(axis=2)
+    if not near.any():
+        return 0.0
+    gx, gy = np.meshgrid(grid.x, grid.y, indexing="ij")
+    cell_diagonal = float(np.hypot(grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]))
+    return float(np.hypot(gx, gy)[near].max()) + cell_diagonal
+
+
 @njit(cache=True)
-def pair_values(states, flying, table, axes_spec, max_turn_rate, values, turns):
+def pair_values(states, flying, table, axes_spec, max_turn_rate, conflict_radius, values, turns):
     """Fill ``values[i, j] = V_ij`` and ``turns[i, j] = w*_ij`` for every ordered flying pair.
 
-    ``states[N, 3]``, ``flying[N]`` bool.  Pairs with a non-flying vehicle, the diagonal, and
-    pairs off the grid (far apart) get ``V = +inf`` and turn 0.
+    ``states[N, 3]``, ``flying[N]`` bool.  Pairs with a non-flying vehicle, the diagonal, pairs
+    farther apart than ``conflict_radius`` (m, see :func:`conflict_radius`; no conflict
+    possible) and pairs off the grid get ``V = +inf`` and turn 0.
     """
     n = states.shape[0]
+    radius_sq = conflict_radius * conflict_radius
     for i in range(n):
         for j in range(n):
             values[i, j] = np.inf
             turns[i, j] = 0.0
             if i == j or not flying[i] or not flying[j]:
+                continue
+            dx = states[j, 0] - states[i, 0]
+            dy = states[j, 1] - states[i, 1]
+            if dx * dx + dy * dy > radius_sq:
                 continue
             x, y, psi = relative_state(
                 states[i, 0], states[i, 1], states[i, 2], states[j, 0], states[j, 1], states[j, 2]
@@ -108,6 +157,7 @@ def compute_controls(
     previous,
     table,
     axes_spec,
+    conflict_radius,
     speed,
     max_turn_rate,
     heading_gain,
@@ -123,7 +173,8 @@ def compute_controls(
 
     ``controller``: 0 assignment, 1 lowest_value, 2 goal_only (:data:`CONTROLLERS`).
     ``states[N, 3]``, ``goals[N, 2]``, ``flying[N]`` bool, ``previous[N]`` last step's partners
-    (-1 none; the assignment's memory).  ``levels`` the safety levels (the conflict threshold is
+    (-1 none; the assignment's memory).  ``conflict_radius`` (m): pairs farther apart need no
+    lookup (:func:`conflict_radius`).  ``levels`` the safety levels (the conflict threshold is
     their maximum).  ``values``, ``turns`` are ``[N, N]`` work arrays (filled with ``V_ij`` and
     ``w*_ij``).  Vehicles that are not flying get control 0 and partner -1.
     """
@@ -132,7 +183,8 @@ def compute_controls(
         for i in range(n):
             partners[i] = NONE
     else:
-        pair_values(states, flying, table, axes_spec, max_turn_rate, values, turns)
+        pair_values(states, flying, table, axes_spec, max_turn_rate, conflict_radius, values,
+                    turns)
         if controller == ASSIGNMENT:
             assigned = assign_avoiders_nb(values, levels, previous, keep_first, prefer_positive)
             partners[:] = assigned
@@ -151,12 +203,18 @@ def compute_controls(
             )
 
 
-def team_controls(states, goals, grid, params, previous=None, flying=None):
+# the compiled step functions that call into other files (goal_turn etc. are self-contained)
+cache_tracks_sources(pair_values, dynamics, value_grid)
+cache_tracks_sources(compute_controls, assignment, dynamics, value_grid)
+
+
+def team_controls(states, goals, grid, params, previous=None, flying=None, shortcut=False):
     """One step of the controller for one team, from Python (for tests and inspection).
 
     ``states[N, 3]``, ``goals[N, 2]``, ``grid`` a :class:`~safeinit.value_grid.ValueGrid`,
     ``params`` a :class:`~safeinit.simulator.SimulationParams`.  Returns
-    ``(controls[N], partners[N], values[N, N])``.
+    ``(controls[N], partners[N], values[N, N])``; every pair is looked up unless ``shortcut``
+    (then pairs beyond :func:`conflict_radius` get ``+inf``, as in the simulator).
     """
     states = np.ascontiguousarray(states, dtype=np.float64)
     goals = np.ascontiguousarray(goals, dtype=np.float64)
@@ -171,7 +229,8 @@ def team_controls(states, goals, grid, params, previous=None, flying=None):
     partners = np.empty(n, dtype=np.int64)
     compute_controls(
         controller_code(params.controller), states, goals, flying, previous, grid.table,
-        grid.axes_spec, params.speed, params.max_turn_rate, params.heading_gain,
+        grid.axes_spec, conflict_radius(grid, params.thresholds) if shortcut else np.inf,
+        params.speed, params.max_turn_rate, params.heading_gain,
         np.asarray(params.thresholds, dtype=np.float64), params.objective_order == "keep_first",
         params.prefer_positive_avoider, values, turns, controls, partners,
     )

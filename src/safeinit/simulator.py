@@ -33,8 +33,10 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from . import assignment, controller, dynamics, value_grid
 from .assignment import NONE, OBJECTIVE_ORDERS
-from .controller import CONTROLLERS, compute_controls, controller_code
+from .controller import (CONTROLLERS, cache_tracks_sources, compute_controls, conflict_radius,
+                         controller_code)
 from .dynamics import dubins_step
 
 
@@ -64,24 +66,26 @@ class SimulationParams:
     prefer_positive_avoider: bool = False
 
     def __post_init__(self):
-        levels = tuple(sorted(float(s) for s in np.atleast_1d(self.thresholds)))
-        object.__setattr__(self, "thresholds", levels)
+        def fail(name, what):
+            raise ValueError(f"SimulationParams.{name} must be {what}, got {getattr(self, name)!r}")
+
         for name in ("speed", "danger_radius", "max_turn_rate", "goal_radius", "heading_gain",
                      "dt", "t_max"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float, np.floating, np.integer))
-                    and math.isfinite(value) and value > 0):
-                raise ValueError(f"SimulationParams.{name} must be a positive finite number, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
+                    or not (math.isfinite(value) and value > 0):
+                fail(name, "a positive finite number")
             object.__setattr__(self, name, float(value))
+        levels = tuple(sorted(float(s) for s in np.atleast_1d(self.thresholds)))
         if not levels or not all(math.isfinite(s) for s in levels):
-            raise ValueError(f"SimulationParams.thresholds must be finite numbers, got {self.thresholds!r}")
+            fail("thresholds", "one or more finite numbers")
+        object.__setattr__(self, "thresholds", levels)
         if self.controller not in CONTROLLERS:
-            raise ValueError(f"SimulationParams.controller must be one of {CONTROLLERS}, got {self.controller!r}")
+            fail("controller", f"one of {CONTROLLERS}")
         if self.objective_order not in OBJECTIVE_ORDERS:
-            raise ValueError(
-                f"SimulationParams.objective_order must be one of {OBJECTIVE_ORDERS}, got {self.objective_order!r}")
+            fail("objective_order", f"one of {OBJECTIVE_ORDERS}")
         if self.n_steps < 1:
-            raise ValueError(f"t_max / dt must give at least one step, got t_max={self.t_max}, dt={self.dt}")
+            fail("t_max", f"at least one step of dt = {self.dt}")
         object.__setattr__(self, "prefer_positive_avoider", bool(self.prefer_positive_avoider))
 
     @property
@@ -120,7 +124,8 @@ class SimulationParams:
                 prefer_positive_avoider=safety["prefer_positive_avoider"],
             )
         except KeyError as exc:
-            raise ValueError(f"config lacks key {exc.args[0]!r} needed for setting {setting_name!r}") from exc
+            raise ValueError(
+                f"config lacks key {exc.args[0]!r} needed for setting {setting_name!r}") from exc
         values.update(overrides)
         return cls(**values)
 
@@ -199,8 +204,8 @@ def _count_violations(state, flying, danger_radius):
 
 
 @njit(cache=True)
-def _run_one(initial, goals, table, axes_spec, speed, danger_radius, max_turn_rate, goal_radius,
-             heading_gain, dt, n_steps, levels, controller, keep_first, prefer_positive,
+def _run_one(initial, goals, table, axes_spec, lookup_radius, speed, danger_radius, max_turn_rate,
+             goal_radius, heading_gain, dt, n_steps, levels, controller, keep_first, prefer_positive,
              arrived, arrival_time, record, rec_states, rec_controls, rec_partners, rec_flying):
     """Simulate one run; writes ``arrived[N]``, ``arrival_time[N]`` and the records.
 
@@ -225,9 +230,9 @@ def _run_one(initial, goals, table, axes_spec, speed, danger_radius, max_turn_ra
     steps = 0
     vehicle_steps = 0
     while steps < n_steps and n_flying > 0:
-        compute_controls(controller, state, goals, flying, previous, table, axes_spec, speed,
-                         max_turn_rate, heading_gain, levels, keep_first, prefer_positive,
-                         values, turns, controls, partners)
+        compute_controls(controller, state, goals, flying, previous, table, axes_spec,
+                         lookup_radius, speed, max_turn_rate, heading_gain, levels, keep_first,
+                         prefer_positive, values, turns, controls, partners)
         previous[:] = partners
         for i in range(n):
             if flying[i]:
@@ -257,7 +262,7 @@ def _run_one(initial, goals, table, axes_spec, speed, danger_radius, max_turn_ra
 
 
 @njit(parallel=True, cache=True)
-def _simulate_kernel(initial_states, goals, table, axes_spec, speed, danger_radius,
+def _simulate_kernel(initial_states, goals, table, axes_spec, lookup_radius, speed, danger_radius,
                      max_turn_rate, goal_radius, heading_gain, dt, n_steps, levels, controller,
                      keep_first, prefer_positive, record, violations, min_distance, steps,
                      vehicle_steps, arrived, arrival_time, rec_states, rec_controls,
@@ -268,14 +273,19 @@ def _simulate_kernel(initial_states, goals, table, axes_spec, speed, danger_radi
         # and literal would otherwise unify to float)
         k = np.int64(r) if record else np.int64(0)
         v, d, s, vs = _run_one(
-            initial_states[r], goals[r], table, axes_spec, speed, danger_radius, max_turn_rate,
-            goal_radius, heading_gain, dt, n_steps, levels, controller, keep_first,
-            prefer_positive, arrived[r], arrival_time[r], record, rec_states[k],
+            initial_states[r], goals[r], table, axes_spec, lookup_radius, speed, danger_radius,
+            max_turn_rate, goal_radius, heading_gain, dt, n_steps, levels, controller,
+            keep_first, prefer_positive, arrived[r], arrival_time[r], record, rec_states[k],
             rec_controls[k], rec_partners[k], rec_flying[k])
         violations[r] = v
         min_distance[r] = d
         steps[r] = s
         vehicle_steps[r] = vs
+
+
+# the cached kernel contains the compiled controller, assignment, dynamics and grid lookup
+for _dispatcher in (_run_one, _simulate_kernel):
+    cache_tracks_sources(_dispatcher, controller, assignment, dynamics, value_grid)
 
 
 # --------------------------------------------------------------------------------------------
@@ -351,9 +361,14 @@ _NO_GRID_AXES = (0.0, 0.0, -np.pi, 1.0, 1.0, np.pi, 2.0, 2.0, 2.0)
 
 def _numba_params(grid, params):
     """The positional scalar/array arguments shared by the kernel and the reference path."""
-    table, axes_spec = (_NO_GRID_TABLE, _NO_GRID_AXES) if grid is None else (grid.table, grid.axes_spec)
+    if grid is None or params.controller == "goal_only":
+        table, axes_spec, lookup_radius = _NO_GRID_TABLE, _NO_GRID_AXES, 0.0
+    else:
+        # pairs farther apart cannot conflict: skipping their lookup changes no decision
+        table, axes_spec = grid.table, grid.axes_spec
+        lookup_radius = conflict_radius(grid, params.thresholds)
     return (
-        table, axes_spec, params.speed, params.danger_radius, params.max_turn_rate,
+        table, axes_spec, lookup_radius, params.speed, params.danger_radius, params.max_turn_rate,
         params.goal_radius, params.heading_gain, params.dt, params.n_steps,
         np.asarray(params.thresholds, dtype=np.float64), controller_code(params.controller),
         params.objective_order == "keep_first", params.prefer_positive_avoider,
@@ -401,7 +416,7 @@ def simulate_reference(initial_states, goals, grid, params: SimulationParams,
     n_steps = params.n_steps
     out = _allocate(n_runs, n, n_steps, record)
     args = _numba_params(grid, params)
-    table, axes_spec, _, _, _, _, _, _, _, levels, code, keep_first, prefer_positive = args
+    table, axes_spec, lookup_radius, _, _, _, _, _, _, _, levels, code, keep_first, prefer_positive = args
     step_controls = compute_controls.py_func
     arc = dubins_step.py_func
     upper = np.triu(np.ones((n, n), dtype=bool), k=1)
@@ -433,8 +448,8 @@ def simulate_reference(initial_states, goals, grid, params: SimulationParams,
             out["flying"][r, 0] = flying
         step = 0
         while step < n_steps and flying.any():
-            step_controls(code, state, goal, flying, previous, table, axes_spec, params.speed,
-                          params.max_turn_rate, params.heading_gain, levels, keep_first,
+            step_controls(code, state, goal, flying, previous, table, axes_spec, lookup_radius,
+                          params.speed, params.max_turn_rate, params.heading_gain, levels, keep_first,
                           prefer_positive, values, turns, controls, partners)
             previous = partners.copy()
             out["vehicle_steps"][r] += int(flying.sum())
