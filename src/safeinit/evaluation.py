@@ -48,13 +48,14 @@ runs ``b`` (learned succeeded, random failed) and ``c`` (random succeeded, learn
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 from scipy import stats
+
+from .io import atomic_path
 
 __all__ = [
     "STRATEGIES",
@@ -500,23 +501,11 @@ def comparison_table(long_df: pd.DataFrame, paper_df: pd.DataFrame) -> pd.DataFr
 
 def write_csv_atomic(df: pd.DataFrame, path: str | os.PathLike,
                      float_format: str = "%.6g") -> Path:
-    """Write ``df`` (no index) to ``path`` atomically: a temp file ``<name>.<random>.tmp`` in the
-    same directory, flushed and fsynced, then ``os.replace``. Floats use ``float_format`` and
-    lines end with ``\\n``, so identical frames give byte-identical files. Returns the path."""
+    """Write ``df`` (no index) to ``path`` atomically (:func:`safeinit.io.atomic_path`). Floats
+    use ``float_format`` and lines end with ``\\n``, so identical frames give byte-identical
+    files. Returns the path."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+    with atomic_path(path, suffix=".csv") as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
             df.to_csv(fh, index=False, float_format=float_format, lineterminator="\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
     return path
