@@ -32,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from safeinit.assignment import assign_avoiders_nb  # noqa: E402
 from safeinit.controller import conflict_radius, pair_values  # noqa: E402
 from safeinit.hj_solver import solve_value_grid  # noqa: E402
+from safeinit.scenarios import ScenarioParams, draw_scenarios  # noqa: E402
 from safeinit.simulator import SimulationParams, simulate  # noqa: E402
 from safeinit.value_grid import load_value_grid, save_value_grid  # noqa: E402
 
@@ -51,23 +52,10 @@ def cached_grid(cache_dir: Path):
 
 
 def circle_scenario(rng: np.random.Generator, n: int, runs: int):
-    """Jittered starts on the nominal circle and permuted antipodal goals (module docstring)."""
-    radius = 10.0 + 2.0 * (n - 3)
-    angle = 2.0 * np.pi * np.arange(n) / n
-    nominal = np.column_stack([radius * np.cos(angle), radius * np.sin(angle), angle + np.pi])
-    states = np.repeat(nominal[None], runs, axis=0)
-    states[:, :, :2] += rng.uniform(-1.0, 1.0, (runs, n, 2))
-    states[:, :, 2] += rng.uniform(-np.pi / 10, np.pi / 10, (runs, n))
-    states[:, :, 2] = (states[:, :, 2] + np.pi) % (2.0 * np.pi) - np.pi
-    goal_points = -nominal[:, :2]
-    goals = np.empty((runs, n, 2))
-    for r in range(runs):
-        while True:
-            perm = rng.permutation(n)
-            if not np.any(np.all(np.isclose(goal_points[perm], nominal[:, :2]), axis=1)):
-                break
-        goals[r] = goal_points[perm]
-    return states, goals
+    """Jittered starts on the nominal circle and permuted antipodal goals (module docstring):
+    the original proposed starts of METHOD section 4, without the box draw."""
+    scenarios = draw_scenarios(rng, n, runs, ScenarioParams())
+    return scenarios.original_states, scenarios.goals
 
 
 @njit(cache=True)

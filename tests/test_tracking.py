@@ -30,6 +30,8 @@ def store(tmp_path_factory):
     uri = f"sqlite:///{root}/mlflow.db"  # root is absolute: sqlite:////tmp/...
     experiment_id = tracking.init_store(uri, EXPERIMENT)
     assert tracking.init_store(uri, EXPERIMENT) == experiment_id  # idempotent
+    # the store was built under a temporary name and renamed: nothing half-made is left beside it
+    assert sorted(p.name for p in root.iterdir() if p.name.endswith(".building")) == []
     return {"root": root, "uri": uri, "experiment_id": experiment_id}
 
 

@@ -73,17 +73,33 @@ def default_artifact_location(tracking_uri: str) -> str:
 
 def init_store(tracking_uri: str, experiment: str, artifact_location: str | None = None) -> str:
     """Create the sqlite store (schema migration) and the experiment if they do not exist, and
-    return the experiment id. Call it once, from one process, before any logging job."""
+    return the experiment id. Call it once, from one process, before any logging job.
+
+    A new store is built under a temporary name beside the final one and renamed into place once
+    the migration and the experiment are complete, so a job killed half-way leaves no
+    half-migrated database that a later run would take for a store.
+    """
     from mlflow import MlflowClient
 
     database = sqlite_database_path(tracking_uri)
     database.parent.mkdir(parents=True, exist_ok=True)
-    client = MlflowClient(tracking_uri=tracking_uri, registry_uri=tracking_uri)
-    existing = client.get_experiment_by_name(experiment)
-    if existing is not None:
-        return existing.experiment_id
     location = artifact_location or default_artifact_location(tracking_uri)
-    return client.create_experiment(experiment, artifact_location=location)
+    if database.is_file():
+        client = MlflowClient(tracking_uri=tracking_uri, registry_uri=tracking_uri)
+        existing = client.get_experiment_by_name(experiment)
+        if existing is not None:
+            return existing.experiment_id
+        return client.create_experiment(experiment, artifact_location=location)
+    building = database.with_name(f".{database.name}.{os.getpid()}.building")
+    building.unlink(missing_ok=True)
+    building_uri = _SQLITE_PREFIX + str(building)
+    try:
+        client = MlflowClient(tracking_uri=building_uri, registry_uri=building_uri)
+        experiment_id = client.create_experiment(experiment, artifact_location=location)
+        os.replace(building, database)
+    finally:
+        building.unlink(missing_ok=True)
+    return experiment_id
 
 
 def _client(tracking_uri: str):
