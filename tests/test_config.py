@@ -92,3 +92,20 @@ def test_bad_file_names_the_file(tmp_path):
 
 def test_canonical_params_do_not_depend_on_key_order():
     assert repr(canonical({"b": 1, "a": {"d": 2, "c": 3}})) == repr(canonical({"a": {"c": 3, "d": 2}, "b": 1}))
+
+
+def test_a_variant_file_starts_from_its_base(tmp_path):
+    variant = load_config(REPO / "config" / "prefer_positive.yaml")
+    full = load_config(REPO / "config.yaml")
+    assert variant["safety"]["prefer_positive_avoider"] is True
+    assert variant["output_dir"] == "results/prefer_positive"
+    assert {k: v for k, v in variant.items() if k not in ("safety", "output_dir", "mlflow")} == \
+        {k: v for k, v in full.items() if k not in ("safety", "output_dir", "mlflow")}
+    loop = tmp_path / "loop.yaml"
+    loop.write_text("base: loop.yaml\nseed: 1\n")
+    with pytest.raises(ConfigError, match="cycle"):
+        load_config(loop)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("base: ../config.yaml\nvalue_grid: {cfl: 2.0}\n".replace("../config.yaml", str(REPO / "config.yaml")))
+    with pytest.raises(ConfigError, match="bad.yaml: config key 'value_grid.cfl'"):
+        load_config(bad)

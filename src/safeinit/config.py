@@ -118,15 +118,45 @@ def _check_consistency(config):
                           f"{config['training']['models']}")
 
 
-def load_config(path):
-    """Read a YAML config file and validate it; errors name the file and the key."""
-    path = Path(path)
+def _merge(base, override):
+    """``base`` updated by ``override``: mappings merge key by key, anything else replaces."""
+    merged = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def read_config_file(path, _seen=()):
+    """Read one YAML config file, resolving its optional ``base:`` key.
+
+    ``base: ../config.yaml`` (relative to the file) makes the file a variant: the base is read
+    first and this file's keys are merged over it (mappings key by key, other values replace).
+    """
+    path = Path(path).resolve()
     if not path.exists():
         raise ConfigError(f"{path}: config file not found")
+    if path in _seen:
+        raise ConfigError(f"{path}: config key 'base' makes a cycle of config files")
     try:
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping of keys to values")
+    base = raw.pop("base", None)
+    if base is None:
+        return raw
+    if not isinstance(base, str):
+        raise ConfigError(f"{path}: config key 'base' must be a path to a config file, got {base!r}")
+    return _merge(read_config_file(path.parent / base, _seen + (path,)), raw)
+
+
+def load_config(path):
+    """Read a YAML config file (and its ``base``) and validate it; errors name the file and key."""
+    raw = read_config_file(path)
     try:
         return validate_config(raw)
     except ConfigError as exc:

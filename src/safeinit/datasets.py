@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from .io import DataFileError, atomic_path, sha256_bytes
-from .scenarios import ScenarioParams, training_runs
+from .scenarios import training_runs
 from .seeding import STAGE_DATA, run_generator, run_seed_value
 
 SHARD_FORMAT = 1

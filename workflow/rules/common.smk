@@ -6,22 +6,21 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
-from safeinit.config import ConfigError, canonical, validate_config
+from safeinit.config import ConfigError, canonical, read_config_file, validate_config
 
 # A --configfile given on the command line replaces config.yaml instead of being merged into it:
-# merging would keep, say, the settings of config.yaml that a small configuration leaves out.
-if workflow.overwrite_configfiles:
-    from snakemake.common.configfile import load_configfile
-    from snakemake.utils import update_config
-
-    _chosen = {}
-    for _path in workflow.overwrite_configfiles:
-        update_config(_chosen, load_configfile(_path))
-    update_config(_chosen, workflow.config_settings.overwrite_config or {})
-    config.clear()
-    config.update(_chosen)
-
+# merging would keep, say, the settings of config.yaml that a small configuration leaves out. A
+# file may start from another with `base: <path>` (see safeinit.config.read_config_file).
 try:
+    if workflow.overwrite_configfiles:
+        from snakemake.utils import update_config
+
+        _chosen = {}
+        for _path in workflow.overwrite_configfiles:
+            update_config(_chosen, read_config_file(_path))
+        update_config(_chosen, dict(workflow.config_settings.config))  # --config key=value
+        config.clear()
+        config.update(_chosen)
     _validated = validate_config(config)
 except ConfigError as _error:
     sys.exit(f"Invalid configuration: {_error}")

@@ -1,0 +1,12 @@
+# The full experiment of config.yaml with `safety.prefer_positive_avoider: true` (METHOD.md 3.3):
+# right after coverage, the integer program prefers avoiders whose value against their partner is
+# still positive. It removes most of the three-vehicle residue and raises success well above the
+# paper's random-choice regime, so it is a variant, not the default.
+#   snakemake --cores 2 --configfile config/prefer_positive.yaml
+base: ../config.yaml
+output_dir: results/prefer_positive
+safety:
+  prefer_positive_avoider: true
+mlflow:
+  tracking_uri: sqlite:///results/prefer_positive/mlflow/mlflow.db
+  experiment: safeinit-prefer-positive
