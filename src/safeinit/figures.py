@@ -38,12 +38,15 @@ def value_grid_slices(grid, path, threshold=1.5, headings=(0.0, np.pi / 2, np.pi
     _save(fig, path)
 
 
-def _arrows(ax, states, color, style, label=None):
-    for k, (x, y, th) in enumerate(states):
-        ax.annotate("", xy=(x + 2.0 * np.cos(th), y + 2.0 * np.sin(th)), xytext=(x, y),
-                    arrowprops=dict(arrowstyle="->", color=color, linestyle=style, lw=1.6))
-    if label:
-        ax.plot([], [], color="gray", linestyle=style, label=label)
+def _arrows(ax, states, color, style, length=3.0):
+    """Vehicles as arrows of ``length`` m along their heading: a shaft in ``style`` from a dot at
+    the position, and a head."""
+    for x, y, th in states:
+        tip = (x + length * np.cos(th), y + length * np.sin(th))
+        ax.plot([x, tip[0]], [y, tip[1]], color=color, linestyle=style, lw=1.8)
+        ax.plot(x, y, "o", color=color, markersize=3)
+        ax.annotate("", xy=tip, xytext=(x + 0.7 * length * np.cos(th), y + 0.7 * length * np.sin(th)),
+                    arrowprops=dict(arrowstyle="-|>", color=color, lw=1.2))
 
 
 def chosen_starts(runs, run_ids, path):

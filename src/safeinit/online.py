@@ -72,6 +72,7 @@ def evaluate_cell(setting, n, n_fixed, seed, model, grid, sim_params, scenario_p
                       sim_params, threads=threads)
     success = result.success.reshape(n_runs, n_cand)
     violations = result.violations.reshape(n_runs, n_cand)
+    # the bootstrap's generator, keyed past every run index so that it is no run's generator
     metric_rng = run_generator(seed, STAGE_EVALUATION, setting, n, n_runs + 1_000_000, n_fixed)
     metrics = cell_metrics(success, violations, learned_choice, random_choice, n,
                            ev["confidence"], ev["n_bootstrap"], metric_rng)
