@@ -50,13 +50,18 @@ def snakemake(workdir, *args, config="config.yaml", snakefile=REPO / "Snakefile"
     return proc
 
 
-def planned(workdir, config="config.yaml", snakefile=REPO / "Snakefile"):
-    """(rule, output file) pairs that `snakemake --summary` plans to update."""
+def summary(workdir, config="config.yaml", snakefile=REPO / "Snakefile"):
+    """``{(rule, output file): plan}`` from `snakemake --summary`."""
     out = snakemake(workdir, "--summary", config=config, snakefile=snakefile).stdout
     lines = [line.split("\t") for line in out.splitlines() if "\t" in line]
     header = lines[0]
-    rule_col, plan_col, file_col = header.index("rule"), header.index("plan"), 0
-    return {(row[rule_col], row[file_col]) for row in lines[1:] if row[plan_col] != "no update"}
+    rule_col, plan_col = header.index("rule"), header.index("plan")
+    return {(row[rule_col], row[0]): row[plan_col] for row in lines[1:]}
+
+
+def planned(workdir, config="config.yaml", snakefile=REPO / "Snakefile"):
+    """(rule, output file) pairs that `snakemake --summary` plans to update."""
+    return {key for key, plan in summary(workdir, config, snakefile).items() if plan != "no update"}
 
 
 @pytest.fixture(scope="module")
@@ -139,11 +144,9 @@ def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_
 def test_changing_grid_resolution_plans_everything(tiny_run):
     plan = _changed(tiny_run, lambda c: c["value_grid"].__setitem__("n_points", [33, 33, 33]),
                     "grid.yaml")
-    everything = planned(tiny_run, config="grid.yaml") | set()
-    rules = {rule for rule, _ in plan}
-    assert {"value_grid", "data_shard", "train_mlp", "train_gbm", "train_logistic",
-            "evaluate_cell", "tables", "fig_value_grid"} <= rules
-    assert "mlflow_store" not in rules  # the store does not depend on the grid
+    # every output of the pipeline but the store marker (the store does not depend on the grid)
+    everything = {key for key in summary(tiny_run) if key[0] != "mlflow_store"}
+    assert len(everything) > 50
     assert plan == everything
 
 
