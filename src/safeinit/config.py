@@ -167,11 +167,3 @@ def canonical(value):
     """A param value Snakemake compares by ``repr`` in a form independent of dict key order."""
     return json.loads(json.dumps(value, sort_keys=True))
 
-
-def setting(config, name):
-    """The ``settings.<name>`` entry, with a clear error for an unknown setting."""
-    try:
-        return config["settings"][name]
-    except KeyError:
-        raise ConfigError(f"config key 'settings': no setting named {name!r} "
-                          f"(have {sorted(config['settings'])})") from None

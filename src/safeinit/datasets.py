@@ -76,16 +76,18 @@ def generate_shard(setting, n, start, stop, seed, scenario_params, sim_params, g
         raise ValueError(f"shard range must satisfy 0 <= start < stop, got [{start}, {stop})")
     started = time.perf_counter()
     frames = []
+    successes = 0
     for lo in range(start, stop, batch_size):
         hi = min(lo + batch_size, stop)
         states, goals, seeds = draw_training_states(seed, setting, n, lo, hi, scenario_params)
         result = simulate(states, goals, grid, sim_params, threads=threads)
         frames.append(shard_table(np.arange(lo, hi), seeds, states, goals, result))
+        successes += int(result.success.sum())
         if progress is not None:
             done = hi - start
             rate = done / (time.perf_counter() - started)
             progress(f"{setting} N={n}: {done}/{stop - start} runs, success so far "
-                     f"{np.mean(pd.concat(frames)['label']):.3f}, {rate:.0f} runs/s")
+                     f"{successes / done:.3f}, {rate:.0f} runs/s")
     return pd.concat(frames, ignore_index=True)
 
 

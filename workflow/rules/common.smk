@@ -53,8 +53,8 @@ def code_hash(*modules):
 
 # Module dependencies of each stage (the modules that stage imports and what they import).
 GRID_CODE = ("dynamics", "hj_solver", "value_grid", "io")
-SIM_CODE = GRID_CODE[:1] + ("value_grid", "io", "assignment", "controller", "simulator",
-                            "scenarios", "seeding", "datasets")
+SIM_CODE = ("dynamics", "value_grid", "io", "assignment", "controller", "simulator", "scenarios",
+            "seeding", "datasets")
 TRAIN_CODE = ("features", "models", "datasets", "io", "seeding")
 EVAL_CODE = SIM_CODE + ("features", "models", "evaluation")
 

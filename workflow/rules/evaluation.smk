@@ -27,7 +27,7 @@ rule evaluate_cell:
         f"{OUT}/logs/evaluate/{{setting}}/N{{n}}/fixed{{fixed}}.log",
     params:
         seed=config["seed"],
-        evaluation=canonical({k: v for k, v in config["evaluation"].items()}),
+        evaluation=canonical(config["evaluation"]),
         simulation=lambda w: simulation_params(w.setting),
         scenario=canonical({**config["scenario"], **config["candidates"]}),
         heading_encoding=config["features"]["heading_encoding"],
