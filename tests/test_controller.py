@@ -37,6 +37,7 @@ def test_goal_controller_flies_straight_while_goal_is_inside_the_turning_circle(
     assert goal_turn(1.0, 1.0, np.pi / 2, -2.0, 1.0, V, W_MAX, K_H) == 0.0
 
 
+@pytest.mark.slow  # about 10 s on a quiet machine
 def test_goal_controller_reaches_every_goal_with_gain_5_but_not_with_gain_2():
     """METHOD 3.4: with k_h = 2 a car can miss a goal of radius 1 and circle it until t_max."""
     rng = np.random.default_rng(21)

@@ -1,5 +1,7 @@
 """The online phase: paired candidates, fixed vehicles, the box, and one small evaluation cell."""
 
+import time
+
 import numpy as np
 
 from safeinit.models import make_model
@@ -34,8 +36,10 @@ def test_evaluation_cell_pairs_learned_random_and_all_candidates(small_value_gri
     model = make_model("logistic", 4, {"logistic": {"C": 1.0}}, random_state=0)
     X = rng.normal(size=(60, 20))
     model.fit(X, (X[:, 0] > 0).astype(int))
+    started = time.perf_counter()
     metrics, timing, runs = evaluate_cell("v6_r4", 4, 1, 5, model, small_value_grid, sim,
                                           ScenarioParams(), EVAL, "raw")
+    elapsed = time.perf_counter() - started
     r = np.arange(EVAL["n_runs"])
     probabilities = score_candidates(model, runs["candidates"], runs["goals"], "raw")
     assert np.array_equal(runs["learned_choice"], probabilities.argmax(axis=1))
@@ -45,7 +49,8 @@ def test_evaluation_cell_pairs_learned_random_and_all_candidates(small_value_gri
     assert metrics["random_p_s"] == 100 * random_success.mean()
     assert metrics["oracle_p_s"] == 100 * runs["success"].any(axis=1).mean()
     assert np.isclose(metrics["expected_random_p_s"], 100 * runs["success"].mean())
-    assert timing["online_time_s"] >= 0
+    # seconds of a part of the call (scoring and choosing), measured: not zero, not the whole call
+    assert set(timing) == {"online_time_s"} and 0 < timing["online_time_s"] < elapsed
     again, _, _ = evaluate_cell("v6_r4", 4, 1, 5, model, small_value_grid, sim, ScenarioParams(),
                                 EVAL, "raw")
     assert again == metrics

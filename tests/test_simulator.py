@@ -246,9 +246,12 @@ def test_three_vehicle_guarantee_and_its_residue(small_value_grid):
     positive = runs_with_violations(prefer_positive_avoider=True)
     levels = runs_with_violations(prefer_positive_avoider=True, thresholds=(1.5, 3.0))
     fine_steps = runs_with_violations(prefer_positive_avoider=True, dt=0.05)
-    assert 0 < default <= 0.06 * safe_start.sum()  # the residue METHOD.md announces
-    assert positive < default
-    assert levels <= 0.0025 * safe_start.sum()  # 1 in 3926 on 41^3, none on 61^3 and 101^3
+    # upper bounds only: a better controller lowers these counts and must not fail the test.
+    # The residue measured on 10,000 runs of this 41^3 grid is 152 / 3926 (3.9%, table above);
+    # 6% leaves room for this draw of 1500 runs.
+    assert default <= 0.06 * safe_start.sum()
+    assert positive <= default  # prefer_positive_avoider never adds violations here
+    assert levels <= 0.0025 * safe_start.sum()  # measured 1 in 3926 on 41^3, none on 61^3, 101^3
     assert fine_steps == 0
 
 
@@ -307,13 +310,66 @@ def test_invalid_inputs_are_rejected(small_value_grid):
 
 
 def test_compiled_caches_track_the_files_they_call_into():
-    """numba's own cache check sees only the function's file; ours adds its callees' sources."""
+    """numba's own cache check sees only the function's file; ours adds its callees' sources.
+
+    The callees are found from the compiled functions themselves (the numba functions each one
+    names, transitively), not from the list ``cache_tracks_sources`` is given: every cached
+    function that calls into another file of the package must carry a stamp that is the digest
+    of exactly those files' sources.
+    """
     import hashlib
+    import importlib
+    import itertools
+    import types
 
-    from safeinit import assignment, controller, dynamics, simulator, value_grid
+    from numba.core.registry import CPUDispatcher
 
-    digest = hashlib.sha256()
-    for module in (controller, assignment, dynamics, value_grid):
-        digest.update(Path(module.__file__).read_bytes())
-    stamp = simulator._simulate_kernel._cache._cache_file._source_stamp
-    assert stamp[1] == digest.hexdigest()
+    def named_globals(function):
+        code_objects, names = [function.__code__], set()
+        while code_objects:
+            code = code_objects.pop()
+            names.update(code.co_names)
+            code_objects += [c for c in code.co_consts if isinstance(c, types.CodeType)]
+        found = []
+        for name in names:
+            value = function.__globals__.get(name)
+            if isinstance(value, types.ModuleType):  # module.function
+                found += [getattr(value, n) for n in names if isinstance(getattr(value, n, None), CPUDispatcher)]
+            elif isinstance(value, CPUDispatcher):
+                found.append(value)
+        return found
+
+    def callee_files(dispatcher):
+        own = dispatcher.py_func.__code__.co_filename
+        seen, todo, files = set(), [dispatcher], set()
+        while todo:
+            current = todo.pop()
+            if id(current) in seen:
+                continue
+            seen.add(id(current))
+            files.add(current.py_func.__code__.co_filename)
+            todo += named_globals(current.py_func)
+        return sorted(files - {own})
+
+    checked = 0
+    for name in ("simulator", "controller", "assignment", "value_grid", "hj_solver", "dynamics"):
+        module = importlib.import_module(f"safeinit.{name}")
+        for dispatcher in vars(module).values():
+            if not isinstance(dispatcher, CPUDispatcher) or dispatcher.__module__ != module.__name__:
+                continue
+            files = callee_files(dispatcher)
+            if not files:
+                continue
+            stamp = dispatcher._cache._cache_file._source_stamp
+            assert isinstance(stamp, tuple) and len(stamp) == 2 and isinstance(stamp[1], str), \
+                f"{name}.{dispatcher.__name__} calls into {files} but its cache does not track them"
+            # the order the digest was taken in is not recorded: try every order
+            digests = set()
+            for order in itertools.permutations(files):
+                digest = hashlib.sha256()
+                for path in order:
+                    digest.update(Path(path).read_bytes())
+                digests.add(digest.hexdigest())
+            assert stamp[1] in digests, f"{name}.{dispatcher.__name__}: stamp is not the digest of {files}"
+            checked += 1
+    assert checked >= 3  # the simulator's two kernels and the controller's compiled functions

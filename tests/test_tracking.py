@@ -117,6 +117,7 @@ JOB_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # several processes at once
 def test_two_training_jobs_at_once_both_land(store, tmp_path):
     import mlflow
 
@@ -161,6 +162,7 @@ def http(url, body=None, timeout=5):
         return response.read().decode()
 
 
+@pytest.mark.slow  # starts the MLflow UI server
 def test_ui_serves_the_training_run(store, training_run):
     port = free_loopback_port()
     mlflow_cli = Path(sys.executable).parent / "mlflow"
