@@ -109,3 +109,126 @@ def test_a_variant_file_starts_from_its_base(tmp_path):
     bad.write_text("base: ../config.yaml\nvalue_grid: {cfl: 2.0}\n".replace("../config.yaml", str(REPO / "config.yaml")))
     with pytest.raises(ConfigError, match="bad.yaml: config key 'value_grid.cfl'"):
         load_config(bad)
+
+
+# --------------------------------------------------------------------------------------------
+# Which configuration a run uses: --configfile replaces config.yaml, --config overrides last
+# --------------------------------------------------------------------------------------------
+def test_configfile_replaces_the_default_and_config_overrides_last(tmp_path):
+    from safeinit.config import run_config
+
+    default = REPO / "config.yaml"
+    assert run_config([], {}, default) == yaml.safe_load(default.read_text())
+    small = tmp_path / "small.yaml"
+    small.write_text("seed: 3\nsettings: {only: {speed: 1.0, danger_radius: 2.0}}\n")
+    assert run_config([small], {}, default) == {"seed": 3, "settings": {"only": {"speed": 1.0, "danger_radius": 2.0}}}
+    # several files merge in order; --config key=value (Snakemake's parsed mapping) comes last
+    more = tmp_path / "more.yaml"
+    more.write_text("seed: 4\nvehicle: {goal_radius: 2.0}\n")
+    chosen = run_config([small, more], {"seed": 11, "vehicle": {"heading_gain": 3.0}}, default)
+    assert chosen["seed"] == 11 and chosen["vehicle"] == {"goal_radius": 2.0, "heading_gain": 3.0}
+    assert list(chosen["settings"]) == ["only"]
+    assert run_config([], {"seed": 12}, default)["seed"] == 12  # overrides config.yaml too
+
+
+def test_a_variant_replaces_free_mappings_and_merges_groups(tmp_path):
+    variant = tmp_path / "variant.yaml"
+    variant.write_text(f"base: {REPO / 'config.yaml'}\nsettings: {{v6_r4: {{speed: 6.0, danger_radius: 4.0}}}}\n"
+                       "n_vehicles: [4]\ndata: {runs: {'4': 10}}\ntraining: {mlp: {hidden_units: {'4': 3}}}\n"
+                       "safety: {controller: goal_only}\n")
+    config = load_config(variant)
+    full = load_config(REPO / "config.yaml")
+    assert list(config["settings"]) == ["v6_r4"]  # a free mapping replaces the base's
+    assert config["data"] == {"runs": {"4": 10}, "runs_per_shard": full["data"]["runs_per_shard"]}
+    assert config["training"]["mlp"] == {**full["training"]["mlp"], "hidden_units": {"4": 3}}
+    assert config["safety"] == {**full["safety"], "controller": "goal_only"}  # a group merges
+
+
+def test_ci_yaml_variant_gives_the_configuration_it_used_to_write_out():
+    """config/ci.yaml became `base: ../config.yaml` plus what differs; tests/data keeps the file
+    as it was (every key written out): both must validate to the same configuration."""
+    written_out = validate_config(yaml.safe_load((REPO / "tests/data/ci_written_out.yaml").read_text()))
+    variant = load_config(REPO / "config" / "ci.yaml")
+    assert variant == written_out
+    assert "base" in yaml.safe_load((REPO / "config" / "ci.yaml").read_text())
+
+
+# --------------------------------------------------------------------------------------------
+# The schema describes itself; the README's table and the code agree with it
+# --------------------------------------------------------------------------------------------
+def _schema():
+    return yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text())
+
+
+def test_every_schema_key_has_a_description_and_config_yaml_is_the_schemas_defaults():
+    from safeinit.config_doc import is_group, schema_keys
+
+    schema = _schema()
+    keys = list(schema_keys(schema))
+    assert len(keys) > 50
+    from_defaults = {}
+    for key, node in keys:
+        assert node.get("description"), f"schema key {key} has no description"
+        if is_group(schema, node) or "<name>" in key:
+            # a group's default is that of its keys; a setting's keys have none of their own
+            assert "default" not in node, f"schema key {key}: a group has no default of its own"
+            continue
+        assert "default" in node, f"schema key {key} has no default"
+        *parents, last = key.split(".")
+        target = from_defaults
+        for part in parents:
+            target = target.setdefault(part, {})
+        target[last] = copy.deepcopy(node["default"])
+    # the configuration made of the schema's defaults is config.yaml, key for key
+    assert validate_config(from_defaults) == load_config(REPO / "config.yaml")
+
+
+def test_readme_key_table_is_the_one_printed_from_the_schema():
+    from safeinit.config_doc import key_table
+
+    table = key_table()
+    readme = (REPO / "README.md").read_text()
+    assert table in readme, "README's configuration table is stale: paste `python -m safeinit.config_doc`"
+    assert readme.count("| key | default | meaning |") == 1
+
+
+def test_schema_enums_are_the_codes_constants():
+    from safeinit.assignment import OBJECTIVE_ORDERS
+    from safeinit.controller import CONTROLLERS
+    from safeinit.features import HEADING_ENCODINGS
+    from safeinit.hj_solver import SPATIAL_SCHEMES, TIME_SCHEMES
+    from safeinit.models import MODEL_KINDS
+
+    props = _schema()["properties"]
+    assert props["safety"]["properties"]["controller"]["enum"] == list(CONTROLLERS)
+    assert props["safety"]["properties"]["objective_order"]["enum"] == list(OBJECTIVE_ORDERS)
+    assert props["value_grid"]["properties"]["spatial_scheme"]["enum"] == list(SPATIAL_SCHEMES)
+    assert props["value_grid"]["properties"]["time_scheme"]["enum"] == list(TIME_SCHEMES)
+    assert props["features"]["properties"]["heading_encoding"]["enum"] == list(HEADING_ENCODINGS)
+    assert props["training"]["properties"]["models"]["items"]["enum"] == list(MODEL_KINDS)
+    assert props["evaluation"]["properties"]["model"]["enum"] == list(MODEL_KINDS)
+    # the workflow's wildcard for a model file name allows exactly these kinds
+    common = (REPO / "workflow" / "rules" / "common.smk").read_text()
+    assert f'model=r"{"|".join(MODEL_KINDS)}"' in common
+
+
+@pytest.mark.slow
+def test_snakemake_configfile_replaces_config_yaml_and_config_overrides(tmp_path):
+    """Against the pinned Snakemake: a dry run of config/ci.yaml plans only its setting and N, and
+    `--config output_dir=...` moves every output."""
+    import os
+    import subprocess
+    import sys
+
+    snakemake = Path(sys.executable).with_name("snakemake")
+    cmd = [str(snakemake), "-s", str(REPO / "Snakefile"), "-d", str(tmp_path), "--cores", "1",
+           "--configfile", str(REPO / "config" / "ci.yaml"), "--summary",
+           "--config", "output_dir=elsewhere"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    files = [line.split("\t")[0] for line in proc.stdout.splitlines()
+             if "\t" in line and not line.startswith("output_file")]
+    assert files and all(f.startswith("elsewhere/") for f in files), files[:5]
+    assert any("/N3/" in f for f in files)  # ci.yaml's N = 3 ...
+    assert not any("v5_r5" in f or "/N5/" in f for f in files)  # ... not config.yaml's setting or N

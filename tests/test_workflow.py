@@ -26,7 +26,9 @@ pytestmark = pytest.mark.slow
 
 
 def tiny_config():
-    config = yaml.safe_load((REPO / "config" / "ci.yaml").read_text())
+    from safeinit.config import read_config_file
+
+    config = read_config_file(REPO / "config" / "ci.yaml")  # resolves its `base:`
     config["output_dir"] = "results"
     config["mlflow"]["tracking_uri"] = "sqlite:///results/mlflow/mlflow.db"
     return config
@@ -64,8 +66,9 @@ def planned(workdir, config="config.yaml", snakefile=REPO / "Snakefile"):
     return {key for key, plan in summary(workdir, config, snakefile).items() if plan != "no update"}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory):
+    """The one complete tiny run every planning (`--summary`) test of the session reads."""
     workdir = tmp_path_factory.mktemp("tiny_run")
     write_config(workdir, tiny_config())
     snakemake(workdir)

@@ -79,7 +79,7 @@ def validate_config(config, schema_path=SCHEMA_PATH):
     if not isinstance(config, dict):
         raise ConfigError("config: the top level must be a mapping of keys to values")
     config = _normalise(config)
-    schema = yaml.safe_load(Path(schema_path).read_text())
+    schema = _read_schema(schema_path)
     validator = jsonschema.Draft202012Validator(schema)
     errors = sorted(validator.iter_errors(config), key=lambda e: (len(e.absolute_path), str(e.absolute_path)))
     if errors:
@@ -118,22 +118,46 @@ def _check_consistency(config):
                           f"{config['training']['models']}")
 
 
-def _merge(base, override):
-    """``base`` updated by ``override``: mappings merge key by key, anything else replaces."""
+def _schema_node(schema, node):
+    """``node`` with a ``$ref`` into ``schema["$defs"]`` resolved (one level)."""
+    ref = node.get("$ref", "") if isinstance(node, dict) else ""
+    if ref.startswith("#/$defs/"):
+        return schema["$defs"][ref[len("#/$defs/"):]]
+    return node if isinstance(node, dict) else {}
+
+
+def _merge(base, override, schema=None, _node=None):
+    """``base`` updated by ``override``, guided by the config schema.
+
+    A mapping whose keys the schema fixes (``properties``: ``vehicle``, ``value_grid``, ...) is a
+    record and merges key by key; any other value replaces, including a mapping whose keys are
+    free (``settings``, the per-N tables ``data.runs`` and ``training.mlp.hidden_units``): a
+    variant that lists one setting or N = 3, 4 must not keep the base's other settings or N.
+    """
+    if schema is None:
+        schema = _read_schema()
+    node = _schema_node(schema, schema if _node is None else _node)
+    fields = node.get("properties", {})
     merged = dict(base)
     for key, value in override.items():
-        if isinstance(value, dict) and isinstance(merged.get(key), dict):
-            merged[key] = _merge(merged[key], value)
+        if isinstance(value, dict) and isinstance(merged.get(key), dict) and key in fields \
+                and "properties" in _schema_node(schema, fields[key]):
+            merged[key] = _merge(merged[key], value, schema, fields[key])
         else:
             merged[key] = value
     return merged
+
+
+def _read_schema(schema_path=SCHEMA_PATH):
+    return yaml.safe_load(Path(schema_path).read_text())
 
 
 def read_config_file(path, _seen=()):
     """Read one YAML config file, resolving its optional ``base:`` key.
 
     ``base: ../config.yaml`` (relative to the file) makes the file a variant: the base is read
-    first and this file's keys are merged over it (mappings key by key, other values replace).
+    first and this file's keys are merged over it (records key by key, any other value, a free
+    mapping such as ``settings`` included, replaces: see :func:`_merge`).
     """
     path = Path(path).resolve()
     if not path.exists():
@@ -152,6 +176,29 @@ def read_config_file(path, _seen=()):
     if not isinstance(base, str):
         raise ConfigError(f"{path}: config key 'base' must be a path to a config file, got {base!r}")
     return _merge(read_config_file(path.parent / base, _seen + (path,)), raw)
+
+
+def run_config(configfiles, overrides, default):
+    """The configuration a Snakemake run uses, before validation.
+
+    ``--configfile`` files *replace* the workflow's ``default`` file (``config.yaml``); several
+    are merged in order (:func:`_merge`), each after its ``base:``; the ``--config key=value``
+    ``overrides`` are merged last.  Without ``--configfile`` the ``default`` file is used.
+
+    Why this is not left to Snakemake (checked against the pinned Snakemake 9.27.1): Snakemake
+    merges ``--configfile`` into the Snakefile's ``configfile:`` key by key, so a small file
+    would keep, say, config.yaml's second setting.  Its ``--replace-workflow-config`` flag does
+    replace, but it is not handed on to the jobs Snakemake spawns (cluster jobs, ``run:`` jobs:
+    they parse the workflow again with ``--configfiles`` and ``--config`` only, and would see the
+    merged config), it has to be typed on every command, and a file's ``base:`` is relative to
+    that file, whose path Snakemake's merged ``config`` dict no longer has.  ``common.smk``
+    therefore calls this with ``workflow.overwrite_configfiles`` and
+    ``workflow.config_settings.config`` (the parsed ``--config``), which spawned jobs receive too.
+    """
+    chosen = {}
+    for path in (configfiles or [default]):
+        chosen = _merge(chosen, read_config_file(path))
+    return _merge(chosen, dict(overrides or {}))
 
 
 def load_config(path):

@@ -6,22 +6,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
-from safeinit.config import ConfigError, canonical, read_config_file, validate_config
+from safeinit.config import ConfigError, canonical, run_config, validate_config
 
-# A --configfile given on the command line replaces config.yaml instead of being merged into it:
-# merging would keep, say, the settings of config.yaml that a small configuration leaves out. A
-# file may start from another with `base: <path>` (see safeinit.config.read_config_file).
+# --configfile replaces config.yaml (it is not merged into it), a file may start from another with
+# `base: <path>`, and --config key=value overrides last: safeinit.config.run_config says why this
+# is done here and not by Snakemake's --replace-workflow-config.
 try:
-    if workflow.overwrite_configfiles:
-        from snakemake.utils import update_config
-
-        _chosen = {}
-        for _path in workflow.overwrite_configfiles:
-            update_config(_chosen, read_config_file(_path))
-        update_config(_chosen, dict(workflow.config_settings.config))  # --config key=value
-        config.clear()
-        config.update(_chosen)
-    _validated = validate_config(config)
+    _validated = validate_config(run_config(workflow.overwrite_configfiles,
+                                            workflow.config_settings.config,
+                                            default=Path(workflow.basedir) / "config.yaml"))
 except ConfigError as _error:
     sys.exit(f"Invalid configuration: {_error}")
 config.clear()

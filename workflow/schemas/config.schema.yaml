@@ -1,5 +1,9 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 description: safeinit pipeline configuration (see README, "Configuration")
+# Every key has a `description` (units in brackets); every key with a value of its own also has a
+# `default`, its value in config.yaml (a group of keys such as `vehicle` has only a description: its
+# default is that of its keys). tests/test_config.py checks both. The README's key table is printed
+# from this file: python -m safeinit.config_doc
 type: object
 additionalProperties: false
 required: [output_dir, seed, settings, n_vehicles, vehicle, simulation, value_grid, safety, scenario,
@@ -17,66 +21,140 @@ $defs:
     minItems: 2
     maxItems: 2
 properties:
-  output_dir: {type: string, minLength: 1}
-  seed: {type: integer, minimum: 0}
+  output_dir:
+    type: string
+    minLength: 1
+    description: folder every output lands under
+    default: results
+  seed:
+    type: integer
+    minimum: 0
+    description: root of every random draw (numpy SeedSequence, keyed per stage, setting, N, run)
+    default: 2021
   settings:
     type: object
     minProperties: 1
     propertyNames: {pattern: "^[A-Za-z0-9_]+$"}
+    description: one value grid, data set and model family per named setting (a variant's settings replace the base's)
+    default: {v6_r4: {speed: 6.0, danger_radius: 4.0}, v5_r5: {speed: 5.0, danger_radius: 5.0}}
     additionalProperties:
       type: object
       additionalProperties: false
       required: [speed, danger_radius]
       properties:
-        speed: {$ref: "#/$defs/positive"}
-        danger_radius: {$ref: "#/$defs/positive"}
+        speed:
+          $ref: "#/$defs/positive"
+          description: vehicle speed v [m/s]
+        danger_radius:
+          $ref: "#/$defs/positive"
+          description: danger radius R_c; closer than this is a violation [m]
   n_vehicles:
     type: array
     minItems: 1
     uniqueItems: true
     items: {type: integer, minimum: 2, maximum: 12}
+    description: N of the experiments
+    default: [4, 5, 6]
   vehicle:
     type: object
     additionalProperties: false
     required: [max_turn_rate, goal_radius, heading_gain]
+    description: the Dubins vehicles
     properties:
-      max_turn_rate: {$ref: "#/$defs/positive"}
-      goal_radius: {$ref: "#/$defs/positive"}
-      heading_gain: {$ref: "#/$defs/positive"}
+      max_turn_rate:
+        $ref: "#/$defs/positive"
+        description: w_max [rad/s]
+        default: 1.0
+      goal_radius:
+        $ref: "#/$defs/positive"
+        description: a vehicle this close to its goal has arrived and leaves [m]
+        default: 1.0
+      heading_gain:
+        $ref: "#/$defs/positive"
+        description: k_h of the goal controller w = w_max sat(k_h * heading error)
+        default: 5.0
   simulation:
     type: object
     additionalProperties: false
     required: [dt, t_max, threads]
+    description: the batch simulator
     properties:
-      dt: {$ref: "#/$defs/positive"}
-      t_max: {$ref: "#/$defs/positive"}
-      threads: {type: integer, minimum: 1}
+      dt:
+        $ref: "#/$defs/positive"
+        description: time step; zero-order hold, exact Dubins arcs [s]
+        default: 0.1
+      t_max:
+        $ref: "#/$defs/positive"
+        description: horizon; a vehicle still flying then is a timeout [s]
+        default: 40.0
+      threads:
+        type: integer
+        minimum: 1
+        description: numba threads of the simulator (results never depend on it)
+        default: 2
   value_grid:
     type: object
     additionalProperties: false
     required: [x_range, y_range, n_points, spatial_scheme, time_scheme, cfl, tolerance,
                residual_window, time_limit, threads]
+    description: the pairwise HJ value function and its solver
     properties:
-      x_range: {$ref: "#/$defs/range"}
-      y_range: {$ref: "#/$defs/range"}
+      x_range:
+        $ref: "#/$defs/range"
+        description: relative-position domain in x; must contain the danger disk [m]
+        default: [-25.0, 25.0]
+      y_range:
+        $ref: "#/$defs/range"
+        description: relative-position domain in y [m]
+        default: [-25.0, 25.0]
       n_points:
         type: array
         minItems: 3
         maxItems: 3
         items: {type: integer, minimum: 3}
-      spatial_scheme: {enum: [eno2, weno5]}
-      time_scheme: {enum: [tvd_rk2, tvd_rk3]}
-      cfl: {type: number, exclusiveMinimum: 0, maximum: 1}
-      tolerance: {$ref: "#/$defs/positive"}
-      residual_window: {$ref: "#/$defs/positive"}
-      time_limit: {$ref: "#/$defs/positive"}
-      threads: {type: integer, minimum: 1}
+        description: grid nodes in x, y, psi (psi periodic on [-pi, pi))
+        default: [101, 101, 101]
+      spatial_scheme:
+        enum: [eno2, weno5]
+        description: upwind derivatives, eno2 or weno5
+        default: eno2
+      time_scheme:
+        enum: [tvd_rk2, tvd_rk3]
+        description: TVD Runge-Kutta time stepping, tvd_rk2 or tvd_rk3
+        default: tvd_rk2
+      cfl:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        description: Courant number of the local Lax-Friedrichs scheme
+        default: 0.8
+      tolerance:
+        $ref: "#/$defs/positive"
+        description: converged when the largest change of V over residual_window is below this [m]
+        default: 1.0e-3
+      residual_window:
+        $ref: "#/$defs/positive"
+        description: simulated time over which the convergence residual is taken [s]
+        default: 1.0
+      time_limit:
+        $ref: "#/$defs/positive"
+        description: simulated time after which an unconverged solve fails [s]
+        default: 40.0
+      threads:
+        type: integer
+        minimum: 1
+        description: numba threads of the solver
+        default: 2
   safety:
     type: object
     additionalProperties: false
     required: [controller, threshold, objective_order, prefer_positive_avoider]
+    description: the safety-aware controller
     properties:
-      controller: {enum: [assignment, lowest_value, goal_only]}
+      controller:
+        enum: [assignment, lowest_value, goal_only]
+        description: assignment (the integer program), lowest_value (each avoids its lowest-value neighbour) or goal_only
+        default: assignment
       threshold:
         oneOf:
           - {$ref: "#/$defs/positive"}
@@ -84,86 +162,203 @@ properties:
             minItems: 1
             uniqueItems: true
             items: {$ref: "#/$defs/positive"}
-      objective_order: {enum: [keep_first, value_first]}
-      prefer_positive_avoider: {type: boolean}
+        description: conflict when min(V_ij, V_ji) <= level; several levels weigh more dangerous pairs more [m]
+        default: [1.5]
+      objective_order:
+        enum: [keep_first, value_first]
+        description: "lexicographic order of the program: keep_first is cover > keep last partner > lower-value direction; value_first swaps the last two"
+        default: keep_first
+      prefer_positive_avoider:
+        type: boolean
+        description: right after coverage, prefer avoiders with positive value against their partner
+        default: false
   scenario:
     type: object
     additionalProperties: false
     required: [base_radius, radius_per_vehicle, origin_jitter_xy, origin_jitter_heading]
+    description: the original proposed starts
     properties:
-      base_radius: {$ref: "#/$defs/positive"}
-      radius_per_vehicle: {$ref: "#/$defs/nonneg"}
-      origin_jitter_xy: {$ref: "#/$defs/nonneg"}
-      origin_jitter_heading: {type: number, minimum: 0, maximum: 3.141592653589793}
+      base_radius:
+        $ref: "#/$defs/positive"
+        description: nominal start circle radius is base_radius + radius_per_vehicle (N - 3) [m]
+        default: 10.0
+      radius_per_vehicle:
+        $ref: "#/$defs/nonneg"
+        description: growth of the start circle radius per vehicle beyond three [m]
+        default: 2.0
+      origin_jitter_xy:
+        $ref: "#/$defs/nonneg"
+        description: uniform +- jitter of the original proposed start's position [m]
+        default: 1.0
+      origin_jitter_heading:
+        type: number
+        minimum: 0
+        maximum: 3.141592653589793
+        description: uniform +- jitter of the original proposed start's heading, pi/10 [rad]
+        default: 0.3141592653589793
   candidates:
     type: object
     additionalProperties: false
     required: [box_xy, box_heading]
+    description: the neighbourhood box candidates are drawn from
     properties:
-      box_xy: {$ref: "#/$defs/nonneg"}
-      box_heading: {type: number, minimum: 0, maximum: 3.141592653589793}
+      box_xy:
+        $ref: "#/$defs/nonneg"
+        description: "|dx|, |dy| <= box_xy around a movable vehicle's original start [m]"
+        default: 3.0
+      box_heading:
+        type: number
+        minimum: 0
+        maximum: 3.141592653589793
+        description: "|dth| <= box_heading, pi/5 [rad]"
+        default: 0.6283185307179586
   data:
     type: object
     additionalProperties: false
     required: [runs, runs_per_shard]
+    description: the training simulations
     properties:
-      runs: {$ref: "#/$defs/per_n_int"}
-      runs_per_shard: {type: integer, minimum: 1}
+      runs:
+        $ref: "#/$defs/per_n_int"
+        description: simulations M per setting and N, keyed by N (a variant's table replaces the base's)
+        default: {"4": 5000, "5": 10000, "6": 10000}
+      runs_per_shard:
+        type: integer
+        minimum: 1
+        description: shard size, one job each; a run's result never depends on it
+        default: 2500
   features:
     type: object
     additionalProperties: false
     required: [heading_encoding]
+    description: the classifier's input
     properties:
-      heading_encoding: {enum: [raw, cos_sin]}
+      heading_encoding:
+        enum: [raw, cos_sin]
+        description: raw (th) or cos_sin (cos th, sin th)
+        default: raw
   training:
     type: object
     additionalProperties: false
     required: [models, validation_fraction, mlp, logistic, gbm]
+    description: the classifiers of success
     properties:
       models:
         type: array
         minItems: 1
         uniqueItems: true
         items: {enum: [mlp, logistic, gbm]}
-      validation_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+        description: models trained per (setting, N); mlp is the paper's network, the others scikit-learn baselines
+        default: [mlp, logistic, gbm]
+      validation_fraction:
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        description: held-out share of the data set
+        default: 0.2
       mlp:
         type: object
         additionalProperties: false
         required: [hidden_units, learning_rate, epochs, batch_size, torch_threads]
+        description: the paper's network
         properties:
-          hidden_units: {$ref: "#/$defs/per_n_int"}
-          learning_rate: {$ref: "#/$defs/positive"}
-          epochs: {type: integer, minimum: 1}
-          batch_size: {type: integer, minimum: 1}
-          torch_threads: {type: integer, minimum: 1}
+          hidden_units:
+            $ref: "#/$defs/per_n_int"
+            description: hidden layer width, keyed by N (a variant's table replaces the base's)
+            default: {"4": 10, "5": 15, "6": 20}
+          learning_rate:
+            $ref: "#/$defs/positive"
+            description: Adam learning rate
+            default: 0.01
+          epochs:
+            type: integer
+            minimum: 1
+            description: passes over the training set
+            default: 60
+          batch_size:
+            type: integer
+            minimum: 1
+            description: minibatch size
+            default: 128
+          torch_threads:
+            type: integer
+            minimum: 1
+            description: torch threads, fixed so that a retrain is bit-identical
+            default: 1
       logistic:
         type: object
         additionalProperties: false
         required: [C]
+        description: the logistic-regression baseline
         properties:
-          C: {$ref: "#/$defs/positive"}
+          C:
+            $ref: "#/$defs/positive"
+            description: inverse regularisation strength
+            default: 1.0
       gbm:
         type: object
         additionalProperties: false
         required: [n_estimators, max_depth, learning_rate]
+        description: the gradient-boosting baseline
         properties:
-          n_estimators: {type: integer, minimum: 1}
-          max_depth: {type: integer, minimum: 1}
-          learning_rate: {$ref: "#/$defs/positive"}
+          n_estimators:
+            type: integer
+            minimum: 1
+            description: number of trees
+            default: 200
+          max_depth:
+            type: integer
+            minimum: 1
+            description: depth of each tree
+            default: 3
+          learning_rate:
+            $ref: "#/$defs/positive"
+            description: shrinkage
+            default: 0.1
   evaluation:
     type: object
     additionalProperties: false
     required: [model, n_runs, n_candidates, n_bootstrap, confidence]
+    description: learned versus random choice among candidates
     properties:
-      model: {enum: [mlp, logistic, gbm]}
-      n_runs: {type: integer, minimum: 1}
-      n_candidates: {type: integer, minimum: 1}
-      n_bootstrap: {type: integer, minimum: 10}
-      confidence: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      model:
+        enum: [mlp, logistic, gbm]
+        description: the trained classifier that chooses the candidate (must be in training.models)
+        default: mlp
+      n_runs:
+        type: integer
+        minimum: 1
+        description: N_runs per (setting, N, N_fixed)
+        default: 200
+      n_candidates:
+        type: integer
+        minimum: 1
+        description: L candidate start sets per run
+        default: 10
+      n_bootstrap:
+        type: integer
+        minimum: 10
+        description: bootstrap resamples of the N_col interval
+        default: 2000
+      confidence:
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        description: level of every interval
+        default: 0.95
   mlflow:
     type: object
     additionalProperties: false
     required: [tracking_uri, experiment]
+    description: the MLflow tracking and registry store
     properties:
-      tracking_uri: {type: string, pattern: "^sqlite:///"}
-      experiment: {type: string, minLength: 1}
+      tracking_uri:
+        type: string
+        pattern: "^sqlite:///"
+        description: local sqlite store, created once by the rule mlflow_store
+        default: sqlite:///results/mlflow/mlflow.db
+      experiment:
+        type: string
+        minLength: 1
+        description: MLflow experiment of every run
+        default: safeinit

@@ -1,0 +1,52 @@
+# config/ci.yaml as it was written out in full (every key restated) before it became a `base:`
+# variant of config.yaml; tests/test_config.py checks that both give the same validated config.
+output_dir: results/ci
+seed: 7
+settings:
+  v6_r4: {speed: 6.0, danger_radius: 4.0}
+n_vehicles: [3, 4]
+vehicle: {max_turn_rate: 1.0, goal_radius: 1.0, heading_gain: 5.0}
+simulation: {dt: 0.1, t_max: 40.0, threads: 1}
+value_grid:
+  x_range: [-25.0, 25.0]
+  y_range: [-25.0, 25.0]
+  n_points: [31, 31, 31]
+  spatial_scheme: eno2
+  time_scheme: tvd_rk2
+  cfl: 0.8
+  tolerance: 1.0e-3
+  residual_window: 1.0
+  time_limit: 40.0
+  threads: 1
+safety:
+  controller: assignment
+  threshold: [1.5]
+  objective_order: keep_first
+  prefer_positive_avoider: false
+scenario: {base_radius: 10.0, radius_per_vehicle: 2.0, origin_jitter_xy: 1.0,
+           origin_jitter_heading: 0.3141592653589793}
+candidates: {box_xy: 3.0, box_heading: 0.6283185307179586}
+data:
+  runs: {"3": 200, "4": 300}
+  runs_per_shard: 150
+features: {heading_encoding: raw}
+training:
+  models: [mlp, logistic, gbm]
+  validation_fraction: 0.2
+  mlp:
+    hidden_units: {"3": 8, "4": 10}
+    learning_rate: 0.01
+    epochs: 10
+    batch_size: 64
+    torch_threads: 1
+  logistic: {C: 1.0}
+  gbm: {n_estimators: 20, max_depth: 2, learning_rate: 0.1}
+evaluation:
+  model: mlp
+  n_runs: 20
+  n_candidates: 4
+  n_bootstrap: 200
+  confidence: 0.95
+mlflow:
+  tracking_uri: sqlite:///results/ci/mlflow/mlflow.db
+  experiment: safeinit-ci
