@@ -212,6 +212,19 @@ def test_schema_enums_are_the_codes_constants():
     assert f'model=r"{"|".join(MODEL_KINDS)}"' in common
 
 
+def test_the_snakemake_attributes_common_smk_reads_exist():
+    """common.smk hands run_config `workflow.overwrite_configfiles` (the --configfile paths) and
+    `workflow.config_settings.config` (the parsed --config); the pinned Snakemake has both."""
+    import dataclasses
+
+    import snakemake.api  # noqa: F401  (snakemake.workflow imports it first, not circularly)
+    from snakemake.settings.types import ConfigSettings
+    from snakemake.workflow import Workflow
+
+    assert isinstance(Workflow.overwrite_configfiles, property)
+    assert {"config", "configfiles"} <= {f.name for f in dataclasses.fields(ConfigSettings)}
+
+
 @pytest.mark.slow
 def test_snakemake_configfile_replaces_config_yaml_and_config_overrides(tmp_path):
     """Against the pinned Snakemake: a dry run of config/ci.yaml plans only its setting and N, and
@@ -232,3 +245,39 @@ def test_snakemake_configfile_replaces_config_yaml_and_config_overrides(tmp_path
     assert files and all(f.startswith("elsewhere/") for f in files), files[:5]
     assert any("/N3/" in f for f in files)  # ci.yaml's N = 3 ...
     assert not any("v5_r5" in f or "/N5/" in f for f in files)  # ... not config.yaml's setting or N
+
+
+@pytest.mark.slow
+def test_snakemakes_replace_flag_does_not_reach_spawned_jobs(tmp_path):
+    """Why run_config exists (its docstring): with the pinned Snakemake, `--replace-workflow-config`
+    replaces the config of the main process, but a job Snakemake spawns (here a `run:` job; on a
+    cluster every job) parses the workflow again without the flag and sees the merged config.
+    If this test fails, Snakemake hands the flag on and run_config could give way to it."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import textwrap
+
+    (tmp_path / "Snakefile").write_text(textwrap.dedent('''
+        import json
+        configfile: "base.yaml"
+        print("MAIN " + json.dumps(config, sort_keys=True))
+        rule show:
+            output: "job.json"
+            run:
+                with open(output[0], "w") as handle:
+                    json.dump(config, handle, sort_keys=True)
+        ''').lstrip())
+    (tmp_path / "base.yaml").write_text("aa: 1\nonly_in_base: 1\n")
+    (tmp_path / "other.yaml").write_text("aa: 2\n")
+    snakemake = Path(sys.executable).with_name("snakemake")
+    proc = subprocess.run([str(snakemake), "--cores", "1", "-d", str(tmp_path), "-s",
+                           str(tmp_path / "Snakefile"), "--configfile", str(tmp_path / "other.yaml"),
+                           "--replace-workflow-config"], capture_output=True, text=True,
+                          timeout=300, env=dict(os.environ))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    main = json.loads(next(line[5:] for line in proc.stdout.splitlines() if line.startswith("MAIN ")))
+    assert main == {"aa": 2}  # replaced in the main process
+    spawned = json.loads((tmp_path / "job.json").read_text())
+    assert spawned == {"aa": 2, "only_in_base": 1}, "the spawned job now sees the replaced config"

@@ -247,8 +247,8 @@ def test_three_vehicle_guarantee_and_its_residue(small_value_grid):
     levels = runs_with_violations(prefer_positive_avoider=True, thresholds=(1.5, 3.0))
     fine_steps = runs_with_violations(prefer_positive_avoider=True, dt=0.05)
     # upper bounds only: a better controller lowers these counts and must not fail the test.
-    # The residue measured on 10,000 runs of this 41^3 grid is 152 / 3926 (3.9%, table above);
-    # 6% leaves room for this draw of 1500 runs.
+    # Measured on this draw (41^3 grid): default 15 / 588, prefer_positive 10, levels 1, dt 0.05
+    # 0; on 10,000 runs the residue is 152 / 3926 (3.9%, table above), so 6% leaves room.
     assert default <= 0.06 * safe_start.sum()
     assert positive <= default  # prefer_positive_avoider never adds violations here
     assert levels <= 0.0025 * safe_start.sum()  # measured 1 in 3926 on 41^3, none on 61^3, 101^3
