@@ -25,6 +25,8 @@ rule evaluate_cell:
         runs=f"{OUT}/evaluation/{{setting}}/N{{n}}/fixed{{fixed}}.npz",
     log:
         f"{OUT}/logs/evaluate/{{setting}}/N{{n}}/fixed{{fixed}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/evaluate/{{setting}}/N{{n}}/fixed{{fixed}}.tsv"
     params:
         seed=config["seed"],
         evaluation=canonical(config["evaluation"]),
@@ -48,6 +50,8 @@ rule tables:
         timing=f"{OUT}/tables/{{setting}}_online_timing.csv",
     log:
         f"{OUT}/logs/tables/{{setting}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/tables/{{setting}}.tsv"
     params:
         n_vehicles=NS,
         code=code_hash("evaluation"),
@@ -65,6 +69,8 @@ rule track_evaluation:
         info=f"{OUT}/evaluation/{{setting}}/N{{n}}/mlflow.json",
     log:
         f"{OUT}/logs/track_evaluation/{{setting}}/N{{n}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/track_evaluation/{{setting}}/N{{n}}.tsv"
     params:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],

@@ -21,6 +21,8 @@ rule fig_value_grid:
                category="Value grid", subcategory="{setting}"),
     log:
         f"{OUT}/logs/figures/{{setting}}/value_grid.log",
+    benchmark:
+        f"{OUT}/benchmarks/figures/{{setting}}/value_grid.tsv"
     params:
         threshold=max(config["safety"]["threshold"]),
         code=code_hash("figures"),
@@ -36,6 +38,8 @@ rule fig_success:
                category="Evaluation", subcategory="{setting}"),
     log:
         f"{OUT}/logs/figures/{{setting}}/success.log",
+    benchmark:
+        f"{OUT}/benchmarks/figures/{{setting}}/success.tsv"
     params:
         code=code_hash("figures"),
     script:
@@ -51,6 +55,8 @@ rule fig_chosen_starts:
                subcategory="{setting}"),
     log:
         f"{OUT}/logs/figures/{{setting}}/N{{n}}/chosen_starts.log",
+    benchmark:
+        f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/chosen_starts.tsv"
     params:
         n_runs=FIG_RUNS,
         code=code_hash("figures"),
@@ -68,6 +74,8 @@ rule fig_snapshots:
                subcategory="{setting}"),
     log:
         f"{OUT}/logs/figures/{{setting}}/N{{n}}/snapshots.log",
+    benchmark:
+        f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/snapshots.tsv"
     params:
         simulation=lambda w: simulation_params(w.setting),
         code=code_hash("figures", *SIM_CODE),
@@ -84,6 +92,8 @@ rule fig_roc:
                category="Classifier", subcategory="{setting}"),
     log:
         f"{OUT}/logs/figures/{{setting}}/N{{n}}/roc.log",
+    benchmark:
+        f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/roc.tsv"
     params:
         code=code_hash("figures"),
     script:

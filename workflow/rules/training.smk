@@ -27,6 +27,8 @@ rule mlflow_store:
         marker=f"{OUT}/mlflow/store.json",
     log:
         f"{OUT}/logs/mlflow_store.log",
+    benchmark:
+        f"{OUT}/benchmarks/mlflow_store.tsv"
     params:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],
@@ -68,6 +70,8 @@ rule track_training:
         info=f"{OUT}/models/{{setting}}/N{{n}}/{{model}}.mlflow.json",
     log:
         f"{OUT}/logs/track_training/{{setting}}/N{{n}}/{{model}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/track_training/{{setting}}/N{{n}}/{{model}}.tsv"
     params:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],

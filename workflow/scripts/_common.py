@@ -2,7 +2,10 @@
 
 import logging
 import sys
+import time
 from pathlib import Path
+
+import psutil
 
 
 def rule_logger(snakemake, name):
@@ -20,10 +23,18 @@ def rule_logger(snakemake, name):
 
 
 def run_logged(snakemake, name, body):
-    """Run ``body(logger)``; log any exception (with its message naming the file) and re-raise."""
+    """Run ``body(logger)``; log any exception (with its message naming the file) and re-raise.
+
+    The last line of a successful job's log says how long its process took to reach ``body``
+    (interpreter start, imports, Snakemake's script preamble) and how long ``body`` ran (s); the
+    start-up share of ``benchmarks/pipeline.py`` comes from it.
+    """
+    reached = time.time()
     logger = rule_logger(snakemake, name)
     try:
         body(logger)
     except Exception as exc:
         logger.error("%s: %s", type(exc).__name__, exc)
         raise
+    logger.info("timing: start-up %.3f s, body %.3f s", reached - psutil.Process().create_time(),
+                time.time() - reached)

@@ -1,0 +1,126 @@
+"""Where a pipeline run's time goes: job-seconds per rule, job counts and the start-up share.
+
+Reads what a finished run left under its ``output_dir``:
+
+* ``benchmarks/**.tsv`` -- Snakemake's per-job benchmark file (the ``benchmark:`` directive of
+  every rule): ``s`` is the wall time of the job's process (s);
+* ``logs/**.log`` -- each job's log, whose last line (``workflow/scripts/_common.py``) reads
+  ``timing: start-up A s, body B s``: ``A`` from the process's start to the rule's body (the
+  interpreter, the imports, Snakemake's script preamble), ``B`` the body itself (reading inputs,
+  the science, writing outputs).
+
+The start-up share of a rule is ``sum(A) / sum(s)``: the part of its job-seconds spent before any
+work.  With ``--snakemake-log`` (``.snakemake/log/<date>.snakemake.log`` of the run) the run's
+wall time from its first to its last timestamp is printed too.
+
+    python benchmarks/pipeline.py results/ci [--snakemake-log .snakemake/log/....snakemake.log]
+"""
+
+import argparse
+import csv
+import re
+import sys
+from collections import defaultdict
+from datetime import datetime
+from pathlib import Path
+
+TIMING = re.compile(r"timing: start-up ([0-9.]+) s, body ([0-9.]+) s")
+# a benchmark/log path's first folder -> rule (the figure and training folders name the rule by
+# the file's stem)
+FOLDER_RULE = {"data": "data_shard", "value_grid": "value_grid", "evaluate": "evaluate_cell",
+               "tables": "tables", "track_training": "track_training",
+               "track_evaluation": "track_evaluation"}
+
+
+def rule_of(relative):
+    """The rule a benchmark or log file belongs to, from its path under benchmarks/ or logs/."""
+    parts = relative.with_suffix("").parts
+    if parts[0] in FOLDER_RULE:
+        return FOLDER_RULE[parts[0]]
+    if parts[0] == "train":
+        return f"train_{parts[-1]}"
+    if parts[0] == "figures":
+        return f"fig_{parts[-1]}"
+    return parts[0]  # mlflow_store
+
+
+def read_benchmarks(out):
+    """``{(rule, job path): wall seconds}`` of every benchmark file under ``out/benchmarks``."""
+    walls = {}
+    root = out / "benchmarks"
+    for path in sorted(root.rglob("*.tsv")):
+        with path.open() as handle:
+            rows = list(csv.DictReader(handle, delimiter="\t"))
+        if rows:
+            relative = path.relative_to(root)
+            walls[(rule_of(relative), str(relative.with_suffix("")))] = \
+                sum(float(r["s"]) for r in rows) / len(rows)
+    return walls
+
+
+def read_log_timings(out):
+    """``{(rule, job path): (start-up s, body s)}`` from the last timing line of every job log."""
+    timings = {}
+    root = out / "logs"
+    for path in sorted(root.rglob("*.log")):
+        found = TIMING.findall(path.read_text(errors="replace"))
+        if found:
+            relative = path.relative_to(root)
+            timings[(rule_of(relative), str(relative.with_suffix("")))] = tuple(map(float, found[-1]))
+    return timings
+
+
+def snakemake_wall_time(log_path):
+    """Seconds between the first and the last ``[Sun Dec 13 03:40:01 2026]`` stamp of the log."""
+    stamps = re.findall(r"^\[(\w{3} \w{3} +\d+ \d\d:\d\d:\d\d \d{4})\]$", Path(log_path).read_text(),
+                        flags=re.MULTILINE)
+    if len(stamps) < 2:
+        return None
+    parse = [datetime.strptime(" ".join(s.split()), "%a %b %d %H:%M:%S %Y") for s in stamps]
+    return (parse[-1] - parse[0]).total_seconds()
+
+
+def summarise(out):
+    """Rows ``(rule, jobs, job-seconds, mean s/job, start-up s, body s, start-up share)``."""
+    walls, timings = read_benchmarks(out), read_log_timings(out)
+    per_rule = defaultdict(lambda: [0, 0.0, 0.0, 0.0, 0])
+    for key, wall in walls.items():
+        row = per_rule[key[0]]
+        row[0] += 1
+        row[1] += wall
+        if key in timings:
+            row[2] += timings[key][0]
+            row[3] += timings[key][1]
+            row[4] += 1
+    rows = []
+    for rule, (jobs, seconds, startup, body, timed) in sorted(per_rule.items(), key=lambda kv: -kv[1][1]):
+        share = startup / seconds if timed == jobs and seconds > 0 else float("nan")
+        rows.append((rule, jobs, seconds, seconds / jobs, startup, body, share))
+    return rows
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("output_dir", type=Path, help="the run's output_dir (e.g. results/ci)")
+    parser.add_argument("--snakemake-log", type=Path, help="the run's .snakemake/log/*.snakemake.log")
+    args = parser.parse_args(argv)
+    rows = summarise(args.output_dir)
+    if not rows:
+        print(f"no benchmark files under {args.output_dir / 'benchmarks'}", file=sys.stderr)
+        return 1
+    print(f"{'rule':<18} {'jobs':>5} {'job-s':>9} {'s/job':>7} {'start-up s':>11} {'body s':>9} {'start-up share':>15}")
+    total = [0, 0.0, 0.0, 0.0]
+    for rule, jobs, seconds, mean, startup, body, share in rows:
+        print(f"{rule:<18} {jobs:>5d} {seconds:>9.1f} {mean:>7.2f} {startup:>11.1f} {body:>9.1f} {share:>15.0%}")
+        total = [total[0] + jobs, total[1] + seconds, total[2] + startup, total[3] + body]
+    print(f"{'all':<18} {total[0]:>5d} {total[1]:>9.1f} {total[1] / total[0]:>7.2f} {total[2]:>11.1f} "
+          f"{total[3]:>9.1f} {total[2] / total[1]:>15.0%}")
+    if args.snakemake_log:
+        wall = snakemake_wall_time(args.snakemake_log)
+        if wall is not None:
+            print(f"wall time of the run: {wall:.0f} s ({total[1] / wall:.2f} jobs running on average)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
