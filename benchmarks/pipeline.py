@@ -10,7 +10,8 @@ Reads what a finished run left under its ``output_dir``:
   the science, writing outputs).
 
 The start-up share of a rule is ``sum(A) / sum(s)``: the part of its job-seconds spent before any
-work.  With ``--snakemake-log`` (``.snakemake/log/<date>.snakemake.log`` of the run) the run's
+work; ``after s`` is what is left, ``sum(s - A - B)``: the process's exit (interpreter shutdown,
+``atexit`` handlers, threads joined) and the benchmark's sampling slack.  With ``--snakemake-log`` (``.snakemake/log/<date>.snakemake.log`` of the run) the run's
 wall time from its first to its last timestamp is printed too.
 
     python benchmarks/pipeline.py results/ci [--snakemake-log .snakemake/log/....snakemake.log]
@@ -108,13 +109,15 @@ def main(argv=None):
     if not rows:
         print(f"no benchmark files under {args.output_dir / 'benchmarks'}", file=sys.stderr)
         return 1
-    print(f"{'rule':<18} {'jobs':>5} {'job-s':>9} {'s/job':>7} {'start-up s':>11} {'body s':>9} {'start-up share':>15}")
+    print(f"{'rule':<18} {'jobs':>5} {'job-s':>9} {'s/job':>7} {'start-up s':>11} {'body s':>9} "
+          f"{'after s':>8} {'start-up share':>15}")
     total = [0, 0.0, 0.0, 0.0]
     for rule, jobs, seconds, mean, startup, body, share in rows:
-        print(f"{rule:<18} {jobs:>5d} {seconds:>9.1f} {mean:>7.2f} {startup:>11.1f} {body:>9.1f} {share:>15.0%}")
+        print(f"{rule:<18} {jobs:>5d} {seconds:>9.1f} {mean:>7.2f} {startup:>11.1f} {body:>9.1f} "
+              f"{seconds - startup - body:>8.1f} {share:>15.0%}")
         total = [total[0] + jobs, total[1] + seconds, total[2] + startup, total[3] + body]
     print(f"{'all':<18} {total[0]:>5d} {total[1]:>9.1f} {total[1] / total[0]:>7.2f} {total[2]:>11.1f} "
-          f"{total[3]:>9.1f} {total[2] / total[1]:>15.0%}")
+          f"{total[3]:>9.1f} {total[1] - total[2] - total[3]:>8.1f} {total[2] / total[1]:>15.0%}")
     if args.snakemake_log:
         wall = snakemake_wall_time(args.snakemake_log)
         if wall is not None:
