@@ -40,6 +40,7 @@ def conflict_values(n, pairs, rng):
     return values
 
 
+@pytest.mark.slow  # 2000 MILP solves: 16 s on a quiet machine (the fast tier keeps the 120 below)
 @pytest.mark.parametrize("order", ["keep_first", "value_first"])
 @pytest.mark.parametrize("prefer_positive", [False, True])
 def test_exact_objective_equals_milp_on_random_instances(order, prefer_positive):
