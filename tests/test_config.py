@@ -146,9 +146,16 @@ def test_a_variant_replaces_free_mappings_and_merges_groups(tmp_path):
 
 def test_ci_yaml_variant_gives_the_configuration_it_used_to_write_out():
     """config/ci.yaml became `base: ../config.yaml` plus what differs; tests/data keeps the file
-    as it was (every key written out): both must validate to the same configuration."""
-    written_out = validate_config(yaml.safe_load((REPO / "tests/data/ci_written_out.yaml").read_text()))
+    as it was (every key written out): every key it wrote out has the same validated value in the
+    variant, and a key added to the schema since then takes config.yaml's value."""
+    from safeinit.config import _merge
+
+    snapshot = yaml.safe_load((REPO / "tests/data/ci_written_out.yaml").read_text())
     variant = load_config(REPO / "config" / "ci.yaml")
+    full = load_config(REPO / "config.yaml")
+    # the snapshot restates every key it knew, so merging it over config.yaml only adds keys the
+    # schema gained since; while there are none, this is the snapshot itself
+    written_out = validate_config(_merge(full, snapshot))
     assert variant == written_out
     assert "base" in yaml.safe_load((REPO / "config" / "ci.yaml").read_text())
 
