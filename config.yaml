@@ -43,7 +43,8 @@ scenario:
   base_radius: 10.0             # nominal start circle radius = base + per_vehicle * (N - 3)
   radius_per_vehicle: 2.0
   origin_jitter_xy: 1.0         # uniform +- jitter of the original proposed start (m)
-  origin_jitter_heading: 0.3141592653589793   # +- pi/10
+  origin_jitter_heading: 0.3141592653589793   # +- pi/10 (protocol jittered only)
+  protocol: region              # region | jittered | box_jitter (docs/method.md, "Evaluation protocol")
 
 candidates:
   box_xy: 3.0                   # |dx|, |dy| <= box_xy around the original start
@@ -54,7 +55,8 @@ data:
   runs_per_shard: 2500          # shard size; a run's result never depends on it
 
 features:
-  heading_encoding: raw         # raw (th) | cos_sin (cos th, sin th)
+  heading_encoding: cos_sin     # cos_sin (cos th, sin th), 6N | raw (th), 5N
+  reference: midway             # midway (polar angle pi/N) | twelve_oclock; paper-literal: twelve_oclock + raw
 
 training:
   models: [mlp, logistic, gbm]  # mlp is the paper's network; the others are scikit-learn baselines
@@ -78,6 +80,10 @@ evaluation:
   n_candidates: 10              # L candidate start sets per run
   n_bootstrap: 2000             # bootstrap resamples for the N_col interval
   confidence: 0.95
+
+protocol_study:                 # expected-random p_s per reading beside the paper's random rows
+  n_runs: 1000                  # runs per cell and reading (L candidates each, no model)
+  protocols: [region, jittered, box_jitter]
 
 mlflow:
   tracking_uri: sqlite:///results/mlflow/mlflow.db

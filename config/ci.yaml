@@ -24,12 +24,12 @@ safety:
   objective_order: keep_first
   prefer_positive_avoider: false
 scenario: {base_radius: 10.0, radius_per_vehicle: 2.0, origin_jitter_xy: 1.0,
-           origin_jitter_heading: 0.3141592653589793}
+           origin_jitter_heading: 0.3141592653589793, protocol: region}
 candidates: {box_xy: 3.0, box_heading: 0.6283185307179586}
 data:
   runs: {"3": 200, "4": 300}
   runs_per_shard: 150
-features: {heading_encoding: raw}
+features: {heading_encoding: cos_sin, reference: midway}
 training:
   models: [mlp, logistic, gbm]
   validation_fraction: 0.2
@@ -47,6 +47,7 @@ evaluation:
   n_candidates: 4
   n_bootstrap: 200
   confidence: 0.95
+protocol_study: {n_runs: 5, protocols: [region, jittered, box_jitter]}
 mlflow:
   tracking_uri: sqlite:///results/ci/mlflow/mlflow.db
   experiment: safeinit-ci

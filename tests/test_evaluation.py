@@ -191,24 +191,26 @@ def test_paper_layout_table_rows_columns_dashes(tmp_path):
     t = ev.paper_layout_table(df, "v6_r4")
     assert t.shape == (6, 14)
     assert list(t.columns) == ev.paper_layout_columns(5)
-    assert list(t.columns[:4]) == ["N", "strategy", "N_fixed=0 p_s", "N_fixed=0 N_col"]
+    assert list(t.columns[:4]) == ["N", "strategy", "N_fixed=0 p_s", "N_fixed=0 N_col_per_run"]
     assert t["N"].tolist() == ["4", "4", "5", "5", "6", "6"]
     assert t["strategy"].tolist() == ["Learned", "Random"] * 3
     for _, row in t.iterrows():
         n = int(row["N"])
         for f in range(6):
-            cells = (row[f"N_fixed={f} p_s"], row[f"N_fixed={f} N_col"])
+            cells = (row[f"N_fixed={f} p_s"], row[f"N_fixed={f} N_col_per_run"])
             missing = f >= n or (n, f) == (6, 2)
             assert (cells == ("-", "-")) == missing, (n, f, cells)
     assert t.loc[0, "N_fixed=1 p_s"] == "89.0"
     assert t.loc[1, "N_fixed=1 p_s"] == "70.2"      # 70.25 -> 1 decimal
-    assert t.loc[0, "N_fixed=0 N_col"] == "0.400"
-    assert t.loc[1, "N_fixed=0 N_col"] == "0.333"
+    # violations per run (the paper's unit), not the text's N_col (0.400, 0.333)
+    assert t.loc[0, "N_fixed=0 N_col_per_run"] == "1.602"
+    assert t.loc[1, "N_fixed=0 N_col_per_run"] == "1.333"
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     ev.write_csv_atomic(t, a)
     ev.write_csv_atomic(ev.paper_layout_table(df, "v6_r4"), b)
     assert a.read_bytes() == b.read_bytes()
-    assert a.read_text().splitlines()[0].startswith("N,strategy,N_fixed=0 p_s,N_fixed=0 N_col")
+    assert a.read_text().splitlines()[0].startswith(
+        "N,strategy,N_fixed=0 p_s,N_fixed=0 N_col_per_run")
     assert not list(tmp_path.glob("*.tmp"))
 
 
@@ -216,10 +218,56 @@ def test_paper_layout_round_trips_the_paper():
     paper = ev.load_paper_tables()
     wide = paper.pivot(index=["setting", "n_vehicles", "n_fixed"], columns="strategy",
                        values=["p_s", "N_col"])
-    wide.columns = [f"{s}_{m}" for m, s in wide.columns]
+    wide.columns = [f"{s}_{'violations_per_run' if m == 'N_col' else m}" for m, s in wide.columns]
     t = ev.paper_layout_table(wide.reset_index(), "v6_r4")
-    assert t.loc[0, "N_fixed=0 p_s"] == "92.0" and t.loc[0, "N_fixed=0 N_col"] == "0.425"
-    assert t.loc[5, "N_fixed=5 N_col"] == "4.425"
+    assert t.loc[0, "N_fixed=0 p_s"] == "92.0" and t.loc[0, "N_fixed=0 N_col_per_run"] == "0.425"
+    assert t.loc[5, "N_fixed=5 N_col_per_run"] == "4.425"
+
+
+def test_paper_layout_covers_every_n_fixed_of_seven_vehicles():
+    cells = [{"setting": "v6_r4", "n_vehicles": n, "n_fixed": f, "learned_p_s": 50.0 + f,
+              "random_p_s": 40.0 + f, "learned_violations_per_run": 0.5 * f,
+              "random_violations_per_run": 1.0 + f} for n in (4, 7) for f in range(n)]
+    t = ev.paper_layout_table(ev.long_table(cells), "v6_r4", [4, 7])
+    assert list(t.columns) == ev.paper_layout_columns(6)
+    seven = t[t["N"] == "7"].set_index("strategy")
+    for f in range(7):  # N_fixed = 0..6, none dropped
+        assert seven.loc["Learned", f"N_fixed={f} p_s"] == f"{50.0 + f:.1f}"
+        assert seven.loc["Random", f"N_fixed={f} N_col_per_run"] == f"{1.0 + f:.3f}"
+    assert t[t["N"] == "4"].iloc[0]["N_fixed=6 p_s"] == "-"
+    with pytest.raises(ValueError, match="max_fixed"):
+        ev.paper_layout_table(ev.long_table(cells), "v6_r4", [4, 7], max_fixed=5)
+
+
+def test_timeouts_per_strategy_and_gap_closed():
+    timeout = np.array([[False, True, True],
+                        [True, False, True],
+                        [False, False, False],
+                        [False, False, False]])
+    m = ev.cell_metrics(SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH, 0.95, 50,
+                        np.random.default_rng(0), timeout=timeout)
+    # learned picks 0, 1, 2, 0 -> timeouts F F F F; random 1, 0, 0, 2 -> T T F F
+    assert m["learned_timeout_runs"] == 0 and m["random_timeout_runs"] == 2
+    assert m["expected_random_timeout_runs"] == pytest.approx(2 / 3 + 2 / 3)
+    # oracle picks 0, 1 (fewest violations), 1, 0 -> F F F F
+    assert m["oracle_timeout_runs"] == 0
+    # learned 75, expected random (1/3 + 0 + 2/3 + 1) / 4 = 50, oracle 75 -> the whole gap
+    assert m["gap_closed"] == pytest.approx((75 - 50) / (75 - 50))
+    assert "learned_timeout_runs" not in ev.cell_metrics(
+        SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH, 0.95, 50, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="timeout"):
+        ev.cell_metrics(SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH, 0.95, 50,
+                        np.random.default_rng(0), timeout=timeout[:2])
+
+
+def test_gap_closed_is_nan_safe():
+    assert ev.gap_closed(60.0, 40.0, 80.0) == pytest.approx(0.5)
+    assert ev.gap_closed(30.0, 40.0, 80.0) == pytest.approx(-0.25)
+    assert math.isnan(ev.gap_closed(50.0, 50.0, 50.0))  # no gap: undefined, not an error
+    same = np.ones((3, 2), dtype=bool)
+    m = ev.cell_metrics(same, np.zeros((3, 2), int), np.zeros(3, int), np.ones(3, int), 2, 0.95,
+                        20, np.random.default_rng(0))
+    assert math.isnan(m["gap_closed"])
 
 
 def test_write_csv_atomic_byte_stable(tmp_path):
@@ -305,14 +353,19 @@ def test_comparison_table_direction_flags():
     c = ev.comparison_table(ev.long_table(cells), paper)
     assert len(c) == 3
     assert c["direction_agrees_p_s"].tolist() == [True, False, False]
-    assert c["direction_agrees_N_col"].tolist() == [True, True, False]
+    assert c["direction_agrees_N_col_per_run"].tolist() == [True, True, False]
     assert c["direction_agrees_p_s"].dtype == bool
     row = c.iloc[0]
     assert row["paper_learned_p_s"] == 91.0 and row["paper_random_p_s"] == 68.0
-    assert row["paper_learned_N_col"] == 0.785 and row["paper_random_N_col"] == 3.305
-    assert row["ours_learned_violations_per_run"] == 2.0
+    assert row["paper_learned_N_col_per_run"] == 0.785
+    assert row["paper_random_N_col_per_run"] == 3.305
+    # ours in the paper's unit: violations per run, never the text's / N
+    assert row["ours_learned_N_col_per_run"] == 2.0 and row["ours_random_N_col_per_run"] == 4.0
+    assert row["ours_diff_N_col_per_run"] == -2.0
     assert row["ours_diff_p_s"] == 10.0 and row["paper_diff_p_s"] == 23.0
     assert list(c.columns[:3]) == ["setting", "n_vehicles", "n_fixed"]
-    for col in ("ours_learned_N_col", "ours_learned_violations_per_run", "paper_learned_N_col",
-                "ours_diff_N_col", "paper_diff_N_col", "ours_mcnemar_p"):
+    for col in ("ours_learned_N_col_per_run", "paper_learned_N_col_per_run",
+                "ours_diff_N_col_per_run", "paper_diff_N_col_per_run", "ours_mcnemar_p"):
         assert col in c.columns
+    # no column of the comparison mixes in the text's definition
+    assert not [col for col in c.columns if col.endswith("_N_col")]

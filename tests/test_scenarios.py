@@ -1,4 +1,5 @@
-"""Scenarios: nominal geometry, goal permutation rule, box, fixed vehicles, determinism."""
+"""Scenarios: nominal geometry, goal permutation rule, protocol readings, box, fixed vehicles,
+determinism."""
 
 import itertools
 from pathlib import Path
@@ -73,32 +74,48 @@ def test_odd_n_accepts_every_permutation():
     assert len(drawn) == 6
 
 
-def test_draw_scenarios_jitter_and_goals():
-    n, count = 5, 200
-    scen = sc.draw_scenarios(np.random.default_rng(3), n, count, PARAMS)
+@pytest.mark.parametrize("protocol", sc.PROTOCOLS)
+def test_draw_scenarios_jitter_and_goals(protocol):
+    params = sc.ScenarioParams(protocol=protocol)
+    n, count = 5, 400
+    scen = sc.draw_scenarios(np.random.default_rng(3), n, count, params)
     assert scen.original_states.shape == (count, n, 3) and scen.goals.shape == (count, n, 2)
     nominal = sc.nominal_starts(n)[scen.start_slots]
+    np.testing.assert_array_equal(scen.slot_states, nominal)
     offset = scen.original_states[..., :2] - nominal[..., :2]
-    assert np.all(np.abs(offset) <= PARAMS.origin_jitter_xy)
-    assert np.all(heading_error(scen.original_states[..., 2], nominal[..., 2])
-                  <= PARAMS.origin_jitter_heading + 1e-12)
+    dth = heading_error(scen.original_states[..., 2], nominal[..., 2])
+    # region and box_jitter: the proposed start is uniform in the box around the slot;
+    # jittered: slot + origin jitter
+    half_xy, half_th = ((params.origin_jitter_xy, params.origin_jitter_heading)
+                        if protocol == "jittered" else (params.box_xy, params.box_heading))
+    assert np.all(np.abs(offset) <= half_xy) and np.all(dth <= half_th + 1e-12)
+    # ... and fills it (not a narrower draw): the largest offsets reach 90% of the half-width
+    assert np.abs(offset).max() > 0.9 * half_xy and dth.max() > 0.9 * half_th
     assert np.all(np.abs(scen.original_states[..., 2]) <= np.pi)
     np.testing.assert_array_equal(scen.goals, sc.nominal_goals(n)[scen.goal_slots])
     for row in scen.start_slots:
         assert sorted(row) == list(range(n))
 
 
-def test_candidates_stay_in_box_and_fixed_vehicles_keep_state():
+@pytest.mark.parametrize("protocol", sc.PROTOCOLS)
+def test_candidates_stay_in_box_and_fixed_vehicles_keep_state(protocol):
+    params = sc.ScenarioParams(protocol=protocol)
     rng = np.random.default_rng(11)
     n, runs, n_candidates, n_fixed = 6, 30, 10, 2
-    original = sc.draw_scenarios(rng, n, runs, PARAMS).original_states
-    candidates, fixed = sc.draw_candidates(rng, original, n_candidates, n_fixed, PARAMS)
+    scen = sc.draw_scenarios(rng, n, runs, params)
+    original = scen.original_states
+    candidates, fixed = sc.draw_candidates(rng, original, n_candidates, n_fixed, params,
+                                           slot_states=scen.slot_states)
     assert candidates.shape == (runs, n_candidates, n, 3) and fixed.shape == (runs, n)
     np.testing.assert_array_equal(fixed.sum(axis=1), n_fixed)
+    # movable candidates: in the box around the slot (region), around the proposed start (others)
+    centre = scen.slot_states if protocol == "region" else original
+    movable = ~np.broadcast_to(fixed[:, None, :], candidates.shape[:3])
+    around = candidates - centre[:, None]
+    assert np.all(np.abs(around[..., :2][movable]) <= params.box_xy)
+    assert np.all(heading_error(candidates[..., 2], centre[:, None, :, 2])[movable]
+                  <= params.box_heading + 1e-12)
     delta = candidates - original[:, None]
-    assert np.all(np.abs(delta[..., :2]) <= PARAMS.box_xy)
-    assert np.all(heading_error(candidates[..., 2], original[:, None, :, 2])
-                  <= PARAMS.box_heading + 1e-12)
     assert np.all((candidates[..., 2] >= -np.pi) & (candidates[..., 2] < np.pi))
     fixed_every_candidate = np.broadcast_to(fixed[:, None, :], candidates.shape[:3])
     np.testing.assert_array_equal(candidates[fixed_every_candidate],
@@ -126,10 +143,19 @@ def test_training_runs_and_determinism():
     assert not np.array_equal(first[0], other[0])
     initial, goals = first
     assert initial.shape == (50, 4, 3) and goals.shape == (50, 4, 2)
-    # every start is within jitter + box of some nominal start
+    # every start is in the box around some nominal start (the region draw, no origin jitter)
     nominal = sc.nominal_starts(4)[:, :2]
     gap = np.abs(initial[:, :, None, :2] - nominal[None, None]).max(axis=-1).min(axis=-1)
-    assert np.all(gap <= PARAMS.origin_jitter_xy + PARAMS.box_xy)
+    assert np.all(gap <= PARAMS.box_xy) and gap.max() > PARAMS.origin_jitter_xy + 0.5
+    # the same draw whatever the protocol: training data do not depend on it
+    for protocol in sc.PROTOCOLS:
+        other = sc.training_runs(np.random.default_rng(2021), 4, 50,
+                                 sc.ScenarioParams(protocol=protocol))
+        np.testing.assert_array_equal(other[0], initial)
+        np.testing.assert_array_equal(other[1], goals)
+    # ... and it is exactly the region reading's proposed start
+    region = sc.draw_scenarios(np.random.default_rng(2021), 4, 50, PARAMS)
+    np.testing.assert_array_equal(region.original_states, initial)
 
 
 def test_params_from_config():
@@ -139,3 +165,39 @@ def test_params_from_config():
     assert params.box_heading == pytest.approx(np.pi / 5)
     assert params.origin_jitter_heading == pytest.approx(np.pi / 10)
     assert params.nominal_radius(6) == pytest.approx(16.0)
+    assert params.protocol == config["scenario"]["protocol"] == "region"
+    assert sc.ScenarioParams.from_config({"scenario": {k: v for k, v in config["scenario"].items()
+                                                       if k != "protocol"},
+                                          "candidates": config["candidates"]}).protocol == "region"
+    with pytest.raises(ValueError, match="scenario.protocol"):
+        sc.ScenarioParams(protocol="boxed")
+
+
+def test_region_protocol_needs_the_slots():
+    scen = sc.draw_scenarios(np.random.default_rng(0), 4, 3, PARAMS)
+    with pytest.raises(ValueError, match="slot_states"):
+        sc.draw_candidates(np.random.default_rng(0), scen.original_states, 5, 1, PARAMS)
+
+
+@pytest.mark.parametrize("protocol", sc.PROTOCOLS)
+def test_same_slots_goals_and_draws_in_every_protocol(protocol):
+    """The readings differ only in the widths and centres: slots, goals and fixed masks agree."""
+    base = sc.draw_scenarios(np.random.default_rng(9), 5, 20, PARAMS)
+    other = sc.draw_scenarios(np.random.default_rng(9), 5, 20, sc.ScenarioParams(protocol=protocol))
+    np.testing.assert_array_equal(other.start_slots, base.start_slots)
+    np.testing.assert_array_equal(other.goals, base.goals)
+    if protocol == "box_jitter":  # the same proposed start as region
+        np.testing.assert_array_equal(other.original_states, base.original_states)
+
+
+@pytest.mark.parametrize("protocol,limit", [("region", 3.0), ("jittered", 4.0), ("box_jitter", 6.0)])
+def test_start_half_width_from_the_box_geometry(protocol, limit):
+    """Largest |dx| of any start from its slot, checked against drawn starts."""
+    params = sc.ScenarioParams(protocol=protocol)
+    assert params.start_half_width_xy() == pytest.approx(limit)
+    rng = np.random.default_rng(4)
+    scen = sc.draw_scenarios(rng, 4, 500, params)
+    cand, _ = sc.draw_candidates(rng, scen.original_states, 10, 0, params,
+                                 slot_states=scen.slot_states)
+    reach = np.abs(cand[..., :2] - scen.slot_states[:, None, :, :2]).max()
+    assert limit * 0.9 < reach <= limit

@@ -84,6 +84,9 @@ def test_end_to_end_builds_tables_models_and_mlflow_runs(tiny_run):
     assert cells["oracle_p_s"].ge(cells["learned_p_s"]).all()
     comparison = pd.read_csv(tables / "v6_r4_comparison.csv")
     assert set(comparison["n_vehicles"]) == {4}  # the paper has no N = 3
+    study = pd.read_csv(tables / "protocol_study.csv")
+    assert sorted(set(study["protocol"])) == ["box_jitter", "jittered", "region"]
+    assert len(study) == 3 * (3 + 4)
     for model in ("mlp", "logistic", "gbm"):
         info = yaml.safe_load((tiny_run / f"results/models/v6_r4/N4/{model}.mlflow.json").read_text())
         assert info["model_version"] >= 1 and info["run_id"]
@@ -92,7 +95,7 @@ def test_end_to_end_builds_tables_models_and_mlflow_runs(tiny_run):
 
 def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
     figures = sorted((tiny_run / "results" / "figures").rglob("*.png"))
-    assert len(figures) == 2 + 3 * 2
+    assert len(figures) == 2 + 3 * 2 + 1  # + the protocol study
     for path in figures:
         data = path.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, path

@@ -1,6 +1,6 @@
 """Evaluation of the initialisation strategies: metrics, intervals, paired test and tables.
 
-One *cell* is one ``(setting, N, N_fixed)`` combination (METHOD.md section 7). Its raw outcome is
+One *cell* is one ``(setting, N, N_fixed)`` combination (``docs/method.md``, "Evaluation"). Its raw outcome is
 two arrays over ``R`` runs and ``L`` candidate start sets per run, filled by simulating *every*
 candidate with the same controller:
 
@@ -25,8 +25,15 @@ Metrics (paper, Experiments section):
 
 - ``p_s`` = percent of runs that succeed (:func:`success_rate`);
 - ``N_col`` = total violations over all runs / (N x N_runs) (:func:`n_col`), the paper's text
-  definition; ``violations_per_run`` = total violations / N_runs is reported beside it because the
-  paper's ``N_col`` magnitudes look like a per-run count.
+  definition, kept under that name in the long table (``*_cells.csv``);
+- ``violations_per_run`` = total violations / N_runs: the unit of the paper's *tables* (its
+  printed ``N_col`` numbers match a per-run count, e.g. 1.575 ours vs 1.58 theirs at v6_r4,
+  N = 4, N_fixed = 0), so every table that compares with the paper (the paper layout, the
+  comparison) shows this one, in columns named ``..._N_col_per_run``;
+- ``timeout_runs``: runs that end with some vehicle still flying at ``t_max`` (when the
+  simulator's timeout flags are passed to :func:`cell_metrics`);
+- ``gap_closed``: the share of the expected-random -> oracle gap in ``p_s`` that the learned
+  choice closes (:func:`gap_closed`).
 
 Intervals at the configured confidence (two-sided):
 
@@ -66,6 +73,7 @@ __all__ = [
     "success_rate",
     "n_col",
     "violations_per_run",
+    "gap_closed",
     "wilson_interval",
     "bootstrap_interval",
     "mcnemar_exact",
@@ -152,11 +160,27 @@ def n_col(violations, n_vehicles: int) -> float:
 
 
 def violations_per_run(violations) -> float:
-    """Total violations / N_runs (the per-run count reported beside ``N_col``)."""
+    """Total violations / N_runs: the unit of the paper's printed ``N_col`` numbers."""
     v = np.asarray(violations, dtype=float)
     if v.size == 0:
         raise ValueError("violations is empty")
     return float(v.mean())
+
+
+def gap_closed(learned_p_s: float, expected_random_p_s: float, oracle_p_s: float) -> float:
+    """Share of the expected-random -> oracle gap in ``p_s`` that the learned choice closes:
+    ``(learned - expected_random) / (oracle - expected_random)`` (a fraction; 1 = as good as the
+    oracle, 0 = no better than random choice, negative = worse).
+
+    NaN-safe: when the gap ``oracle - expected_random`` is 0 (every candidate of every run has the
+    same outcome, so no choice can help) the share is undefined and NaN is returned, never an
+    error or an infinity. (The oracle picks a successful candidate whenever a run has one, so the
+    gap is never negative.)
+    """
+    gap = float(oracle_p_s) - float(expected_random_p_s)
+    if gap == 0.0 or not np.isfinite(gap):
+        return float("nan")
+    return float((float(learned_p_s) - float(expected_random_p_s)) / gap)
 
 
 # --------------------------------------------------------------------------------------------
@@ -278,7 +302,8 @@ def _check_choice(choice, n_runs: int, n_candidates: int, name: str) -> np.ndarr
 
 
 def cell_metrics(success, violations, learned_choice, random_choice, n_vehicles: int,
-                 confidence: float, n_bootstrap: int, rng: np.random.Generator) -> dict:
+                 confidence: float, n_bootstrap: int, rng: np.random.Generator,
+                 timeout=None) -> dict:
     """All metrics of one cell as a flat dict of plain Python ints and floats.
 
     Keys, for each strategy ``s`` in :data:`STRATEGIES` (learned, random, expected_random,
@@ -290,8 +315,14 @@ def cell_metrics(success, violations, learned_choice, random_choice, n_vehicles:
       for learned / random / oracle, percentile bootstrap of per-run success fractions for
       expected_random);
     - ``s_N_col``, ``s_N_col_low``, ``s_N_col_high``: the paper's N_col and its bootstrap interval;
-    - ``s_violations_per_run``, ``..._low``, ``..._high``: violations per run (= N x N_col) and
-      its bootstrap interval.
+    - ``s_violations_per_run``, ``..._low``, ``..._high``: violations per run (= N x N_col, the
+      unit of the paper's tables) and its bootstrap interval;
+    - ``s_timeout_runs`` (only when ``timeout[R, L]``, the simulator's per-candidate flag "some
+      vehicle still flying at t_max", is given): runs of that strategy's pick that timed out (the
+      expected count, a float, for expected_random).
+
+    ``gap_closed``: :func:`gap_closed` of the learned, expected-random and oracle ``p_s`` (NaN
+    when the oracle is no better than expected random).
 
     Paired learned vs random (same runs):
 
@@ -308,6 +339,11 @@ def cell_metrics(success, violations, learned_choice, random_choice, n_vehicles:
     """
     s, v = _check_outcomes(success, violations)
     n_runs, n_candidates = s.shape
+    if timeout is not None:
+        t = np.asarray(timeout)
+        if t.shape != s.shape or t.dtype != bool:
+            raise ValueError(f"timeout must be a bool array of shape {s.shape}, got "
+                             f"{t.dtype}{t.shape}")
     lc = _check_choice(learned_choice, n_runs, n_candidates, "learned_choice")
     rc = _check_choice(random_choice, n_runs, n_candidates, "random_choice")
     if int(n_vehicles) < 1:
@@ -354,6 +390,15 @@ def cell_metrics(success, violations, learned_choice, random_choice, n_vehicles:
         out[f"{name}_violations_per_run"] = violations_per_run(viol)
         out[f"{name}_violations_per_run_low"] = vlow
         out[f"{name}_violations_per_run_high"] = vhigh
+    if timeout is not None:
+        picks = {"learned": lc, "random": rc, "oracle": oc}
+        for name in STRATEGIES:
+            if name == "expected_random":
+                out[f"{name}_timeout_runs"] = float(t.mean(axis=1).sum())
+            else:
+                out[f"{name}_timeout_runs"] = int(np.count_nonzero(t[rows, picks[name]]))
+    out["gap_closed"] = gap_closed(out["learned_p_s"], out["expected_random_p_s"],
+                                   out["oracle_p_s"])
 
     ls, rs = per_run["learned"][0].astype(bool), per_run["random"][0].astype(bool)
     b = int(np.count_nonzero(ls & ~rs))
@@ -405,23 +450,33 @@ def long_table(cells: Iterable[Mapping]) -> pd.DataFrame:
 
 
 def paper_layout_columns(max_fixed: int = 5) -> list[str]:
-    """``['N', 'strategy', 'N_fixed=0 p_s', 'N_fixed=0 N_col', ..., 'N_fixed=<max> N_col']``."""
+    """``['N', 'strategy', 'N_fixed=0 p_s', 'N_fixed=0 N_col_per_run', ...,
+    'N_fixed=<max> N_col_per_run']``."""
     cols = ["N", "strategy"]
     for f in range(max_fixed + 1):
-        cols += [f"N_fixed={f} p_s", f"N_fixed={f} N_col"]
+        cols += [f"N_fixed={f} p_s", f"N_fixed={f} N_col_per_run"]
     return cols
 
 
 def paper_layout_table(long_df: pd.DataFrame, setting: str,
                        n_vehicles_list: Sequence[int] = (4, 5, 6),
-                       max_fixed: int = 5) -> pd.DataFrame:
+                       max_fixed: int | None = None) -> pd.DataFrame:
     """One setting laid out like the paper's Tables I / II, every entry a string.
 
     Rows: for each N of ``n_vehicles_list``, ``Learned`` then ``Random`` (columns ``N`` and
     ``strategy``). Columns (:func:`paper_layout_columns`): ``N_fixed=f p_s`` (percent, 1 decimal)
-    and ``N_fixed=f N_col`` (the paper's definition, 3 decimals) for f = 0..max_fixed. ``-`` where
-    ``N_fixed >= N`` and where the cell is not in ``long_df``.
+    and ``N_fixed=f N_col_per_run`` (violations per run, the unit of the paper's printed
+    ``N_col``, 3 decimals) for f = 0..max_fixed. ``max_fixed`` defaults to
+    ``max(n_vehicles_list) - 1``, so every N_fixed of every N has a column; a smaller value is an
+    error (it would drop cells). ``-`` where ``N_fixed >= N`` and where the cell is not in
+    ``long_df``.
     """
+    largest = max(int(n) for n in n_vehicles_list) - 1 if len(n_vehicles_list) else 0
+    if max_fixed is None:
+        max_fixed = largest
+    elif max_fixed < largest:
+        raise ValueError(f"paper_layout_table: max_fixed={max_fixed} drops the N_fixed columns "
+                         f"{max_fixed + 1}..{largest} of N = {max(n_vehicles_list)}")
     sub = long_df[long_df["setting"].astype(str) == str(setting)]
     _check_unique_cells(sub, _CELL_KEYS, "paper_layout_table")
     lookup = {(int(r["n_vehicles"]), int(r["n_fixed"])): r for r in sub.to_dict("records")}
@@ -435,7 +490,7 @@ def paper_layout_table(long_df: pd.DataFrame, setting: str,
                     row += [_DASH, _DASH]
                 else:
                     row += [f"{float(rec[prefix + '_p_s']):.1f}",
-                            f"{float(rec[prefix + '_N_col']):.3f}"]
+                            f"{float(rec[prefix + '_violations_per_run']):.3f}"]
             rows.append(row)
     return pd.DataFrame(rows, columns=paper_layout_columns(max_fixed), dtype=object)
 
@@ -458,13 +513,18 @@ def comparison_table(long_df: pd.DataFrame, paper_df: pd.DataFrame) -> pd.DataFr
     """Ours beside the paper's, one row per cell present in both (inner join), sorted.
 
     Columns: ``setting, n_vehicles, n_fixed``, then for strategy in (learned, random):
-    ``ours_<s>_p_s, paper_<s>_p_s, ours_<s>_N_col, ours_<s>_violations_per_run, paper_<s>_N_col``;
-    then ``ours_diff_p_s, paper_diff_p_s, direction_agrees_p_s, ours_diff_N_col,
-    paper_diff_N_col, direction_agrees_N_col, ours_mcnemar_p``.
+    ``ours_<s>_p_s, paper_<s>_p_s, ours_<s>_N_col_per_run, paper_<s>_N_col_per_run``;
+    then ``ours_diff_p_s, paper_diff_p_s, direction_agrees_p_s, ours_diff_N_col_per_run,
+    paper_diff_N_col_per_run, direction_agrees_N_col_per_run, ours_mcnemar_p``.
+
+    ``N_col_per_run`` is violations per run: ours is total violations / N_runs
+    (``violations_per_run`` of the long table), the paper's is the ``N_col`` printed in its
+    tables, whose magnitudes are a per-run count (``docs/method.md``, "Metrics"); the text's
+    definition (/ N as well) stays in the long table as ``N_col``.
 
     ``*_diff_*`` = learned - random. ``direction_agrees_*`` is True when the sign of that
     difference (-1, 0, +1) is the same in ours and the paper's (for p_s positive means learned
-    better, for N_col negative does; violations per run is N x N_col, so its sign is N_col's).
+    better, for N_col negative does).
     """
     wide = paper_df.pivot(index=list(_CELL_KEYS), columns="strategy", values=["p_s", "N_col"])
     paper = pd.DataFrame({
@@ -474,7 +534,7 @@ def comparison_table(long_df: pd.DataFrame, paper_df: pd.DataFrame) -> pd.DataFr
         "paper_random_N_col": wide[("N_col", "random")],
     }).reset_index()
     ours_cols = {f"{s}_{m}": f"ours_{s}_{m}" for s in ("learned", "random")
-                 for m in ("p_s", "N_col", "violations_per_run")}
+                 for m in ("p_s", "violations_per_run")}
     ours = long_df[list(_CELL_KEYS) + list(ours_cols) + ["mcnemar_p"]].rename(
         columns={**ours_cols, "mcnemar_p": "ours_mcnemar_p"})
     ours = ours.astype({"setting": str, "n_vehicles": np.int64, "n_fixed": np.int64})
@@ -485,10 +545,9 @@ def comparison_table(long_df: pd.DataFrame, paper_df: pd.DataFrame) -> pd.DataFr
     for s in ("learned", "random"):
         out[f"ours_{s}_p_s"] = df[f"ours_{s}_p_s"].astype(float)
         out[f"paper_{s}_p_s"] = df[f"paper_{s}_p_s"].astype(float)
-        out[f"ours_{s}_N_col"] = df[f"ours_{s}_N_col"].astype(float)
-        out[f"ours_{s}_violations_per_run"] = df[f"ours_{s}_violations_per_run"].astype(float)
-        out[f"paper_{s}_N_col"] = df[f"paper_{s}_N_col"].astype(float)
-    for m in ("p_s", "N_col"):
+        out[f"ours_{s}_N_col_per_run"] = df[f"ours_{s}_violations_per_run"].astype(float)
+        out[f"paper_{s}_N_col_per_run"] = df[f"paper_{s}_N_col"].astype(float)
+    for m in ("p_s", "N_col_per_run"):
         ours_d = out[f"ours_learned_{m}"] - out[f"ours_random_{m}"]
         paper_d = out[f"paper_learned_{m}"] - out[f"paper_random_{m}"]
         out[f"ours_diff_{m}"] = ours_d

@@ -1,18 +1,30 @@
-"""The feature map of METHOD 6: counter-clockwise order from twelve o'clock, then ``5N`` numbers.
+"""The feature map (``docs/method.md``, "Feature map"): a counter-clockwise order of the vehicles
+from a reference direction, then ``6N`` (or ``5N``) numbers.
 
-Order the vehicles by the angle of their initial position about the origin,
-``a = atan2(-x, y)`` taken in ``[0, 2 pi)``: ``a = 0`` at twelve o'clock (the +y axis) and growing
-counter-clockwise (nine o'clock, the -x axis, is ``pi/2``; six o'clock ``pi``; three o'clock
-``3 pi / 2``). The feature vector is the initial states ``(qx, qy, th)`` in that order, then the goals
-``(gx, gy)`` in the same order (``5N``); with ``heading_encoding="cos_sin"`` each heading becomes
-``(cos th, sin th)`` (``6N``).
+Order the vehicles by the angle of their initial position about the origin, measured
+counter-clockwise from the reference direction and taken in ``[0, 2 pi)``. Two references
+(``features.reference``):
 
-Ties and twelve o'clock, precisely:
+- ``midway`` (default): the polar angle ``pi / N`` from the +x axis, midway between slot 0 (polar
+  angle 0) and slot 1 (``2 pi / N``). Every start lies within less than half a slot spacing of
+  its slot (``ScenarioParams.max_angular_offset``, tested for N = 3..10), so no start can fall on
+  either side of the cut and the first vehicle in the order is always the one of slot 1.
+- ``twelve_oclock`` (the paper's example): ``a = atan2(-x, y)``, ``0`` at twelve o'clock (the +y
+  axis), nine o'clock ``pi/2``, six o'clock ``pi``, three o'clock ``3 pi / 2``. For N = 4 a slot
+  lies on twelve o'clock, and its jitter puts it on either side of the cut.
+
+The feature vector is the initial states in that order, then the goals ``(gx, gy)`` in the same
+order. Each state is ``(qx, qy, cos th, sin th)`` with ``heading_encoding="cos_sin"`` (default,
+``6N`` numbers; continuous in the heading) or ``(qx, qy, th)`` with ``"raw"`` (``5N``; the slot
+facing ``-x`` has headings straddling ``+-pi``). The paper-literal map is ``twelve_oclock`` +
+``raw``.
+
+Ties and the cut, precisely:
 - An angle within ``TWELVE_OCLOCK_TOLERANCE`` (1e-9 rad) below ``2 pi`` counts as ``0``. A vehicle
-  a hair clockwise of twelve o'clock (tiny ``x > 0``, where ``atan2`` gives ``2 pi - tiny`` or,
-  after rounding, exactly ``2 pi``) therefore sorts first, together with a vehicle exactly at
-  twelve o'clock, instead of last. A vehicle a hair counter-clockwise (tiny ``x < 0``) has a tiny
-  positive angle and sorts first anyway. Beyond the tolerance the plain angle decides.
+  a hair clockwise of the reference (where the angle is ``2 pi - tiny`` or, after rounding,
+  exactly ``2 pi``) therefore sorts first, together with a vehicle exactly on the reference,
+  instead of last. A vehicle a hair counter-clockwise has a tiny positive angle and sorts first
+  anyway. Beyond the tolerance the plain angle decides.
 - Vehicles with equal (snapped) angles are ordered by distance from the origin (nearer first),
   then heading, then goal x, goal y (when goals are given), and only then by input index (the
   sort is stable). So the order, and hence the feature vector, depends on the input order only
@@ -29,6 +41,16 @@ import numpy as np
 
 TWELVE_OCLOCK_TOLERANCE = 1e-9
 HEADING_ENCODINGS = ("raw", "cos_sin")
+REFERENCES = ("midway", "twelve_oclock")
+DEFAULT_HEADING_ENCODING = "cos_sin"
+DEFAULT_REFERENCE = "midway"
+
+
+def reference_angle(n: int, reference: str = DEFAULT_REFERENCE) -> float:
+    """Polar angle (rad, from +x, counter-clockwise) of the reference direction for ``n``
+    vehicles: ``pi / n`` (``midway``) or ``pi / 2`` (``twelve_oclock``)."""
+    _check_reference(reference)
+    return float(np.pi / n) if reference == "midway" else float(np.pi / 2.0)
 
 
 def clock_angle(positions) -> np.ndarray:
@@ -41,15 +63,34 @@ def clock_angle(positions) -> np.ndarray:
     return angle + 0.0  # turns -0.0 into 0.0
 
 
-def ccw_order(states, goals=None) -> np.ndarray:
+def order_angle(positions, reference: str = DEFAULT_REFERENCE) -> np.ndarray:
+    """Angle (rad) in ``[0, 2 pi)`` of ``positions[..., N, 2]`` counter-clockwise from the
+    reference direction of ``N = positions.shape[-2]`` vehicles (:func:`reference_angle`), with
+    angles within ``TWELVE_OCLOCK_TOLERANCE`` below ``2 pi`` snapped to ``0``. For
+    ``twelve_oclock`` this is exactly :func:`clock_angle`."""
+    _check_reference(reference)
+    positions = np.asarray(positions, dtype=float)
+    if reference == "twelve_oclock":
+        return clock_angle(positions)
+    ref = reference_angle(positions.shape[-2], reference)
+    c, s = np.cos(ref), np.sin(ref)
+    x, y = positions[..., 0], positions[..., 1]
+    # rotate by -ref, so the reference direction becomes +x, then take the polar angle
+    angle = np.mod(np.arctan2(-s * x + c * y, c * x + s * y), 2.0 * np.pi)
+    angle = np.where(angle >= 2.0 * np.pi - TWELVE_OCLOCK_TOLERANCE, 0.0, angle)
+    return angle + 0.0
+
+
+def ccw_order(states, goals=None, reference: str = DEFAULT_REFERENCE) -> np.ndarray:
     """Permutation ``order[..., N]``: ``order[..., i]`` is the index of the vehicle in position
-    ``i`` counter-clockwise from twelve o'clock (see the module docstring for ties).
+    ``i`` counter-clockwise from the reference direction (see the module docstring for ties).
 
     states: ``[..., N, 3]`` (only ``qx, qy, th`` are used); goals: optional ``[..., N, 2]``, used
     only to break ties between vehicles with identical states.
     """
     states = _check_states(states)
-    keys = [states[..., 2], np.hypot(states[..., 0], states[..., 1]), clock_angle(states[..., :2])]
+    keys = [states[..., 2], np.hypot(states[..., 0], states[..., 1]),
+            order_angle(states[..., :2], reference)]
     if goals is not None:
         goals = _check_goals(goals, states)
         keys = [goals[..., 1], goals[..., 0]] + keys
@@ -57,14 +98,16 @@ def ccw_order(states, goals=None) -> np.ndarray:
     return np.lexsort(keys, axis=-1)
 
 
-def feature_vector(states, goals, heading_encoding: str = "raw") -> np.ndarray:
+def feature_vector(states, goals, heading_encoding: str = DEFAULT_HEADING_ENCODING,
+                   reference: str = DEFAULT_REFERENCE) -> np.ndarray:
     """Feature vectors ``[..., 5N]`` (raw) or ``[..., 6N]`` (cos_sin) of ``states[..., N, 3]`` and
     ``goals[..., N, 2]``: ordered states ``(qx, qy, th)`` (or ``(qx, qy, cos th, sin th)``) of all
-    vehicles, then their goals ``(gx, gy)``, both in the order of ``ccw_order``."""
+    vehicles, then their goals ``(gx, gy)``, both in the order of ``ccw_order`` from
+    ``reference``."""
     _check_encoding(heading_encoding)
     states = _check_states(states)
     goals = _check_goals(goals, states)
-    order = ccw_order(states, goals)[..., None]
+    order = ccw_order(states, goals, reference)[..., None]
     ordered_states = np.take_along_axis(states, order, axis=-2)
     ordered_goals = np.take_along_axis(goals, order, axis=-2)
     if heading_encoding == "cos_sin":
@@ -77,16 +120,16 @@ def feature_vector(states, goals, heading_encoding: str = "raw") -> np.ndarray:
                            ordered_goals.reshape(lead + (-1,))], axis=-1)
 
 
-def feature_names(n: int, heading_encoding: str = "raw") -> list[str]:
+def feature_names(n: int, heading_encoding: str = DEFAULT_HEADING_ENCODING) -> list[str]:
     """Column names matching ``feature_vector``; the suffix is the position in the
-    counter-clockwise order (0 = first from twelve o'clock)."""
+    counter-clockwise order (0 = first from the reference direction)."""
     _check_encoding(heading_encoding)
     per_state = ["qx", "qy", "th"] if heading_encoding == "raw" else ["qx", "qy", "cos_th", "sin_th"]
     names = [f"{name}_{i}" for i in range(n) for name in per_state]
     return names + [f"{name}_{i}" for i in range(n) for name in ("gx", "gy")]
 
 
-def n_features(n: int, heading_encoding: str = "raw") -> int:
+def n_features(n: int, heading_encoding: str = DEFAULT_HEADING_ENCODING) -> int:
     """Length of the feature vector: ``5N`` (raw) or ``6N`` (cos_sin)."""
     _check_encoding(heading_encoding)
     return (5 if heading_encoding == "raw" else 6) * n
@@ -111,3 +154,8 @@ def _check_encoding(heading_encoding: str) -> None:
     if heading_encoding not in HEADING_ENCODINGS:
         raise ValueError(f"heading_encoding must be one of {HEADING_ENCODINGS}, "
                          f"got {heading_encoding!r}")
+
+
+def _check_reference(reference: str) -> None:
+    if reference not in REFERENCES:
+        raise ValueError(f"features.reference must be one of {REFERENCES}, got {reference!r}")

@@ -1,9 +1,11 @@
 """The online phase and its evaluation: score candidate start sets, choose, simulate, measure.
 
-One evaluation cell is (setting, N, N_fixed). Run ``r`` of a cell draws its original starts and
-goals from the generator keyed ``(seed, STAGE_EVALUATION, setting, N, r)`` -- the same for every
-N_fixed, so the columns of a table share their scenarios -- and its fixed vehicles, ``L``
-candidates and the random choice from the generator keyed ``(..., r, N_fixed)``. Every candidate
+One evaluation cell is (setting, N, N_fixed). Run ``r`` of a cell draws its slots, goals and
+proposed starts from the generator keyed ``(seed, STAGE_EVALUATION, setting, N, r)`` -- the same
+for every N_fixed, so the columns of a table share their scenarios -- and its fixed vehicles,
+``L`` candidates and the random choice from the generator keyed ``(..., r, N_fixed)``. The
+protocol (``ScenarioParams.protocol``, ``docs/method.md`` "Evaluation protocol") changes where
+the proposed starts and candidates lie, never the generators or the order of the draws. Every candidate
 is simulated: the learned and the random choice are two of them (a paired design), and all of
 them together give the oracle and the exact expectation of random choice.
 """
@@ -13,14 +15,15 @@ import time
 import numpy as np
 
 from .evaluation import cell_metrics, choose_learned
-from .features import feature_vector
+from .features import DEFAULT_REFERENCE, feature_vector
 from .scenarios import draw_candidates, draw_scenarios
 from .seeding import STAGE_EVALUATION, run_generator
 
 
 def draw_cell(seed, setting, n, n_fixed, n_runs, n_candidates, scenario_params):
-    """Original states ``[R, N, 3]``, goals ``[R, N, 2]``, candidates ``[R, L, N, 3]``, fixed
-    masks ``[R, N]`` and random choices ``[R]`` of one cell, each run from its own generators."""
+    """Original (proposed) states ``[R, N, 3]``, goals ``[R, N, 2]``, candidates
+    ``[R, L, N, 3]``, fixed masks ``[R, N]`` and random choices ``[R]`` of one cell, each run from
+    its own generators, under the protocol ``scenario_params.protocol``."""
     original = np.empty((n_runs, n, 3))
     goals = np.empty((n_runs, n, 2))
     candidates = np.empty((n_runs, n_candidates, n, 3))
@@ -31,22 +34,26 @@ def draw_cell(seed, setting, n, n_fixed, n_runs, n_candidates, scenario_params):
                                   scenario_params)
         original[r], goals[r] = scenario.original_states[0], scenario.goals[0]
         rng = run_generator(seed, STAGE_EVALUATION, setting, n, r, n_fixed)
-        cand, mask = draw_candidates(rng, original[r:r + 1], n_candidates, n_fixed, scenario_params)
+        cand, mask = draw_candidates(rng, original[r:r + 1], n_candidates, n_fixed, scenario_params,
+                                     slot_states=scenario.slot_states)
         candidates[r], fixed[r] = cand[0], mask[0]
         random_choice[r] = rng.integers(n_candidates)
     return original, goals, candidates, fixed, random_choice
 
 
-def score_candidates(model, candidates, goals, heading_encoding):
-    """Predicted success probability ``[R, L]`` of every candidate start set."""
+def score_candidates(model, candidates, goals, heading_encoding, reference=DEFAULT_REFERENCE):
+    """Predicted success probability ``[R, L]`` of every candidate start set (feature map
+    ``heading_encoding`` and ``reference``, :func:`safeinit.features.feature_vector`)."""
     runs, n_cand, n = candidates.shape[:3]
     rep_goals = np.broadcast_to(goals[:, None], (runs, n_cand, n, 2))
-    X = feature_vector(candidates.reshape(-1, n, 3), rep_goals.reshape(-1, n, 2), heading_encoding)
+    X = feature_vector(candidates.reshape(-1, n, 3), rep_goals.reshape(-1, n, 2), heading_encoding,
+                       reference)
     return model.predict_proba(X)[:, 1].reshape(runs, n_cand)
 
 
 def evaluate_cell(setting, n, n_fixed, seed, model, grid, sim_params, scenario_params,
-                  evaluation_config, heading_encoding, threads=1, progress=None):
+                  evaluation_config, heading_encoding, threads=1, progress=None,
+                  reference=DEFAULT_REFERENCE):
     """Evaluate learned against random choice on one cell; return ``(metrics, timing, runs)``.
 
     ``metrics`` is the flat dict of :func:`safeinit.evaluation.cell_metrics` plus the cell keys
@@ -60,9 +67,9 @@ def evaluate_cell(setting, n, n_fixed, seed, model, grid, sim_params, scenario_p
     original, goals, candidates, fixed, random_choice = draw_cell(
         seed, setting, n, n_fixed, n_runs, n_cand, scenario_params)
     # one untimed call first: the first torch forward pays one-off set-up costs
-    score_candidates(model, candidates[:1], goals[:1], heading_encoding)
+    score_candidates(model, candidates[:1], goals[:1], heading_encoding, reference)
     started = time.perf_counter()
-    probabilities = score_candidates(model, candidates, goals, heading_encoding)
+    probabilities = score_candidates(model, candidates, goals, heading_encoding, reference)
     learned_choice = choose_learned(probabilities)
     online_time = time.perf_counter() - started
     if progress is not None:
@@ -74,11 +81,12 @@ def evaluate_cell(setting, n, n_fixed, seed, model, grid, sim_params, scenario_p
     violations = result.violations.reshape(n_runs, n_cand)
     # the bootstrap's generator, keyed past every run index so that it is no run's generator
     metric_rng = run_generator(seed, STAGE_EVALUATION, setting, n, n_runs + 1_000_000, n_fixed)
+    timeout = result.timeout.reshape(n_runs, n_cand)
     metrics = cell_metrics(success, violations, learned_choice, random_choice, n,
-                           ev["confidence"], ev["n_bootstrap"], metric_rng)
+                           ev["confidence"], ev["n_bootstrap"], metric_rng, timeout=timeout)
     metrics = {"setting": setting, "n_vehicles": n, "n_fixed": n_fixed, **metrics}
     runs = {"original_states": original, "goals": goals, "candidates": candidates,
             "fixed_mask": fixed, "probabilities": probabilities, "success": success,
-            "violations": violations, "learned_choice": learned_choice,
+            "violations": violations, "timeout": timeout, "learned_choice": learned_choice,
             "random_choice": random_choice}
     return metrics, {"online_time_s": online_time}, runs

@@ -1,6 +1,7 @@
-"""Scenarios: nominal starts and goals, origin jitter, the neighbourhood box, candidates.
+"""Scenarios: nominal starts and goals, the proposed starts, the neighbourhood box, candidates.
 
-METHOD.md sections 4, 5 and 7. Units: metres and radians. A vehicle state is ``(qx, qy, th)``;
+``docs/method.md`` ("Scenarios", "Evaluation protocol", "Training data"). Units: metres and
+radians. A vehicle state is ``(qx, qy, th)``;
 a batch of runs is ``states[R, N, 3]`` and ``goals[R, N, 2]``. Every random draw comes from a
 ``numpy.random.Generator`` passed in by the caller; nothing here touches global random state.
 
@@ -12,10 +13,14 @@ function is fixed, so equal generators give equal scenarios.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 import numpy as np
+
+#: The readings of the evaluation protocol (``scenario.protocol``), see :class:`ScenarioParams`.
+PROTOCOLS = ("region", "jittered", "box_jitter")
+DEFAULT_PROTOCOL = "region"
 
 # Tolerance (m) for "this goal lies on that start": nominal points sit on a circle of radius
 # >= 10 m with neighbours >= 5 m apart, so anything far below that and far above rounding works.
@@ -35,10 +40,22 @@ class ScenarioParams:
 
     base_radius, radius_per_vehicle: nominal circle radius ``base + per_vehicle * (N - 3)`` (m)
         [``scenario.base_radius``, ``scenario.radius_per_vehicle``].
-    origin_jitter_xy, origin_jitter_heading: half-widths of the uniform jitter of the original
-        proposed start around the nominal start (m, rad) [``scenario.origin_jitter_*``].
-    box_xy, box_heading: half-widths of the neighbourhood box around the original start in which
-        candidates and training states are drawn (m, rad) [``candidates.box_*``].
+    origin_jitter_xy, origin_jitter_heading: half-widths of the uniform jitter of the proposed
+        start around the nominal start under protocol ``jittered`` (m, rad)
+        [``scenario.origin_jitter_*``]; unused by the other readings.
+    box_xy, box_heading: half-widths of the box (m, rad) [``candidates.box_*``]: a vehicle's
+        *region* is this box around its slot (nominal start); training states are uniform in it.
+    protocol: the reading of the evaluation protocol [``scenario.protocol``]:
+
+        - ``region`` (default): the proposed start of every vehicle is one uniform draw in its
+          region (the training distribution); fixed vehicles keep it in every candidate; a movable
+          vehicle's candidates are fresh uniform draws in its region (the box around its *slot*).
+        - ``jittered`` (the first default): proposed start = slot + ``U(+-origin_jitter)``;
+          candidates in the box around the *proposed start*.
+        - ``box_jitter``: proposed start = slot + ``U(+-box)`` (the same draw as ``region``);
+          candidates in the box around the *proposed start*.
+
+        Training data are drawn in the region in every reading (:func:`training_runs`).
     """
 
     base_radius: float = 10.0
@@ -47,8 +64,11 @@ class ScenarioParams:
     origin_jitter_heading: float = np.pi / 10.0
     box_xy: float = 3.0
     box_heading: float = np.pi / 5.0
+    protocol: str = DEFAULT_PROTOCOL
 
     def __post_init__(self) -> None:
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"scenario.protocol must be one of {PROTOCOLS}, got {self.protocol!r}")
         for name in ("base_radius", "origin_jitter_xy", "origin_jitter_heading", "box_xy",
                      "box_heading"):
             value = getattr(self, name)
@@ -68,18 +88,45 @@ class ScenarioParams:
             origin_jitter_heading=float(scenario["origin_jitter_heading"]),
             box_xy=float(candidates["box_xy"]),
             box_heading=float(candidates["box_heading"]),
+            protocol=str(scenario.get("protocol", DEFAULT_PROTOCOL)),
         )
 
     def nominal_radius(self, n: int) -> float:
         """Radius (m) of the nominal start circle for ``n`` vehicles."""
         return nominal_radius(n, self.base_radius, self.radius_per_vehicle)
 
+    def proposal_half_widths(self) -> tuple[float, float]:
+        """Half-widths ``(xy in m, heading in rad)`` of the uniform draw of the proposed start
+        around its slot: the origin jitter for ``jittered``, the box otherwise."""
+        if self.protocol == "jittered":
+            return self.origin_jitter_xy, self.origin_jitter_heading
+        return self.box_xy, self.box_heading
+
+    def start_half_width_xy(self) -> float:
+        """Largest ``|dx|`` (= largest ``|dy|``, m) of any evaluation start (proposed start or
+        candidate) or training state from its slot: ``box`` for ``region``, ``origin_jitter +
+        box`` for ``jittered``, ``2 box`` for ``box_jitter``."""
+        if self.protocol == "region":
+            return self.box_xy
+        return self.proposal_half_widths()[0] + self.box_xy
+
+    def max_angular_offset(self, n: int) -> float:
+        """Largest angle (rad) about the origin between any start (see
+        :meth:`start_half_width_xy`) and its slot, for ``n`` vehicles: a square of half-width
+        ``h`` around a point at radius ``R`` subtends at most ``arcsin(h sqrt(2) / R)`` (its
+        corner); ``pi`` when the square reaches the origin."""
+        reach = self.start_half_width_xy() * np.sqrt(2.0)
+        radius = self.nominal_radius(n)
+        return float(np.pi) if reach >= radius else float(np.arcsin(reach / radius))
+
 
 @dataclass(frozen=True)
 class Scenarios:
     """The original proposed starts and the goals of ``R`` runs of ``N`` vehicles.
 
-    original_states: ``[R, N, 3]`` nominal start plus origin jitter, headings in ``[-pi, pi)``.
+    original_states: ``[R, N, 3]`` the proposed starts (slot plus the protocol's jitter,
+        :meth:`ScenarioParams.proposal_half_widths`), headings in ``[-pi, pi)``.
+    slot_states: ``[R, N, 3]`` the nominal start (slot) of each vehicle.
     goals: ``[R, N, 2]`` goal position of each vehicle (m).
     start_slots: ``[R, N]`` index of the nominal start each vehicle was assigned to.
     goal_slots: ``[R, N]`` index of the goal each vehicle was assigned to (goal ``j`` is the
@@ -90,6 +137,7 @@ class Scenarios:
     goals: np.ndarray
     start_slots: np.ndarray
     goal_slots: np.ndarray
+    slot_states: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         states = self.original_states
@@ -101,6 +149,8 @@ class Scenarios:
         for name in ("start_slots", "goal_slots"):
             if getattr(self, name).shape != (r, n):
                 raise ValueError(f"{name} must be [{r}, {n}], got {getattr(self, name).shape}")
+        if self.slot_states is not None and self.slot_states.shape != states.shape:
+            raise ValueError(f"slot_states must be {states.shape}, got {self.slot_states.shape}")
 
     @property
     def n_runs(self) -> int:
@@ -175,11 +225,15 @@ def draw_goal_permutation(rng: np.random.Generator, n: int, start_slots=None) ->
 
 def draw_scenarios(rng: np.random.Generator, n: int, count: int, params: ScenarioParams) -> Scenarios:
     """Draw ``count`` runs: for each, a uniformly random assignment of vehicles to nominal starts,
-    a goal permutation (``draw_goal_permutation``), then the origin jitter (uniform in
-    ``+-origin_jitter_xy`` in x and y, ``+-origin_jitter_heading`` in heading, wrapped).
+    a goal permutation (``draw_goal_permutation``), then the proposed start: the slot plus a
+    uniform jitter of half-widths :meth:`ScenarioParams.proposal_half_widths` in x, y and heading
+    (wrapped): ``+-origin_jitter`` for protocol ``jittered``, ``+-box`` (a uniform draw in the
+    region) for ``region`` and ``box_jitter``.
 
     Draw order per run: start assignment, goal permutation (with its redraws), then the jitter of
-    all runs at once.
+    all runs at once (x and y, then heading). The order is the same for every protocol, so the
+    readings share slots and goals, and with ``jittered`` the draws are those of the first
+    version of this function.
     """
     _check_count(count)
     starts = nominal_starts(n, params.base_radius, params.radius_per_vehicle)
@@ -189,36 +243,39 @@ def draw_scenarios(rng: np.random.Generator, n: int, count: int, params: Scenari
     for run in range(count):
         start_slots[run] = rng.permutation(n)
         goal_slots[run] = draw_goal_permutation(rng, n, start_slots[run])
-    jitter_xy = rng.uniform(-params.origin_jitter_xy, params.origin_jitter_xy, size=(count, n, 2))
-    jitter_th = rng.uniform(-params.origin_jitter_heading, params.origin_jitter_heading,
-                            size=(count, n))
+    half_xy, half_th = params.proposal_half_widths()
+    jitter_xy = rng.uniform(-half_xy, half_xy, size=(count, n, 2))
+    jitter_th = rng.uniform(-half_th, half_th, size=(count, n))
     nominal = starts[start_slots]
     original = np.empty((count, n, 3))
     original[..., :2] = nominal[..., :2] + jitter_xy
     original[..., 2] = wrap_angle(nominal[..., 2] + jitter_th)
     return Scenarios(original_states=original, goals=goal_points[goal_slots].copy(),
-                     start_slots=start_slots, goal_slots=goal_slots)
+                     start_slots=start_slots, goal_slots=goal_slots, slot_states=nominal)
 
 
 def draw_in_box(rng: np.random.Generator, original_states, box_xy: float, box_heading: float,
-                movable_mask=None) -> np.ndarray:
-    """Uniform draw in the neighbourhood box around ``original_states[..., N, 3]``.
+                movable_mask=None, centre_states=None) -> np.ndarray:
+    """Uniform draw in the box around ``centre_states[..., N, 3]`` (default: the original
+    states ``original_states[..., N, 3]``).
 
     Each movable vehicle gets ``x + U(-box_xy, box_xy)``, ``y + U(-box_xy, box_xy)``,
-    ``th + U(-box_heading, box_heading)`` (wrapped to ``[-pi, pi)``); vehicles where
-    ``movable_mask[..., N]`` (broadcast against the states' leading shape) is False keep their
-    original state exactly. The offsets of all vehicles are drawn whatever the mask, so the
-    random stream does not depend on which vehicles are fixed. Returns an array of the states'
-    shape.
+    ``th + U(-box_heading, box_heading)`` (wrapped to ``[-pi, pi)``) about its centre; vehicles
+    where ``movable_mask[..., N]`` (broadcast against the states' leading shape) is False keep
+    their *original* state exactly. The offsets of all vehicles are drawn whatever the mask, so
+    the random stream does not depend on which vehicles are fixed. Returns an array of the
+    states' shape.
     """
     original = np.asarray(original_states, dtype=float)
     if original.ndim < 2 or original.shape[-1] != 3:
         raise ValueError(f"original_states must be [..., N, 3], got {original.shape}")
+    centre = original if centre_states is None else np.broadcast_to(
+        np.asarray(centre_states, dtype=float), original.shape)
     offset_xy = rng.uniform(-box_xy, box_xy, size=original.shape[:-1] + (2,))
     offset_th = rng.uniform(-box_heading, box_heading, size=original.shape[:-1])
     drawn = np.empty_like(original)
-    drawn[..., :2] = original[..., :2] + offset_xy
-    drawn[..., 2] = wrap_angle(original[..., 2] + offset_th)
+    drawn[..., :2] = centre[..., :2] + offset_xy
+    drawn[..., 2] = wrap_angle(centre[..., 2] + offset_th)
     if movable_mask is None:
         return drawn
     movable = np.broadcast_to(np.asarray(movable_mask, dtype=bool), original.shape[:-1])
@@ -240,12 +297,16 @@ def draw_fixed_mask(rng: np.random.Generator, n: int, n_fixed: int, count: int |
 
 
 def draw_candidates(rng: np.random.Generator, original_states, n_candidates: int, n_fixed: int,
-                    params: ScenarioParams) -> tuple[np.ndarray, np.ndarray]:
-    """Candidate start sets for evaluation (METHOD 7).
+                    params: ScenarioParams, slot_states=None) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate start sets for evaluation (``docs/method.md``, "Evaluation protocol").
 
-    original_states: ``[R, N, 3]``. Draws the fixed mask of each run (``draw_fixed_mask``), then
-    ``n_candidates`` (``L``) draws in the box per run; fixed vehicles keep their original state in
-    every candidate. Returns ``(candidates[R, L, N, 3], fixed_mask[R, N])``.
+    original_states: ``[R, N, 3]`` proposed starts; slot_states: ``[R, N, 3]`` the vehicles'
+    slots (``Scenarios.slot_states``), needed by protocol ``region``. Draws the fixed mask of
+    each run (``draw_fixed_mask``), then ``n_candidates`` (``L``) draws in the box per run, around
+    the slot (``region``) or around the proposed start (``jittered``, ``box_jitter``); fixed
+    vehicles keep their proposed start in every candidate. The draws are the same in every
+    reading; only the centre of the box differs. Returns ``(candidates[R, L, N, 3],
+    fixed_mask[R, N])``.
     """
     original = np.asarray(original_states, dtype=float)
     if original.ndim != 3 or original.shape[2] != 3:
@@ -253,21 +314,31 @@ def draw_candidates(rng: np.random.Generator, original_states, n_candidates: int
     if n_candidates < 1:
         raise ValueError(f"n_candidates must be >= 1, got {n_candidates}")
     runs, n = original.shape[:2]
+    centre = None
+    if params.protocol == "region":
+        if slot_states is None:
+            raise ValueError("protocol 'region' draws candidates around the slots: pass slot_states")
+        slots = np.asarray(slot_states, dtype=float)
+        if slots.shape != original.shape:
+            raise ValueError(f"slot_states must be {original.shape}, got {slots.shape}")
+        centre = slots[:, None]
     fixed_mask = draw_fixed_mask(rng, n, n_fixed, runs)
     repeated = np.broadcast_to(original[:, None], (runs, n_candidates, n, 3))
     candidates = draw_in_box(rng, repeated, params.box_xy, params.box_heading,
-                             movable_mask=~fixed_mask[:, None, :])
+                             movable_mask=~fixed_mask[:, None, :], centre_states=centre)
     return candidates, fixed_mask
 
 
 def training_runs(rng: np.random.Generator, n: int, count: int,
                   params: ScenarioParams) -> tuple[np.ndarray, np.ndarray]:
-    """The data-generation draw of METHOD 5: a scenario (``draw_scenarios``) then a uniform draw
-    in the box for every vehicle, so training states follow the candidates' distribution.
+    """The data-generation draw (``docs/method.md``, "Training data"), the same in every
+    protocol: a start assignment, a goal permutation, then for every vehicle a uniform draw in
+    its region (the box around its slot, no origin jitter): exactly the ``region`` proposed
+    start (``draw_scenarios`` with ``protocol="region"``), so training states follow the
+    distribution of the ``region`` candidates and proposed starts.
     Returns ``(initial_states[count, N, 3], goals[count, N, 2])``."""
-    scenarios = draw_scenarios(rng, n, count, params)
-    initial = draw_in_box(rng, scenarios.original_states, params.box_xy, params.box_heading)
-    return initial, scenarios.goals
+    scenarios = draw_scenarios(rng, n, count, replace(params, protocol="region"))
+    return scenarios.original_states, scenarios.goals
 
 
 def _check_vehicle_count(n: int) -> None:

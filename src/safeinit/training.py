@@ -5,23 +5,26 @@ import time
 import numpy as np
 
 from .datasets import states_and_goals
-from .features import feature_vector
+from .features import DEFAULT_REFERENCE, feature_vector
 from .models import classification_metrics, make_model, train_val_split
 
 
-def training_matrix(df, n, heading_encoding):
-    """Features ``X[R, 5N or 6N]`` (counter-clockwise order, see features.py) and labels ``y[R]``."""
+def training_matrix(df, n, heading_encoding, reference=DEFAULT_REFERENCE):
+    """Features ``X[R, 5N or 6N]`` (counter-clockwise order from ``reference``, see features.py)
+    and labels ``y[R]``."""
     states, goals = states_and_goals(df, n)
-    return feature_vector(states, goals, heading_encoding), df["label"].to_numpy(dtype=np.int64)
+    return (feature_vector(states, goals, heading_encoding, reference),
+            df["label"].to_numpy(dtype=np.int64))
 
 
-def train_classifier(df, n, kind, training_config, heading_encoding, random_state):
+def train_classifier(df, n, kind, training_config, heading_encoding, random_state,
+                     reference=DEFAULT_REFERENCE):
     """Fit a ``kind`` model on a data set of N-vehicle runs; hold out a validation split.
 
     Returns ``(model, report)``; the report holds validation metrics, the per-epoch history, the
     data set's size and success rate, and the training wall time (s).
     """
-    X, y = training_matrix(df, n, heading_encoding)
+    X, y = training_matrix(df, n, heading_encoding, reference)
     rng = np.random.default_rng(random_state)
     train_idx, val_idx = train_val_split(len(y), training_config["validation_fraction"], rng)
     model = make_model(kind, n, training_config, random_state)
@@ -32,6 +35,7 @@ def train_classifier(df, n, kind, training_config, heading_encoding, random_stat
     metrics = classification_metrics(y[val_idx], p_val)
     report = {
         "kind": kind, "n_vehicles": n, "heading_encoding": heading_encoding,
+        "reference": reference,
         "random_state": int(random_state), "validation": metrics,
         "history": list(model.history_),
         "dataset": {"size": int(len(y)), "success_rate": float(y.mean()),

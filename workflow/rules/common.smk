@@ -31,6 +31,9 @@ OUT = config["output_dir"]
 SETTINGS = sorted(config["settings"])
 NS = sorted(config["n_vehicles"])
 PKG = Path(workflow.basedir) / "src" / "safeinit"
+# protocol study (workflow/rules/protocol_study.smk); the section is optional, these are its defaults
+PROTOCOL_STUDY = {"n_runs": 1000, "protocols": ["region", "jittered", "box_jitter"],
+                  **config.get("protocol_study", {})}
 
 
 wildcard_constraints:
@@ -94,4 +97,5 @@ def all_targets():
             for model in config["training"]["models"]:
                 targets.append(f"{OUT}/models/{setting}/N{n}/{model}.mlflow.json")
     targets += figure_targets()
+    targets += [f"{OUT}/tables/protocol_study.csv", f"{OUT}/figures/protocol_study.png"]
     return targets

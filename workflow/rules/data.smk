@@ -21,7 +21,9 @@ rule data_shard:
         seed=config["seed"],
         runs=shard_range,
         simulation=lambda w: simulation_params(w.setting),
-        scenario=canonical({**config["scenario"], **config["candidates"]}),
+        # training states are region draws in every protocol (docs/method.md, "Training data")
+        scenario=canonical({**{k: v for k, v in config["scenario"].items() if k != "protocol"},
+                            **config["candidates"]}),
         grid=lambda w: grid_params(w.setting),
         code=code_hash(*SIM_CODE),
     threads: config["simulation"]["threads"]

@@ -31,6 +31,7 @@ rule evaluate_cell:
         simulation=lambda w: simulation_params(w.setting),
         scenario=canonical({**config["scenario"], **config["candidates"]}),
         heading_encoding=config["features"]["heading_encoding"],
+        reference=config["features"].get("reference", "midway"),
         code=code_hash(*EVAL_CODE, "online"),
     threads: config["simulation"]["threads"]
     script:

@@ -95,6 +95,15 @@ properties:
       radius_per_vehicle: {$ref: "#/$defs/nonneg"}
       origin_jitter_xy: {$ref: "#/$defs/nonneg"}
       origin_jitter_heading: {type: number, minimum: 0, maximum: 3.141592653589793}
+      protocol:
+        enum: [region, jittered, box_jitter]
+        default: region
+        description: >-
+          reading of the evaluation protocol (docs/method.md, "Evaluation protocol"): region =
+          proposed start uniform in the box around the slot, candidates in the box around the
+          slot; jittered = proposed start slot + origin jitter, candidates in the box around it;
+          box_jitter = proposed start uniform in the box around the slot, candidates in the box
+          around it. Training data are region draws in every reading.
   candidates:
     type: object
     additionalProperties: false
@@ -114,7 +123,16 @@ properties:
     additionalProperties: false
     required: [heading_encoding]
     properties:
-      heading_encoding: {enum: [raw, cos_sin]}
+      heading_encoding:
+        enum: [raw, cos_sin]
+        default: cos_sin
+        description: heading as (cos th, sin th), 6N features, or raw th (5N, paper-literal)
+      reference:
+        enum: [midway, twelve_oclock]
+        default: midway
+        description: >-
+          direction the counter-clockwise order starts from: midway = polar angle pi/N, between
+          slot 0 and slot 1 (no start can cross it); twelve_oclock = the paper's example
   training:
     type: object
     additionalProperties: false
@@ -160,6 +178,27 @@ properties:
       n_candidates: {type: integer, minimum: 1}
       n_bootstrap: {type: integer, minimum: 10}
       confidence: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+  protocol_study:
+    type: object
+    additionalProperties: false
+    description: >-
+      the exact expected-random p_s of every evaluation cell under each protocol reading, beside
+      the paper's random rows (no model needed); tables/protocol_study.csv and a figure
+    default: {n_runs: 1000, protocols: [region, jittered, box_jitter]}
+    required: [n_runs, protocols]
+    properties:
+      n_runs:
+        type: integer
+        minimum: 1
+        default: 1000
+        description: runs per (setting, N, N_fixed) cell and reading (each simulates L candidates)
+      protocols:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [region, jittered, box_jitter]}
+        default: [region, jittered, box_jitter]
+        description: readings of scenario.protocol to compare
   mlflow:
     type: object
     additionalProperties: false

@@ -29,7 +29,8 @@ def main(logger):
                 p.evaluation["n_runs"], p.evaluation["n_candidates"])
     metrics, timing, runs = evaluate_cell(w.setting, n, n_fixed, p.seed, model, grid, sim,
                                           scenario, p.evaluation, p.heading_encoding,
-                                          threads=snakemake.threads, progress=logger.info)
+                                          threads=snakemake.threads, progress=logger.info,
+                                          reference=p.reference)
     with atomic_path(snakemake.output.runs, suffix=".npz") as tmp:
         with open(tmp, "wb") as handle:
             np.savez(handle, **runs)

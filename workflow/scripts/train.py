@@ -20,7 +20,8 @@ def main(logger):
     seed = integer_seed(p.seed, STAGE_TRAINING, w.setting, n, MODEL_KINDS.index(p.kind))
     logger.info("training %s for %s N=%d on %d runs (success rate %.3f)", p.kind, w.setting, n,
                 len(df), df["label"].mean())
-    model, report = train_classifier(df, n, p.kind, p.training, p.heading_encoding, seed)
+    model, report = train_classifier(df, n, p.kind, p.training, p.heading_encoding, seed,
+                                     reference=p.reference)
     save_model(model, snakemake.output.model)
     report["setting"] = w.setting
     write_json_atomic(snakemake.output.report, report)

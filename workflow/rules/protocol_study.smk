@@ -1,0 +1,63 @@
+# The protocol study (docs/method.md, "Evaluation protocol"): the exact expected-random p_s of
+# every cell under each reading of scenario.protocol, beside the paper's random rows. No model:
+# it needs only the value grids. One job per (setting, reading), then one table and one figure.
+
+
+wildcard_constraints:
+    protocol="region|jittered|box_jitter",
+
+
+localrules:
+    protocol_study,
+    fig_protocol_study,
+
+
+rule protocol_study_part:
+    input:
+        grid=f"{OUT}/value_grids/{{setting}}.npz",
+    output:
+        part=f"{OUT}/protocol_study/{{setting}}/{{protocol}}.csv",
+    log:
+        f"{OUT}/logs/protocol_study/{{setting}}/{{protocol}}.log",
+    params:
+        seed=config["seed"],
+        n_vehicles=NS,
+        n_runs=PROTOCOL_STUDY["n_runs"],
+        n_candidates=config["evaluation"]["n_candidates"],
+        simulation=lambda w: simulation_params(w.setting),
+        scenario=canonical({**config["scenario"], **config["candidates"]}),
+        code=code_hash(*SIM_CODE, "online", "protocol_study"),
+    threads: config["simulation"]["threads"]
+    script:
+        "../scripts/protocol_study.py"
+
+
+rule protocol_study:
+    input:
+        parts=expand(f"{OUT}/protocol_study/{{setting}}/{{protocol}}.csv", setting=SETTINGS,
+                     protocol=PROTOCOL_STUDY["protocols"]),
+    output:
+        table=f"{OUT}/tables/protocol_study.csv",
+        summary=f"{OUT}/tables/protocol_study_summary.csv",
+    log:
+        f"{OUT}/logs/protocol_study/tables.log",
+    params:
+        code=code_hash("protocol_study", "evaluation"),
+    script:
+        "../scripts/protocol_study.py"
+
+
+rule fig_protocol_study:
+    input:
+        table=rules.protocol_study.output.table,
+    output:
+        report(f"{OUT}/figures/protocol_study.png", caption="../report/protocol_study.rst",
+               category="Evaluation", subcategory="protocol study"),
+    log:
+        f"{OUT}/logs/figures/protocol_study.log",
+    params:
+        default_protocol=config["scenario"].get("protocol", "region"),
+        n_vehicles=NS,
+        code=code_hash("protocol_study"),
+    script:
+        "../scripts/protocol_study.py"
