@@ -1,11 +1,18 @@
 """Feature map: counter-clockwise order from the reference (midway or twelve o'clock), no start
 across the cut, relabelling invariance, ties."""
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pytest
+import yaml
 
 from safeinit import features as ft
 from safeinit import scenarios as sc
+
+
+CONFIG = Path(__file__).resolve().parents[1] / "config.yaml"
 
 
 def states_at(points, headings=None):
@@ -90,7 +97,8 @@ def test_no_start_can_cross_the_midway_cut(protocol, n):
     (proposed start and candidate each up to a box from the last) reaches twice the box and
     reaches the cut at N = 4 and crosses it from N = 5 on: its starts are only studied, never
     scored by a model."""
-    params = sc.ScenarioParams(protocol=protocol)
+    configured = sc.ScenarioParams.from_config(yaml.safe_load(CONFIG.read_text()))
+    params = dataclasses.replace(configured, protocol=protocol)
     offset = params.max_angular_offset(n)
     if protocol == "box_jitter" and n >= 4:
         assert offset >= np.pi / n - 1e-12
