@@ -151,9 +151,10 @@ def plot_study(table: pd.DataFrame, path, default_protocol: str | None = None,
             if j == 0:
                 ax.set_ylabel("random p_s (%)")
             ax.grid(alpha=0.3)
-    axes[0][-1].legend(fontsize=7, loc="lower left")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
     fig.suptitle("Expected-random success per protocol reading vs the paper's random rows")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
