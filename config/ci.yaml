@@ -17,6 +17,7 @@ training:
   mlp: {hidden_units: {"3": 8, "4": 10}, epochs: 10, batch_size: 64}
   gbm: {n_estimators: 20, max_depth: 2}
 evaluation: {n_runs: 20, n_candidates: 4, n_bootstrap: 200}
+protocol_study: {n_runs: 5}
 mlflow:
   tracking_uri: sqlite:///results/ci/mlflow/mlflow.db
   experiment: safeinit-ci

@@ -1,5 +1,6 @@
 # config/ci.yaml as it was written out in full (every key restated) before it became a `base:`
-# variant of config.yaml; tests/test_config.py checks that both give the same validated config.
+# variant of config.yaml, with the keys added since (protocol, feature reference, protocol study);
+# tests/test_config.py checks that both give the same validated config.
 output_dir: results/ci
 seed: 7
 settings:
@@ -24,12 +25,12 @@ safety:
   objective_order: keep_first
   prefer_positive_avoider: false
 scenario: {base_radius: 10.0, radius_per_vehicle: 2.0, origin_jitter_xy: 1.0,
-           origin_jitter_heading: 0.3141592653589793}
+           origin_jitter_heading: 0.3141592653589793, protocol: region}
 candidates: {box_xy: 3.0, box_heading: 0.6283185307179586}
 data:
   runs: {"3": 200, "4": 300}
   runs_per_shard: 150
-features: {heading_encoding: raw}
+features: {heading_encoding: cos_sin, reference: midway}
 training:
   models: [mlp, logistic, gbm]
   validation_fraction: 0.2
@@ -47,6 +48,7 @@ evaluation:
   n_candidates: 4
   n_bootstrap: 200
   confidence: 0.95
+protocol_study: {n_runs: 5, protocols: [region, jittered, box_jitter]}
 mlflow:
   tracking_uri: sqlite:///results/ci/mlflow/mlflow.db
   experiment: safeinit-ci

@@ -188,14 +188,23 @@ properties:
         default: 2.0
       origin_jitter_xy:
         $ref: "#/$defs/nonneg"
-        description: uniform +- jitter of the original proposed start's position [m]
+        description: uniform +- jitter of the proposed start's position around its slot, used by protocol jittered only [m]
         default: 1.0
       origin_jitter_heading:
         type: number
         minimum: 0
         maximum: 3.141592653589793
-        description: uniform +- jitter of the original proposed start's heading, pi/10 [rad]
+        description: uniform +- jitter of the proposed start's heading, pi/10, used by protocol jittered only [rad]
         default: 0.3141592653589793
+      protocol:
+        enum: [region, jittered, box_jitter]
+        default: region
+        description: >-
+          reading of the evaluation protocol (docs/method.md, "Evaluation protocol"): region =
+          proposed start uniform in the box around the slot, candidates in the box around the
+          slot; jittered = proposed start slot + origin jitter, candidates in the box around it;
+          box_jitter = proposed start uniform in the box around the slot, candidates in the box
+          around it. Training data are region draws in every reading.
   candidates:
     type: object
     additionalProperties: false
@@ -235,8 +244,14 @@ properties:
     properties:
       heading_encoding:
         enum: [raw, cos_sin]
-        description: raw (th) or cos_sin (cos th, sin th)
-        default: raw
+        default: cos_sin
+        description: heading as (cos th, sin th), 6N features, or raw th (5N, paper-literal)
+      reference:
+        enum: [midway, twelve_oclock]
+        default: midway
+        description: >-
+          direction the counter-clockwise order starts from: midway = polar angle pi/N, between
+          slot 0 and slot 1 (no start can cross it); twelve_oclock = the paper's example
   training:
     type: object
     additionalProperties: false
@@ -346,6 +361,26 @@ properties:
         exclusiveMaximum: 1
         description: level of every interval
         default: 0.95
+  protocol_study:
+    type: object
+    additionalProperties: false
+    description: >-
+      the exact expected-random p_s of every evaluation cell under each protocol reading, beside
+      the paper's random rows (no model needed); tables/protocol_study.csv and a figure
+    required: [n_runs, protocols]
+    properties:
+      n_runs:
+        type: integer
+        minimum: 1
+        default: 1000
+        description: runs per (setting, N, N_fixed) cell and reading (each simulates L candidates)
+      protocols:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [region, jittered, box_jitter]}
+        default: [region, jittered, box_jitter]
+        description: readings of scenario.protocol to compare
   mlflow:
     type: object
     additionalProperties: false
