@@ -1,16 +1,44 @@
-# Figures, gathered by `snakemake --report report.html`.
+# Figures and report tables, gathered by `snakemake --report report.html`.
 FIG_RUNS = 3  # runs shown in the chosen-starts figure
+
+
+report: "../report/workflow.rst"
 
 
 def figure_targets():
     targets = []
     for setting in SETTINGS:
-        targets += [f"{OUT}/figures/{setting}/value_grid.png", f"{OUT}/figures/{setting}/success.png"]
+        targets += [f"{OUT}/figures/{setting}/value_grid.png", f"{OUT}/figures/{setting}/success.png",
+                    f"{OUT}/report/{setting}_paper_layout.html"]
         for n in NS:
             targets += [f"{OUT}/figures/{setting}/N{n}/chosen_starts.png",
                         f"{OUT}/figures/{setting}/N{n}/snapshots.png",
                         f"{OUT}/figures/{setting}/N{n}/roc.png"]
     return targets
+
+
+# Figures are cheap: they run on the submitting node, not as cluster jobs.
+localrules:
+    report_table,
+    fig_value_grid,
+    fig_success,
+    fig_chosen_starts,
+    fig_snapshots,
+    fig_roc,
+
+
+rule report_table:
+    input:
+        paper_layout=f"{OUT}/tables/{{setting}}_paper_layout.csv",
+    output:
+        report(f"{OUT}/report/{{setting}}_paper_layout.html", caption="../report/paper_layout.rst",
+               category="Tables", subcategory="{setting}"),
+    log:
+        f"{OUT}/logs/report/{{setting}}_paper_layout.log",
+    params:
+        code=code_hash("report_tables", "evaluation", "io"),
+    script:
+        "../scripts/report_table.py"
 
 
 rule fig_value_grid:
@@ -53,6 +81,7 @@ rule fig_chosen_starts:
         f"{OUT}/logs/figures/{{setting}}/N{{n}}/chosen_starts.log",
     params:
         n_runs=FIG_RUNS,
+        setting=lambda w: setting_params(w.setting),
         code=code_hash("figures"),
     script:
         "../scripts/figures.py"

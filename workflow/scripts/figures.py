@@ -21,13 +21,8 @@ def load_runs(path):
         raise DataFileError(f"{path}: not a readable evaluation file ({exc})") from exc
 
 
-def showcase_runs(runs, count):
-    """Runs where learned succeeded and random failed first, then any others."""
-    r = np.arange(len(runs["learned_choice"]))
-    ok_l = runs["success"][r, runs["learned_choice"]]
-    ok_r = runs["success"][r, runs["random_choice"]]
-    order = np.concatenate([r[ok_l & ~ok_r], r[~(ok_l & ~ok_r)]])
-    return [int(i) for i in order[:count]]
+def setting_label(setting, params):
+    return f"{setting} (v = {params['speed']:g} m/s, R_c = {params['danger_radius']:g} m)"
 
 
 def main(logger):
@@ -42,7 +37,8 @@ def main(logger):
         figures.success_by_cell(cells, out, f"{w.setting}: success rate per cell")
     elif rule == "fig_chosen_starts":
         runs = load_runs(snakemake.input.runs)
-        figures.chosen_starts(runs, showcase_runs(runs, snakemake.params.n_runs), out)
+        figures.chosen_starts(runs, figures.showcase_runs(runs, snakemake.params.n_runs), out,
+                              setting_label(w.setting, snakemake.params.setting))
     elif rule == "fig_snapshots":
         from safeinit.datasets import simulation_config
         from safeinit.simulator import SimulationParams, simulate
@@ -52,12 +48,26 @@ def main(logger):
         grid = load_value_grid(snakemake.input.grid)
         sim = SimulationParams.from_config(simulation_config(snakemake.params.simulation, w.setting),
                                            w.setting)
-        r = showcase_runs(runs, 1)[0]
-        rows = []
-        for label, choice in (("learned", runs["learned_choice"][r]), ("random", runs["random_choice"][r])):
-            start = runs["candidates"][r, choice][None]
-            rows.append((label, simulate(start, runs["goals"][r][None], grid, sim, record=True)))
-        figures.snapshots(rows, sim.danger_radius, sim.dt, out, f"{w.setting} N={w.n}, run {r}")
+        r = figures.showcase_runs(runs, 1, random_failure="violation")[0]
+
+        def replay(run, choice):
+            start = runs["candidates"][run, choice][None]
+            return simulate(start, runs["goals"][run][None], grid, sim, record=True)
+
+        rows = [(f"{name} choice", replay(r, runs[f"{name}_choice"][r]))
+                for name in ("learned", "random")]
+        timeouts = figures.timeout_runs(runs, "random")
+        convoy = None
+        if timeouts:
+            t = timeouts[0]
+            convoy = (f"run {t}, random choice", replay(t, runs["random_choice"][t]),
+                      runs["goals"][t])
+        outcome = figures.outcome_text(runs["success"][r, runs["random_choice"][r]],
+                                       runs["violations"][r, runs["random_choice"][r]])
+        title = (f"{setting_label(w.setting, snakemake.params.simulation)}, N = {w.n}, "
+                 f"N_fixed = 0: run {r} (random choice: {outcome})")
+        figures.snapshots(rows, runs["goals"][r], sim.danger_radius, sim.dt, out, title,
+                          convoy=convoy, turn_radius=sim.speed / sim.max_turn_rate)
     elif rule == "fig_roc":
         reports = [read_json(p) for p in snakemake.input.reports]
         figures.roc_curves(reports, out, f"{w.setting} N={w.n}: validation ROC")
