@@ -198,23 +198,26 @@ def roc_curves(reports, path, title):
 
 
 def success_by_cell(long_df, path, title):
-    """``p_s`` of learned, random, expected-random and oracle per (N, N_fixed) with intervals."""
-    strategies = ["learned", "random", "expected_random", "oracle"]
+    """``p_s`` of learned, random, expected-random and oracle per (N, N_fixed) with intervals;
+    learned and random in the colours of the chosen-starts figure."""
+    strategies = {"learned": LEARNED_STYLE["color"], "random": RANDOM_STYLE["color"],
+                  "expected_random": "lightsalmon", "oracle": "0.6"}
     labels = [f"N={n}\nfix {f}" for n, f in zip(long_df["n_vehicles"], long_df["n_fixed"])]
     x = np.arange(len(long_df))
     width = 0.2
-    fig, ax = plt.subplots(figsize=(max(6, 0.9 * len(x)), 4))
-    for s, strategy in enumerate(strategies):
+    fig, ax = plt.subplots(figsize=(max(6, 0.9 * len(x)), 4.4))
+    for s, (strategy, color) in enumerate(strategies.items()):
         mid = long_df[f"{strategy}_p_s"].to_numpy(dtype=float)
         lo = long_df[f"{strategy}_p_s_low"].to_numpy(dtype=float)
         hi = long_df[f"{strategy}_p_s_high"].to_numpy(dtype=float)
-        ax.bar(x + (s - 1.5) * width, mid, width, label=strategy.replace("_", " "),
+        ax.bar(x + (s - 1.5) * width, mid, width, label=strategy.replace("_", " "), color=color,
                yerr=np.vstack([mid - lo, hi - mid]), capsize=2)
     ax.set_xticks(x, labels, fontsize=8)
+    ax.set_xlabel("cell: number of vehicles N, fixed vehicles N_fixed")
     ax.set_ylabel("success rate p_s (%)")
     ax.set_ylim(0, 105)
     ax.set_title(title)
-    ax.legend(fontsize=8, ncol=4, loc="lower center")
+    ax.legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     _save(fig, path)
 
 
