@@ -31,6 +31,10 @@ OUT = config["output_dir"]
 SETTINGS = sorted(config["settings"])
 NS = sorted(config["n_vehicles"])
 PKG = Path(workflow.basedir) / "src" / "safeinit"
+# The software environment of all rules, the pinned pip requirements of environment.txt (path
+# relative to workflow/rules/). Each of them declares it with `conda:` then `CONDA_ENV` on the next
+# line; a new rule gets the same two lines (snakemake --lint checks).
+CONDA_ENV = "../envs/safeinit.yaml"
 
 
 wildcard_constraints:
@@ -94,4 +98,53 @@ def all_targets():
             for model in config["training"]["models"]:
                 targets.append(f"{OUT}/models/{setting}/N{n}/{model}.mlflow.json")
     targets += figure_targets()
+    return targets
+
+
+# Helpers of the rule files (snakemake --lint wants functions apart from rules).
+
+
+# data.smk
+def shard_range(wildcards):
+    per = config["data"]["runs_per_shard"]
+    start = int(wildcards.shard) * per
+    return [start, min(start + per, config["data"]["runs"][wildcards.n])]
+
+
+# training.smk
+MODEL_SUFFIX = {"mlp": ".pt", "logistic": ".skops", "gbm": ".skops"}
+
+
+def model_file(setting, n, kind):
+    return f"{OUT}/models/{setting}/N{n}/{kind}{MODEL_SUFFIX[kind]}"
+
+
+def training_params(kind, n):
+    """Only what shapes a (kind, N) model: another N's hidden size reruns nothing here."""
+    tr = config["training"]
+    section = dict(tr[kind])
+    if kind == "mlp":
+        section["hidden_units"] = {str(n): section["hidden_units"][str(n)]}
+    return canonical({"validation_fraction": tr["validation_fraction"], kind: section})
+
+
+# evaluation.smk
+def cells(setting):
+    return [(n, f) for n in NS for f in range(n)]
+
+
+def cell_file(setting, n, f, kind="json"):
+    return f"{OUT}/evaluation/{setting}/N{n}/fixed{f}.{kind}"
+
+
+# figures.smk
+def figure_targets():
+    targets = []
+    for setting in SETTINGS:
+        targets += [f"{OUT}/figures/{setting}/value_grid.png", f"{OUT}/figures/{setting}/success.png",
+                    f"{OUT}/report/{setting}_paper_layout.html"]
+        for n in NS:
+            targets += [f"{OUT}/figures/{setting}/N{n}/chosen_starts.png",
+                        f"{OUT}/figures/{setting}/N{n}/snapshots.png",
+                        f"{OUT}/figures/{setting}/N{n}/roc.png"]
     return targets

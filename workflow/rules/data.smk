@@ -2,12 +2,6 @@
 # seed and the run index alone, so a shard's content never depends on the shard count or cores.
 
 
-def shard_range(wildcards):
-    per = config["data"]["runs_per_shard"]
-    start = int(wildcards.shard) * per
-    return [start, min(start + per, config["data"]["runs"][wildcards.n])]
-
-
 rule data_shard:
     input:
         grid=f"{OUT}/value_grids/{{setting}}.npz",
@@ -25,5 +19,7 @@ rule data_shard:
         grid=lambda w: grid_params(w.setting),
         code=code_hash(*SIM_CODE),
     threads: config["simulation"]["threads"]
+    conda:
+        CONDA_ENV
     script:
         "../scripts/data_shard.py"

@@ -2,14 +2,6 @@
 # MLflow evaluation run per (setting, N).
 
 
-def cells(setting):
-    return [(n, f) for n in NS for f in range(n)]
-
-
-def cell_file(setting, n, f, kind="json"):
-    return f"{OUT}/evaluation/{setting}/N{n}/fixed{f}.{kind}"
-
-
 localrules:
     tables,
     track_evaluation,
@@ -33,6 +25,8 @@ rule evaluate_cell:
         heading_encoding=config["features"]["heading_encoding"],
         code=code_hash(*EVAL_CODE, "online"),
     threads: config["simulation"]["threads"]
+    conda:
+        CONDA_ENV
     script:
         "../scripts/evaluate_cell.py"
 
@@ -51,6 +45,8 @@ rule tables:
     params:
         n_vehicles=NS,
         code=code_hash("evaluation"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/tables.py"
 
@@ -69,5 +65,7 @@ rule track_evaluation:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],
         evaluation=canonical(config["evaluation"]),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/track_evaluation.py"

@@ -5,18 +5,6 @@ FIG_RUNS = 3  # runs shown in the chosen-starts figure
 report: "../report/workflow.rst"
 
 
-def figure_targets():
-    targets = []
-    for setting in SETTINGS:
-        targets += [f"{OUT}/figures/{setting}/value_grid.png", f"{OUT}/figures/{setting}/success.png",
-                    f"{OUT}/report/{setting}_paper_layout.html"]
-        for n in NS:
-            targets += [f"{OUT}/figures/{setting}/N{n}/chosen_starts.png",
-                        f"{OUT}/figures/{setting}/N{n}/snapshots.png",
-                        f"{OUT}/figures/{setting}/N{n}/roc.png"]
-    return targets
-
-
 # Figures are cheap: they run on the submitting node, not as cluster jobs.
 localrules:
     report_table,
@@ -37,6 +25,8 @@ rule report_table:
         f"{OUT}/logs/report/{{setting}}_paper_layout.log",
     params:
         code=code_hash("report_tables", "evaluation", "io"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/report_table.py"
 
@@ -52,6 +42,8 @@ rule fig_value_grid:
     params:
         threshold=max(config["safety"]["threshold"]),
         code=code_hash("figures"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/figures.py"
 
@@ -66,6 +58,8 @@ rule fig_success:
         f"{OUT}/logs/figures/{{setting}}/success.log",
     params:
         code=code_hash("figures"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/figures.py"
 
@@ -83,6 +77,8 @@ rule fig_chosen_starts:
         n_runs=FIG_RUNS,
         setting=lambda w: setting_params(w.setting),
         code=code_hash("figures"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/figures.py"
 
@@ -100,6 +96,8 @@ rule fig_snapshots:
     params:
         simulation=lambda w: simulation_params(w.setting),
         code=code_hash("figures", *SIM_CODE),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/figures.py"
 
@@ -115,5 +113,7 @@ rule fig_roc:
         f"{OUT}/logs/figures/{{setting}}/N{{n}}/roc.log",
     params:
         code=code_hash("figures"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/figures.py"

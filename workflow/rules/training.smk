@@ -1,22 +1,6 @@
 # Step 3: a classifier of success per (setting, N, model), then its MLflow run and registered
 # version. Training is plain compute (cluster-friendly); writing to the MLflow store happens in
 # local rules after a store-creation rule, so no two processes ever create the database at once.
-MODEL_SUFFIX = {"mlp": ".pt", "logistic": ".skops", "gbm": ".skops"}
-
-
-def model_file(setting, n, kind):
-    return f"{OUT}/models/{setting}/N{n}/{kind}{MODEL_SUFFIX[kind]}"
-
-
-def training_params(kind, n):
-    """Only what shapes a (kind, N) model: another N's hidden size reruns nothing here."""
-    tr = config["training"]
-    section = dict(tr[kind])
-    if kind == "mlp":
-        section["hidden_units"] = {str(n): section["hidden_units"][str(n)]}
-    return canonical({"validation_fraction": tr["validation_fraction"], kind: section})
-
-
 localrules:
     mlflow_store,
     track_training,
@@ -30,6 +14,8 @@ rule mlflow_store:
     params:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],
+    conda:
+        CONDA_ENV
     script:
         "../scripts/mlflow_store.py"
 
@@ -55,6 +41,8 @@ for _kind in MODEL_SUFFIX:
             heading_encoding=config["features"]["heading_encoding"],
             code=code_hash(*TRAIN_CODE, "training"),
         threads: config["training"]["mlp"]["torch_threads"]
+        conda:
+            CONDA_ENV
         script:
             "../scripts/train.py"
 
@@ -78,5 +66,7 @@ rule track_training:
             "features": config["features"], "data": {"runs": config["data"]["runs"][w.n]},
             "simulation": simulation_params(w.setting), "value_grid": grid_params(w.setting),
             "scenario": config["scenario"], "candidates": config["candidates"]}),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/track_training.py"

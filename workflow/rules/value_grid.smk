@@ -12,5 +12,7 @@ rule value_grid:
         grid=lambda w: grid_params(w.setting),
         code=code_hash(*GRID_CODE),
     threads: config["value_grid"]["threads"]
+    conda:
+        CONDA_ENV
     script:
         "../scripts/value_grid.py"
