@@ -54,7 +54,7 @@ def _ensure_installed():
         pytest.skip("slurm-wlm/munge missing and not root: cannot apt-get install them")
     env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
     for cmd in (["apt-get", "update", "-q"],
-                ["apt-get", "install", "-y", "-q", "slurm-wlm", "munge"]):
+                ["apt-get", "install", "-y", "-q", "-o", "DPkg::Lock::Timeout=300", "slurm-wlm", "munge"]):
         proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
         assert proc.returncode == 0, f"{' '.join(cmd)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
 
