@@ -8,8 +8,9 @@ module's tests end, also on failure. The one file outside that directory is the 
 itself, at SLURM's default path ``/etc/slurm/slurm.conf``: the plugin's job step drops
 ``SLURM_CONF`` from the environment of its nested ``srun``, which then reads the default path
 (as on a real cluster). The fixture writes it only where no other ``slurm.conf`` exists (one of
-its own, left by a killed run, is replaced) and removes it at the end. The cluster has no accounting (no slurmdbd), one node with
-this machine's CPUs and a partition ``normal``, the name ``profiles/slurm`` uses.
+its own, left by a killed run, is replaced) and removes it at the end. The cluster has no
+accounting (no slurmdbd), one node with this machine's CPUs and a partition ``normal``, the name
+``profiles/slurm`` uses.
 
 The test runs ``snakemake --workflow-profile profiles/slurm --configfile config/ci.yaml`` (the
 README's command; the profile is used unchanged), then checks that the tables reproduce
@@ -41,7 +42,8 @@ CONF_MARK = "# written by safeinit tests/test_slurm.py (removed when the test en
 REMOTE_RULES = {"value_grid", "data_shard", "train_mlp", "train_logistic", "train_gbm",
                 "evaluate_cell"}
 LOCAL_RULES = {"all", "mlflow_store", "track_training", "track_evaluation", "tables",
-               "report_table", "fig_value_grid", "fig_success", "fig_chosen_starts", "fig_snapshots", "fig_roc"}
+               "report_table", "fig_value_grid", "fig_success", "fig_chosen_starts",
+               "fig_snapshots", "fig_roc"}
 
 pytestmark = pytest.mark.slow
 
@@ -53,10 +55,12 @@ def _ensure_installed():
     if os.geteuid() != 0:
         pytest.skip("slurm-wlm/munge missing and not root: cannot apt-get install them")
     env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
+    lock = ["-o", "DPkg::Lock::Timeout=300"]
     for cmd in (["apt-get", "update", "-q"],
-                ["apt-get", "install", "-y", "-q", "-o", "DPkg::Lock::Timeout=300", "slurm-wlm", "munge"]):
-        proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
-        assert proc.returncode == 0, f"{' '.join(cmd)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
+                ["apt-get", "install", "-y", "-q", *lock, "slurm-wlm", "munge"]):
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+        assert proc.returncode == 0, (f"{' '.join(cmd)} failed:\n{proc.stdout[-2000:]}\n"
+                                      f"{proc.stderr[-2000:]}")
 
 
 def _free_port():
@@ -200,7 +204,8 @@ def slurm_cluster(tmp_path_factory):
         conf = str(SYSTEM_CONF)
         cluster.start("slurmctld", ["slurmctld", "-D", "-i", "-f", conf])
         cluster.start("slurmd", ["slurmd", "-D", "-N", "localhost", "-f", conf])
-        logs = [root / "log" / n for n in ("slurmctld.out", "slurmd.out", "slurmctld.log", "slurmd.log")]
+        logs = [root / "log" / n
+                for n in ("slurmctld.out", "slurmd.out", "slurmctld.log", "slurmd.log")]
         _wait_for(lambda: cluster.run("sinfo", "-h", "-o", "%T").stdout.strip() == "idle",
                   "slurm node", 60, logs)
         yield cluster
@@ -209,7 +214,8 @@ def slurm_cluster(tmp_path_factory):
 
 
 def _run_snakemake(cluster, workdir, *args, timeout=1500):
-    """Snakemake in its own process group; on a timeout SIGINT (cancels its SLURM jobs), then kill."""
+    """Snakemake in its own process group; on a timeout SIGINT (it cancels its SLURM jobs), then
+    SIGKILL."""
     cmd = [str(SNAKEMAKE), "-s", str(REPO / "Snakefile"), "-d", str(workdir), *args]
     env = dict(cluster.env, MLFLOW_DISABLE_TELEMETRY="true")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
