@@ -2,14 +2,6 @@
 # MLflow evaluation run per (setting, N).
 
 
-def cells(setting):
-    return [(n, f) for n in NS for f in range(n)]
-
-
-def cell_file(setting, n, f, kind="json"):
-    return f"{OUT}/evaluation/{setting}/N{n}/fixed{f}.{kind}"
-
-
 localrules:
     tables,
     track_evaluation,
@@ -36,6 +28,8 @@ rule evaluate_cell:
         reference=config["features"].get("reference", "midway"),
         code=code_hash(*EVAL_CODE, "online"),
     threads: config["simulation"]["threads"]
+    conda:
+        CONDA_ENV
     script:
         "../scripts/evaluate_cell.py"
 
@@ -56,6 +50,8 @@ rule tables:
     params:
         n_vehicles=NS,
         code=code_hash("evaluation"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/tables.py"
 
@@ -76,5 +72,7 @@ rule track_evaluation:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],
         evaluation=canonical(config["evaluation"]),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/track_evaluation.py"

@@ -1,16 +1,34 @@
-# Figures, gathered by `snakemake --report report.html`.
+# Figures and report tables, gathered by `snakemake --report report.html`.
 FIG_RUNS = 3  # runs shown in the chosen-starts figure
 
 
-def figure_targets():
-    targets = []
-    for setting in SETTINGS:
-        targets += [f"{OUT}/figures/{setting}/value_grid.png", f"{OUT}/figures/{setting}/success.png"]
-        for n in NS:
-            targets += [f"{OUT}/figures/{setting}/N{n}/chosen_starts.png",
-                        f"{OUT}/figures/{setting}/N{n}/snapshots.png",
-                        f"{OUT}/figures/{setting}/N{n}/roc.png"]
-    return targets
+report: "../report/workflow.rst"
+
+
+# Figures are cheap: they run on the submitting node, not as cluster jobs.
+localrules:
+    report_table,
+    fig_value_grid,
+    fig_success,
+    fig_chosen_starts,
+    fig_snapshots,
+    fig_roc,
+
+
+rule report_table:
+    input:
+        paper_layout=f"{OUT}/tables/{{setting}}_paper_layout.csv",
+    output:
+        report(f"{OUT}/report/{{setting}}_paper_layout.html", caption="../report/paper_layout.rst",
+               category="Tables", subcategory="{setting}"),
+    log:
+        f"{OUT}/logs/report/{{setting}}_paper_layout.log",
+    params:
+        code=code_hash("report_tables", "evaluation", "io"),
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/report_table.py"
 
 
 rule fig_value_grid:
@@ -26,6 +44,8 @@ rule fig_value_grid:
     params:
         threshold=max(config["safety"]["threshold"]),
         code=code_hash("figures"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/figures.py"
 
@@ -42,6 +62,8 @@ rule fig_success:
         f"{OUT}/benchmarks/figures/{{setting}}/success.tsv"
     params:
         code=code_hash("figures"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/figures.py"
 
@@ -59,7 +81,10 @@ rule fig_chosen_starts:
         f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/chosen_starts.tsv"
     params:
         n_runs=FIG_RUNS,
+        setting=lambda w: setting_params(w.setting),
         code=code_hash("figures"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/figures.py"
 
@@ -79,6 +104,8 @@ rule fig_snapshots:
     params:
         simulation=lambda w: simulation_params(w.setting),
         code=code_hash("figures", *SIM_CODE),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/figures.py"
 
@@ -96,5 +123,7 @@ rule fig_roc:
         f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/roc.tsv"
     params:
         code=code_hash("figures"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/figures.py"

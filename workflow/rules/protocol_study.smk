@@ -28,6 +28,8 @@ rule protocol_study_part:
         scenario=canonical({**config["scenario"], **config["candidates"]}),
         code=code_hash(*SIM_CODE, "online", "protocol_study"),
     threads: config["simulation"]["threads"]
+    conda:
+        CONDA_ENV
     script:
         "../scripts/protocol_study.py"
 
@@ -43,6 +45,8 @@ rule protocol_study:
         f"{OUT}/logs/protocol_study/tables.log",
     params:
         code=code_hash("protocol_study", "evaluation"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/protocol_study.py"
 
@@ -59,5 +63,7 @@ rule fig_protocol_study:
         default_protocol=config["scenario"].get("protocol", "region"),
         n_vehicles=NS,
         code=code_hash("protocol_study"),
+    conda:
+        CONDA_ENV
     script:
         "../scripts/protocol_study.py"
