@@ -82,3 +82,23 @@ evaluation:
 mlflow:
   tracking_uri: sqlite:///results/mlflow/mlflow.db
   experiment: safeinit
+
+three_vehicle_check:            # the controller's three-vehicle guarantee (tables/three_vehicle_check.csv)
+  runs: 32000                   # hard three-vehicle runs per setting: 35-40% are eligible (>= 10 000)
+  start_value_above: 1.5        # eligible: every pairwise V above this at t = 0 (m)
+  confidence: 0.95              # one-sided Clopper-Pearson upper bound on the violation rate
+  variants:                     # each overrides safety.* and optionally simulation.dt
+    default: {description: "the configured controller"}
+    prefer_positive:
+      description: "prefer avoiders with V > 0 against their partner"
+      safety: {prefer_positive_avoider: true}
+    levels:
+      description: "safety levels (1.5, 3.0)"
+      safety: {threshold: [1.5, 3.0]}
+    levels_prefer_positive:
+      description: "safety levels (1.5, 3.0) and prefer_positive_avoider"
+      safety: {threshold: [1.5, 3.0], prefer_positive_avoider: true}
+    dt_005_prefer_positive:
+      description: "time step 0.05 s and prefer_positive_avoider"
+      safety: {prefer_positive_avoider: true}
+      simulation: {dt: 0.05}

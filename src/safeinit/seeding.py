@@ -12,6 +12,8 @@ import numpy as np
 STAGE_DATA = 1        # training-data simulations
 STAGE_EVALUATION = 2  # evaluation runs
 STAGE_TRAINING = 3    # model initialisation, data split
+STAGE_THREE_VEHICLE = 4  # the three-vehicle check of the controller (three_vehicle.py)
+STAGE_L_SWEEP = 5     # the random choice of the L sweep (l_sweep.py)
 
 
 def setting_id(name):

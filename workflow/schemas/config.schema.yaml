@@ -167,3 +167,87 @@ properties:
     properties:
       tracking_uri: {type: string, pattern: "^sqlite:///"}
       experiment: {type: string, minLength: 1}
+  three_vehicle_check:
+    description: >-
+      The three-vehicle check of the controller (safeinit.three_vehicle): hard three-vehicle runs
+      per setting, simulated under every variant; writes tables/three_vehicle_check.csv. Left out,
+      the check is not run.
+    type: object
+    additionalProperties: false
+    required: [runs, start_value_above, confidence, variants]
+    default:
+      runs: 32000
+      start_value_above: 1.5
+      confidence: 0.95
+      variants: {default: {description: "the configured safety controller"}}
+    properties:
+      runs:
+        description: hard three-vehicle runs drawn per setting (about a third start at V <= 0, 35-40% are eligible)
+        type: integer
+        minimum: 1
+        default: 32000
+      start_value_above:
+        description: a run is eligible when every pairwise V at t = 0 is above this (m)
+        type: number
+        default: 1.5
+      confidence:
+        description: confidence of the one-sided Clopper-Pearson upper bound on the violation rate
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.95
+      variants:
+        description: >-
+          controller variants by name; each overrides keys of `safety` and optionally
+          `simulation.dt` of the configuration ({} is the configured controller)
+        type: object
+        minProperties: 1
+        propertyNames: {pattern: "^[A-Za-z0-9_]+$"}
+        default: {default: {description: "the configured safety controller"}}
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          properties:
+            description:
+              description: what the variant changes (for the reader; not used)
+              type: string
+              default: ""
+            safety:
+              description: overrides of `safety.*` (same keys and values as `safety`)
+              type: object
+              additionalProperties: false
+              default: {}
+              properties:
+                controller: {$ref: "#/properties/safety/properties/controller"}
+                threshold: {$ref: "#/properties/safety/properties/threshold"}
+                objective_order: {$ref: "#/properties/safety/properties/objective_order"}
+                prefer_positive_avoider: {type: boolean}
+            simulation:
+              description: override of `simulation.dt` (s)
+              type: object
+              additionalProperties: false
+              default: {}
+              properties:
+                dt: {$ref: "#/$defs/positive"}
+  l_sweep:
+    description: >-
+      The L sweep (safeinit.l_sweep): p_s of random, learned and oracle choice against the number
+      of candidates L on every evaluation cell, from one simulation of the largest L per cell;
+      writes tables/<setting>_l_sweep.csv and figures/<setting>/l_sweep.png. Left out, not run.
+    type: object
+    additionalProperties: false
+    required: [sizes, n_runs]
+    default: {sizes: [1, 2, 5, 10, 20, 50], n_runs: 200}
+    properties:
+      sizes:
+        description: candidate counts L (the largest is simulated; smaller ones are its prefixes)
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 1}
+        default: [1, 2, 5, 10, 20, 50]
+      n_runs:
+        description: runs per (setting, N, N_fixed) cell
+        type: integer
+        minimum: 1
+        default: 200

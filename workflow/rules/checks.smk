@@ -1,0 +1,79 @@
+# Checks beyond the paper's experiment: the controller's three-vehicle guarantee
+# (safeinit.three_vehicle) and the L sweep (safeinit.l_sweep).
+
+THREE_VEHICLE_CODE = ("dynamics", "value_grid", "assignment", "controller", "simulator",
+                      "scenarios", "seeding", "three_vehicle")
+
+
+def check_targets():
+    """The outputs of the checks that the configuration asks for (its sections present)."""
+    targets = []
+    if config.get("three_vehicle_check"):
+        targets.append(f"{OUT}/tables/three_vehicle_check.csv")
+    if config.get("l_sweep"):
+        for setting in SETTINGS:
+            targets += [f"{OUT}/tables/{setting}_l_sweep.csv",
+                        f"{OUT}/figures/{setting}/l_sweep.png"]
+    return targets
+
+
+rule three_vehicle_check:
+    input:
+        grids=expand(f"{OUT}/value_grids/{{setting}}.npz", setting=SETTINGS),
+    output:
+        table=f"{OUT}/tables/three_vehicle_check.csv",
+    log:
+        f"{OUT}/logs/three_vehicle_check.log",
+    benchmark:
+        f"{OUT}/benchmarks/three_vehicle_check.tsv"
+    params:
+        seed=config["seed"],
+        settings=SETTINGS,
+        simulation={s: simulation_params(s) for s in SETTINGS},
+        scenario=canonical({**config["scenario"], **config["candidates"]}),
+        check=canonical(config.get("three_vehicle_check", {})),
+        code=code_hash(*THREE_VEHICLE_CODE),
+    threads: config["simulation"]["threads"]
+    script:
+        "../scripts/three_vehicle_check.py"
+
+
+L_SWEEP_CODE = EVAL_CODE + ("online", "l_sweep")
+
+
+rule l_sweep_cell:
+    input:
+        grid=f"{OUT}/value_grids/{{setting}}.npz",
+        model=lambda w: model_file(w.setting, w.n, config["evaluation"]["model"]),
+    output:
+        rows=f"{OUT}/l_sweep/{{setting}}/N{{n}}/fixed{{fixed}}.json",
+    log:
+        f"{OUT}/logs/l_sweep/{{setting}}/N{{n}}/fixed{{fixed}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/l_sweep/{{setting}}/N{{n}}/fixed{{fixed}}.tsv"
+    params:
+        seed=config["seed"],
+        sweep=canonical(config.get("l_sweep", {})),
+        confidence=config["evaluation"]["confidence"],
+        simulation=lambda w: simulation_params(w.setting),
+        scenario=canonical({**config["scenario"], **config["candidates"]}),
+        heading_encoding=config["features"]["heading_encoding"],
+        code=code_hash(*L_SWEEP_CODE),
+    threads: config["simulation"]["threads"]
+    script:
+        "../scripts/l_sweep_cell.py"
+
+
+rule l_sweep_table:
+    input:
+        rows=lambda w: [f"{OUT}/l_sweep/{w.setting}/N{n}/fixed{f}.json" for n, f in cells(w.setting)],
+    output:
+        table=f"{OUT}/tables/{{setting}}_l_sweep.csv",
+        figure=report(f"{OUT}/figures/{{setting}}/l_sweep.png", caption="../report/l_sweep.rst",
+                      category="L sweep", subcategory="{setting}"),
+    log:
+        f"{OUT}/logs/l_sweep/{{setting}}/table.log",
+    params:
+        code=code_hash("l_sweep", "io"),
+    script:
+        "../scripts/l_sweep_table.py"

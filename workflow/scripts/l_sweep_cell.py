@@ -1,0 +1,34 @@
+"""Rule l_sweep_cell: success of random, learned and oracle choice against L on one cell."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(snakemake.scriptdir)))
+from _common import run_logged  # noqa: E402
+
+from safeinit.datasets import simulation_config  # noqa: E402
+from safeinit.io import write_json_atomic  # noqa: E402
+from safeinit.l_sweep import sweep_cell  # noqa: E402
+from safeinit.models import load_model  # noqa: E402
+from safeinit.scenarios import ScenarioParams  # noqa: E402
+from safeinit.simulator import SimulationParams  # noqa: E402
+from safeinit.value_grid import load_value_grid  # noqa: E402
+
+
+def main(logger):
+    w, p = snakemake.wildcards, snakemake.params
+    grid = load_value_grid(snakemake.input.grid, expected={
+        "speed": p.simulation["speed"], "danger_radius": p.simulation["danger_radius"]})
+    sim = SimulationParams.from_config(simulation_config(p.simulation, w.setting), w.setting)
+    scenario = ScenarioParams.from_config({"scenario": p.scenario, "candidates": p.scenario})
+    logger.info("L sweep %s N=%s N_fixed=%s: %d runs, L in %s", w.setting, w.n, w.fixed,
+                p.sweep["n_runs"], p.sweep["sizes"])
+    rows = sweep_cell(w.setting, int(w.n), int(w.fixed), p.seed, load_model(snakemake.input.model),
+                      grid, sim, scenario, p.sweep, p.heading_encoding, p.confidence,
+                      threads=snakemake.threads)
+    write_json_atomic(snakemake.output.rows, rows)
+    for row in rows:
+        logger.info("L=%d %s p_s %.1f%%", row["L"], row["strategy"], row["p_s"])
+
+
+run_logged(snakemake, "l_sweep_cell", main)
