@@ -102,3 +102,7 @@ three_vehicle_check:            # the controller's three-vehicle guarantee (tabl
       description: "time step 0.05 s and prefer_positive_avoider"
       safety: {prefer_positive_avoider: true}
       simulation: {dt: 0.05}
+
+l_sweep:                        # p_s against the number of candidates L (tables/<setting>_l_sweep.csv)
+  sizes: [1, 2, 5, 10, 20, 50]  # the largest is simulated per cell; smaller L are its prefixes
+  n_runs: 200                   # runs per (setting, N, N_fixed) cell

@@ -76,6 +76,8 @@ def worst_case(sizes, repeat, budget, seed):
     print("worst case: every pair in conflict (one component of N)")
     print(f"{'N':>3} {'values':>12} {'levels':>9} {'prefer+':>7} {'calls':>6} {'s/call':>10}")
     rng = np.random.default_rng(seed)
+    warm_values, warm_previous = worst_instances(rng, 2, "tied", 1)
+    _solve_all(warm_values, np.asarray((1.5,)), warm_previous, True, False)  # compile
     cases = [("tied 0.5", (1.5,), False), ("tied 0.5", (1.5,), True),
              ("tied 0.5", (1.5, 3.0), True), ("random", (1.5,), False),
              ("random", (1.5,), True)]

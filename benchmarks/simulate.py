@@ -13,7 +13,7 @@ controller, measured by replaying every recorded step of the same runs through t
 functions alone: pairwise value lookups (:func:`~safeinit.controller.pair_values`) and the
 assignment integer program (:func:`~safeinit.assignment.assign_avoiders_nb`).
 
-    python benchmarks/simulate.py [--sizes 3 4 5 6] [--threads 1 2] [--runs 2000]
+    python benchmarks/simulate.py [--sizes 3 4 5 6 8 10] [--threads 1 2] [--runs 2000]
                                   [--repeat 3] [--grid-cache /tmp/safeinit_bench]
 """
 
@@ -118,7 +118,7 @@ def controller_shares(states, goals, grid, params, single_thread_seconds):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[3, 4, 5, 6])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[3, 4, 5, 6, 8, 10])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--runs", type=int, default=2000)
     parser.add_argument("--repeat", type=int, default=3)

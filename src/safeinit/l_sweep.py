@@ -26,6 +26,8 @@ from .online import draw_cell, score_candidates
 from .seeding import STAGE_L_SWEEP, run_generator
 
 STRATEGIES = ("random", "learned", "oracle")
+COLUMNS = ("setting", "n_vehicles", "n_fixed", "L", "strategy", "p_s", "p_s_low", "p_s_high",
+           "violations_per_run")
 
 
 def check_sizes(sizes) -> list[int]:

@@ -31,7 +31,7 @@ rule three_vehicle_check:
         settings=SETTINGS,
         simulation={s: simulation_params(s) for s in SETTINGS},
         scenario=canonical({**config["scenario"], **config["candidates"]}),
-        check=canonical(config.get("three_vehicle_check", {})),
+        check=canonical(config.get("three_vehicle_check") or {}),
         code=code_hash(*THREE_VEHICLE_CODE),
     threads: config["simulation"]["threads"]
     script:
@@ -41,19 +41,20 @@ rule three_vehicle_check:
 L_SWEEP_CODE = EVAL_CODE + ("online", "l_sweep")
 
 
-rule l_sweep_cell:
+# one job per (setting, N) for all its N_fixed: the cells are small, a job's start-up is not
+rule l_sweep_cells:
     input:
         grid=f"{OUT}/value_grids/{{setting}}.npz",
         model=lambda w: model_file(w.setting, w.n, config["evaluation"]["model"]),
     output:
-        rows=f"{OUT}/l_sweep/{{setting}}/N{{n}}/fixed{{fixed}}.json",
+        rows=f"{OUT}/l_sweep/{{setting}}/N{{n}}.json",
     log:
-        f"{OUT}/logs/l_sweep/{{setting}}/N{{n}}/fixed{{fixed}}.log",
+        f"{OUT}/logs/l_sweep/{{setting}}/N{{n}}.log",
     benchmark:
-        f"{OUT}/benchmarks/l_sweep/{{setting}}/N{{n}}/fixed{{fixed}}.tsv"
+        f"{OUT}/benchmarks/l_sweep/{{setting}}/N{{n}}.tsv"
     params:
         seed=config["seed"],
-        sweep=canonical(config.get("l_sweep", {})),
+        sweep=canonical(config.get("l_sweep") or {}),
         confidence=config["evaluation"]["confidence"],
         simulation=lambda w: simulation_params(w.setting),
         scenario=canonical({**config["scenario"], **config["candidates"]}),
@@ -61,12 +62,12 @@ rule l_sweep_cell:
         code=code_hash(*L_SWEEP_CODE),
     threads: config["simulation"]["threads"]
     script:
-        "../scripts/l_sweep_cell.py"
+        "../scripts/l_sweep_cells.py"
 
 
 rule l_sweep_table:
     input:
-        rows=lambda w: [f"{OUT}/l_sweep/{w.setting}/N{n}/fixed{f}.json" for n, f in cells(w.setting)],
+        rows=expand(f"{OUT}/l_sweep/{{{{setting}}}}/N{{n}}.json", n=NS),
     output:
         table=f"{OUT}/tables/{{setting}}_l_sweep.csv",
         figure=report(f"{OUT}/figures/{{setting}}/l_sweep.png", caption="../report/l_sweep.rst",

@@ -170,9 +170,9 @@ properties:
   three_vehicle_check:
     description: >-
       The three-vehicle check of the controller (safeinit.three_vehicle): hard three-vehicle runs
-      per setting, simulated under every variant; writes tables/three_vehicle_check.csv. Left out,
-      the check is not run.
-    type: object
+      per setting, simulated under every variant; writes tables/three_vehicle_check.csv. Left out
+      or null (a variant config turning it off), the check is not run.
+    type: [object, "null"]
     additionalProperties: false
     required: [runs, start_value_above, confidence, variants]
     default:
@@ -233,8 +233,9 @@ properties:
     description: >-
       The L sweep (safeinit.l_sweep): p_s of random, learned and oracle choice against the number
       of candidates L on every evaluation cell, from one simulation of the largest L per cell;
-      writes tables/<setting>_l_sweep.csv and figures/<setting>/l_sweep.png. Left out, not run.
-    type: object
+      writes tables/<setting>_l_sweep.csv and figures/<setting>/l_sweep.png. Left out or null
+      (a variant config turning it off), not run.
+    type: [object, "null"]
     additionalProperties: false
     required: [sizes, n_runs]
     default: {sizes: [1, 2, 5, 10, 20, 50], n_runs: 200}

@@ -10,12 +10,13 @@ from _common import run_logged  # noqa: E402
 
 from safeinit.evaluation import write_csv_atomic  # noqa: E402
 from safeinit.io import read_json  # noqa: E402
-from safeinit.l_sweep import plot_sweep  # noqa: E402
+from safeinit.l_sweep import COLUMNS, plot_sweep  # noqa: E402
 
 
 def main(logger):
     setting = snakemake.wildcards.setting
-    table = pd.DataFrame([row for path in snakemake.input.rows for row in read_json(path)])
+    table = pd.DataFrame([row for path in snakemake.input.rows for row in read_json(path)],
+                         columns=list(COLUMNS))
     table = table.sort_values(["n_vehicles", "n_fixed", "L", "strategy"], kind="mergesort")
     write_csv_atomic(table, snakemake.output.table)
     plot_sweep(table, snakemake.output.figure, title=f"{setting}: p_s against the number of candidates")

@@ -1,4 +1,4 @@
-"""Rule l_sweep_cell: success of random, learned and oracle choice against L on one cell."""
+"""Rule l_sweep_cells: success of random, learned and oracle choice against L, every N_fixed of one N."""
 
 import sys
 from pathlib import Path
@@ -21,14 +21,17 @@ def main(logger):
         "speed": p.simulation["speed"], "danger_radius": p.simulation["danger_radius"]})
     sim = SimulationParams.from_config(simulation_config(p.simulation, w.setting), w.setting)
     scenario = ScenarioParams.from_config({"scenario": p.scenario, "candidates": p.scenario})
-    logger.info("L sweep %s N=%s N_fixed=%s: %d runs, L in %s", w.setting, w.n, w.fixed,
-                p.sweep["n_runs"], p.sweep["sizes"])
-    rows = sweep_cell(w.setting, int(w.n), int(w.fixed), p.seed, load_model(snakemake.input.model),
-                      grid, sim, scenario, p.sweep, p.heading_encoding, p.confidence,
-                      threads=snakemake.threads)
+    model = load_model(snakemake.input.model)
+    rows = []
+    for n_fixed in range(int(w.n)):
+        logger.info("L sweep %s N=%s N_fixed=%d: %d runs, L in %s", w.setting, w.n, n_fixed,
+                    p.sweep["n_runs"], p.sweep["sizes"])
+        cell = sweep_cell(w.setting, int(w.n), n_fixed, p.seed, model, grid, sim, scenario,
+                          p.sweep, p.heading_encoding, p.confidence, threads=snakemake.threads)
+        for row in cell:
+            logger.info("  L=%d %s p_s %.1f%%", row["L"], row["strategy"], row["p_s"])
+        rows += cell
     write_json_atomic(snakemake.output.rows, rows)
-    for row in rows:
-        logger.info("L=%d %s p_s %.1f%%", row["L"], row["strategy"], row["p_s"])
 
 
 run_logged(snakemake, "l_sweep_cell", main)
