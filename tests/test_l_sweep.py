@@ -55,6 +55,7 @@ def test_sizes_are_checked():
         check_sizes([0, 2])
 
 
+@pytest.mark.slow  # matplotlib's import and first figure: several seconds on the shared machine
 def test_figure_is_written(tmp_path):
     rng = np.random.default_rng(6)
     rows = []
