@@ -11,9 +11,11 @@ include: "workflow/rules/training.smk"
 include: "workflow/rules/evaluation.smk"
 include: "workflow/rules/figures.smk"
 include: "workflow/rules/protocol_study.smk"
+include: "workflow/rules/checks.smk"
 
 
 rule all:
     input:
         all_targets(),
+        check_targets(),
     default_target: True

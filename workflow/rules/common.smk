@@ -145,3 +145,16 @@ def figure_targets():
                         f"{OUT}/figures/{setting}/N{n}/snapshots.png",
                         f"{OUT}/figures/{setting}/N{n}/roc.png"]
     return targets
+
+
+# checks.smk
+def check_targets():
+    """The outputs of the checks that the configuration asks for (its sections present)."""
+    targets = []
+    if config.get("three_vehicle_check"):
+        targets.append(f"{OUT}/tables/three_vehicle_check.csv")
+    if config.get("l_sweep"):
+        for setting in SETTINGS:
+            targets += [f"{OUT}/tables/{setting}_l_sweep.csv",
+                        f"{OUT}/figures/{setting}/l_sweep.png"]
+    return targets

@@ -1,0 +1,74 @@
+# Checks beyond the paper's experiment: the controller's three-vehicle guarantee
+# (safeinit.three_vehicle) and the L sweep (safeinit.l_sweep).
+
+THREE_VEHICLE_CODE = ("dynamics", "value_grid", "assignment", "controller", "simulator",
+                      "scenarios", "seeding", "three_vehicle")
+
+
+rule three_vehicle_check:
+    input:
+        grids=expand(f"{OUT}/value_grids/{{setting}}.npz", setting=SETTINGS),
+    output:
+        table=f"{OUT}/tables/three_vehicle_check.csv",
+    log:
+        f"{OUT}/logs/three_vehicle_check.log",
+    benchmark:
+        f"{OUT}/benchmarks/three_vehicle_check.tsv"
+    params:
+        seed=config["seed"],
+        settings=SETTINGS,
+        simulation={s: simulation_params(s) for s in SETTINGS},
+        scenario=canonical({**config["scenario"], **config["candidates"]}),
+        check=canonical(config.get("three_vehicle_check") or {}),
+        code=code_hash(*THREE_VEHICLE_CODE),
+    threads: config["simulation"]["threads"]
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/three_vehicle_check.py"
+
+
+L_SWEEP_CODE = EVAL_CODE + ("online", "l_sweep")
+
+
+# one job per (setting, N) for all its N_fixed: the cells are small, a job's start-up is not
+rule l_sweep_cells:
+    input:
+        grid=f"{OUT}/value_grids/{{setting}}.npz",
+        model=lambda w: model_file(w.setting, w.n, config["evaluation"]["model"]),
+    output:
+        rows=f"{OUT}/l_sweep/{{setting}}/N{{n}}.json",
+    log:
+        f"{OUT}/logs/l_sweep/{{setting}}/N{{n}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/l_sweep/{{setting}}/N{{n}}.tsv"
+    params:
+        seed=config["seed"],
+        sweep=canonical(config.get("l_sweep") or {}),
+        confidence=config["evaluation"]["confidence"],
+        simulation=lambda w: simulation_params(w.setting),
+        scenario=canonical({**config["scenario"], **config["candidates"]}),
+        heading_encoding=config["features"]["heading_encoding"],
+        code=code_hash(*L_SWEEP_CODE),
+    threads: config["simulation"]["threads"]
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/l_sweep_cells.py"
+
+
+rule l_sweep_table:
+    input:
+        rows=expand(f"{OUT}/l_sweep/{{{{setting}}}}/N{{n}}.json", n=NS),
+    output:
+        table=f"{OUT}/tables/{{setting}}_l_sweep.csv",
+        figure=report(f"{OUT}/figures/{{setting}}/l_sweep.png", caption="../report/l_sweep.rst",
+                      category="L sweep", subcategory="{setting}"),
+    log:
+        f"{OUT}/logs/l_sweep/{{setting}}/table.log",
+    params:
+        code=code_hash("l_sweep", "io"),
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/l_sweep_table.py"
