@@ -34,6 +34,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ._torch_env import check_torch_kernels
 from .io import DataFileError, atomic_path
 
 MODEL_KINDS = ("mlp", "logistic", "gbm")
@@ -131,6 +132,7 @@ def _check_random_state(random_state) -> int:
 def torch_determinism(threads: int):
     """Run torch with ``threads`` intra-op threads and deterministic algorithms, restoring the
     previous settings afterwards (both are process-wide in torch)."""
+    check_torch_kernels(torch)
     previous_threads = torch.get_num_threads()
     previous_deterministic = torch.are_deterministic_algorithms_enabled()
     torch.set_num_threads(int(threads))
