@@ -167,3 +167,21 @@ def test_train_val_split_is_deterministic_partition():
     np.testing.assert_array_equal(val, again[1])
     assert len(val) == 21 and len(train) == 82
     np.testing.assert_array_equal(np.sort(np.concatenate([train, val])), np.arange(103))
+
+
+@pytest.mark.parametrize("kind", ["mlp", "logistic", "gbm"])
+def test_saving_a_model_again_gives_identical_bytes(kind, fitted_mlp, data, tmp_path):
+    """A re-saved model (here: loaded and saved again, so every Python object is new) has the
+    same bytes, so a checksum of the file tells a changed model from a re-saved one."""
+    X, y, _, _ = data
+    if kind == "mlp":
+        model = fitted_mlp
+    else:
+        training = dict(CONFIG["training"], gbm=dict(CONFIG["training"]["gbm"], n_estimators=5))
+        model = models.make_model(kind, 4, training, random_state=0).fit(X, y)
+    suffix = models.MODEL_FILE_SUFFIXES[kind]
+    first = models.save_model(model, tmp_path / f"first{suffix}")
+    second = models.save_model(models.load_model(first), tmp_path / f"second{suffix}")
+    assert first.read_bytes() == second.read_bytes()
+    np.testing.assert_array_equal(models.load_model(second).predict_proba(X),
+                                  model.predict_proba(X))

@@ -473,15 +473,20 @@ def _write_atomically(path: Path, write: Callable[[str], None]) -> None:
 
 
 def _save_mlp(model: MLPClassifier, tmp: str) -> None:
+    import io
 
     network = model.torch_module()
     weights = {name: tensor.detach().clone() for name, tensor in network.state_dict().items()
                if name not in ("mean", "std")}
     config = dict(model.params(), n_features=model.n_features_in_)
+    # saved through a buffer: torch names the archive after the file it writes to (here a random
+    # temp name), a buffer gets the fixed name "archive", so equal models give equal bytes
+    buffer = io.BytesIO()
     torch.save({"format": MLP_FILE_FORMAT, "config": config, "state_dict": weights,
                 "scaler_mean": network.mean.detach().clone(),
                 "scaler_std": network.std.detach().clone(),
-                "history": [dict(record) for record in model.history_]}, tmp)
+                "history": [dict(record) for record in model.history_]}, buffer)
+    Path(tmp).write_bytes(buffer.getvalue())
 
 
 def _load_mlp(path: Path) -> MLPClassifier:
@@ -533,9 +538,95 @@ def _save_sklearn(model: _SklearnBaseline, tmp: str) -> None:
     import skops.io
 
     model._check_fitted()
-    skops.io.dump({"format": SKLEARN_FILE_FORMAT, "config": model.params(),
-                   "history": [dict(record) for record in model.history_],
-                   "estimator": model.estimator_}, tmp)
+    data = skops.io.dumps({"format": SKLEARN_FILE_FORMAT, "config": model.params(),
+                           "history": [dict(record) for record in model.history_],
+                           "estimator": model.estimator_})
+    Path(tmp).write_bytes(deterministic_skops(data))
+
+
+def _zero_padding_npy(content: bytes) -> bytes:
+    """A ``.npy`` member with the padding bytes of a structured dtype set to zero.
+
+    A fitted tree's node array has 7 padding bytes per node that hold whatever memory was there;
+    they carry no value but would make equal models differ byte for byte."""
+    import io
+
+    array = np.load(io.BytesIO(content), allow_pickle=False)
+    if array.dtype.names is None:
+        return content
+    # a fresh zero buffer (np.zeros_like leaves the padding of structured dtypes uninitialised)
+    clean = np.frombuffer(bytearray(array.size * array.dtype.itemsize),
+                          dtype=array.dtype).reshape(array.shape)
+    for name in array.dtype.names:
+        clean[name] = array[name]
+    out = io.BytesIO()
+    np.save(out, clean, allow_pickle=False)
+    return out.getvalue()
+
+
+def deterministic_skops(data: bytes) -> bytes:
+    """The skops archive ``data`` re-packed so that equal models give equal bytes.
+
+    skops names every object by its ``id()`` (the ``__id__`` fields of ``schema.json`` and the
+    ``<id>.npy`` member names) and stamps members with the current time. Here every id is renumbered
+    1, 2, ... in the order the schema first mentions it (one map for both, so shared objects stay
+    shared; 0 is avoided because skops treats it as "no id"), and members are written in name
+    order with a fixed time stamp. Plain JSON values (``is_json`` nodes: strings, numbers) get a
+    new id at every occurrence: whether two equal strings are one Python object (interning)
+    differs between a fitted and a reloaded model, and for immutable values it does not matter.
+    The content skops reads back is unchanged.
+    """
+    import io
+    import itertools
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(io.BytesIO(data)) as source:
+        members = {info.filename: (info, source.read(info)) for info in source.infolist()}
+    schema = json.loads(members["schema.json"][1])
+    ids: dict[int, int] = {}
+
+    counter = itertools.count(1)
+
+    def renumber(old: int) -> int:
+        if old not in ids:
+            ids[old] = next(counter)
+        return ids[old]
+
+    def walk(node):
+        if isinstance(node, list):
+            return [walk(item) for item in node]
+        if not isinstance(node, dict):
+            return node
+        out = {}
+        for key, value in node.items():
+            if key == "__id__" and isinstance(value, int) and not isinstance(value, bool):
+                out[key] = next(counter) if node.get("is_json") is True else renumber(value)
+            elif key == "file" and isinstance(value, str) and value.split(".")[0].isdigit():
+                stem, _, suffix = value.partition(".")
+                out[key] = f"{renumber(int(stem))}.{suffix}"
+            else:
+                out[key] = walk(value)
+        return out
+
+    schema = walk(schema)
+    renamed = {"schema.json": json.dumps(schema, indent=2).encode()}
+    for name, (_, content) in members.items():
+        if name != "schema.json":
+            stem, _, suffix = name.partition(".")
+            if not stem.isdigit() or int(stem) not in ids:
+                raise ValueError(f"unexpected member {name!r} in a skops archive")
+            renamed[f"{ids[int(stem)]}.{suffix}"] = _zero_padding_npy(content) \
+                if suffix == "npy" else content
+    compression = members["schema.json"][0].compress_type
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w") as target:
+        for name in sorted(renamed):
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = compression
+            info.external_attr = 0o644 << 16
+            target.writestr(info, renamed[name])
+    return out.getvalue()
 
 
 def _load_sklearn(path: Path) -> _SklearnBaseline:
