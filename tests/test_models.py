@@ -104,6 +104,7 @@ def test_bad_mlp_files_raise_naming_the_file(fitted_mlp, tmp_path):
 
     payload = torch.load(good, weights_only=True)
     payload["state_dict"]["hidden.weight"] = torch.zeros(3, 3)
+    payload["checksum_sha256"] = models.mlp_checksum(payload)  # a consistent but wrong file
     torch.save(payload, tmp_path / "shapes.pt")
     with pytest.raises(models.ModelFileError, match=r"shapes\.pt.*hidden\.weight"):
         models.load_model(tmp_path / "shapes.pt")

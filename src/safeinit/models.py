@@ -15,17 +15,24 @@ the same folder, then ``os.replace``):
 
 - ``.pt`` (MLP): ``torch.save`` of a dict of tensors and plain Python values
   (``state_dict``, ``scaler_mean``, ``scaler_std``, ``config``, ``history``, ``format``), read back
-  with ``torch.load(weights_only=True)``: no arbitrary pickle is ever executed.
+  with ``torch.load(weights_only=True)``: no arbitrary pickle is ever executed. The dict also
+  holds ``checksum_sha256`` over every tensor and value (:func:`mlp_checksum`), verified on load.
 - ``.skops`` (baselines): ``skops.io`` (a zip of JSON and numpy arrays, no pickle), loaded with an
   explicit allow-list of types (``SKOPS_TRUSTED_TYPES``); a file that needs any other type is
-  refused. skops is what MLflow itself uses for scikit-learn models.
+  refused. skops is what MLflow itself uses for scikit-learn models. The zip comment holds a
+  SHA-256 of every member (``safeinit-sha256:<hex>``), verified before skops reads the file.
 
-A missing, corrupted or inconsistent file raises ``ModelFileError`` naming the file.
+Both files are byte-reproducible: saving an equal model again gives the same bytes (see
+``deterministic_skops``), so a file checksum tells a changed model from a re-saved one.
+
+A missing, corrupted, edited or inconsistent file raises ``ModelFileError`` naming the file and
+the remedy (delete it, or ``python -m safeinit.verify OUTPUT_DIR --delete``, then rerun).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import math
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -35,12 +42,13 @@ import torch
 from torch import nn
 
 from ._torch_env import check_torch_kernels
-from .io import DataFileError, atomic_path
+from .io import DataFileError, atomic_path, sha256_arrays, sha256_bytes
 
 MODEL_KINDS = ("mlp", "logistic", "gbm")
 MODEL_FILE_SUFFIXES = {"mlp": ".pt", "logistic": ".skops", "gbm": ".skops"}
-MLP_FILE_FORMAT = "safeinit-mlp/1"
-SKLEARN_FILE_FORMAT = "safeinit-sklearn/1"
+MLP_FILE_FORMAT = "safeinit-mlp/2"        # /2: with checksum_sha256 (/1 had none)
+SKLEARN_FILE_FORMAT = "safeinit-sklearn/2"  # /2: with the checksum in the zip comment
+SKOPS_CHECKSUM_PREFIX = b"safeinit-sha256:"
 # Types outside skops' default trusted set that our baselines contain (the tree of a boosting
 # stage). Anything else in a .skops file is refused.
 SKOPS_TRUSTED_TYPES = ("sklearn.tree._tree.Tree",)
@@ -481,12 +489,38 @@ def _save_mlp(model: MLPClassifier, tmp: str) -> None:
     config = dict(model.params(), n_features=model.n_features_in_)
     # saved through a buffer: torch names the archive after the file it writes to (here a random
     # temp name), a buffer gets the fixed name "archive", so equal models give equal bytes
+    payload = {"format": MLP_FILE_FORMAT, "config": config, "state_dict": weights,
+               "scaler_mean": network.mean.detach().clone(),
+               "scaler_std": network.std.detach().clone(),
+               "history": [dict(record) for record in model.history_]}
+    payload["checksum_sha256"] = mlp_checksum(payload)
     buffer = io.BytesIO()
-    torch.save({"format": MLP_FILE_FORMAT, "config": config, "state_dict": weights,
-                "scaler_mean": network.mean.detach().clone(),
-                "scaler_std": network.std.detach().clone(),
-                "history": [dict(record) for record in model.history_]}, buffer)
+    torch.save(payload, buffer)
     Path(tmp).write_bytes(buffer.getvalue())
+
+
+def mlp_checksum(payload: Mapping[str, Any]) -> str:
+    """SHA-256 over an MLP file's content: format, config and history (canonical JSON) and every
+    tensor (name, dtype, shape, bytes). Any flipped bit of a weight or value changes it."""
+    import json
+
+    tensors = {f"state_dict.{name}": tensor for name, tensor in payload["state_dict"].items()}
+    tensors.update(scaler_mean=payload["scaler_mean"], scaler_std=payload["scaler_std"])
+    if not all(isinstance(t, torch.Tensor) for t in tensors.values()):
+        raise TypeError("the model's weights are not all tensors")
+    arrays = {name: t.detach().cpu().numpy() for name, t in tensors.items()}
+    values = json.dumps({"format": payload["format"], "config": payload["config"],
+                         "history": payload["history"]}, sort_keys=True)
+    return sha256_bytes(values.encode() + sha256_arrays(arrays).encode())
+
+
+def _without_pickle_advice(error: Exception) -> str:
+    """torch's error text minus its advice to load with ``weights_only=False`` (which would run
+    arbitrary code from the file): what the user needs is that the file is not a safe model."""
+    first = str(error).strip().splitlines()[0] if str(error).strip() else ""
+    if "weights_only" in str(error) or "pickle" in str(error).lower():
+        return type(error).__name__
+    return f"{type(error).__name__}: {first[:200]}"
 
 
 def _load_mlp(path: Path) -> MLPClassifier:
@@ -494,10 +528,22 @@ def _load_mlp(path: Path) -> MLPClassifier:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # noqa: BLE001 - any failure to read is a bad file
-        raise ModelFileError(path, f"cannot be read as a torch file ({type(error).__name__}: "
-                                   f"{error})") from error
+        raise ModelFileError(path, "is damaged or not a safeinit model file (it cannot be read "
+                                   f"as a safe torch file: {_without_pickle_advice(error)})") \
+            from None
+    if isinstance(payload, dict) and payload.get("format") == "safeinit-mlp/1":
+        raise ModelFileError(path, "was written by an older safeinit (format safeinit-mlp/1, "
+                                   "without checksum)")
     if not isinstance(payload, dict) or payload.get("format") != MLP_FILE_FORMAT:
-        raise ModelFileError(path, f"not a {MLP_FILE_FORMAT} model file")
+        raise ModelFileError(path, f"is damaged or not a safeinit model file (not a "
+                                   f"{MLP_FILE_FORMAT} model file)")
+    try:
+        checksum = mlp_checksum(payload)
+    except (KeyError, TypeError, ValueError, AttributeError) as error:
+        raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
+            from None
+    if payload.get("checksum_sha256") != checksum:
+        raise ModelFileError(path, "content does not match its checksum (damaged or edited)")
     try:
         config = dict(payload["config"])
         model = MLPClassifier(**{key: config[key] for key in
@@ -541,7 +587,44 @@ def _save_sklearn(model: _SklearnBaseline, tmp: str) -> None:
     data = skops.io.dumps({"format": SKLEARN_FILE_FORMAT, "config": model.params(),
                            "history": [dict(record) for record in model.history_],
                            "estimator": model.estimator_})
-    Path(tmp).write_bytes(deterministic_skops(data))
+    Path(tmp).write_bytes(_with_skops_checksum(deterministic_skops(data)))
+
+
+def _skops_members_checksum(archive) -> str:
+    """SHA-256 over the (name, bytes) of every member of an open ``zipfile.ZipFile``."""
+    digest = hashlib.sha256()
+    for name in sorted(archive.namelist()):
+        content = archive.read(name)
+        digest.update(f"{name}\0{len(content)}\0".encode())
+        digest.update(content)
+    return digest.hexdigest()
+
+
+def _with_skops_checksum(data: bytes) -> bytes:
+    import io
+    import zipfile
+
+    out = io.BytesIO(data)
+    with zipfile.ZipFile(out, "a") as archive:
+        archive.comment = SKOPS_CHECKSUM_PREFIX + _skops_members_checksum(archive).encode()
+    return out.getvalue()
+
+
+def _check_skops_checksum(path: Path) -> None:
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            comment = archive.comment
+            actual = _skops_members_checksum(archive)
+    except Exception as error:  # noqa: BLE001 - zip damage of any kind
+        raise ModelFileError(path, f"is damaged or not a safeinit model file (not a readable "
+                                   f"zip archive: {type(error).__name__}: {error})") from None
+    if not comment.startswith(SKOPS_CHECKSUM_PREFIX):
+        raise ModelFileError(path, "has no checksum (written by an older safeinit or not a "
+                                   "safeinit model file)")
+    if comment[len(SKOPS_CHECKSUM_PREFIX):].decode("ascii", "replace") != actual:
+        raise ModelFileError(path, "content does not match its checksum (damaged or edited)")
 
 
 def _zero_padding_npy(content: bytes) -> bytes:
@@ -632,6 +715,7 @@ def deterministic_skops(data: bytes) -> bytes:
 def _load_sklearn(path: Path) -> _SklearnBaseline:
     import skops.io
 
+    _check_skops_checksum(path)
     try:
         untrusted = skops.io.get_untrusted_types(file=path)
     except Exception as error:  # noqa: BLE001

@@ -50,7 +50,7 @@ rule tables:
         f"{OUT}/logs/tables/{{setting}}.log",
     params:
         n_vehicles=NS,
-        code=code_hash("evaluation"),
+        code=code_hash("evaluation", "checks", "io"),
     script:
         "../scripts/tables.py"
 

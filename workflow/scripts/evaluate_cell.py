@@ -3,13 +3,11 @@
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
 from safeinit.datasets import simulation_config  # noqa: E402
-from safeinit.io import atomic_path, write_json_atomic  # noqa: E402
+from safeinit.io import write_json_atomic, write_npz_atomic  # noqa: E402
 from safeinit.models import load_model  # noqa: E402
 from safeinit.online import evaluate_cell  # noqa: E402
 from safeinit.scenarios import ScenarioParams  # noqa: E402
@@ -30,9 +28,7 @@ def main(logger):
     metrics, timing, runs = evaluate_cell(w.setting, n, n_fixed, p.seed, model, grid, sim,
                                           scenario, p.evaluation, p.heading_encoding,
                                           threads=snakemake.threads, progress=logger.info)
-    with atomic_path(snakemake.output.runs, suffix=".npz") as tmp:
-        with open(tmp, "wb") as handle:
-            np.savez(handle, **runs)
+    write_npz_atomic(snakemake.output.runs, runs)
     write_json_atomic(snakemake.output.timing, timing)
     write_json_atomic(snakemake.output.metrics, metrics)
     logger.info("learned p_s %.1f%% (N_col %.3f), random %.1f%% (N_col %.3f), oracle %.1f%%, "

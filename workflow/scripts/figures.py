@@ -10,15 +10,11 @@ sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
 from safeinit import figures  # noqa: E402
-from safeinit.io import DataFileError, read_json  # noqa: E402
+from safeinit.io import read_json, read_npz  # noqa: E402
 
 
 def load_runs(path):
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
-    except Exception as exc:
-        raise DataFileError(f"{path}: not a readable evaluation file ({exc})") from exc
+    return read_npz(path)  # checksum verified; errors name the file and the remedy
 
 
 def showcase_runs(runs, count):

@@ -10,12 +10,14 @@ from _common import run_logged  # noqa: E402
 
 from safeinit.evaluation import (comparison_table, load_paper_tables, long_table,  # noqa: E402
                                  paper_layout_table, write_csv_atomic)
+from safeinit.checks import check_cells  # noqa: E402
 from safeinit.io import read_json  # noqa: E402
 
 
 def main(logger):
     setting = snakemake.wildcards.setting
     cells = [read_json(path) for path in snakemake.input.metrics]
+    check_cells(cells, snakemake.input.metrics)  # ranges and counts; names the file
     long_df = long_table(cells)
     timing = pd.DataFrame([{**{k: c[k] for k in ("setting", "n_vehicles", "n_fixed")},
                             **read_json(t)} for c, t in zip(cells, snakemake.input.timing)])
