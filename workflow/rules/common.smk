@@ -55,8 +55,8 @@ def code_hash(*modules):
 GRID_CODE = ("dynamics", "hj_solver", "value_grid", "io")
 SIM_CODE = ("dynamics", "value_grid", "io", "assignment", "controller", "simulator", "scenarios",
             "seeding", "datasets")
-TRAIN_CODE = ("features", "models", "datasets", "io", "seeding")
-EVAL_CODE = SIM_CODE + ("features", "models", "evaluation")
+TRAIN_CODE = ("features", "models", "_torch_env", "datasets", "io", "seeding")
+EVAL_CODE = SIM_CODE + ("features", "models", "_torch_env", "evaluation")
 
 
 def setting_params(setting):
