@@ -109,3 +109,68 @@ def test_a_variant_file_starts_from_its_base(tmp_path):
     bad.write_text("base: ../config.yaml\nvalue_grid: {cfl: 2.0}\n".replace("../config.yaml", str(REPO / "config.yaml")))
     with pytest.raises(ConfigError, match="bad.yaml: config key 'value_grid.cfl'"):
         load_config(bad)
+
+
+# --- cross-checks that a config cannot mislead silently (issue 14.4) and messages (14.5) -----
+
+MISLEADING = [
+    ("t_max not a multiple of dt", {"simulation": {"dt": 0.1, "t_max": 0.14}},
+     "'simulation.t_max' and 'simulation.dt'"),
+    ("goal radius as large as the start circle", {"vehicle": {"goal_radius": 12.0}},
+     "vehicle.goal_radius"),
+    ("box wider than half the slot spacing", {"candidates": {"box_xy": 6.0}},
+     "candidates.box_xy"),
+    ("validation split of one run", {"data": {"runs": {"4": 2, "5": 10000, "6": 10000}}},
+     "'data.runs' and 'training.validation_fraction'"),
+    ("float seed", {"seed": 7.0}, "seed"),
+    ("output_dir at the filesystem root", {"output_dir": "/"}, "output_dir"),
+    ("output_dir outside the working directory", {"output_dir": "../elsewhere"}, "output_dir"),
+    ("a dotted key from --config a.b=v", {"mlflow.tracking_uri": "sqlite:///x.db"},
+     "mlflow.tracking_uri"),
+]
+
+
+def _merged(base, override):
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and key != "runs":
+            out[key] = _merged(out[key], value)
+        elif key == "data":
+            out[key] = dict(out[key], **value)
+        else:
+            out[key] = value
+    return out
+
+
+@pytest.mark.parametrize("label, override, key", MISLEADING, ids=[m[0] for m in MISLEADING])
+def test_misleading_config_is_refused_naming_the_keys(good, label, override, key):
+    with pytest.raises(ConfigError) as info:
+        validate_config(_merged(good, override))
+    assert key in str(info.value), str(info.value)
+
+
+def test_dotted_key_message_gives_the_working_form(good):
+    with pytest.raises(ConfigError, match=r"--config 'mlflow=\{tracking_uri: VALUE\}'"):
+        validate_config(dict(good, **{"mlflow.tracking_uri": "sqlite:///x.db"}))
+
+
+def test_an_absolute_output_dir_is_accepted_by_choice(good, tmp_path):
+    assert validate_config(dict(good, output_dir=str(tmp_path)))["output_dir"] == str(tmp_path)
+
+
+def test_duplicate_yaml_keys_are_refused_naming_file_and_key(tmp_path):
+    path = tmp_path / "twice.yaml"
+    path.write_text((REPO / "config.yaml").read_text() + "\nseed: 8\n")
+    with pytest.raises(ConfigError, match=r"twice\.yaml: config key 'seed' is given twice"):
+        load_config(path)
+
+
+def test_empty_and_tabbed_config_files_name_the_file_and_the_remedy(tmp_path):
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("# nothing here\n")
+    with pytest.raises(ConfigError, match=r"empty\.yaml: the config file is empty"):
+        load_config(empty)
+    tabbed = tmp_path / "tabbed.yaml"
+    tabbed.write_text("seed: 7\nvehicle:\n\tgoal_radius: 1.0\n")
+    with pytest.raises(ConfigError, match=r"(?s)tabbed\.yaml: not valid YAML.*indent with spaces"):
+        load_config(tabbed)

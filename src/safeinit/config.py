@@ -7,6 +7,8 @@ express). Both raise :class:`ConfigError` whose message starts with the dotted k
 
 import copy
 import json
+import math
+import os
 from pathlib import Path
 
 import yaml
@@ -69,6 +71,18 @@ def _schema_error_message(error):
     return f"config key '{key}': {message}"
 
 
+def _check_dotted_keys(config):
+    """Snakemake's ``--config a.b=v`` sets a top-level key literally named ``a.b``."""
+    for key in config:
+        if isinstance(key, str) and "." in key:
+            head, _, rest = key.partition(".")
+            raise ConfigError(
+                f"config key '{key}': a key with a dot; Snakemake's --config does not nest keys "
+                f"(--config {key}=... sets a key literally named '{key}'). Write "
+                f"--config '{head}={{{rest}: VALUE}}' (a YAML mapping inside the quotes) or put the "
+                f"value in a config file")
+
+
 def validate_config(config, schema_path=SCHEMA_PATH):
     """Validate and normalise a configuration dict; return the normalised copy.
 
@@ -78,6 +92,7 @@ def validate_config(config, schema_path=SCHEMA_PATH):
 
     if not isinstance(config, dict):
         raise ConfigError("config: the top level must be a mapping of keys to values")
+    _check_dotted_keys(config)
     config = _normalise(config)
     schema = yaml.safe_load(Path(schema_path).read_text())
     validator = jsonschema.Draft202012Validator(schema)
@@ -116,6 +131,104 @@ def _check_consistency(config):
     if model not in config["training"]["models"]:
         raise ConfigError(f"config key 'evaluation.model': {model!r} is not in training.models "
                           f"{config['training']['models']}")
+    _check_seed(config["seed"])
+    _check_time_steps(sim)
+    _check_geometry(config)
+    _check_splits(config)
+    _check_output_dir(config["output_dir"])
+
+
+def _check_seed(seed):
+    """Integer seeds only: ``7.0`` passes the schema (JSON integers include 7.0) but is a
+    different value to Snakemake's params, so a later ``seed: 7`` would rerun every job."""
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ConfigError(f"config key 'seed': {seed!r} must be a whole number written without a "
+                          f"decimal point (e.g. 7, not 7.0; on the command line --config seed=7)")
+
+
+def _check_time_steps(sim):
+    """The simulator runs ``t_max / dt`` steps; a remainder would be rounded away silently."""
+    steps = sim["t_max"] / sim["dt"]
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+        raise ConfigError(
+            f"config keys 'simulation.t_max' and 'simulation.dt': t_max = {sim['t_max']} s is not "
+            f"a whole number of steps dt = {sim['dt']} s ({steps:.6g} steps); the simulator "
+            f"would round it to {round(steps)} steps. Choose t_max = k * dt")
+
+
+def _check_geometry(config):
+    """Start geometry that cannot mislead.
+
+    Vehicle k's nominal start is slot k on the circle of radius ``R = base_radius +
+    radius_per_vehicle * (N - 3)`` (angles ``2 pi k / N``); its start lies in the square of
+    half-width ``b + j`` around the slot (``b = candidates.box_xy`` around the original start,
+    itself jittered by up to ``j = scenario.origin_jitter_xy`` per axis), so at most
+    ``sqrt(2) (b + j)`` from the slot. Goals lie on the same circle.
+
+    - ``vehicle.goal_radius < min_N R - sqrt(2) (b + j)``: a sanity bound. It keeps every start
+      farther than ``goal_radius`` from the centre of the circle, through whose neighbourhood
+      the crossing paths run, so a goal radius of the circle's size (found: 100 % success, the
+      vehicles "arrive" without crossing) is refused. It does not promise a minimum flight.
+    - ``sqrt(2) (b + j) < chord / 2`` at the largest N, with ``chord = 2 R sin(pi / N)`` the
+      distance of neighbouring slots: the regions where two neighbours can start do not overlap,
+      so no two vehicles can start at the same point or swap sides. The stronger demand that no
+      pair starts inside the danger radius (``chord - 2 sqrt(2) (b + j) > R_c``) is not made:
+      the paper's own v5_r5 setting (chord 16.5 m at N = 5, reach 5.7 m, R_c = 5 m) violates
+      it in the worst corner of the boxes, and such pairs are the conflicts under study.
+    """
+    scenario, box = config["scenario"], config["candidates"]["box_xy"]
+    reach = math.sqrt(2.0) * (box + scenario["origin_jitter_xy"])
+
+    def radius(n):
+        return scenario["base_radius"] + scenario["radius_per_vehicle"] * (n - 3)
+
+    smallest = min(config["n_vehicles"], key=radius)
+    goal_radius = config["vehicle"]["goal_radius"]
+    if goal_radius >= radius(smallest) - reach:
+        raise ConfigError(
+            f"config key 'vehicle.goal_radius': {goal_radius} m must be below the nominal start "
+            f"radius minus the box, {radius(smallest):g} - sqrt(2) * (candidates.box_xy + "
+            f"scenario.origin_jitter_xy) = {radius(smallest) - reach:.3g} m at N = {smallest} "
+            f"(scenario.base_radius, scenario.radius_per_vehicle): a goal radius of the start "
+            f"circle's size lets vehicles arrive without crossing it (100 % success)")
+    for n in sorted(config["n_vehicles"]):
+        half_chord = radius(n) * math.sin(math.pi / n)
+        if reach >= half_chord:
+            raise ConfigError(
+                f"config key 'candidates.box_xy': sqrt(2) * (box_xy {box} + "
+                f"scenario.origin_jitter_xy {scenario['origin_jitter_xy']}) = {reach:.3g} m must "
+                f"be below half the distance of neighbouring start slots at N = {n} "
+                f"({half_chord:.3g} m, on the circle of radius {radius(n):g} m): otherwise "
+                f"neighbours can start at the same point")
+
+
+def _check_splits(config):
+    """Each (N) data set splits into training and validation parts that can hold both classes:
+    at least 2 rows each (the split is ``round(validation_fraction * runs)`` rows)."""
+    fraction = config["training"]["validation_fraction"]
+    for n in config["n_vehicles"]:
+        runs = config["data"]["runs"][str(n)]
+        n_val = int(round(fraction * runs))
+        if n_val < 2 or runs - n_val < 2:
+            raise ConfigError(
+                f"config keys 'data.runs' and 'training.validation_fraction': {runs} runs at N = "
+                f"{n} with validation_fraction {fraction} give {runs - n_val} training and "
+                f"{n_val} validation rows; each needs at least 2 (both classes), so raise "
+                f"data.runs[{n}] or change validation_fraction")
+
+
+def _check_output_dir(output_dir):
+    """``output_dir`` relative inside the working directory, or absolute by choice; never ``/``."""
+    path = Path(output_dir)
+    if path.is_absolute():
+        if Path(os.path.abspath(path)) == Path(path.anchor):
+            raise ConfigError(f"config key 'output_dir': {output_dir!r} is the filesystem root; "
+                              f"choose a folder such as results")
+        return
+    normal = os.path.normpath(output_dir)
+    if normal == ".." or normal.startswith(".." + os.sep):
+        raise ConfigError(f"config key 'output_dir': {output_dir!r} leaves the working directory; "
+                          f"write a path inside it (e.g. results) or an explicit absolute path")
 
 
 def _merge(base, override):
@@ -129,6 +242,45 @@ def _merge(base, override):
     return merged
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping (PyYAML keeps the last
+    silently)."""
+
+
+def _construct_unique_mapping(loader, node, deep=False):
+    seen = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            hash(key)
+        except TypeError:
+            continue  # the base constructor reports unhashable keys
+        if key in seen:
+            raise ConfigError(f"config key '{key}' is given twice in one mapping (lines "
+                              f"{seen[key] + 1} and {key_node.start_mark.line + 1}); PyYAML "
+                              f"would keep the last silently: delete one")
+        seen[key] = key_node.start_mark.line
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+                                 _construct_unique_mapping)
+
+
+def load_yaml_text(text, origin):
+    """Parse config YAML ``text`` (``origin``: the file, for messages) with duplicate keys
+    refused; raise :class:`ConfigError` naming the file, the line and the remedy."""
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except ConfigError as exc:
+        raise ConfigError(f"{origin}: {exc}") from None
+    except yaml.YAMLError as exc:
+        hint = ""
+        if "\t" in str(exc) or "\t" in text:
+            hint = "; YAML does not allow tabs for indentation: indent with spaces"
+        raise ConfigError(f"{origin}: not valid YAML ({exc}){hint}") from None
+
+
 def read_config_file(path, _seen=()):
     """Read one YAML config file, resolving its optional ``base:`` key.
 
@@ -140,10 +292,10 @@ def read_config_file(path, _seen=()):
         raise ConfigError(f"{path}: config file not found")
     if path in _seen:
         raise ConfigError(f"{path}: config key 'base' makes a cycle of config files")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
+    raw = load_yaml_text(path.read_text(), path)
+    if raw is None:
+        raise ConfigError(f"{path}: the config file is empty; it must hold a mapping of keys to "
+                          f"values (see config.yaml), or name a base with 'base: ../config.yaml'")
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of keys to values")
     base = raw.pop("base", None)

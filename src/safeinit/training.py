@@ -24,6 +24,7 @@ def train_classifier(df, n, kind, training_config, heading_encoding, random_stat
     X, y = training_matrix(df, n, heading_encoding)
     rng = np.random.default_rng(random_state)
     train_idx, val_idx = train_val_split(len(y), training_config["validation_fraction"], rng)
+    _check_both_classes(y, train_idx, val_idx, n, training_config["validation_fraction"])
     model = make_model(kind, n, training_config, random_state)
     started = time.perf_counter()
     model.fit(X[train_idx], y[train_idx], X[val_idx], y[val_idx])
@@ -40,6 +41,18 @@ def train_classifier(df, n, kind, training_config, heading_encoding, random_stat
         "validation_roc": roc_points(y[val_idx], p_val),
     }
     return model, report
+
+
+def _check_both_classes(y, train_idx, val_idx, n, fraction):
+    """A split without both classes gives NaN metrics and baselines that cannot fit."""
+    for part, idx in (("training", train_idx), ("validation", val_idx)):
+        classes = np.unique(y[idx])
+        if classes.size < 2:
+            held = "no runs" if classes.size == 0 else f"only {'successes' if classes[0] else 'failures'}"
+            raise ValueError(
+                f"config keys 'data.runs' and 'training.validation_fraction': the {part} split of "
+                f"N = {n} ({len(y)} runs, validation_fraction {fraction}) holds {held}; both "
+                f"classes are needed: raise data.runs[{n}] or change validation_fraction")
 
 
 def roc_points(y_true, p, max_points=200):
