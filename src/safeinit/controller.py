@@ -221,6 +221,9 @@ def team_controls(states, goals, grid, params, previous=None, flying=None, short
     n = states.shape[0]
     if states.shape != (n, 3) or goals.shape != (n, 2):
         raise ValueError(f"states must be [N, 3] and goals [N, 2], got {states.shape}, {goals.shape}")
+    if not (np.isfinite(states).all() and np.isfinite(goals).all()):
+        # a NaN state would look up V = +inf, i.e. "no conflict", and get no avoider
+        raise ValueError("states and goals must be finite (a NaN would read as no conflict)")
     flying = np.ones(n, dtype=np.bool_) if flying is None else np.asarray(flying, dtype=np.bool_)
     previous = np.full(n, NONE, np.int64) if previous is None else np.asarray(previous, np.int64)
     values = np.empty((n, n))

@@ -264,6 +264,9 @@ def _check_outcomes(success, violations) -> tuple[np.ndarray, np.ndarray]:
         v = v.astype(np.int64)
     if (v < 0).any():
         raise ValueError("violations must be >= 0")
+    if (s & (v > 0)).any():
+        raise ValueError("a run with violations cannot be a success (success = all arrived, no "
+                         "violation)")
     return s, v.astype(np.int64)
 
 

@@ -25,7 +25,9 @@ def interpolate(table, axes_spec, x, y, psi):
 
     ``table`` is ``float64[nx, ny, npsi, 4]``; ``axes_spec`` is
     ``(x0, y0, psi0, dx, dy, dpsi, nx, ny, npsi)``. Periodic in ``psi``. Off the ``x``/``y``
-    extent the pair is far apart: returns ``(+inf, 0, 0, 0)``.
+    extent the pair is far apart: returns ``(+inf, 0, 0, 0)``. A NaN coordinate also returns
+    ``+inf`` (it fails the extent test): callers check their inputs once, outside the hot loop
+    (``ValueGrid.lookup``, ``controller.team_controls``, the simulator's input checks).
     """
     x0, y0, psi0, dx, dy, dpsi, nxf, nyf, npsif = axes_spec
     nx = int(nxf)
@@ -151,6 +153,11 @@ class ValueGrid:
         rel = np.asarray(rel, dtype=np.float64)
         if rel.shape[-1:] != (3,):
             raise ValueError(f"relative states must have shape [..., 3], got {rel.shape}")
+        if np.isnan(rel).any():
+            # interpolate maps a NaN position to "off the grid", V = +inf ("no conflict"); the
+            # check is here, at the API boundary, not per lookup in the numba kernel
+            raise ValueError("relative states hold NaN: a NaN position would read as V = +inf "
+                             "(no conflict)")
         flat = np.ascontiguousarray(rel.reshape(-1, 3))
         out = np.empty((flat.shape[0], 4))
         _lookup_many(self.table, self.axes_spec, flat, out)
