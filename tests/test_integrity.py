@@ -164,3 +164,19 @@ def test_verify_lists_and_deletes_exactly_the_damaged_artefacts(tmp_path, capsys
     assert not (root / "mlflow/store.json").exists()  # the marker goes with the store
     assert (root / "mlflow/artifacts/MLmodel.json").exists()
     assert verify.main([str(root)]) == 0
+
+
+def test_truncated_mlflow_store_is_named_with_its_marker_and_the_remedy(tmp_path):
+    from safeinit import tracking
+
+    database = tmp_path / "mlflow" / "mlflow.db"
+    database.parent.mkdir()
+    with sqlite3.connect(database) as connection:
+        connection.execute("create table runs (x)")
+        connection.executemany("insert into runs values (?)", [(i,) for i in range(3000)])
+    database.write_bytes(database.read_bytes()[: database.stat().st_size // 3])
+    with pytest.raises(io.DataFileError) as caught:
+        tracking._client(f"sqlite:///{database}")
+    message = str(caught.value)
+    assert str(database) in message and str(database.parent / "store.json") in message
+    assert "malformed" in message and "delete" in message

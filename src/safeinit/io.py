@@ -22,10 +22,10 @@ class DataFileError(RuntimeError):
     damaged file whose time stamp is unchanged ("Nothing to be done"), so deleting it is needed.
     """
 
-    def __init__(self, message):
+    def __init__(self, message, remedy=REMEDY):
         message = str(message)
-        if "not found" not in message and REMEDY not in message:
-            message = f"{message}; {REMEDY}"
+        if remedy and "not found" not in message and remedy not in message:
+            message = f"{message}; {remedy}"
         super().__init__(message)
 
 

@@ -110,6 +110,8 @@ def _client(tracking_uri: str):
     if not database.is_file():
         raise TrackingStoreError(f"tracking store {database} does not exist: run init_store "
                                  "first (never let logging jobs create it concurrently)")
+    from .verify import check_sqlite_store
+    check_sqlite_store(database)  # a truncated store: name it and say how to recover
     mlflow.set_tracking_uri(tracking_uri)
     mlflow.set_registry_uri(tracking_uri)
     return mlflow.MlflowClient(tracking_uri=tracking_uri, registry_uri=tracking_uri)

@@ -31,15 +31,40 @@ TEMP_FILE = re.compile(r"^\..+\.[A-Za-z0-9_]+\.tmp(\..*)?$")  # see io.atomic_pa
 SKIPPED_DIRS = (".snakemake",)
 
 
-def _check_sqlite(path):
+def store_remedy(path):
+    """What to do with a damaged MLflow store ``path`` (its marker is ``store.json`` beside it)."""
+    path = Path(path)
+    return (f"delete {path} and its marker {path.parent / 'store.json'} (or run `python -m "
+            f"safeinit.verify OUTPUT_DIR --delete`), then run the pipeline again: it creates a new "
+            f"store and logs every run again (the history in the damaged store is lost)")
+
+
+def check_sqlite_store(path):
+    """Raise :class:`DataFileError` naming ``path`` and the remedy when the SQLite file ``path``
+    is damaged (e.g. truncated: SQLite says "database disk image is malformed"). A store that is
+    busy (locked by a writer) is not reported. Cost: one read of the file (``quick_check``)."""
+    path = Path(path)
     try:
-        uri = f"file:{path.resolve()}?mode=ro"
-        with sqlite3.connect(uri, uri=True) as connection:
+        uri = f"{path.resolve().as_uri()}?mode=ro"
+        connection = sqlite3.connect(uri, uri=True, timeout=5.0)
+        try:
             result = connection.execute("PRAGMA quick_check").fetchone()
+        finally:
+            connection.close()
+    except sqlite3.OperationalError as exc:
+        if "locked" in str(exc) or "busy" in str(exc):
+            return
+        raise DataFileError(f"MLflow store {path}: damaged SQLite database ({exc})",
+                            remedy=store_remedy(path)) from None
     except sqlite3.DatabaseError as exc:
-        raise DataFileError(f"{path}: damaged SQLite store ({exc})") from exc
+        raise DataFileError(f"MLflow store {path}: damaged SQLite database ({exc})",
+                            remedy=store_remedy(path)) from None
     if result is None or result[0] != "ok":
-        raise DataFileError(f"{path}: damaged SQLite store ({result})")
+        raise DataFileError(f"MLflow store {path}: damaged SQLite database ({result})",
+                            remedy=store_remedy(path))
+
+
+_check_sqlite = check_sqlite_store
 
 
 def _checker(path, root):
@@ -90,7 +115,7 @@ def find_damaged(output_dir):
         try:
             check(path)
         except Exception as exc:  # noqa: BLE001 - any failure to read means damaged
-            reason = str(exc).split("; delete it, or run")[0]
+            reason = str(exc).split("; delete ")[0]
             damaged.append((path, reason))
     return damaged, checked
 
