@@ -3,9 +3,10 @@
 torch picks its vectorised kernels (``ATEN_CPU_CAPABILITY``: default, avx2, avx512) and MKL its
 BLAS code path (``MKL_CBWR``) from the CPU it runs on. The kernels sum in different orders, so
 the same training run moves the MLP's weights differently on a machine with other SIMD units
-(measured: a network trained with ``ATEN_CPU_CAPABILITY=default`` differs from ``avx2``/``avx512``
-by up to 2.4e-7 after ten epochs, and ``MKL_CBWR`` AVX2 / AVX512 / COMPATIBLE give three more
-variants; over 60 epochs such differences changed learned table cells).
+(measured on the development machine: a small network trained for ten epochs with
+``ATEN_CPU_CAPABILITY=default`` differs from ``avx2``/``avx512`` by up to 2.4e-7 in its weights, and
+``MKL_CBWR`` AVX2 / AVX512 / COMPATIBLE give three more variants; issue 14 found a rebuild on a
+second machine changing 6 of 30 learned table cells).
 
 :func:`pin_kernels` sets, before torch is first imported (``safeinit/__init__.py`` calls it, and
 every import of a ``safeinit`` module runs the package's ``__init__`` first):

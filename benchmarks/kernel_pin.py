@@ -1,0 +1,46 @@
+"""Training time of the MLP with the pinned CPU kernels (safeinit._torch_env) and without.
+
+Trains the paper-size network of N = 6 (30 features, 20 hidden units, 8000 training rows, 60
+epochs, batch 128, one thread) on synthetic data, ``--repeat`` times in a fresh interpreter per
+mode: pinned (``ATEN_CPU_CAPABILITY=default``, ``MKL_CBWR=COMPATIBLE``) and native
+(``SAFEINIT_NATIVE_KERNELS=1``: this CPU's fastest kernels). Prints min and median seconds.
+
+    python benchmarks/kernel_pin.py [--repeat 3]
+"""
+
+import argparse
+import os
+import subprocess
+import sys
+
+TRAIN = """
+import sys, time, numpy as np, torch
+from safeinit.models import MLPClassifier
+rng = np.random.default_rng(0)
+X = rng.normal(size=(8000, 30))
+y = (X[:, 0] + 0.5 * X[:, 1] * X[:, 2] + rng.normal(size=8000) > 0).astype(float)
+times = []
+for _ in range(int(sys.argv[1])):
+    start = time.perf_counter()
+    MLPClassifier(hidden_units=20, epochs=60, batch_size=128, random_state=3).fit(X, y)
+    times.append(time.perf_counter() - start)
+times.sort()
+print(torch.backends.cpu.get_cpu_capability(), f"{times[0]:.2f}", f"{times[len(times) // 2]:.2f}")
+"""
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    for mode, extra in (("pinned", {}), ("native", {"SAFEINIT_NATIVE_KERNELS": "1"})):
+        env = {k: v for k, v in os.environ.items()
+               if k not in ("ATEN_CPU_CAPABILITY", "MKL_CBWR", "SAFEINIT_NATIVE_KERNELS")}
+        env.update(extra)
+        out = subprocess.run([sys.executable, "-c", TRAIN, str(args.repeat)], env=env,
+                             check=True, capture_output=True, text=True).stdout.split()
+        print(f"{mode:7s} capability {out[0]:8s} train min {out[1]} s, median {out[2]} s")
+
+
+if __name__ == "__main__":
+    main()
