@@ -239,3 +239,4 @@ def test_corrupted_grid_fails_the_consuming_rule_naming_the_file(tiny_run, tmp_p
     assert proc.returncode != 0
     output = proc.stdout + proc.stderr
     assert "DataFileError: results/value_grids/v6_r4.npz: not a readable value grid" in output
+    assert "python -m safeinit.verify OUTPUT_DIR --delete" in output  # and says how to recover
