@@ -1,10 +1,11 @@
 """Training refuses a split without both classes, naming the config keys (issue 14.4)."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from pathlib import Path
 
 from safeinit.datasets import state_columns
 from safeinit.training import train_classifier

@@ -84,7 +84,7 @@ def check_cell(cell, origin="cell"):
                     low = within(f"{key}_low", 0.0, value)
                     within(f"{key}_high", max(low, value), math.inf)
     for other in ("learned", "random"):
-        if f"oracle_n_success" in cell and f"{other}_n_success" in cell \
+        if "oracle_n_success" in cell and f"{other}_n_success" in cell \
                 and cell[f"{other}_n_success"] > cell["oracle_n_success"]:
             raise DataFileError(f"{origin}: {other}_n_success {cell[f'{other}_n_success']!r} "
                                 f"exceeds oracle_n_success {cell['oracle_n_success']!r} (the "
