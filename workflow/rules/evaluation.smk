@@ -49,7 +49,7 @@ rule tables:
         f"{OUT}/benchmarks/tables/{{setting}}.tsv"
     params:
         n_vehicles=NS,
-        code=code_hash("evaluation"),
+        code=code_hash("evaluation", "checks", "io"),
     conda:
         CONDA_ENV
     script:
