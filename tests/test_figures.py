@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from safeinit import figures
-from safeinit.report_tables import side_by_side
+from safeinit.report_tables import paper_layout_markdown, side_by_side
 from safeinit.value_grid import ValueGrid
 
 
@@ -77,6 +77,13 @@ def test_side_by_side_puts_the_paper_beside_ours_where_it_has_the_cell():
     assert list(table["N_fixed=0 N_col"]) == ["0.083", "1.163 / 0.425", "1.538 / 1.58"]
     assert list(table["N_fixed=4 p_s"]) == ["-", "-", "-"]
     assert list(side_by_side(layout, paper, "v5_r5")["N_fixed=0 p_s"]) == ["95.0", "65.0", "70.0"]
+    # violations per run, the pipeline's column, stands beside the paper's printed N_col
+    per_run = layout.rename(columns={"N_fixed=0 N_col": "N_fixed=0 N_col_per_run"})
+    assert list(side_by_side(per_run, paper, "v6_r4")["N_fixed=0 N_col_per_run"]) == [
+        "0.083", "1.163 / 0.425", "1.538 / 1.58"]
+    markdown = paper_layout_markdown(per_run, paper, "v6_r4").splitlines()
+    assert markdown[0] == "| N | strategy | N_fixed=0 p_s | N_fixed=0 N_col_per_run | N_fixed=4 p_s |"
+    assert markdown[3] == "| 4 | Learned | 65.0 / 92 | 1.163 / 0.425 | - |"
 
 
 def test_chosen_starts_writes_a_png(tmp_path):

@@ -13,7 +13,9 @@ import pandas as pd
 
 from .io import write_text_atomic
 
-COLUMN = re.compile(r"^N_fixed=(\d+) (p_s|N_col)$")
+# N_col_per_run (violations per run) is compared with the paper's printed N_col, which is that unit
+COLUMN = re.compile(r"^N_fixed=(\d+) (p_s|N_col_per_run|N_col)$")
+PAPER_METRIC = {"p_s": "p_s", "N_col_per_run": "N_col", "N_col": "N_col"}
 STRATEGY = {"Learned": "learned", "Random": "random"}
 
 
@@ -32,7 +34,7 @@ def side_by_side(layout, paper_df, setting):
         match = COLUMN.match(col)
         if not match:
             continue
-        n_fixed, metric = int(match.group(1)), match.group(2)
+        n_fixed, metric = int(match.group(1)), PAPER_METRIC[match.group(2)]
         for i, row in layout.iterrows():
             ours = str(row[col])
             strategy = STRATEGY.get(str(row["strategy"]))
@@ -57,8 +59,8 @@ th, td {{ border: 1px solid #bbb; padding: 3px 6px; text-align: right; white-spa
 th {{ background: #eee; }}
 </style></head><body>
 <h3>{html.escape(title)}</h3>
-<p>Each entry: ours / the paper's (where the paper has the cell). p_s in %; N_col = violations /
-(N x N_runs); - where N_fixed &ge; N.</p>
+<p>Each entry: ours / the paper's (where the paper has the cell). p_s in %; N_col_per_run =
+violations per run, the unit of the paper's printed N_col; - where N_fixed &ge; N.</p>
 <table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>
 </body></html>
 """
@@ -68,3 +70,33 @@ th {{ background: #eee; }}
 def read_layout(path):
     """A paper-layout CSV as strings (``-`` and numbers exactly as written)."""
     return pd.read_csv(path, dtype=str, keep_default_na=False)
+
+
+def paper_layout_markdown(layout, paper_df, setting):
+    """The side-by-side table (:func:`side_by_side`) as a Markdown table, for the README."""
+    table = side_by_side(layout, paper_df, setting)
+    lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
+    lines += ["| " + " | ".join(row) + " |" for row in table.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    """``python -m safeinit.report_tables TABLES_DIR SETTING...``: print each setting's
+    paper-layout table beside the paper's as Markdown (the README's result tables)."""
+    import argparse
+    from pathlib import Path
+
+    from .evaluation import load_paper_tables
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("tables_dir")
+    parser.add_argument("settings", nargs="+")
+    args = parser.parse_args(argv)
+    paper = load_paper_tables()
+    for setting in args.settings:
+        layout = read_layout(Path(args.tables_dir) / f"{setting}_paper_layout.csv")
+        print(paper_layout_markdown(layout, paper, setting))
+
+
+if __name__ == "__main__":
+    main()
