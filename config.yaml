@@ -1,4 +1,4 @@
-# safeinit: the paper's full experiment (Shih, Rai, El Ghaoui) with the defaults of METHOD.md.
+# safeinit: the paper's full experiment (Shih, Rai, El Ghaoui) with the defaults of docs/method.md.
 # Every key is validated against workflow/schemas/config.schema.yaml before any job starts.
 # Units: metres, seconds, radians.
 

@@ -1,6 +1,6 @@
 """CPU time per simulated run against N, for sizing runs (e.g. config/large_n.yaml, the L sweep).
 
-Training-like runs (METHOD.md 4 and 5: nominal circle ``10 + 2 (N - 3)``, origin jitter, one box
+Training-like runs (docs/method.md sections 4 and 6: nominal circle ``10 + 2 (N - 3)``, one box
 draw, permuted antipodal goals; the candidates of the evaluation follow the same distribution)
 simulated on one thread with the default controller; ``time.process_time`` is steadier than wall
 time on a busy machine. Grids: ``<grid-dir>/<setting>.npz`` (the pipeline's value grids).

@@ -1,6 +1,6 @@
 """Batch simulator throughput: runs/s and vehicle-steps/s per team size and thread count.
 
-Scenario (METHOD.md 4, without the neighbourhood box): N vehicles on the circle of radius
+Scenario (docs/method.md section 4, without the neighbourhood box): N vehicles on the circle of radius
 ``10 + 2 (N - 3)`` heading to the centre, origin jitter +-1 m / +-pi/10, goals the antipodal
 points by a uniformly random permutation that never sends a vehicle to its own start.  Setting
 v=6, R_c=4 with the config's defaults (assignment controller, threshold 1.5, dt 0.1, t_max 40),

@@ -1,4 +1,4 @@
-# The full experiment of config.yaml with `safety.prefer_positive_avoider: true` (METHOD.md 3.3):
+# The full experiment of config.yaml with `safety.prefer_positive_avoider: true` (docs/method.md section 3):
 # right after coverage, the integer program prefers avoiders whose value against their partner is
 # still positive. It removes most of the three-vehicle residue and raises success well above the
 # paper's random-choice regime, so it is a variant, not the default.

@@ -1,5 +1,5 @@
 """Batch simulator: exact arcs, bookkeeping, kernel against reference path, and the controller's
-safety claims (METHOD.md 1 and 3.5) on the small session grid."""
+safety claims (docs/method.md sections 1 and 3) on the small session grid."""
 
 from pathlib import Path
 
@@ -15,7 +15,7 @@ CONFIG = Path(__file__).resolve().parents[1] / "config.yaml"
 
 
 # --------------------------------------------------------------------------------------------
-# Scenario helpers (METHOD.md 4; kept local so these tests depend on nothing but the simulator)
+# Scenario helpers (docs/method.md section 4; kept local so these tests depend on nothing but the simulator)
 # --------------------------------------------------------------------------------------------
 def circle_runs(rng, n, runs, box=True, antipodal_own=False):
     """Starts on the circle of radius ``10 + 2 (N - 3)`` heading to the centre, the origin jitter
@@ -184,7 +184,7 @@ def test_results_do_not_depend_on_batch_composition_or_threads(small_value_grid)
 
 
 # --------------------------------------------------------------------------------------------
-# What the controller buys (METHOD.md 3.3, 3.5)
+# What the controller buys (docs/method.md section 3)
 # --------------------------------------------------------------------------------------------
 def test_keep_first_order_resolves_two_vehicle_crossings_and_value_first_does_not(small_value_grid):
     """Two cars crossing at random angles, starting with V > threshold both ways."""

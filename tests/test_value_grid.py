@@ -86,7 +86,7 @@ def test_unsafe_set_and_band_inside_domain_with_margin(grid):
     margin = EDGE - max(np.abs(X[band]).max(), np.abs(Y[band]).max())
     dx = grid.x[1] - grid.x[0]
     assert margin >= 4.0 and margin >= 3 * dx
-    # head-on (psi = pi), on the x axis: unsafe up to about 18-19 m (METHOD.md section 2)
+    # head-on (psi = pi), on the x axis: unsafe up to about 18-19 m (docs/method.md section 2)
     xs = np.linspace(0.0, EDGE, 2001)
     V, _ = grid.lookup(np.column_stack([xs, 0 * xs, np.full_like(xs, np.pi)]))
     reach = xs[V <= 0.0].max()

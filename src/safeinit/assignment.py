@@ -1,4 +1,4 @@
-"""Who avoids whom: the small integer program of the safety-aware controller (METHOD.md 3.3).
+"""Who avoids whom: the small integer program of the safety-aware controller (docs/method.md section 3).
 
 The program
 -----------
@@ -27,7 +27,7 @@ j is far away or not flying); ``s_1 < ... < s_L`` are the safety levels (``safet
        as larger than every vehicle index.
 
   ``objective_order="keep_first"`` (default) ranks (b) before (c); ``"value_first"`` ranks (c)
-  before (b), which is the order that makes the avoider swap every step (METHOD.md 3.3).
+  before (b), which is the order that makes the avoider swap every step (docs/method.md section 3).
 
 Because every term is a sum over vehicles of a per-vehicle gain that depends only on that
 vehicle's own choice, the lexicographic objective is scalarised exactly into one integer

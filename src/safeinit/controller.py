@@ -1,4 +1,4 @@
-"""Turn-rate controllers of one simulation step (METHOD.md 3.3-3.4).
+"""Turn-rate controllers of one simulation step (docs/method.md section 3).
 
 * :func:`goal_turn` -- the goal controller ``w = w_max sat(k_h wrap(bearing - th))``, flying
   straight while the goal lies inside the minimum turning circle on the side it would turn to;

@@ -4,7 +4,7 @@ It solves the backward reachable tube, converged in time,
 
     D_tau V = min(0, H(x, D_x V)),   V(tau = 0) = l(x) = sqrt(x^2 + y^2) - R_c,
 
-in time-to-go ``tau``, with the Hamiltonian of METHOD.md section 2 (car i maximises, car j
+in time-to-go ``tau``, with the Hamiltonian of docs/method.md section 2 (car i maximises, car j
 minimises):
 
     H = p1 (-v + v cos psi) + p2 v sin psi + w_max |p1 y - p2 x - p3| - w_max |p3|.

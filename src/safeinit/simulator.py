@@ -1,4 +1,4 @@
-"""Batch simulation of teams of Dubins cars under a controller (METHOD.md section 1).
+"""Batch simulation of teams of Dubins cars under a controller (docs/method.md section 1).
 
 One run: ``N`` vehicles from ``initial_states[N, 3]`` to ``goals[N, 2]``.  Time advances in steps
 of ``dt`` with the turn rates held over the step (zero-order hold) and the exact Dubins arc.  Each
