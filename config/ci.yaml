@@ -18,6 +18,8 @@ training:
   gbm: {n_estimators: 20, max_depth: 2}
 evaluation: {n_runs: 20, n_candidates: 4, n_bootstrap: 200}
 protocol_study: {n_runs: 5}
+three_vehicle_check: {runs: 300}
+l_sweep: {sizes: [1, 2, 4], n_runs: 10}
 mlflow:
   tracking_uri: sqlite:///results/ci/mlflow/mlflow.db
   experiment: safeinit-ci

@@ -1,5 +1,6 @@
 # config/ci.yaml as it was written out in full (every key restated) before it became a `base:`
-# variant of config.yaml, with the keys added since (protocol, feature reference, protocol study);
+# variant of config.yaml, with the keys added since (protocol, feature reference, protocol study,
+# three-vehicle check, L sweep);
 # tests/test_config.py checks that both give the same validated config.
 output_dir: results/ci
 seed: 7
@@ -49,6 +50,26 @@ evaluation:
   n_bootstrap: 200
   confidence: 0.95
 protocol_study: {n_runs: 5, protocols: [region, jittered, box_jitter]}
+three_vehicle_check:
+  runs: 300
+  start_value_above: 1.5
+  confidence: 0.95
+  variants:
+    default: {description: "the configured controller"}
+    prefer_positive:
+      description: "prefer avoiders with V > 0 against their partner"
+      safety: {prefer_positive_avoider: true}
+    levels:
+      description: "safety levels (1.5, 3.0)"
+      safety: {threshold: [1.5, 3.0]}
+    levels_prefer_positive:
+      description: "safety levels (1.5, 3.0) and prefer_positive_avoider"
+      safety: {threshold: [1.5, 3.0], prefer_positive_avoider: true}
+    dt_005_prefer_positive:
+      description: "time step 0.05 s and prefer_positive_avoider"
+      safety: {prefer_positive_avoider: true}
+      simulation: {dt: 0.05}
+l_sweep: {sizes: [1, 2, 4], n_runs: 10}
 mlflow:
   tracking_uri: sqlite:///results/ci/mlflow/mlflow.db
   experiment: safeinit-ci
