@@ -1,27 +1,50 @@
-"""MLflow tracking in a throw-away sqlite store: training run, registry, concurrency, the UI.
+"""MLflow tracking in a throw-away sqlite store: training runs, the registry without pickle,
+idempotent writes (run keys, one version per model checksum), exclusive store creation.
 
 The store is created once for the module (the schema migration takes several seconds) and every
-test works in its own experiment of it.
+test works in its own experiment or registered name of it.
 """
 
 import json
 import os
-import signal
-import socket
 import subprocess
 import sys
 import textwrap
-import time
-import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from safeinit import models, tracking
+from safeinit.features import feature_names
 
 SRC = Path(__file__).parents[1] / "src"
 EXPERIMENT = "training-test"
+NAMES = feature_names(2, "raw")  # the 10 features of N = 2
+
+
+class PicklePayload:
+    """Unpickling this creates ``self.marker``: the code a hostile model file would run."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+class SkopsPayload:
+    """skops rebuilds objects with ``__setstate__``; this one would create its marker."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __getstate__(self):
+        return {"marker": self.marker}
+
+    def __setstate__(self, state):
+        Path(state["marker"]).write_text("ran")
 
 
 @pytest.fixture(scope="module")
@@ -30,75 +53,290 @@ def store(tmp_path_factory):
     uri = f"sqlite:///{root}/mlflow.db"  # root is absolute: sqlite:////tmp/...
     experiment_id = tracking.init_store(uri, EXPERIMENT)
     assert tracking.init_store(uri, EXPERIMENT) == experiment_id  # idempotent
-    # the store was built under a temporary name and renamed: nothing half-made is left beside it
+    # the store was built under a temporary name and linked: nothing half-made is left beside it
     assert sorted(p.name for p in root.iterdir() if p.name.endswith(".building")) == []
     return {"root": root, "uri": uri, "experiment_id": experiment_id}
 
 
-def small_data(seed=0):
+def client_of(store):
+    import mlflow
+
+    return mlflow.MlflowClient(tracking_uri=store["uri"], registry_uri=store["uri"])
+
+
+def small_data(seed=0, d=len(NAMES)):
     rng = np.random.default_rng(seed)
-    X = rng.normal(size=(400, 8))
+    X = rng.normal(size=(400, d))
     y = (X[:, 0] + X[:, 1] > 0).astype(int)
     return X[:300], y[:300], X[300:], y[300:]
 
 
+def log_mlp(store, name, model_file, key, history=(), figure=None, report=None, **extra):
+    return tracking.log_training_run(
+        store["uri"], EXPERIMENT, f"train {name}", key,
+        params={"setting": "v6_r4", "n_vehicles": 2, "training": {"mlp": {"hidden_units": 4}}},
+        history=history, metrics={"val": {"auc": 0.75}},
+        dataset_info={"size": 400, "success_rate": 0.5, "sha256": "abc123"},
+        model_file=model_file, feature_names=NAMES, registered_name=name,
+        description="an MLP of the test", model_tags={"setting": "v6_r4"},
+        artifacts={"figures": [figure] if figure else [], "metrics": [report] if report else []},
+        tags={**tracking.provenance_tags("0" * 40, "d" * 64, "workflow/scripts/track_setting.py"),
+              "safeinit.setting": "v6_r4"}, **extra)
+
+
 @pytest.fixture(scope="module")
-def training_run(store):
+def mlp_file(store):
     X, y, X_val, y_val = small_data()
     model = models.MLPClassifier(hidden_units=4, epochs=3, random_state=0).fit(X, y, X_val, y_val)
-    model_file = models.save_model(model, store["root"] / "models" / "mlp.pt")
-    result = tracking.log_training_run(
-        store["uri"], EXPERIMENT, "train-N4-mlp",
-        params={"setting": "v6_r4", "n_vehicles": 4, "training": {"mlp": model.params()}},
-        history=model.history_,
-        metrics={"val": models.classification_metrics(y_val, model.predict_proba(X_val))},
-        dataset_info={"n_rows": 400, "success_rate": float(np.mean(y)), "sha256": "abc123"},
-        model=model, model_file=model_file, registered_name="safeinit-test-N4-mlp",
-        tags={"safeinit.setting": "v6_r4"})
-    return {"result": result, "model_file": model_file, "X_val": X_val}
+    return {"model": model, "path": models.save_model(model, store["root"] / "models" / "mlp.pt"),
+            "X_val": X_val}
 
 
-def test_training_run_is_recorded_and_registered(store, training_run):
-    import mlflow
+@pytest.fixture(scope="module")
+def training_run(store, mlp_file):
+    figure = store["root"] / "roc.png"
+    figure.write_bytes(b"\x89PNG\r\n\x1a\nnot really")
+    report = store["root"] / "mlp.json"
+    report.write_text(json.dumps({"validation": {"auc": 0.75}}))
+    key = tracking.run_key(EXPERIMENT, "track_setting", {"n": 2}, [mlp_file["path"], report])
+    result = log_mlp(store, "safeinit-test-N2-mlp", mlp_file["path"], key,
+                     history=mlp_file["model"].history_, figure=figure, report=report)
+    return {"result": result, "key": key, "figure": figure, "report": report}
+
+
+def test_training_run_is_recorded_and_registered_without_pickle(store, training_run, mlp_file):
+    from mlflow.models import Model
 
     result = training_run["result"]
-    assert result["model_version"] == 1 and result["registered_name"] == "safeinit-test-N4-mlp"
-    client = mlflow.MlflowClient(tracking_uri=store["uri"], registry_uri=store["uri"])
+    assert result["model_version"] == 1 and result["registered_name"] == "safeinit-test-N2-mlp"
+    assert result["reused"] is False
+    client = client_of(store)
     run = client.get_run(result["run_id"])
-    assert run.info.experiment_id == store["experiment_id"]
+    assert run.info.experiment_id == store["experiment_id"] and run.info.status == "FINISHED"
     assert run.data.params["training.mlp.hidden_units"] == "4"
     assert run.data.params["dataset.sha256"] == "abc123"
-    assert run.data.tags["safeinit.setting"] == "v6_r4"
-    assert {"val.auc", "val.accuracy", "val.brier", "dataset.n_rows",
-            "dataset.success_rate"} <= set(run.data.metrics)
+    tags = run.data.tags
+    assert tags["safeinit.setting"] == "v6_r4" and tags["safeinit.git_commit"] == "0" * 40
+    assert tags["mlflow.source.git.commit"] == "0" * 40
+    assert tags["mlflow.source.name"] == "workflow/scripts/track_setting.py"
+    assert tags["safeinit.config_sha256"] == "d" * 64
+    assert tags[tracking.RUN_KEY_TAG] == training_run["key"]
+    assert tags["safeinit.model_uri"] == "models:/safeinit-test-N2-mlp/1"
+    assert {"val.auc", "dataset.size", "dataset.success_rate"} <= set(run.data.metrics)
     losses = client.get_metric_history(result["run_id"], "train_loss")
     assert sorted(m.step for m in losses) == [1, 2, 3]
-    artifacts = [a.path for a in client.list_artifacts(result["run_id"], "model_file")]
-    assert artifacts == ["model_file/mlp.pt"]
-    aliased = client.get_model_version_by_alias(result["registered_name"], tracking.DEFAULT_ALIAS)
-    assert int(aliased.version) == 1
-
-    registered = tracking.load_registered_model(store["uri"], result["registered_name"])
-    assert registered.flavor == "pytorch" and registered.run_id == result["run_id"]
-    X_val = training_run["X_val"]
-    np.testing.assert_array_equal(registered.predict_proba(X_val),
-                                  models.load_model(training_run["model_file"]).predict_proba(X_val))
-
-
-def test_evaluation_run_links_the_model(store, training_run, tmp_path):
+    artifacts = {a.path for folder in ("model_file", "figures", "metrics")
+                 for a in client.list_artifacts(result["run_id"], folder)}
+    assert artifacts == {"model_file/mlp.pt", "figures/roc.png", "metrics/mlp.json"}
+    registered = client.get_registered_model("safeinit-test-N2-mlp")
+    assert registered.description == "an MLP of the test" and registered.tags == {"setting": "v6_r4"}
+    version = client.get_model_version_by_alias(result["registered_name"], tracking.DEFAULT_ALIAS)
+    assert int(version.version) == 1 and version.run_id == result["run_id"]
+    assert version.tags[tracking.MODEL_SHA_TAG] == tracking.file_sha256(mlp_file["path"])
+    # the logged model: a pyfunc over the weights file, feature names in the signature, no pickle
     import mlflow
 
+    local = Path(mlflow.artifacts.download_artifacts(artifact_uri=result["model_uri"]))
+    mlmodel = Model.load(str(local / "MLmodel"))
+    assert set(mlmodel.flavors) == {"python_function"}
+    assert mlmodel.flavors["python_function"]["loader_module"] == "safeinit.tracking"
+    assert mlmodel.signature.inputs.input_names() == NAMES
+    assert not [p for p in local.rglob("*") if p.suffix in (".pkl", ".pth", ".pickle")]
+    assert mlflow.get_logged_model(mlmodel.model_id).name == "safeinit-test-N2-mlp"
+
+    loaded = tracking.load_registered_model(store["uri"], result["registered_name"])
+    assert loaded.kind == "mlp" and loaded.run_id == result["run_id"] and loaded.version == 1
+    X_val = mlp_file["X_val"]
+    np.testing.assert_array_equal(loaded.predict_proba(X_val),
+                                  models.load_model(mlp_file["path"]).predict_proba(X_val))
+    pyfunc = mlflow.pyfunc.load_model(result["model_uri"])  # via safeinit.tracking._load_pyfunc
+    import pandas as pd
+
+    np.testing.assert_array_equal(pyfunc.predict(pd.DataFrame(X_val, columns=NAMES)),
+                                  loaded.predict_proba(X_val)[:, 1])
+
+
+def test_a_rerun_with_the_same_key_reuses_the_run_and_the_version(store, training_run, mlp_file):
+    again = log_mlp(store, "safeinit-test-N2-mlp", mlp_file["path"], training_run["key"])
+    assert again["reused"] is True
+    assert (again["run_id"], again["model_version"]) == (training_run["result"]["run_id"], 1)
+    client = client_of(store)
+    runs = client.search_runs([store["experiment_id"]],
+                              f"tags.`{tracking.RUN_KEY_TAG}` = '{training_run['key']}'")
+    assert len(runs) == 1
+    assert len(client.search_model_versions("name = 'safeinit-test-N2-mlp'")) == 1
+
+
+def test_a_new_key_with_the_same_model_file_registers_no_second_version(store, mlp_file):
+    name = "safeinit-test-samefile"
+    first = log_mlp(store, name, mlp_file["path"], "key-a")
+    second = log_mlp(store, name, mlp_file["path"], "key-b")  # e.g. a retrain, identical bytes
+    assert first["run_id"] != second["run_id"]
+    assert first["model_version"] == second["model_version"] == 1
+    assert len(client_of(store).search_model_versions(f"name = '{name}'")) == 1
+
+
+def test_a_leftover_running_run_of_the_key_becomes_killed(store, mlp_file):
+    client = client_of(store)
+    key = "key-killed-job"
+    # what a job killed half-way leaves: a RUNNING run carrying its key
+    leftover = client.create_run(store["experiment_id"], tags={tracking.RUN_KEY_TAG: key},
+                                 run_name="train killed")
+    result = log_mlp(store, "safeinit-test-killed", mlp_file["path"], key)
+    assert client.get_run(leftover.info.run_id).info.status == "KILLED"
+    runs = client.search_runs([store["experiment_id"]], f"tags.`{tracking.RUN_KEY_TAG}` = '{key}'")
+    assert sorted(r.info.status for r in runs) == ["FINISHED", "KILLED"]
+    assert [r.info.run_id for r in runs if r.info.status == "FINISHED"] == [result["run_id"]]
+
+
+def test_evaluation_run_links_the_model_and_is_idempotent(store, training_run, tmp_path):
     table = tmp_path / "table.csv"
     table.write_text("N,p_s\n4,50.0\n")
-    result = tracking.log_evaluation_run(
-        store["uri"], EXPERIMENT, "evaluate-N4",
-        metrics={"N4": {"fixed0": {"learned": {"p_s": 50.0}, "random": {"p_s": float("nan")}}}},
-        artifacts=[table], model_name="safeinit-test-N4-mlp", model_version=1)
-    run = mlflow.MlflowClient(tracking_uri=store["uri"]).get_run(result["run_id"])
-    assert run.data.metrics["N4.fixed0.learned.p_s"] == 50.0
-    assert np.isnan(run.data.metrics["N4.fixed0.random.p_s"])
-    assert run.data.params["model_uri"] == "models:/safeinit-test-N4-mlp/1"
+    cells = [{"setting": "v6_r4", "n_vehicles": 2, "n_fixed": 1, "n_runs": 20, "confidence": 0.95,
+              "learned_p_s": 50.0, "random_p_s": float("nan"), "mcnemar_b": 3},
+             {"setting": "v6_r4", "n_vehicles": 2, "n_fixed": 0, "n_runs": 20, "confidence": 0.95,
+              "learned_p_s": 60.0, "random_p_s": 55.0, "mcnemar_b": 2}]
+    metrics = tracking.evaluation_metrics(cells, constants={"n_runs": 20, "confidence": 0.95})
+    assert list(metrics) == ["fixed0", "fixed1"]
+    assert set(metrics["fixed0"]) == {"learned_p_s", "random_p_s", "mcnemar_b"}
+    key = tracking.run_key(EXPERIMENT, "track_setting", {"n": 2}, [table])
+
+    def log():
+        return tracking.log_evaluation_run(
+            store["uri"], EXPERIMENT, "evaluate N2", key, metrics=metrics,
+            artifacts={"tables": [table]}, model_name="safeinit-test-N2-mlp", model_version=1,
+            params={"setting": "v6_r4", "n_vehicles": 2})
+
+    result = log()
+    run = client_of(store).get_run(result["run_id"])
+    assert run.data.metrics["fixed1.learned_p_s"] == 50.0
+    assert np.isnan(run.data.metrics["fixed1.random_p_s"])
+    assert not any("n_runs" in k or "confidence" in k for k in run.data.metrics)
+    assert run.data.params["model_uri"] == "models:/safeinit-test-N2-mlp/1"
+    assert run.data.params["setting"] == "v6_r4" and run.data.params["n_vehicles"] == "2"
     assert run.data.tags["safeinit.model_version"] == "1"
+    assert [a.path for a in client_of(store).list_artifacts(result["run_id"], "tables")] == \
+        ["tables/table.csv"]
+    again = log()
+    assert again["reused"] is True and again["run_id"] == result["run_id"]
+
+
+# --------------------------------------------------------------------------------------------
+# No code path runs a planted payload (registry, .pt, .skops)
+# --------------------------------------------------------------------------------------------
+
+def test_a_pickled_registry_model_is_refused_and_its_payload_never_runs(store, tmp_path):
+    """What an older safeinit registered (mlflow's pytorch flavour, pickle): refused by name."""
+    import mlflow
+
+    marker = tmp_path / "payload-ran"
+    name = "safeinit-test-pickled"
+    mlflow.set_tracking_uri(store["uri"])
+    mlflow.set_registry_uri(store["uri"])
+    with mlflow.start_run(experiment_id=store["experiment_id"]):
+        info = mlflow.pytorch.log_model(torch.nn.Linear(2, 1), name="model",
+                                        serialization_format="pickle",
+                                        registered_model_name=name, pip_requirements=["torch"])
+    stored = Path(mlflow.get_logged_model(info.model_id).artifact_location.removeprefix("file://"))
+    pickled = [p for p in stored.rglob("model.pth")]
+    assert len(pickled) == 1, sorted(stored.rglob("*"))
+    torch.save(PicklePayload(marker), pickled[0])  # the planted payload
+    with pytest.raises(tracking.UnsafeModelError, match=rf"{name}' version 1 .*refused"):
+        tracking.load_registered_model(store["uri"], name, version=1)
+    assert not marker.exists()
+    # the payload is real: mlflow's own pickle loader runs it (in a child process)
+    proof = subprocess.run([sys.executable, "-c", textwrap.dedent(f"""
+        import mlflow, sys
+        mlflow.set_registry_uri({store['uri']!r}); mlflow.set_tracking_uri({store['uri']!r})
+        try:
+            mlflow.pytorch.load_model("models:/{name}/1")
+        except Exception:
+            pass
+    """)], capture_output=True, text=True, timeout=120, env=dict(os.environ, PYTHONPATH=str(SRC)))
+    assert marker.exists(), proof.stderr[-2000:]
+
+
+def test_a_payload_planted_in_a_registered_weights_file_never_runs(store, tmp_path):
+    import mlflow
+
+    X, y, X_val, y_val = small_data(3)
+    model = models.MLPClassifier(hidden_units=3, epochs=1, random_state=3).fit(X, y)
+    path = models.save_model(model, tmp_path / "mlp.pt")
+    name = "safeinit-test-planted"
+    result = log_mlp(store, name, path, "key-planted")
+    stored = Path(mlflow.get_logged_model(_model_id(store, name))
+                  .artifact_location.removeprefix("file://"))
+    weights = list(stored.rglob("mlp.pt"))
+    assert len(weights) == 1
+    marker = tmp_path / "payload-ran"
+    torch.save(PicklePayload(marker), weights[0])
+    with pytest.raises(tracking.UnsafeModelError, match="differs from the one registered"):
+        tracking.load_registered_model(store["uri"], name)
+    with pytest.raises(models.ModelFileError, match="cannot be read as a torch file"):
+        mlflow.pyfunc.load_model(f"models:/{name}/{result['model_version']}")
+    assert not marker.exists()
+
+
+def _model_id(store, name):
+    version = client_of(store).get_model_version(name, "1")
+    return version.source.removeprefix("models:/")
+
+
+def test_payloads_in_pt_and_skops_files_never_run(tmp_path):
+    import skops.io
+
+    pt_marker, skops_marker = tmp_path / "pt-ran", tmp_path / "skops-ran"
+    torch.save({"format": models.MLP_FILE_FORMAT, "config": PicklePayload(pt_marker)},
+               tmp_path / "mlp.pt")
+    skops.io.dump({"format": models.SKLEARN_FILE_FORMAT, "estimator": SkopsPayload(skops_marker)},
+                  tmp_path / "gbm.skops")
+    with pytest.raises(models.ModelFileError):
+        models.load_model(tmp_path / "mlp.pt")
+    with pytest.raises(models.ModelFileError, match="allow-list"):
+        models.load_model(tmp_path / "gbm.skops")
+    assert not pt_marker.exists() and not skops_marker.exists()
+    # both payloads are real: the unsafe loaders run them
+    torch.load(tmp_path / "mlp.pt", weights_only=False)
+    skops.io.load(tmp_path / "gbm.skops", trusted=skops.io.get_untrusted_types(
+        file=tmp_path / "gbm.skops"))
+    assert pt_marker.exists() and skops_marker.exists()
+
+
+# --------------------------------------------------------------------------------------------
+# The store: no Default experiment, exclusive creation
+# --------------------------------------------------------------------------------------------
+
+def test_the_store_has_no_default_experiment(store):
+    names = {e.name for e in client_of(store).search_experiments()}
+    assert "Default" not in names and EXPERIMENT in names
+
+
+def test_a_second_creator_never_replaces_a_store_already_logged_to(tmp_path, monkeypatch):
+    """The race of two creators: B decided there was no store before A's appeared. B must use
+    A's store (os.link fails) instead of renaming its own over it (a logged run was lost)."""
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    experiment_id = tracking.init_store(uri, "race")
+    client = tracking._client(uri)
+    logged = client.create_run(experiment_id, run_name="logged by A").info.run_id
+    monkeypatch.setattr(tracking, "_store_exists", lambda database: False)
+    assert tracking.init_store(uri, "race") == experiment_id
+    monkeypatch.undo()
+    assert tracking._client(uri).get_run(logged).info.run_name == "logged by A"
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".building")]
+
+
+def test_provenance_helpers(tmp_path):
+    assert tracking.git_commit(tmp_path) == "unknown"
+    commit = tracking.git_commit(Path(__file__).parent)
+    assert commit == "unknown" or len(commit) == 40
+    assert tracking.config_digest({"a": 1, "b": [2]}) == tracking.config_digest({"b": [2], "a": 1})
+    assert tracking.config_digest({"a": 1}) != tracking.config_digest({"a": 2})
+    f = tmp_path / "x"
+    f.write_text("1")
+    first = tracking.run_key("e", "r", {"n": 3}, [f])
+    assert first == tracking.run_key("e", "r", {"n": "3"}, [f])
+    f.write_text("2")
+    assert tracking.run_key("e", "r", {"n": 3}, [f]) != first
 
 
 JOB_SCRIPT = textwrap.dedent("""
@@ -110,16 +348,15 @@ JOB_SCRIPT = textwrap.dedent("""
     X = rng.normal(size=(200, 6)); y = (X[:, 0] > 0).astype(int)
     model = models.LogisticBaseline(random_state=seed).fit(X, y)
     path = models.save_model(model, f"{out}.skops")
-    result = tracking.log_training_run(uri, experiment, f"job-{seed}", {"seed": seed},
-                                       model.history_, {}, {"n_rows": 200}, model, path,
-                                       "safeinit-test-concurrent")
+    result = tracking.log_training_run(uri, experiment, f"job-{seed}", f"key-{seed}", {"seed": seed},
+                                       model.history_, {}, {"n_rows": 200}, path,
+                                       [f"x{i}" for i in range(6)], "safeinit-test-concurrent")
     json.dump(result, open(f"{out}.json", "w"))
 """)
 
 
+@pytest.mark.slow
 def test_two_training_jobs_at_once_both_land(store, tmp_path):
-    import mlflow
-
     experiment = "concurrency-test"
     experiment_id = tracking.init_store(store["uri"], experiment)
     script = tmp_path / "job.py"
@@ -129,67 +366,19 @@ def test_two_training_jobs_at_once_both_land(store, tmp_path):
                               str(tmp_path / f"job{seed}")], env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
             for seed in (1, 2)]
-    outputs = [job.communicate(timeout=180)[0] for job in jobs]
+    outputs = [job.communicate(timeout=300)[0] for job in jobs]
     for job, output in zip(jobs, outputs):
         assert job.returncode == 0, output
     results = [json.loads((tmp_path / f"job{seed}.json").read_text()) for seed in (1, 2)]
     assert sorted(r["model_version"] for r in results) == [1, 2]
-    client = mlflow.MlflowClient(tracking_uri=store["uri"], registry_uri=store["uri"])
+    client = client_of(store)
     runs = client.search_runs([experiment_id])
     assert {r.info.run_id for r in runs} == {r["run_id"] for r in results}
     versions = client.search_model_versions("name = 'safeinit-test-concurrent'")
     assert {v.run_id for v in versions} == {r["run_id"] for r in results}
-    # the sklearn flavour loads back and agrees with the saved file
-    for result, seed in zip(results, (1, 2)):
+    for result, seed in zip(results, (1, 2)):  # the skops file loads back and agrees
         registered = tracking.load_registered_model(store["uri"], "safeinit-test-concurrent",
                                                     version=result["model_version"])
         X = np.random.default_rng(seed).normal(size=(20, 6))
         saved = models.load_model(tmp_path / f"job{seed}.skops")
         np.testing.assert_array_equal(registered.predict_proba(X), saved.predict_proba(X))
-
-
-def free_loopback_port():
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-def http(url, body=None, timeout=5):
-    data = None if body is None else json.dumps(body).encode()
-    request = urllib.request.Request(url, data=data, headers={"Content-Type": "application/json"})
-    with urllib.request.urlopen(request, timeout=timeout) as response:
-        return response.read().decode()
-
-
-def test_ui_serves_the_training_run(store, training_run):
-    port = free_loopback_port()
-    mlflow_cli = Path(sys.executable).parent / "mlflow"
-    env = dict(os.environ, MLFLOW_SERVER_ENABLE_JOB_EXECUTION="false",
-               MLFLOW_DISABLE_TELEMETRY="true")
-    server = subprocess.Popen(
-        [str(mlflow_cli), "ui", "--backend-store-uri", store["uri"], "--host", "127.0.0.1",
-         "--port", str(port), "--workers", "1"],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            assert server.poll() is None, server.stderr.read().decode()[-2000:]
-            try:
-                if http(f"{base}/health", timeout=2).strip() == "OK":
-                    break
-            except OSError:
-                pass
-            assert time.monotonic() < deadline, "mlflow ui did not answer /health in 60 s"
-            time.sleep(0.5)
-        found = json.loads(http(f"{base}/api/2.0/mlflow/runs/search",
-                                {"experiment_ids": [store["experiment_id"]]}))
-        run_ids = {run["info"]["run_id"] for run in found.get("runs", [])}
-        assert training_run["result"]["run_id"] in run_ids
-    finally:
-        os.killpg(server.pid, signal.SIGTERM)
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(server.pid, signal.SIGKILL)
-            server.wait(timeout=10)

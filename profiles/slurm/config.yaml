@@ -1,7 +1,7 @@
 # SLURM workflow profile (snakemake-executor-plugin-slurm 2.8.0, pinned in environment.txt).
 # Use:  snakemake --workflow-profile profiles/slurm
 # Every rule reads and writes files only (no shared mutable state); the MLflow-writing and
-# aggregation rules (mlflow_store, track_training, track_evaluation, tables) are localrules and
+# aggregation rules (mlflow_store, track_setting, tables) are localrules and
 # run on the submitting node. All paths must be on a filesystem shared by the nodes; keep
 # mlflow.tracking_uri on the submitting node's local disk (sqlite must not live on NFS).
 executor: slurm

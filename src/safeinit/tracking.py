@@ -1,23 +1,43 @@
 """MLflow 3 tracking: store creation, training runs, registered model versions, evaluation runs.
 
-Facts this module is built on (docs/PIPELINE.md, measured with MLflow 3.18):
+Facts this module is built on (measured with MLflow 3.18):
 - The store is a sqlite database given by an explicit URI (``mlflow.tracking_uri`` in the
   config, e.g. ``sqlite:///results/mlflow/mlflow.db``, relative to the working directory).
   Two processes that first touch a brand-new store at once both run the schema migration and
-  fail, so ``init_store`` creates it once (a workflow rule of its own, with a marker file) and the
-  logging functions refuse to create it. Once it exists, concurrent runs and registrations work.
-- Artifacts go to ``<folder of the database>/artifacts`` (``init_store`` sets the experiment's
-  artifact location there, as an absolute path: the store cannot be moved).
-- Registered version numbers follow the order in which jobs finish, so every function returns
-  the run id and version, and an alias (``newest`` by default; ``latest`` is reserved by
-  MLflow) marks the most recent registration.
-- torch models are logged with ``serialization_format="pickle"`` (the default ``pt2`` needs an
-  input example and loads back as a GraphModule); the pickled module is
-  ``safeinit.models.StandardizedNetwork``, so loading it needs ``safeinit`` importable.
-  scikit-learn models are logged with skops. ``pip_requirements`` are always given explicitly
-  (inferring them runs a subprocess, ~9 s).
+  fail, so ``init_store`` creates it once (a workflow rule of its own, with a marker file): it
+  builds the store under a temporary name and ``os.link``s it into place, which fails if a store
+  is already there; a second creator then uses the first one's store. The logging functions
+  refuse to create a store. Once it exists, concurrent runs and registrations work. The
+  ``Default`` experiment that the migration makes is deleted.
+- Artifacts go to ``<folder of the database>/artifacts`` (an absolute path: the store cannot be
+  moved).
+- **No pickle.** A model is registered as its safe weights file, the ``.pt`` or ``.skops`` that
+  ``safeinit.models.save_model`` wrote, behind a ``python_function`` flavour whose
+  ``loader_module`` is this module (``_load_pyfunc`` calls ``models.load_model``:
+  ``torch.load(weights_only=True)`` or skops with an allow-list). ``mlflow.pyfunc.load_model``
+  therefore imports safeinit and unpickles nothing; ``load_registered_model`` does not even use
+  it: it reads the ``MLmodel`` file, refuses any other flavour (mlflow's own ``pytorch`` flavour
+  unpickles the module; ``python_model`` pyfuncs are cloudpickles) with ``UnsafeModelError``
+  naming the model and version, checks the file's SHA-256 against the version's tag, and loads it
+  with ``models.load_model``. ``pip_requirements`` are given explicitly (inferring them runs a
+  subprocess, ~9 s).
+- **Idempotent writes.** Every run carries a key (tag ``safeinit.run_key``: SHA-256 of the
+  experiment, the rule, its wildcards, the SHA-256 of every input file and the logged params,
+  ``run_key``). A logging call whose key already has a ``FINISHED`` run returns that run instead
+  of adding one; ``RUNNING`` runs of the key (left by a killed job) become ``KILLED``. A version is
+  registered at most once per model file checksum (version tag ``safeinit.model_sha256``); a
+  duplicate left by two processes racing is deleted again (the lowest version wins).
+- Registered version numbers follow the order in which jobs finish, so every function returns the
+  run id and version, and an alias (``newest`` by default; ``latest`` is reserved by MLflow) marks
+  the highest version.
 - Telemetry is on by default; this module sets ``MLFLOW_DISABLE_TELEMETRY=true`` before mlflow is
   imported. mlflow itself is imported inside the functions (the import takes ~2 s).
+
+Training runs log params such as ``training.mlp.hidden_units``, per-epoch step metrics
+``train_loss`` / ``val_loss``, validation metrics ``val.auc``, ``val.accuracy``, ``val.brier``,
+``val.log_loss``, ``train_time_s`` and ``dataset.size`` / ``dataset.success_rate`` /
+``dataset.train_size`` / ``dataset.validation_size``. Evaluation runs log one metric per cell
+number, e.g. ``fixed2.learned_p_s`` (see ``workflow/scripts/track_setting.py``).
 
 These functions point mlflow's process-wide tracking and registry URIs at the given store.
 
@@ -27,10 +47,14 @@ sqlite:///results/mlflow/mlflow.db --host 127.0.0.1 --port 5000 --workers 1``.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 import re
+import subprocess
 import time
+import uuid
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -43,15 +67,66 @@ os.environ["MLFLOW_DISABLE_TELEMETRY"] = "true"
 # MLflow reserves the alias "latest" (``models:/NAME/latest`` already means the highest version),
 # so the alias that follows the newest registration is called "newest".
 DEFAULT_ALIAS = "newest"
-MODEL_ARTIFACT_NAME = "model"
 MODEL_FILE_ARTIFACT_DIR = "model_file"
+LOADER_MODULE = "safeinit.tracking"
+RUN_KEY_TAG = "safeinit.run_key"
+MODEL_SHA_TAG = "safeinit.model_sha256"
 _SQLITE_PREFIX = "sqlite:///"
 _BATCH_LIMITS = {"params": 100, "tags": 100, "metrics": 1000}
 _UNSAFE_KEY_CHARACTERS = re.compile(r"[^0-9A-Za-z_\-. /:]")
+_REQUIREMENTS = {".pt": ("torch", "numpy", "mlflow"),
+                 ".skops": ("scikit-learn", "skops", "numpy", "mlflow")}
 
 
 class TrackingStoreError(RuntimeError):
     """The tracking store is missing, not initialised, or lacks the experiment."""
+
+
+class UnsafeModelError(TrackingStoreError):
+    """A registered model version is not a safeinit weights file (loading it could run code)."""
+
+
+# --------------------------------------------------------------------------------------------
+# Provenance: git commit, config digest, run keys
+# --------------------------------------------------------------------------------------------
+
+def git_commit(directory) -> str:
+    """``git rev-parse HEAD`` of the checkout holding ``directory``; ``"unknown"`` outside one."""
+    try:
+        done = subprocess.run(["git", "-C", str(directory), "rev-parse", "HEAD"],
+                              capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    commit = done.stdout.strip()
+    return commit if done.returncode == 0 and re.fullmatch(r"[0-9a-f]{40,64}", commit) else "unknown"
+
+
+def config_digest(config: Mapping[str, Any]) -> str:
+    """SHA-256 of the canonical JSON (sorted keys, no spaces) of a validated config."""
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def file_sha256(path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def run_key(experiment: str, rule: str, wildcards: Mapping[str, Any], inputs: Iterable = (),
+            params: Mapping[str, Any] | None = None) -> str:
+    """The identity of one logged run: SHA-256 over the experiment, the rule, its wildcards, the
+    SHA-256 of every input file (in the given order, with its file name) and the logged params. A
+    rerun with equal key finds the run it logged before."""
+    record = {"experiment": experiment, "rule": rule,
+              "wildcards": {str(k): str(v) for k, v in dict(wildcards).items()},
+              "inputs": [[Path(p).name, file_sha256(p)] for p in inputs],
+              "params": params or {}}
+    text = json.dumps(record, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 # --------------------------------------------------------------------------------------------
@@ -73,33 +148,61 @@ def default_artifact_location(tracking_uri: str) -> str:
 
 def init_store(tracking_uri: str, experiment: str, artifact_location: str | None = None) -> str:
     """Create the sqlite store (schema migration) and the experiment if they do not exist, and
-    return the experiment id. Call it once, from one process, before any logging job.
+    return the experiment id. Safe to call from several processes at once: exactly one store is
+    created and every caller uses it.
 
-    A new store is built under a temporary name beside the final one and renamed into place once
-    the migration and the experiment are complete, so a job killed half-way leaves no
-    half-migrated database that a later run would take for a store.
+    A new store is built under a temporary name beside the final one (migration, experiment,
+    ``Default`` experiment deleted) and hard-linked into place with ``os.link``, which fails if a
+    store already exists: a job killed half-way leaves no half-migrated database, and a second
+    creator never replaces a store the first one has already logged to.
     """
     from mlflow import MlflowClient
 
     database = sqlite_database_path(tracking_uri)
     database.parent.mkdir(parents=True, exist_ok=True)
     location = artifact_location or default_artifact_location(tracking_uri)
-    if database.is_file():
-        client = MlflowClient(tracking_uri=tracking_uri, registry_uri=tracking_uri)
-        existing = client.get_experiment_by_name(experiment)
-        if existing is not None:
-            return existing.experiment_id
-        return client.create_experiment(experiment, artifact_location=location)
-    building = database.with_name(f".{database.name}.{os.getpid()}.building")
-    building.unlink(missing_ok=True)
-    building_uri = _SQLITE_PREFIX + str(building)
+    if not _store_exists(database):
+        # a name never used before: mlflow caches its store per URI, so a reused name would
+        # reach a cached connection to an earlier (already linked) file
+        building = database.with_name(f".{database.name}.{os.getpid()}.{uuid.uuid4().hex}.building")
+        building_uri = _SQLITE_PREFIX + str(building)
+        try:
+            client = MlflowClient(tracking_uri=building_uri, registry_uri=building_uri)
+            client.create_experiment(experiment, artifact_location=location)
+            _delete_default_experiment(client)
+            try:
+                os.link(building, database)
+            except FileExistsError:
+                pass  # another process won: use its store
+        finally:
+            building.unlink(missing_ok=True)
+    client = MlflowClient(tracking_uri=tracking_uri, registry_uri=tracking_uri)
+    return _get_or_create_experiment(client, experiment, location)
+
+
+def _store_exists(database: Path) -> bool:
+    return database.is_file()
+
+
+def _delete_default_experiment(client) -> None:
+    default = client.get_experiment_by_name("Default")
+    if default is not None and default.lifecycle_stage == "active":
+        client.delete_experiment(default.experiment_id)
+
+
+def _get_or_create_experiment(client, experiment: str, location: str) -> str:
+    from mlflow.exceptions import MlflowException
+
+    existing = client.get_experiment_by_name(experiment)
+    if existing is not None:
+        return existing.experiment_id
     try:
-        client = MlflowClient(tracking_uri=building_uri, registry_uri=building_uri)
-        experiment_id = client.create_experiment(experiment, artifact_location=location)
-        os.replace(building, database)
-    finally:
-        building.unlink(missing_ok=True)
-    return experiment_id
+        return client.create_experiment(experiment, artifact_location=location)
+    except MlflowException:  # created meanwhile by another process
+        existing = client.get_experiment_by_name(experiment)
+        if existing is None:
+            raise
+        return existing.experiment_id
 
 
 def _client(tracking_uri: str):
@@ -117,10 +220,49 @@ def _client(tracking_uri: str):
 
 def _experiment_id(client, experiment: str) -> str:
     found = client.get_experiment_by_name(experiment)
-    if found is None:
+    if found is None or found.lifecycle_stage != "active":
         raise TrackingStoreError(f"experiment {experiment!r} is not in the store: run "
                                  "init_store first")
     return found.experiment_id
+
+
+# --------------------------------------------------------------------------------------------
+# Run keys: find, reuse, kill leftovers
+# --------------------------------------------------------------------------------------------
+
+def _runs_with_key(client, experiment_id: str, key: str) -> list:
+    runs = client.search_runs([experiment_id], filter_string=f"tags.`{RUN_KEY_TAG}` = '{key}'")
+    return sorted(runs, key=lambda r: (r.info.start_time or 0, r.info.run_id))
+
+
+def _previous_run(client, experiment_id: str, key: str):
+    """The oldest ``FINISHED`` run of ``key`` (or None), after marking ``RUNNING`` ones ``KILLED``
+    (a killed job cannot finish them any more)."""
+    finished = None
+    for run in _runs_with_key(client, experiment_id, key):
+        if run.info.status == "RUNNING":
+            client.set_terminated(run.info.run_id, status="KILLED")
+        elif run.info.status == "FINISHED" and finished is None:
+            finished = run
+    return finished
+
+
+def _keep_one_finished(client, experiment_id: str, key: str, run_id: str) -> str:
+    """After finishing ``run_id``: if another finished run of the same key exists (two processes
+    raced), delete all but the oldest and return the run id that stays."""
+    finished = [r for r in _runs_with_key(client, experiment_id, key) if r.info.status == "FINISHED"]
+    if not finished:
+        return run_id
+    keeper = finished[0].info.run_id
+    for run in finished[1:]:
+        client.delete_run(run.info.run_id)
+    return keeper
+
+
+def provenance_tags(commit: str, digest: str, source: str) -> dict[str, str]:
+    return {"safeinit.git_commit": commit, "safeinit.config_sha256": digest,
+            "mlflow.source.git.commit": commit, "mlflow.source.name": source,
+            "mlflow.source.type": "LOCAL"}
 
 
 # --------------------------------------------------------------------------------------------
@@ -179,79 +321,164 @@ def _history_metrics(history: Iterable[Mapping[str, Any]]) -> list:
     return metrics
 
 
+def _log_artifacts(client, run_id: str, artifacts: Mapping[str, Iterable]) -> None:
+    """``{artifact folder: [files]}`` -> the run's artifacts."""
+    for folder, paths in dict(artifacts).items():
+        for path in paths:
+            client.log_artifact(run_id, str(path), artifact_path=folder or None)
+
+
 # --------------------------------------------------------------------------------------------
-# Training runs and registered models
+# The pickle-free model flavour
 # --------------------------------------------------------------------------------------------
 
 def _pinned(*distributions: str) -> list[str]:
     return [f"{name}=={metadata.version(name).split('+')[0]}" for name in distributions]
 
 
-def _log_model_flavor(model, registered_name: str):
-    """Log ``model`` (a fitted safeinit model) under the active run and register a version.
-    Returns mlflow's ``ModelInfo``."""
-    import mlflow
+class SafeinitPyfunc:
+    """What ``mlflow.pyfunc.load_model`` returns for a safeinit model (via ``_load_pyfunc``):
+    ``predict(X)`` gives the success probability ``p[n]`` (float64) of feature rows ``X[n, d]``
+    (a DataFrame with the signature's feature columns, or an array in that order)."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def predict(self, model_input, params=None) -> np.ndarray:  # noqa: ARG002 - pyfunc API
+        values = model_input.to_numpy() if hasattr(model_input, "to_numpy") else model_input
+        return self.model.predict_proba(np.asarray(values, dtype=float))[:, 1]
+
+
+def _load_pyfunc(data_path: str) -> SafeinitPyfunc:
+    """pyfunc loader (``loader_module: safeinit.tracking``): the weights file through
+    ``models.load_model`` (``torch.load(weights_only=True)`` / skops allow-list)."""
+    from safeinit.models import load_model
+
+    return SafeinitPyfunc(load_model(data_path))
+
+
+def _signature(feature_names: list[str]):
     from mlflow.models import ModelSignature
-    from mlflow.types import Schema, TensorSpec
+    from mlflow.types import ColSpec, Schema
 
-    n_features = int(model.n_features_in_)
-    if model.kind == "mlp":
-        signature = ModelSignature(inputs=Schema([TensorSpec(np.dtype("float32"), (-1, n_features))]),
-                                   outputs=Schema([TensorSpec(np.dtype("float32"), (-1, 1))]))
-        return mlflow.pytorch.log_model(
-            model.torch_module(), name=MODEL_ARTIFACT_NAME, serialization_format="pickle",
-            signature=signature, registered_model_name=registered_name,
-            pip_requirements=_pinned("torch", "numpy", "mlflow"))
-    from safeinit.models import SKOPS_TRUSTED_TYPES
-
-    signature = ModelSignature(inputs=Schema([TensorSpec(np.dtype("float64"), (-1, n_features))]),
-                               outputs=Schema([TensorSpec(np.dtype("float64"), (-1, 2))]))
-    return mlflow.sklearn.log_model(
-        model.estimator_, name=MODEL_ARTIFACT_NAME, serialization_format="skops",
-        skops_trusted_types=list(SKOPS_TRUSTED_TYPES), pyfunc_predict_fn="predict_proba",
-        signature=signature, registered_model_name=registered_name,
-        pip_requirements=_pinned("scikit-learn", "skops", "numpy", "mlflow"))
+    return ModelSignature(inputs=Schema([ColSpec("double", name) for name in feature_names]),
+                          outputs=Schema([ColSpec("double", "p_success")]))
 
 
-def log_training_run(tracking_uri: str, experiment: str, run_name: str, params: Mapping[str, Any],
-                     history: Iterable[Mapping[str, Any]], metrics: Mapping[str, Any],
-                     dataset_info: Mapping[str, Any], model, model_file, registered_name: str,
+def _check_model_file(model_file: Path, feature_names: list[str]) -> None:
+    """The file must load with the safe loader and expect exactly these features."""
+    from safeinit.models import load_model
+
+    model = load_model(model_file)
+    if int(model.n_features_in_) != len(feature_names):
+        raise ValueError(f"model file {model_file} expects {model.n_features_in_} features, the "
+                         f"signature names {len(feature_names)}")
+
+
+def _version_with_checksum(client, name: str, sha: str):
+    """Versions of ``name`` tagged with model checksum ``sha``, lowest first."""
+    from mlflow.exceptions import MlflowException
+
+    try:
+        versions = client.search_model_versions(f"name = '{name}'")
+    except MlflowException:
+        return []
+    return sorted((v for v in versions if v.tags.get(MODEL_SHA_TAG) == sha),
+                  key=lambda v: int(v.version))
+
+
+def _register_once(client, name: str, model_uri: str, sha: str, run_name: str,
+                   description: str, model_tags: Mapping[str, Any]):
+    """The version of ``name`` whose model file has checksum ``sha``; registered only if none
+    exists. Returns ``(version: int, newly_registered: bool)``."""
+    import mlflow
+
+    found = _version_with_checksum(client, name, sha)
+    if found:
+        return int(found[0].version), False
+    mlflow.register_model(model_uri, name, tags={MODEL_SHA_TAG: sha, "safeinit.run_name": run_name})
+    client.update_registered_model(name, description=description)
+    for key, value in dict(model_tags).items():
+        client.set_registered_model_tag(name, key, str(value))
+    found = _version_with_checksum(client, name, sha)
+    for duplicate in found[1:]:  # two processes registered the same file at once
+        client.delete_model_version(name, duplicate.version)
+    return int(found[0].version), True
+
+
+# --------------------------------------------------------------------------------------------
+# Training runs and registered models
+# --------------------------------------------------------------------------------------------
+
+def log_training_run(tracking_uri: str, experiment: str, run_name: str, key: str,
+                     params: Mapping[str, Any], history: Iterable[Mapping[str, Any]],
+                     metrics: Mapping[str, Any], dataset_info: Mapping[str, Any], model_file,
+                     feature_names: list[str], registered_name: str, description: str = "",
+                     model_tags: Mapping[str, Any] | None = None,
+                     artifacts: Mapping[str, Iterable] | None = None,
                      alias: str = DEFAULT_ALIAS, tags: Mapping[str, Any] | None = None) -> dict:
-    """Record one training job and register its model.
+    """Record one training job and register its model file, at most once per ``key``.
 
-    params: nested config dicts are flattened (``training.mlp.epochs``). history: per-epoch
-    records (``models.MLPClassifier.history_``), logged as step metrics. metrics: e.g. the
-    validation ``classification_metrics`` (flattened, step 0). dataset_info: numeric entries
-    (size, success rate, ...) become metrics ``dataset.<key>``, the others params
-    ``dataset.<key>``. model_file: the file from ``models.save_model``, logged as an artifact
-    under ``model_file/``. The model is logged with its flavour and registered as a new version of
-    ``registered_name``; ``alias`` then points at the highest version of that name.
+    key: ``run_key(...)`` of the job; a ``FINISHED`` run with this key is returned as it is
+    (``"reused": True``), ``RUNNING`` leftovers become ``KILLED``. params: nested config dicts,
+    flattened (``training.mlp.epochs``). history: per-epoch records, logged as step metrics.
+    metrics: e.g. ``{"val": classification_metrics, "train_time_s": s}`` (flattened, step 0).
+    dataset_info: numeric entries become metrics ``dataset.<key>``, the others params.
+    model_file: the ``.pt`` / ``.skops`` of ``models.save_model``; it must load with
+    ``models.load_model`` and expect ``len(feature_names)`` features. It is logged under
+    ``model_file/`` and as the model ``registered_name`` (pyfunc over the file, signature with the
+    feature names), then registered as a version of ``registered_name`` unless a version with the
+    same file checksum exists. artifacts: ``{folder: [files]}`` (figures, metrics JSON).
+    description / model_tags: of the registered model. ``alias`` then points at the highest
+    version of that name.
 
-    Returns ``{"run_id", "experiment_id", "registered_name", "model_version" (int), "model_uri"}``.
+    Returns ``{"run_id", "experiment_id", "registered_name", "model_version" (int), "model_uri",
+    "model_sha256", "reused"}``.
     """
     import mlflow
 
+    model_file = Path(model_file)
+    if model_file.suffix not in _REQUIREMENTS:
+        raise ValueError(f"model file {model_file}: expected a .pt or .skops file")
+    _check_model_file(model_file, list(feature_names))
     client = _client(tracking_uri)
     experiment_id = _experiment_id(client, experiment)
+    sha = file_sha256(model_file)
+    result = {"experiment_id": experiment_id, "registered_name": registered_name,
+              "model_sha256": sha}
+    previous = _previous_run(client, experiment_id, key)
+    if previous is not None:
+        version = _version_with_checksum(client, registered_name, sha)
+        if version:
+            return {**result, "run_id": previous.info.run_id, "reused": True,
+                    "model_version": int(version[0].version),
+                    "model_uri": f"models:/{registered_name}/{version[0].version}"}
+        client.delete_run(previous.info.run_id)  # its version was deleted: log it again
     dataset = flatten(dataset_info, "dataset")
-    all_tags = {"safeinit.stage": "training", "safeinit.model_kind": model.kind,
-                **dict(tags or {})}
-    with mlflow.start_run(experiment_id=experiment_id, run_name=run_name) as run:
+    all_tags = {"safeinit.stage": "training", RUN_KEY_TAG: key, **dict(tags or {})}
+    with mlflow.start_run(experiment_id=experiment_id, run_name=run_name,
+                          tags={k: str(v) for k, v in all_tags.items()}) as run:
         run_id = run.info.run_id
         _log_batched(
             client, run_id,
             params={**flatten(params), **{k: v for k, v in dataset.items() if not _is_number(v)}},
             metrics=_history_metrics(history)
             + [_metric(k, v) for k, v in flatten(metrics).items() if _is_number(v)]
-            + [_metric(k, v) for k, v in dataset.items() if _is_number(v)],
-            tags=all_tags)
-        mlflow.log_artifact(str(model_file), artifact_path=MODEL_FILE_ARTIFACT_DIR)
-        info = _log_model_flavor(model, registered_name)
-    version = int(info.registered_model_version)
-    _point_alias_at_highest_version(client, registered_name, alias)
-    client.set_model_version_tag(registered_name, str(version), "safeinit.run_name", run_name)
-    return {"run_id": run_id, "experiment_id": experiment_id, "registered_name": registered_name,
-            "model_version": version, "model_uri": f"models:/{registered_name}/{version}"}
+            + [_metric(k, v) for k, v in dataset.items() if _is_number(v)])
+        _log_artifacts(client, run_id, {MODEL_FILE_ARTIFACT_DIR: [model_file],
+                                        **dict(artifacts or {})})
+        info = mlflow.pyfunc.log_model(
+            name=registered_name, loader_module=LOADER_MODULE, data_path=str(model_file),
+            signature=_signature(list(feature_names)),
+            pip_requirements=_pinned(*_REQUIREMENTS[model_file.suffix]))
+        version, _ = _register_once(client, registered_name, info.model_uri, sha, run_name,
+                                    description, model_tags or {})
+        _point_alias_at_highest_version(client, registered_name, alias)
+        client.set_tag(run_id, "safeinit.model_version", str(version))
+        client.set_tag(run_id, "safeinit.model_uri", f"models:/{registered_name}/{version}")
+    run_id = _keep_one_finished(client, experiment_id, key, run_id)
+    return {**result, "run_id": run_id, "reused": False, "model_version": version,
+            "model_uri": f"models:/{registered_name}/{version}"}
 
 
 def _point_alias_at_highest_version(client, name: str, alias: str) -> None:
@@ -271,70 +498,117 @@ class RegisteredModel:
     name: str
     version: int
     run_id: str
-    flavor: str  # "pytorch" or "sklearn"
-    model: Any
+    kind: str  # "mlp", "logistic" or "gbm"
+    model: Any  # the safeinit model object of ``models.load_model``
 
-    def predict_proba(self, X, threads: int = 1) -> np.ndarray:
-        """``[n, 2]`` float64 ``(1 - p, p)`` exactly as ``models.*.predict_proba`` computes it
-        (``threads`` torch threads for the network)."""
-        from safeinit.models import predict_with_network
-
-        X = np.asarray(X, dtype=float)
-        if self.flavor == "pytorch":
-            p = predict_with_network(self.model, X, threads)
-        else:
-            proba = self.model.predict_proba(X)
-            p = proba[:, list(self.model.classes_).index(1)].astype(float)
-        return np.stack([1.0 - p, p], axis=1)
+    def predict_proba(self, X) -> np.ndarray:
+        """``[n, 2]`` float64 ``(1 - p, p)`` exactly as the saved model file predicts."""
+        return self.model.predict_proba(X)
 
 
 def load_registered_model(tracking_uri: str, name: str, alias: str = DEFAULT_ALIAS,
                           version: int | None = None) -> RegisteredModel:
     """Load version ``version`` of registered model ``name``, or (``version=None``) the version
-    that ``alias`` points at."""
+    that ``alias`` points at, without unpickling anything.
+
+    Raises ``UnsafeModelError`` (naming the model and version) if the version is not a safeinit
+    weights file behind ``loader_module: safeinit.tracking`` (for example a model that an older
+    safeinit logged with mlflow's pickle-based ``pytorch`` flavour: rebuild such a store), or if
+    the file's SHA-256 differs from the one recorded at registration.
+    """
     import mlflow
+    from mlflow.models import Model
+
+    from safeinit.models import load_model
 
     client = _client(tracking_uri)
     if version is None:
-        version = client.get_model_version_by_alias(name, alias)
+        found = client.get_model_version_by_alias(name, alias)
     else:
-        version = client.get_model_version(name, str(int(version)))
-    uri = f"models:/{name}/{version.version}"
-    flavors = mlflow.models.get_model_info(uri).flavors
-    if "pytorch" in flavors:
-        flavor, loaded = "pytorch", mlflow.pytorch.load_model(uri, map_location="cpu").eval()
-    elif "sklearn" in flavors:
-        flavor, loaded = "sklearn", mlflow.sklearn.load_model(uri)
-    else:
-        raise TrackingStoreError(f"{uri} has neither a pytorch nor a sklearn flavour: "
-                                 f"{sorted(flavors)}")
-    return RegisteredModel(name=name, version=int(version.version), run_id=version.run_id,
-                           flavor=flavor, model=loaded)
+        found = client.get_model_version(name, str(int(version)))
+    label = f"registered model {name!r} version {found.version}"
+    local = Path(mlflow.artifacts.download_artifacts(artifact_uri=f"models:/{name}/{found.version}"))
+    mlmodel = Model.load(str(local / "MLmodel"))  # YAML, no code
+    flavors = dict(mlmodel.flavors)
+    pyfunc = flavors.get("python_function", {})
+    data = pyfunc.get("data")
+    if set(flavors) != {"python_function"} or pyfunc.get("loader_module") != LOADER_MODULE \
+            or not data or Path(data).suffix not in _REQUIREMENTS:
+        raise UnsafeModelError(
+            f"{label} is not a safeinit weights file (flavours {sorted(flavors)}, loader "
+            f"{pyfunc.get('loader_module')!r}): loading it could unpickle arbitrary code, so it is "
+            "refused. A store written by an older safeinit holds pickled models: delete the store "
+            "and its marker (mlflow/store.json) and rerun the pipeline")
+    weights = local / data
+    if weights.is_dir():
+        files = [p for p in weights.iterdir() if p.suffix in _REQUIREMENTS]
+        weights = files[0] if len(files) == 1 else weights
+    expected = found.tags.get(MODEL_SHA_TAG)
+    if not weights.is_file() or expected is None or file_sha256(weights) != expected:
+        raise UnsafeModelError(f"{label}: its weights file {weights} is missing or differs from "
+                               f"the one registered (SHA-256 {expected}); refused")
+    model = load_model(weights)
+    return RegisteredModel(name=name, version=int(found.version), run_id=found.run_id,
+                           kind=model.kind, model=model)
+
+
+def model_description(kind: str, setting: str, setting_values: Mapping[str, Any], n: int,
+                      feature_names: list[str], heading_encoding: str,
+                      dataset: Mapping[str, Any]) -> str:
+    """The registered model's description: setting, N, features and data size."""
+    names = list(feature_names)
+    shown = ", ".join(names[:6]) + (", ..., " + names[-1] if len(names) > 6 else "")
+    return (f"safeinit {kind} classifier of run success for setting {setting} (speed "
+            f"{setting_values['speed']} m/s, danger radius {setting_values['danger_radius']} m), "
+            f"N = {n} vehicles. Input: {len(names)} features ({shown}; heading encoding "
+            f"{heading_encoding}, vehicles in counter-clockwise order), output p_success. Trained "
+            f"on {dataset.get('train_size', '?')} of {dataset.get('size', '?')} simulated runs "
+            f"(success rate {float(dataset.get('success_rate', math.nan)):.3f}), validated on "
+            f"{dataset.get('validation_size', '?')}. Stored as its safe weights file; load with "
+            "safeinit.tracking.load_registered_model (no pickle).")
 
 
 # --------------------------------------------------------------------------------------------
 # Evaluation runs
 # --------------------------------------------------------------------------------------------
 
-def log_evaluation_run(tracking_uri: str, experiment: str, run_name: str,
-                       metrics: Mapping[str, Any], artifacts: Iterable = (),
+CELL_IDENTITY_KEYS = ("setting", "n_vehicles", "n_fixed")
+
+
+def evaluation_metrics(cells: Iterable[Mapping[str, Any]], constants: Iterable[str] = ()) -> dict:
+    """``{"fixed<f>": {metric: value}}`` of the cells of one (setting, N): the numeric entries of
+    each cell, without its identity (setting, N, N_fixed) and without the config constants it
+    echoes (``constants``: e.g. the keys of the evaluation config, ``n_runs``, ``confidence``)."""
+    drop = set(CELL_IDENTITY_KEYS) | set(constants)
+    out = {}
+    for cell in cells:
+        out[f"fixed{int(cell['n_fixed'])}"] = {k: v for k, v in cell.items()
+                                              if k not in drop and _is_number(v)}
+    return dict(sorted(out.items(), key=lambda item: int(item[0][5:])))
+
+
+def log_evaluation_run(tracking_uri: str, experiment: str, run_name: str, key: str,
+                       metrics: Mapping[str, Any], artifacts: Mapping[str, Iterable] | None = None,
                        model_name: str | None = None, model_version: int | None = None,
                        params: Mapping[str, Any] | None = None,
                        tags: Mapping[str, Any] | None = None) -> dict:
-    """Record one evaluation job.
+    """Record one evaluation job, at most once per ``key`` (see ``log_training_run``).
 
-    metrics: nested dict of cell metrics, flattened to keys such as
-    ``N4.fixed2.learned.p_s``; non-numeric and infinite entries are skipped, NaN is kept. artifacts: files
-    (tables, figures) logged under ``tables/``. model_name / model_version: the registered
-    model that chose the candidates, recorded as tags ``safeinit.model_name``,
-    ``safeinit.model_version`` and param ``model_uri``. Returns ``{"run_id", "experiment_id"}``.
+    metrics: nested dict, flattened to keys such as ``fixed2.learned_p_s``; non-numeric and
+    infinite entries are skipped, NaN is kept. artifacts: ``{folder: [files]}`` (tables,
+    figures). model_name / model_version: the registered model that chose the candidates,
+    recorded as tags ``safeinit.model_name``, ``safeinit.model_version`` and param ``model_uri``.
+    Returns ``{"run_id", "experiment_id", "reused"}``.
     """
     import mlflow
 
     client = _client(tracking_uri)
     experiment_id = _experiment_id(client, experiment)
+    previous = _previous_run(client, experiment_id, key)
+    if previous is not None:
+        return {"run_id": previous.info.run_id, "experiment_id": experiment_id, "reused": True}
     all_params = flatten(params or {})
-    all_tags = {"safeinit.stage": "evaluation", **dict(tags or {})}
+    all_tags = {"safeinit.stage": "evaluation", RUN_KEY_TAG: key, **dict(tags or {})}
     if model_name is not None:
         all_tags["safeinit.model_name"] = model_name
         if model_version is not None:
@@ -342,9 +616,9 @@ def log_evaluation_run(tracking_uri: str, experiment: str, run_name: str,
             all_params["model_uri"] = f"models:/{model_name}/{int(model_version)}"
     cell_metrics = [_metric(k, v) for k, v in flatten(metrics).items()
                     if _is_number(v) and not math.isinf(float(v))]
-    with mlflow.start_run(experiment_id=experiment_id, run_name=run_name) as run:
-        _log_batched(client, run.info.run_id, params=all_params, metrics=cell_metrics,
-                     tags=all_tags)
-        for path in artifacts:
-            mlflow.log_artifact(str(path), artifact_path="tables")
-    return {"run_id": run.info.run_id, "experiment_id": experiment_id}
+    with mlflow.start_run(experiment_id=experiment_id, run_name=run_name,
+                          tags={k: str(v) for k, v in all_tags.items()}) as run:
+        _log_batched(client, run.info.run_id, params=all_params, metrics=cell_metrics)
+        _log_artifacts(client, run.info.run_id, artifacts or {})
+    run_id = _keep_one_finished(client, experiment_id, key, run.info.run_id)
+    return {"run_id": run_id, "experiment_id": experiment_id, "reused": False}

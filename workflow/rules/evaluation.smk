@@ -1,5 +1,5 @@
-# Step 4: learned against random choice per (setting, N, N_fixed), tables per setting, and an
-# MLflow evaluation run per (setting, N).
+# Step 4: learned against random choice per (setting, N, N_fixed) and tables per setting (their
+# MLflow evaluation runs: tracking.smk).
 
 
 def cells(setting):
@@ -12,7 +12,6 @@ def cell_file(setting, n, f, kind="json"):
 
 localrules:
     tables,
-    track_evaluation,
 
 
 rule evaluate_cell:
@@ -53,21 +52,3 @@ rule tables:
         code=code_hash("evaluation"),
     script:
         "../scripts/tables.py"
-
-
-rule track_evaluation:
-    input:
-        store=rules.mlflow_store.output.marker,
-        model_info=lambda w: f"{OUT}/models/{w.setting}/N{w.n}/{config['evaluation']['model']}.mlflow.json",
-        metrics=lambda w: [cell_file(w.setting, w.n, f) for f in range(int(w.n))],
-        tables=rules.tables.output,
-    output:
-        info=f"{OUT}/evaluation/{{setting}}/N{{n}}/mlflow.json",
-    log:
-        f"{OUT}/logs/track_evaluation/{{setting}}/N{{n}}.log",
-    params:
-        tracking_uri=config["mlflow"]["tracking_uri"],
-        experiment=config["mlflow"]["experiment"],
-        evaluation=canonical(config["evaluation"]),
-    script:
-        "../scripts/track_evaluation.py"

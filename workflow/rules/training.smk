@@ -1,6 +1,7 @@
-# Step 3: a classifier of success per (setting, N, model), then its MLflow run and registered
-# version. Training is plain compute (cluster-friendly); writing to the MLflow store happens in
-# local rules after a store-creation rule, so no two processes ever create the database at once.
+# Step 3: a classifier of success per (setting, N, model). Training is plain compute
+# (cluster-friendly); its MLflow runs and registered versions are written by the local rule
+# track_setting (tracking.smk) after the store-creation rule below, so no two processes ever
+# create the database at once.
 MODEL_SUFFIX = {"mlp": ".pt", "logistic": ".skops", "gbm": ".skops"}
 
 
@@ -19,7 +20,6 @@ def training_params(kind, n):
 
 localrules:
     mlflow_store,
-    track_training,
 
 
 rule mlflow_store:
@@ -27,6 +27,8 @@ rule mlflow_store:
         marker=f"{OUT}/mlflow/store.json",
     log:
         f"{OUT}/logs/mlflow_store.log",
+    benchmark:
+        f"{OUT}/benchmarks/mlflow_store.tsv"
     params:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],
@@ -57,26 +59,3 @@ for _kind in MODEL_SUFFIX:
         threads: config["training"]["mlp"]["torch_threads"]
         script:
             "../scripts/train.py"
-
-
-rule track_training:
-    input:
-        store=rules.mlflow_store.output.marker,
-        model=lambda w: model_file(w.setting, w.n, w.model),
-        report=f"{OUT}/models/{{setting}}/N{{n}}/{{model}}.json",
-    output:
-        info=f"{OUT}/models/{{setting}}/N{{n}}/{{model}}.mlflow.json",
-    log:
-        f"{OUT}/logs/track_training/{{setting}}/N{{n}}/{{model}}.log",
-    params:
-        tracking_uri=config["mlflow"]["tracking_uri"],
-        experiment=config["mlflow"]["experiment"],
-        logged=lambda w: canonical({
-            "setting": w.setting, "n_vehicles": int(w.n), "model": w.model,
-            "seed": config["seed"], **setting_params(w.setting),
-            "training": training_params(w.model, w.n),
-            "features": config["features"], "data": {"runs": config["data"]["runs"][w.n]},
-            "simulation": simulation_params(w.setting), "value_grid": grid_params(w.setting),
-            "scenario": config["scenario"], "candidates": config["candidates"]}),
-    script:
-        "../scripts/track_training.py"

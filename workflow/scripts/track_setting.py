@@ -1,0 +1,95 @@
+"""Rule track_setting: every MLflow training run (with its registered version) and evaluation run
+of one setting, each identified by its run key so that a rerun adds nothing it logged before."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(snakemake.scriptdir)))
+from _common import run_logged  # noqa: E402
+
+from safeinit import tracking  # noqa: E402
+from safeinit.features import feature_names  # noqa: E402
+from safeinit.io import read_json, write_json_atomic  # noqa: E402
+
+RULE = "track_setting"
+SOURCE = "workflow/scripts/track_setting.py"
+
+
+def figures_of(setting, n=None):
+    """This setting's figure inputs: those of N ``n``, or (``n=None``) those of the setting."""
+    folder = f"/figures/{setting}/N{n}/" if n is not None else f"/figures/{setting}/"
+    return [p for p in snakemake.input.figures
+            if folder in p and (n is not None or "/N" not in p.split(folder, 1)[1])]
+
+
+def main(logger):
+    w, p = snakemake.wildcards, snakemake.params
+    setting, encoding = w.setting, p.heading_encoding
+    # Provenance tags, deliberately not params: a new commit or an unrelated config edit must not
+    # rerun (and re-log) this job. The digest is of the whole validated config.
+    provenance = tracking.provenance_tags(tracking.git_commit(snakemake.scriptdir),
+                                          tracking.config_digest(snakemake.config), SOURCE)
+    chosen = {}
+    for n in p.n_vehicles:
+        names = feature_names(n, encoding)
+        for kind in p.models:
+            model_file = next(m for m in snakemake.input.models if f"/N{n}/{kind}." in m)
+            report_file = next(r for r in snakemake.input.reports if r.endswith(f"/N{n}/{kind}.json"))
+            roc = [f for f in figures_of(setting, n) if f.endswith("/roc.png")]
+            logged = p.logged[f"N{n}"][kind]
+            wildcards = {"setting": setting, "n": n, "model": kind}
+            key = tracking.run_key(p.experiment, RULE, wildcards,
+                                   [model_file, report_file, *roc], {"logged": logged, "code": p.code})
+            report = read_json(report_file)
+            dataset = report["dataset"]
+            name = f"safeinit-{setting}-N{n}-{kind}"
+            description = tracking.model_description(kind, setting, p.setting_values, n, names,
+                                                     encoding, dataset)
+            info = tracking.log_training_run(
+                p.tracking_uri, p.experiment, run_name=f"train {setting} N{n} {kind}", key=key,
+                params=logged, history=report["history"],
+                metrics={"val": report["validation"], "train_time_s": report["train_time_s"]},
+                dataset_info=dataset, model_file=model_file, feature_names=names,
+                registered_name=name, description=description,
+                model_tags={"setting": setting, "n_vehicles": n, "model": kind,
+                            "heading_encoding": encoding, "n_features": len(names),
+                            "data.size": dataset["size"]},
+                artifacts={"figures": roc, "metrics": [report_file]},
+                tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
+                      "safeinit.model_kind": kind})
+            info["validation"] = report["validation"]
+            reused = info.pop("reused")  # not in the file: it says the same either way
+            write_json_atomic(next(o for o in snakemake.output.training
+                                   if o.endswith(f"/N{n}/{kind}.mlflow.json")), info)
+            chosen.setdefault(n, {})[kind] = info
+            logger.info("%s run %s, %s version %s", "reused" if reused else "logged",
+                        info["run_id"], name, info["model_version"])
+    cells_by_n = {}
+    for path in snakemake.input.cells:
+        cell = read_json(path)
+        cells_by_n.setdefault(int(cell["n_vehicles"]), []).append((path, cell))
+    for n in p.n_vehicles:
+        output = next(o for o in snakemake.output.evaluation if o.endswith(f"/N{n}/mlflow.json"))
+        model = chosen[n][p.chooser]
+        cell_files = sorted(path for path, _ in cells_by_n[n])
+        artifacts = {"figures": figures_of(setting, n) + figures_of(setting),
+                     "tables": list(snakemake.input.tables), "cells": cell_files}
+        params = {"setting": setting, "n_vehicles": n, "evaluation": p.evaluation}
+        key = tracking.run_key(p.experiment, RULE, {"setting": setting, "n": n},
+                               [f for files in artifacts.values() for f in files],
+                               {"params": params, "model_uri": model["model_uri"], "code": p.code})
+        info = tracking.log_evaluation_run(
+            p.tracking_uri, p.experiment, run_name=f"evaluate {setting} N{n}", key=key,
+            metrics=tracking.evaluation_metrics([c for _, c in cells_by_n[n]], p.evaluation),
+            artifacts=artifacts, model_name=model["registered_name"],
+            model_version=model["model_version"], params=params,
+            tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
+                  "safeinit.training_run_id": model["run_id"]})
+        reused = info.pop("reused")
+        write_json_atomic(output, info)
+        logger.info("%s evaluation run %s (model %s v%s)",
+                    "reused" if reused else "logged", info["run_id"],
+                    model["registered_name"], model["model_version"])
+
+
+run_logged(snakemake, "track_setting", main)
