@@ -104,6 +104,7 @@ def training_run(store, mlp_file):
     return {"result": result, "key": key, "figure": figure, "report": report}
 
 
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
 def test_training_run_is_recorded_and_registered_without_pickle(store, training_run, mlp_file):
     from mlflow.models import Model
 
@@ -156,6 +157,7 @@ def test_training_run_is_recorded_and_registered_without_pickle(store, training_
                                   loaded.predict_proba(X_val)[:, 1])
 
 
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
 def test_a_rerun_with_the_same_key_reuses_the_run_and_the_version(store, training_run, mlp_file):
     again = log_mlp(store, "safeinit-test-N2-mlp", mlp_file["path"], training_run["key"])
     assert again["reused"] is True
@@ -167,6 +169,7 @@ def test_a_rerun_with_the_same_key_reuses_the_run_and_the_version(store, trainin
     assert len(client.search_model_versions("name = 'safeinit-test-N2-mlp'")) == 1
 
 
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
 def test_a_new_key_with_the_same_model_file_registers_no_second_version(store, mlp_file):
     name = "safeinit-test-samefile"
     first = log_mlp(store, name, mlp_file["path"], "key-a")
@@ -176,6 +179,7 @@ def test_a_new_key_with_the_same_model_file_registers_no_second_version(store, m
     assert len(client_of(store).search_model_versions(f"name = '{name}'")) == 1
 
 
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
 def test_a_leftover_running_run_of_the_key_becomes_killed(store, mlp_file):
     client = client_of(store)
     key = "key-killed-job"
@@ -189,6 +193,7 @@ def test_a_leftover_running_run_of_the_key_becomes_killed(store, mlp_file):
     assert [r.info.run_id for r in runs if r.info.status == "FINISHED"] == [result["run_id"]]
 
 
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
 def test_evaluation_run_links_the_model_and_is_idempotent(store, training_run, tmp_path):
     table = tmp_path / "table.csv"
     table.write_text("N,p_s\n4,50.0\n")
@@ -225,6 +230,7 @@ def test_evaluation_run_links_the_model_and_is_idempotent(store, training_run, t
 # No code path runs a planted payload (registry, .pt, .skops)
 # --------------------------------------------------------------------------------------------
 
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
 def test_a_pickled_registry_model_is_refused_and_its_payload_never_runs(store, tmp_path):
     """What an older safeinit registered (mlflow's pytorch flavour, pickle): refused by name."""
     import mlflow
@@ -256,6 +262,7 @@ def test_a_pickled_registry_model_is_refused_and_its_payload_never_runs(store, t
     assert marker.exists(), proof.stderr[-2000:]
 
 
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
 def test_a_payload_planted_in_a_registered_weights_file_never_runs(store, tmp_path):
     import mlflow
 
@@ -306,11 +313,13 @@ def test_payloads_in_pt_and_skops_files_never_run(tmp_path):
 # The store: no Default experiment, exclusive creation
 # --------------------------------------------------------------------------------------------
 
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
 def test_the_store_has_no_default_experiment(store):
     names = {e.name for e in client_of(store).search_experiments()}
     assert "Default" not in names and EXPERIMENT in names
 
 
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
 def test_a_second_creator_never_replaces_a_store_already_logged_to(tmp_path, monkeypatch):
     """The race of two creators: B decided there was no store before A's appeared. B must use
     A's store (os.link fails) instead of renaming its own over it (a logged run was lost)."""

@@ -71,6 +71,13 @@ MODEL_FILE_ARTIFACT_DIR = "model_file"
 LOADER_MODULE = "safeinit.tracking"
 RUN_KEY_TAG = "safeinit.run_key"
 MODEL_SHA_TAG = "safeinit.model_sha256"
+# The UI opens a "model training" experiment on its runs table (not the GenAI traces page).
+EXPERIMENT_TAGS = {
+    "mlflow.experimentKind": "custom_model_development",
+    "mlflow.note.content": "safeinit: one training run per (setting, N, model) with its registered "
+                           "model version, one evaluation run per (setting, N). Runs are tagged "
+                           "with the git commit and the config digest.",
+}
 _SQLITE_PREFIX = "sqlite:///"
 _BATCH_LIMITS = {"params": 100, "tags": 100, "metrics": 1000}
 _UNSAFE_KEY_CHARACTERS = re.compile(r"[^0-9A-Za-z_\-. /:]")
@@ -161,6 +168,7 @@ def init_store(tracking_uri: str, experiment: str, artifact_location: str | None
     database = sqlite_database_path(tracking_uri)
     database.parent.mkdir(parents=True, exist_ok=True)
     location = artifact_location or default_artifact_location(tracking_uri)
+    _remove_stale_builds(database)
     if not _store_exists(database):
         # a name never used before: mlflow caches its store per URI, so a reused name would
         # reach a cached connection to an earlier (already linked) file
@@ -177,7 +185,22 @@ def init_store(tracking_uri: str, experiment: str, artifact_location: str | None
         finally:
             building.unlink(missing_ok=True)
     client = MlflowClient(tracking_uri=tracking_uri, registry_uri=tracking_uri)
-    return _get_or_create_experiment(client, experiment, location)
+    experiment_id = _get_or_create_experiment(client, experiment, location)
+    for key, value in EXPERIMENT_TAGS.items():
+        client.set_experiment_tag(experiment_id, key, value)
+    return experiment_id
+
+
+def _remove_stale_builds(database: Path) -> None:
+    """Delete temporary stores of creators that were killed (their process is gone)."""
+    for stale in database.parent.glob(f".{database.name}.*.building"):
+        try:
+            pid = int(stale.name[len(database.name) + 2:].split(".")[0])
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            stale.unlink(missing_ok=True)
+        except (ValueError, PermissionError):
+            continue
 
 
 def _store_exists(database: Path) -> bool:

@@ -1,0 +1,153 @@
+"""The MLflow UI as a user sees it: headless Chromium screenshots of the runs table, one training
+run and the registered models page of a small store, and the rendered DOM lists the runs and the
+models.
+
+Chromium is Debian's ``chromium`` (``.ci/run`` installs it; this test installs it with apt-get when
+it is missing and skips, saying why, only where apt itself is unavailable). Set
+``SAFEINIT_UI_SCREENSHOTS=DIR`` to keep the screenshots.
+"""
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from safeinit import models, tracking
+from safeinit.features import feature_names
+
+pytestmark = pytest.mark.slow
+EXPERIMENT = "ui-test"
+BUDGET_MS = 20000  # --virtual-time-budget: the UI's scripts and API calls settle well within it
+
+
+def chromium():
+    found = shutil.which("chromium")
+    if found:
+        return found
+    if shutil.which("apt-get") is None:
+        pytest.skip("chromium is not installed and apt-get is unavailable to install it")
+    env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
+    for cmd in (["apt-get", "update"], ["apt-get", "install", "-y", "chromium"]):
+        done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+        assert done.returncode == 0, f"{' '.join(cmd)} failed:\n{done.stderr[-2000:]}"
+    return shutil.which("chromium")
+
+
+def free_loopback_port():
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ui")
+    uri = f"sqlite:///{root}/mlflow.db"
+    experiment_id = tracking.init_store(uri, EXPERIMENT)
+    rng = np.random.default_rng(0)
+    names = feature_names(3, "raw")
+    X = rng.normal(size=(300, len(names)))
+    y = (X[:, 0] > 0).astype(int)
+    logged = {}
+    for kind, model in (("mlp", models.MLPClassifier(hidden_units=4, epochs=3)),
+                        ("logistic", models.LogisticBaseline())):
+        model.fit(X[:240], y[:240], X[240:], y[240:])
+        path = models.save_model(model, root / f"{kind}{models.MODEL_FILE_SUFFIXES[kind]}")
+        name = f"safeinit-v6_r4-N3-{kind}"
+        logged[kind] = tracking.log_training_run(
+            uri, EXPERIMENT, f"train v6_r4 N3 {kind}", f"key-{kind}", {"model": kind},
+            model.history_, {"val": models.classification_metrics(y[240:], model.predict_proba(X[240:]))},
+            {"size": 300}, path, names, name, description=f"{kind} of the UI test")
+    tracking.log_evaluation_run(uri, EXPERIMENT, "evaluate v6_r4 N3", "key-eval",
+                                {"fixed0": {"learned_p_s": 80.0, "random_p_s": 60.0}},
+                                model_name=logged["mlp"]["registered_name"],
+                                model_version=logged["mlp"]["model_version"],
+                                params={"setting": "v6_r4", "n_vehicles": 3})
+    return {"root": root, "uri": uri, "experiment_id": experiment_id, "logged": logged}
+
+
+@pytest.fixture(scope="module")
+def ui(store):
+    port = free_loopback_port()
+    env = dict(os.environ, MLFLOW_SERVER_ENABLE_JOB_EXECUTION="false",
+               MLFLOW_DISABLE_TELEMETRY="true")
+    server = subprocess.Popen(
+        [str(Path(sys.executable).with_name("mlflow")), "ui", "--backend-store-uri", store["uri"],
+         "--host", "127.0.0.1", "--port", str(port), "--workers", "1"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            assert server.poll() is None, server.stderr.read().decode()[-2000:]
+            try:
+                with urllib.request.urlopen(f"{base}/health", timeout=2) as answer:
+                    if answer.read().decode().strip() == "OK":
+                        break
+            except OSError:
+                pass
+            assert time.monotonic() < deadline, "mlflow ui did not answer /health in 120 s"
+            time.sleep(0.5)
+        yield base
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        try:
+            server.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(server.pid, signal.SIGKILL)
+            server.wait(timeout=10)
+
+
+def render(browser, url, tmp_path, screenshot=None):
+    """The page's DOM after its scripts ran; with ``screenshot``, also a PNG of it."""
+    common = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+              f"--user-data-dir={tmp_path / 'chromium-profile'}", "--window-size=1600,900",
+              f"--virtual-time-budget={BUDGET_MS}"]
+    if screenshot is not None:
+        done = subprocess.run(common + [f"--screenshot={screenshot}", url],
+                              capture_output=True, text=True, timeout=180)
+        assert done.returncode == 0 and screenshot.is_file(), done.stderr[-2000:]
+        keep = os.environ.get("SAFEINIT_UI_SCREENSHOTS")
+        if keep:
+            Path(keep).mkdir(parents=True, exist_ok=True)
+            shutil.copy(screenshot, Path(keep) / screenshot.name)
+    done = subprocess.run(common + ["--dump-dom", url], capture_output=True, text=True,
+                          timeout=180)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
+def is_rendered_png(path):
+    data = path.read_bytes()
+    return data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000  # a blank page is ~5 KB
+
+
+def test_ui_shows_the_runs_a_training_run_and_the_registered_models(store, ui, tmp_path):
+    browser = chromium()
+    experiment = store["experiment_id"]
+    runs_dom = render(browser, f"{ui}/#/experiments/{experiment}/runs", tmp_path,
+                      tmp_path / "runs.png")
+    for name in ("train v6_r4 N3 mlp", "train v6_r4 N3 logistic", "evaluate v6_r4 N3"):
+        assert name in runs_dom, f"runs table does not list {name!r}"
+
+    mlp = store["logged"]["mlp"]
+    run_dom = render(browser, f"{ui}/#/experiments/{experiment}/runs/{mlp['run_id']}", tmp_path,
+                     tmp_path / "training_run.png")
+    assert "train v6_r4 N3 mlp" in run_dom
+    for metric in ("val.auc", "train_loss"):
+        assert metric in run_dom, f"the training run page shows no {metric}"
+    assert "safeinit-v6_r4-N3-mlp" in run_dom  # its registered model
+
+    models_dom = render(browser, f"{ui}/#/models", tmp_path, tmp_path / "models.png")
+    for kind in ("mlp", "logistic"):
+        assert f"safeinit-v6_r4-N3-{kind}" in models_dom
+    for name in ("runs.png", "training_run.png", "models.png"):
+        assert is_rendered_png(tmp_path / name), name
