@@ -52,6 +52,19 @@ def group_alive(pgid, grace=10.0):
         time.sleep(0.1)
 
 
+def running_runs(database):
+    """Runs in status RUNNING, read straight from the sqlite store (read-only)."""
+    import sqlite3
+
+    if not database.is_file():
+        return 0
+    try:
+        with sqlite3.connect(f"file:{database}?mode=ro", uri=True, timeout=1) as db:
+            return db.execute("select count(*) from runs where status = 'RUNNING'").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
 def wait_for(condition, proc, timeout=900):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -87,18 +100,20 @@ def test_kill_and_resume_at_every_stage_leaves_one_run_per_key(tmp_path):
     tiny_config(tmp_path)
     results = tmp_path / "results"
     track_log = results / "logs" / "track_setting" / "v6_r4.log"
-    stages = {
-        "mlflow_store": lambda: (results / "logs" / "mlflow_store.log").exists(),
-        "data_shard": lambda: any((results / "logs").rglob("data/**/*.log")),
-        "train": lambda: any((results / "logs").rglob("train/**/*.log")),
-        # the first training run is logged, the next one is under way
-        "track_setting": lambda: track_log.exists() and "logged run" in track_log.read_text(),
+    stages = {  # stage: (reached?, seconds to wait before the kill)
+        # mlflow is imported in ~2 s, then the schema migration runs
+        "mlflow_store": (lambda: (results / "logs" / "mlflow_store.log").exists(), 3.0),
+        "data_shard": (lambda: any((results / "logs").rglob("data/**/*.log")), 0.5),
+        "train": (lambda: any((results / "logs").rglob("train/**/*.log")), 0.5),
+        # a run is under way (RUNNING in the store), after at least one was logged
+        "track_setting": (lambda: track_log.exists() and "logged run" in track_log.read_text()
+                          and running_runs(results / "mlflow" / "mlflow.db") > 0, 0.0),
     }
     killed = []
-    for name, reached in stages.items():
+    for name, (reached, delay) in stages.items():
         proc = start(tmp_path, "--rerun-incomplete")
         if wait_for(reached, proc):
-            time.sleep(0.5)
+            time.sleep(delay)
             os.killpg(proc.pid, signal.SIGKILL)  # everything, at once
             proc.wait(timeout=60)
             killed.append(name)
@@ -117,6 +132,7 @@ def test_kill_and_resume_at_every_stage_leaves_one_run_per_key(tmp_path):
     runs = client.search_runs([experiment.experiment_id], run_view_type=mlflow.entities.ViewType.ALL)
     statuses = [r.info.status for r in runs]
     assert "RUNNING" not in statuses
+    assert "KILLED" in statuses  # the run the kill interrupted, found again by its key
     finished = [r for r in runs if r.info.status == "FINISHED"
                 and r.info.lifecycle_stage == "active"]
     keys = [r.data.tags["safeinit.run_key"] for r in finished]
@@ -131,4 +147,11 @@ def test_kill_and_resume_at_every_stage_leaves_one_run_per_key(tmp_path):
         checksums = [v.tags["safeinit.model_sha256"] for v in versions]
         assert len(checksums) == len(set(checksums)), f"{model.name}: a model registered twice"
     assert {e.name for e in client.search_experiments()} == {"safeinit-ci"}
+    # the evaluation run of N = 4 carries the figures of N = 4 and of the setting, no other N's
+    evaluation = yaml.safe_load((results / "evaluation/v6_r4/N4/mlflow.json").read_text())
+    figures = {a.path for a in client.list_artifacts(evaluation["run_id"], "figures")}
+    assert figures == {f"figures/{name}.png" for name in
+                       ("chosen_starts", "snapshots", "roc", "success", "value_grid")}
+    local = Path(client.download_artifacts(evaluation["run_id"], "figures/roc.png", str(tmp_path)))
+    assert local.read_bytes() == (results / "figures/v6_r4/N4/roc.png").read_bytes()
     assert not list((results / "mlflow").glob(".*.building"))

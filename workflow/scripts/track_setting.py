@@ -19,7 +19,7 @@ def figures_of(setting, n=None):
     """This setting's figure inputs: those of N ``n``, or (``n=None``) those of the setting."""
     folder = f"/figures/{setting}/N{n}/" if n is not None else f"/figures/{setting}/"
     return [p for p in snakemake.input.figures
-            if folder in p and (n is not None or "/N" not in p.split(folder, 1)[1])]
+            if folder in p and "/" not in p.split(folder, 1)[1]]
 
 
 def main(logger):
