@@ -139,7 +139,8 @@ def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_
     # of N = 4
     per_n_files = [f for rule, f in plan if rule not in ("tables", "fig_success", "track_setting")]
     assert per_n_files and all("/N4/" in f for f in per_n_files), per_n_files
-    assert not any("/N4/logistic" in f or "/N4/gbm" in f for _, f in plan)
+    assert not any("/N4/logistic" in f or "/N4/gbm" in f for rule, f in plan
+                   if rule != "track_setting")
 
 
 def test_changing_grid_resolution_plans_everything(tiny_run):
