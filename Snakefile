@@ -12,6 +12,7 @@ include: "workflow/rules/evaluation.smk"
 include: "workflow/rules/figures.smk"
 include: "workflow/rules/protocol_study.smk"
 include: "workflow/rules/checks.smk"
+include: "workflow/rules/tracking.smk"
 
 
 rule all:

@@ -1,10 +1,9 @@
-# Step 4: learned against random choice per (setting, N, N_fixed), tables per setting, and an
-# MLflow evaluation run per (setting, N).
+# Step 4: learned against random choice per (setting, N, N_fixed) and tables per setting (their
+# MLflow evaluation runs: tracking.smk).
 
 
 localrules:
     tables,
-    track_evaluation,
 
 
 rule evaluate_cell:
@@ -54,25 +53,3 @@ rule tables:
         CONDA_ENV
     script:
         "../scripts/tables.py"
-
-
-rule track_evaluation:
-    input:
-        store=rules.mlflow_store.output.marker,
-        model_info=lambda w: f"{OUT}/models/{w.setting}/N{w.n}/{config['evaluation']['model']}.mlflow.json",
-        metrics=lambda w: [cell_file(w.setting, w.n, f) for f in range(int(w.n))],
-        tables=rules.tables.output,
-    output:
-        info=f"{OUT}/evaluation/{{setting}}/N{{n}}/mlflow.json",
-    log:
-        f"{OUT}/logs/track_evaluation/{{setting}}/N{{n}}.log",
-    benchmark:
-        f"{OUT}/benchmarks/track_evaluation/{{setting}}/N{{n}}.tsv"
-    params:
-        tracking_uri=config["mlflow"]["tracking_uri"],
-        experiment=config["mlflow"]["experiment"],
-        evaluation=canonical(config["evaluation"]),
-    conda:
-        CONDA_ENV
-    script:
-        "../scripts/track_evaluation.py"
