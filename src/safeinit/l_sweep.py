@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .evaluation import choose_learned, oracle_choice, success_rate, wilson_interval
+from .features import DEFAULT_REFERENCE
 from .online import draw_cell, score_candidates
 from .seeding import STAGE_L_SWEEP, run_generator
 
@@ -83,16 +84,17 @@ def sweep_metrics(success, violations, probabilities, random_choice, sizes, conf
 
 
 def sweep_cell(setting, n, n_fixed, seed, model, grid, sim_params, scenario_params, sweep,
-               heading_encoding, confidence, threads=None):
+               heading_encoding, confidence, threads=None, reference=DEFAULT_REFERENCE):
     """The L-sweep rows of one cell: ``sweep`` is the ``l_sweep`` section (``sizes``,
-    ``n_runs``). Returns rows with the cell keys ``setting, n_vehicles, n_fixed`` first."""
+    ``n_runs``); ``heading_encoding`` and ``reference`` are the feature map the model was
+    trained on. Returns rows with the cell keys ``setting, n_vehicles, n_fixed`` first."""
     from .simulator import simulate
 
     sizes = check_sizes(sweep["sizes"])
     n_runs, largest = int(sweep["n_runs"]), sizes[-1]
     _, goals, candidates, _, _ = draw_cell(seed, setting, n, n_fixed, n_runs, largest,
                                            scenario_params)
-    probabilities = score_candidates(model, candidates, goals, heading_encoding)
+    probabilities = score_candidates(model, candidates, goals, heading_encoding, reference)
     rep_goals = np.broadcast_to(goals[:, None], (n_runs, largest, n, 2)).reshape(-1, n, 2)
     result = simulate(candidates.reshape(-1, n, 3), np.ascontiguousarray(rep_goals), grid,
                       sim_params, threads=threads)

@@ -49,6 +49,7 @@ rule l_sweep_cells:
         simulation=lambda w: simulation_params(w.setting),
         scenario=canonical({**config["scenario"], **config["candidates"]}),
         heading_encoding=config["features"]["heading_encoding"],
+        reference=config["features"].get("reference", "midway"),
         code=code_hash(*L_SWEEP_CODE),
     threads: config["simulation"]["threads"]
     conda:

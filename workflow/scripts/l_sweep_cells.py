@@ -27,11 +27,12 @@ def main(logger):
         logger.info("L sweep %s N=%s N_fixed=%d: %d runs, L in %s", w.setting, w.n, n_fixed,
                     p.sweep["n_runs"], p.sweep["sizes"])
         cell = sweep_cell(w.setting, int(w.n), n_fixed, p.seed, model, grid, sim, scenario,
-                          p.sweep, p.heading_encoding, p.confidence, threads=snakemake.threads)
+                          p.sweep, p.heading_encoding, p.confidence, threads=snakemake.threads,
+                          reference=p.reference)
         for row in cell:
             logger.info("  L=%d %s p_s %.1f%%", row["L"], row["strategy"], row["p_s"])
         rows += cell
-    write_json_atomic(snakemake.output.rows, rows)
+    write_json_atomic(snakemake.output.rows, {"rows": rows})
 
 
 run_logged(snakemake, "l_sweep_cell", main)

@@ -15,7 +15,7 @@ from safeinit.l_sweep import COLUMNS, plot_sweep  # noqa: E402
 
 def main(logger):
     setting = snakemake.wildcards.setting
-    table = pd.DataFrame([row for path in snakemake.input.rows for row in read_json(path)],
+    table = pd.DataFrame([row for path in snakemake.input.rows for row in read_json(path)["rows"]],
                          columns=list(COLUMNS))
     table = table.sort_values(["n_vehicles", "n_fixed", "L", "strategy"], kind="mergesort")
     write_csv_atomic(table, snakemake.output.table)
