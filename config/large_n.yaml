@@ -12,6 +12,7 @@ training:
   mlp:
     hidden_units: {"4": 10, "5": 15, "6": 20, "7": 25, "8": 30, "9": 35, "10": 40}
 three_vehicle_check: null       # the same controller as config.yaml: its check is that table
+protocol_study: null            # the study compares protocols on the default experiment
 l_sweep: null                   # the L sweep belongs to the default experiment (N <= 6)
 mlflow:
   tracking_uri: sqlite:///results/large_n/mlflow/mlflow.db

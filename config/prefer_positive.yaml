@@ -7,6 +7,9 @@ base: ../config.yaml
 output_dir: results/prefer_positive
 safety:
   prefer_positive_avoider: true
+protocol_study: null            # the study is the default experiment's (it compares protocols)
+three_vehicle_check: null       # config.yaml's check covers every controller variant
+l_sweep: null                   # the L sweep belongs to the default experiment
 mlflow:
   tracking_uri: sqlite:///results/prefer_positive/mlflow/mlflow.db
   experiment: safeinit-prefer-positive

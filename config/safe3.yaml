@@ -10,6 +10,9 @@ output_dir: results/safe3
 safety:
   threshold: [1.5, 3.0]
   prefer_positive_avoider: true
+protocol_study: null            # the study is the default experiment's (it compares protocols)
+three_vehicle_check: null       # config.yaml's check covers every controller variant
+l_sweep: null                   # the L sweep belongs to the default experiment
 mlflow:
   tracking_uri: sqlite:///results/safe3/mlflow/mlflow.db
   experiment: safeinit-safe3

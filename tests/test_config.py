@@ -99,8 +99,11 @@ def test_a_variant_file_starts_from_its_base(tmp_path):
     full = load_config(REPO / "config.yaml")
     assert variant["safety"]["prefer_positive_avoider"] is True
     assert variant["output_dir"] == "results/prefer_positive"
-    assert {k: v for k, v in variant.items() if k not in ("safety", "output_dir", "mlflow")} == \
-        {k: v for k, v in full.items() if k not in ("safety", "output_dir", "mlflow")}
+    own = ("safety", "output_dir", "mlflow", "protocol_study", "three_vehicle_check", "l_sweep")
+    assert {k: v for k, v in variant.items() if k not in own} == \
+        {k: v for k, v in full.items() if k not in own}
+    # the studies of the default experiment are turned off in the variant
+    assert all(variant[k] is None for k in own[3:]) and all(full[k] for k in own[3:])
     loop = tmp_path / "loop.yaml"
     loop.write_text("base: loop.yaml\nseed: 1\n")
     with pytest.raises(ConfigError, match="cycle"):

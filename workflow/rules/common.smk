@@ -25,8 +25,10 @@ SETTINGS = sorted(config["settings"])
 NS = sorted(config["n_vehicles"])
 PKG = Path(workflow.basedir) / "src" / "safeinit"
 # protocol study (workflow/rules/protocol_study.smk); the section is optional, these are its defaults
+# (null in a variant: not part of `all`)
+PROTOCOL_STUDY_ON = config.get("protocol_study", {}) is not None
 PROTOCOL_STUDY = {"n_runs": 1000, "protocols": ["region", "jittered", "box_jitter"],
-                  **config.get("protocol_study", {})}
+                  **(config.get("protocol_study") or {})}
 # The software environment of all rules, the pinned pip requirements of environment.txt (path
 # relative to workflow/rules/). Each of them declares it with `conda:` then `CONDA_ENV` on the next
 # line; a new rule gets the same two lines (snakemake --lint checks).
@@ -94,7 +96,8 @@ def all_targets():
             for model in config["training"]["models"]:
                 targets.append(f"{OUT}/models/{setting}/N{n}/{model}.mlflow.json")
     targets += figure_targets()
-    targets += [f"{OUT}/tables/protocol_study.csv", f"{OUT}/figures/protocol_study.png"]
+    if PROTOCOL_STUDY_ON:
+        targets += [f"{OUT}/tables/protocol_study.csv", f"{OUT}/figures/protocol_study.png"]
     return targets
 
 

@@ -362,11 +362,12 @@ properties:
         description: level of every interval
         default: 0.95
   protocol_study:
-    type: object
+    type: [object, "null"]
     additionalProperties: false
     description: >-
       the exact expected-random p_s of every evaluation cell under each protocol reading, beside
-      the paper's random rows (no model needed); tables/protocol_study.csv and a figure
+      the paper's random rows (no model needed); tables/protocol_study.csv and a figure. Left
+      out, the defaults below; null (a variant config turning it off), not run.
     required: [n_runs, protocols]
     properties:
       n_runs:
