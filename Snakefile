@@ -11,6 +11,7 @@ include: "workflow/rules/training.smk"
 include: "workflow/rules/evaluation.smk"
 include: "workflow/rules/figures.smk"
 include: "workflow/rules/protocol_study.smk"
+include: "workflow/rules/selectors.smk"
 
 
 rule all:

@@ -85,6 +85,22 @@ protocol_study:                 # expected-random p_s per reading beside the pap
   n_runs: 1000                  # runs per cell and reading (L candidates each, no model)
   protocols: [region, jittered, box_jitter]
 
+selectors:                      # other choices among the stored candidates (docs/method.md, "Selectors")
+  learned: [paper_mlp, mlp, logistic, gbm, interaction_gbm]
+  paper_mlp: {reference: twelve_oclock, heading_encoding: raw}   # paper-literal map; network: training.mlp
+  interaction:
+    meet_radius_factor: 1.5     # meeting: predicted closest approach below 1.5 R_c
+    meet_window: 6.0            # ... within 6 s on the goal-directed paths [s]
+    heading_horizon: 3.0        # straight path along the start heading [s]
+    value_clip: 30.0            # pair values clipped to this [m]
+  interaction_gbm:
+    n_estimators: 300
+    max_depth: 3
+    learning_rate: 0.1
+  hybrid_base: interaction_gbm  # hybrid_k: top k of this selector, then rollout of those k
+  hybrid_k: [2, 3]
+  timing_runs: 5                # runs per cell re-simulated to time rollout
+
 mlflow:
   tracking_uri: sqlite:///results/mlflow/mlflow.db
   experiment: safeinit

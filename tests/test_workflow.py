@@ -131,7 +131,7 @@ def test_changing_n_runs_plans_only_evaluation_and_tables(tiny_run):
     rules = {rule for rule, _ in plan}
     assert "evaluate_cell" in rules and "tables" in rules
     assert rules <= {"evaluate_cell", "tables", "track_evaluation", "fig_success",
-                     "fig_chosen_starts", "fig_snapshots"}
+                     "fig_chosen_starts", "fig_snapshots", "score_selectors"}
 
 
 def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_run):
@@ -142,7 +142,8 @@ def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_
     assert not rules & {"value_grid", "data_shard", "train_logistic", "train_gbm", "mlflow_store"}
     # the setting's tables hold every N, so they and what logs them (every N's MLflow evaluation
     # run carries the tables as artifacts) rerun; every other planned file is of N = 4
-    per_n_files = [f for rule, f in plan if rule not in ("tables", "fig_success", "track_evaluation")]
+    per_n_files = [f for rule, f in plan
+                   if rule not in ("tables", "fig_success", "track_evaluation", "score_selectors")]
     assert per_n_files and all("/N4/" in f for f in per_n_files), per_n_files
     assert not any("/N4/logistic" in f or "/N4/gbm" in f for _, f in plan)
 

@@ -91,4 +91,5 @@ def all_targets():
                 targets.append(f"{OUT}/models/{setting}/N{n}/{model}.mlflow.json")
     targets += figure_targets()
     targets += [f"{OUT}/tables/protocol_study.csv", f"{OUT}/figures/protocol_study.png"]
+    targets += selector_targets()  # workflow/rules/selectors.smk
     return targets

@@ -381,6 +381,94 @@ properties:
         items: {enum: [region, jittered, box_jitter]}
         default: [region, jittered, box_jitter]
         description: readings of scenario.protocol to compare
+  selectors:
+    type: object
+    additionalProperties: false
+    description: >-
+      other ways to choose among a cell's candidates, scored on the stored outcomes of every
+      evaluation cell (docs/method.md, "Selectors"); tables/<setting>_selectors.csv
+    properties:
+      learned:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm]}
+        default: [paper_mlp, mlp, logistic, gbm, interaction_gbm]
+        description: >-
+          learned selectors to score: paper_mlp (the paper's network on the paper-literal map),
+          mlp / logistic / gbm (the models of training.models, which must list them),
+          interaction_gbm (gradient boosting on the interaction features)
+      paper_mlp:
+        type: object
+        additionalProperties: false
+        required: [reference, heading_encoding]
+        description: feature map of paper_mlp (its network is training.mlp)
+        properties:
+          reference:
+            enum: [midway, twelve_oclock]
+            default: twelve_oclock
+            description: counter-clockwise order's reference direction of paper_mlp's features
+          heading_encoding:
+            enum: [cos_sin, raw]
+            default: raw
+            description: heading encoding of paper_mlp's features
+      interaction:
+        type: object
+        additionalProperties: false
+        required: [meet_radius_factor, meet_window, heading_horizon, value_clip]
+        description: the interaction features (safeinit.interaction)
+        properties:
+          meet_radius_factor:
+            $ref: "#/$defs/positive"
+            default: 1.5
+            description: two vehicles meet when their predicted closest approach is below this times R_c
+          meet_window:
+            $ref: "#/$defs/positive"
+            default: 6.0
+            description: a meeting on the goal-directed straight paths counts only this early [s]
+          heading_horizon:
+            $ref: "#/$defs/positive"
+            default: 3.0
+            description: length of the straight path along the start heading [s]
+          value_clip:
+            $ref: "#/$defs/positive"
+            default: 30.0
+            description: pair values above this (and off the grid) are clipped to it [m]
+      interaction_gbm:
+        type: object
+        additionalProperties: false
+        required: [n_estimators, max_depth, learning_rate]
+        description: gradient boosting of the selector interaction_gbm
+        properties:
+          n_estimators:
+            type: integer
+            minimum: 1
+            default: 300
+            description: number of trees of interaction_gbm
+          max_depth:
+            type: integer
+            minimum: 1
+            default: 3
+            description: depth of each tree of interaction_gbm
+          learning_rate:
+            $ref: "#/$defs/positive"
+            default: 0.1
+            description: shrinkage of interaction_gbm
+      hybrid_base:
+        enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm]
+        default: interaction_gbm
+        description: learned selector whose top k candidates hybrid_k rolls out (must be in selectors.learned)
+      hybrid_k:
+        type: array
+        uniqueItems: true
+        items: {type: integer, minimum: 1}
+        default: [2, 3]
+        description: k of the hybrid_k selectors (top k of hybrid_base, then rollout of those k)
+      timing_runs:
+        type: integer
+        minimum: 1
+        default: 5
+        description: runs per cell simulated once more to measure the simulation time per candidate (rollout's online cost)
   mlflow:
     type: object
     additionalProperties: false

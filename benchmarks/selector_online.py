@@ -1,0 +1,76 @@
+"""Online time of every learned selector on one evaluation cell of 200 runs x 10 candidates.
+
+Loads the fitted selectors of one (setting, N) from a finished run (``results/selectors/``,
+``results/models/``) and one stored cell (``results/evaluation/<setting>/N<n>/fixed<f>.npz``),
+then times scoring and choosing among all candidates of the cell
+(``safeinit.selectors.timed_choice``: one untimed warm-up, then wall time), ``--repeats`` times,
+and prints the median and the fastest time per cell (ms). Also the measured simulation time per
+candidate with one thread, and what a rollout of the cell costs at that rate.
+
+    python benchmarks/selector_online.py [--results results] [--setting v6_r4] [--n 6] [--fixed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+from safeinit.datasets import simulation_config  # noqa: E402
+from safeinit.models import load_model  # noqa: E402
+from safeinit.selector_tables import read_cell, simulation_seconds_per_candidate  # noqa: E402
+from safeinit.selectors import FeatureModelSelector, load_selector, timed_choice  # noqa: E402
+from safeinit.simulator import SimulationParams  # noqa: E402
+from safeinit.value_grid import load_value_grid  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--results", default="results")
+    parser.add_argument("--config", default="config.yaml")
+    parser.add_argument("--setting", default="v6_r4")
+    parser.add_argument("--n", type=int, default=6)
+    parser.add_argument("--fixed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=20)
+    args = parser.parse_args()
+    config = yaml.safe_load(Path(args.config).read_text())
+    base = Path(args.results)
+    grid = load_value_grid(base / "value_grids" / f"{args.setting}.npz")
+    cell = read_cell(base / "evaluation" / args.setting / f"N{args.n}" / f"fixed{args.fixed}.npz")
+    runs, n_cand = cell["success"].shape
+    feature_map = {"map": "ccw", "reference": config["features"]["reference"],
+                   "heading_encoding": config["features"]["heading_encoding"]}
+    selectors = {}
+    for name in ("paper_mlp", "interaction_gbm"):
+        path = base / "selectors" / args.setting / f"N{args.n}"
+        model = next(path.glob(f"{name}.[ps][tk]*"), None)
+        if model is not None:
+            selectors[name] = load_selector(name, model, report_path=path / f"{name}.json",
+                                            grid=grid)
+    for name, suffix in (("mlp", ".pt"), ("logistic", ".skops"), ("gbm", ".skops")):
+        path = base / "models" / args.setting / f"N{args.n}" / f"{name}{suffix}"
+        if path.exists():
+            selectors[name] = FeatureModelSelector(name, load_model(path), feature_map)
+    print(f"{args.setting} N={args.n} N_fixed={args.fixed}: {runs} runs x {n_cand} candidates, "
+          f"{args.repeats} repeats")
+    for name, selector in selectors.items():
+        times = [timed_choice(selector, cell["candidates"], cell["goals"], cell["fixed_mask"])[2]
+                 for _ in range(args.repeats)]
+        print(f"  {name:16s} median {1000 * np.median(times):7.2f} ms, fastest "
+              f"{1000 * min(times):7.2f} ms per cell")
+    sim = SimulationParams.from_config(simulation_config(
+        {**config["settings"][args.setting], "vehicle": config["vehicle"],
+         "simulation": {k: v for k, v in config["simulation"].items() if k != "threads"},
+         "safety": config["safety"]}, args.setting), args.setting)
+    per = simulation_seconds_per_candidate(cell, grid, sim, timing_runs=10)
+    print(f"  simulation {1000 * per:.2f} ms per candidate (one thread): rollout of the cell "
+          f"{per * runs * n_cand:.2f} s")
+
+
+if __name__ == "__main__":
+    main()
