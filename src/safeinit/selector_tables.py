@@ -262,7 +262,9 @@ def readme_table(tables: Sequence[pd.DataFrame], timings: Sequence[pd.DataFrame]
         row.append(f"{np.nanmean(mine['gap_closed'].to_numpy(dtype=float)):.2f}")
         if "mcnemar_b" in mine and mine["mcnemar_b"].notna().all():
             b, c = int(mine["mcnemar_b"].sum()), int(mine["mcnemar_c"].sum())
-            row.append("-" if name == REFERENCE_SELECTOR else f"{mcnemar_exact(b, c):.2g}")
+            p = mcnemar_exact(b, c)
+            row.append("-" if name == REFERENCE_SELECTOR else
+                       ("< 1e-300" if p < 1e-300 else f"{p:.2g}"))
         else:
             row.append("-")
         t = timing[timing["selector"] == name]

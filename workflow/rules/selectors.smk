@@ -14,7 +14,9 @@ if _missing:
 if SELECTORS["hybrid_base"] not in SELECTORS["learned"]:
     sys.exit(f"Invalid configuration: config key 'selectors.hybrid_base': "
              f"{SELECTORS['hybrid_base']!r} is not in selectors.learned")
-SELECTOR_CODE = TRAIN_CODE + ("interaction", "selectors", "value_grid", "dynamics", "evaluation")
+SELECTOR_CODE = TRAIN_CODE + ("selectors", "evaluation", "value_grid")
+# the modules only a selector on the interaction features imports
+INTERACTION_CODE = ("interaction", "dynamics")
 
 
 def selector_files(setting, n, name):
@@ -73,7 +75,8 @@ for _name in TRAINED_SELECTORS:
             setting=lambda w: setting_params(w.setting),
             config=lambda w, name=_name: selector_params(name, w.n),
             conflict_level=max(config["safety"]["threshold"]),
-            code=code_hash(*SELECTOR_CODE, "training"),
+            code=code_hash(*SELECTOR_CODE, "training",
+                           *(INTERACTION_CODE if _name == "interaction_gbm" else ())),
         threads: config["training"]["mlp"]["torch_threads"]
         script:
             "../scripts/train_selector.py"
@@ -97,7 +100,7 @@ rule score_selectors:
                                "heading_encoding": config["features"]["heading_encoding"]}),
         simulation=lambda w: simulation_params(w.setting),
         confidence=config["evaluation"]["confidence"],
-        code=code_hash(*SELECTOR_CODE, *SIM_CODE, "selector_tables"),
+        code=code_hash(*SELECTOR_CODE, *INTERACTION_CODE, *SIM_CODE, "selector_tables"),
     threads: 1
     script:
         "../scripts/score_selectors.py"
