@@ -169,3 +169,46 @@ def test_rows_gap_and_mcnemar_against_paper_mlp_per_cell_and_pooled():
                            for s in pooled])
     text = readme_table([table], [timing])
     assert text.count("\n") == 1 + 5 and "| other |" in text
+
+
+def test_cell_file_problems_name_the_file(tmp_path):
+    from safeinit.io import DataFileError
+    from safeinit.selector_tables import read_cell
+
+    with pytest.raises(DataFileError, match="fixed0.npz: evaluation cell not found"):
+        read_cell(tmp_path / "fixed0.npz")
+    path = tmp_path / "fixed1.npz"
+    np.savez(path, success=np.ones((2, 3), dtype=bool))
+    with pytest.raises(DataFileError, match=r"fixed1.npz: evaluation cell lacks arrays \['candidates'"):
+        read_cell(path)
+    bad = tmp_path / "fixed2.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(DataFileError, match="fixed2.npz: not a readable evaluation cell"):
+        read_cell(bad)
+
+
+def test_selector_config_fills_defaults_key_by_key():
+    from safeinit.selectors import DEFAULTS, selector_config
+
+    out = selector_config({"selectors": {"interaction_gbm": {"n_estimators": 5}, "hybrid_k": [4]}})
+    assert out["interaction_gbm"] == {**DEFAULTS["interaction_gbm"], "n_estimators": 5}
+    assert out["hybrid_k"] == [4] and out["learned"] == DEFAULTS["learned"]
+    assert selector_config({}) == DEFAULTS
+
+
+def test_code_defaults_are_the_schemas_and_config_yaml():
+    from pathlib import Path
+
+    import yaml
+
+    from safeinit.selectors import DEFAULTS
+
+    root = Path(__file__).resolve().parents[1]
+    schema = yaml.safe_load((root / "workflow/schemas/config.schema.yaml").read_text())
+    props = schema["properties"]["selectors"]["properties"]
+    for key, default in DEFAULTS.items():
+        if isinstance(default, dict):
+            assert {k: v["default"] for k, v in props[key]["properties"].items()} == default, key
+        else:
+            assert props[key]["default"] == default, key
+    assert yaml.safe_load((root / "config.yaml").read_text())["selectors"] == DEFAULTS
