@@ -13,6 +13,7 @@ include: "workflow/rules/figures.smk"
 include: "workflow/rules/protocol_study.smk"
 include: "workflow/rules/checks.smk"
 include: "workflow/rules/tracking.smk"
+include: "workflow/rules/selectors.smk"
 
 
 rule all:

@@ -14,6 +14,7 @@ training:
 three_vehicle_check: null       # the same controller as config.yaml: its check is that table
 protocol_study: null            # the study compares protocols on the default experiment
 l_sweep: null                   # the L sweep belongs to the default experiment (N <= 6)
+selectors: null                 # the selector comparison belongs to the default experiment
 mlflow:
   tracking_uri: sqlite:///results/large_n/mlflow/mlflow.db
   experiment: safeinit-large-n

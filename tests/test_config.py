@@ -99,7 +99,8 @@ def test_a_variant_file_starts_from_its_base(tmp_path):
     full = load_config(REPO / "config.yaml")
     assert variant["safety"]["prefer_positive_avoider"] is True
     assert variant["output_dir"] == "results/prefer_positive"
-    own = ("safety", "output_dir", "mlflow", "protocol_study", "three_vehicle_check", "l_sweep")
+    own = ("safety", "output_dir", "mlflow", "protocol_study", "three_vehicle_check", "l_sweep",
+           "selectors")
     assert {k: v for k, v in variant.items() if k not in own} == \
         {k: v for k, v in full.items() if k not in own}
     # the studies of the default experiment are turned off in the variant

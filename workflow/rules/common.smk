@@ -98,6 +98,8 @@ def all_targets():
     targets += figure_targets()
     if PROTOCOL_STUDY_ON:
         targets += [f"{OUT}/tables/protocol_study.csv", f"{OUT}/figures/protocol_study.png"]
+    if SELECTORS_ON:
+        targets += selector_targets()
     return targets
 
 
@@ -161,3 +163,58 @@ def check_targets():
             targets += [f"{OUT}/tables/{setting}_l_sweep.csv",
                         f"{OUT}/figures/{setting}/l_sweep.png"]
     return targets
+
+
+# selectors.smk
+from safeinit.selectors import (LEARNED_SELECTORS, MODEL_SELECTORS, SELECTOR_SUFFIX,
+                                TRAINED_SELECTORS, selector_config)
+
+# (null in a variant: not part of `all`)
+SELECTORS_ON = config.get("selectors", {}) is not None
+SELECTORS = selector_config(config)
+_missing = [s for s in SELECTORS["learned"]
+            if s in MODEL_SELECTORS and s not in config["training"]["models"]]
+if _missing:
+    sys.exit(f"Invalid configuration: config key 'selectors.learned': {_missing} must also be in "
+             f"training.models (they are its trained models)")
+if SELECTORS["hybrid_base"] not in SELECTORS["learned"]:
+    sys.exit(f"Invalid configuration: config key 'selectors.hybrid_base': "
+             f"{SELECTORS['hybrid_base']!r} is not in selectors.learned")
+SELECTOR_CODE = TRAIN_CODE + ("selectors", "evaluation", "value_grid")
+# the modules only a selector on the interaction features imports
+INTERACTION_CODE = ("interaction", "dynamics")
+
+
+def selector_files(setting, n, name):
+    """{key: path} of one learned selector's fitted state (model file, and report if trained here)."""
+    if name in TRAINED_SELECTORS:
+        return {f"{name}_N{n}": f"{OUT}/selectors/{setting}/N{n}/{name}{SELECTOR_SUFFIX[name]}",
+                f"{name}_N{n}_report": f"{OUT}/selectors/{setting}/N{n}/{name}.json"}
+    return {f"{name}_N{n}": model_file(setting, n, name)}
+
+
+def score_selectors_inputs(wildcards):
+    files = {"grid": f"{OUT}/value_grids/{wildcards.setting}.npz"}
+    for n in NS:
+        for name in SELECTORS["learned"]:
+            files.update(selector_files(wildcards.setting, n, name))
+        for f in range(n):
+            files[f"cell_N{n}_f{f}"] = cell_file(wildcards.setting, n, f, "npz")
+    return files
+
+
+def selector_targets():
+    return [f"{OUT}/tables/{s}_selectors.csv" for s in SETTINGS]
+
+
+def selector_params(name, n):
+    """Only what shapes selector ``name`` of N: paper_mlp the paper network (training.mlp, the
+    width of this N) and its feature map, interaction_gbm its trees and interaction features."""
+    validation = {"validation_fraction": config["training"]["validation_fraction"]}
+    if name == "paper_mlp":
+        mlp = dict(config["training"]["mlp"])
+        mlp["hidden_units"] = {str(n): mlp["hidden_units"][str(n)]}
+        return canonical({"training": {**validation, "mlp": mlp},
+                          "selectors": {"paper_mlp": SELECTORS["paper_mlp"]}})
+    return canonical({"training": validation,
+                      "selectors": {k: SELECTORS[k] for k in ("interaction", "interaction_gbm")}})

@@ -1,0 +1,58 @@
+# Selectors (docs/method.md, "Selectors"): other ways to choose among a cell's candidates, scored
+# on the outcomes rule evaluate_cell already stored (nothing is re-simulated). Learned selectors
+# trained here (paper_mlp, interaction_gbm) get a rule per (setting, N, selector); mlp / logistic /
+# gbm are the files of the rules train_<model>. One scoring job per setting writes the table.
+for _name in TRAINED_SELECTORS:
+
+    rule:
+        name:
+            f"train_selector_{_name}"
+        input:
+            shards=lambda w: shard_files(w.setting, w.n),
+            grid=f"{OUT}/value_grids/{{setting}}.npz",
+        output:
+            model=f"{OUT}/selectors/{{setting}}/N{{n}}/{_name}{SELECTOR_SUFFIX[_name]}",
+            report=f"{OUT}/selectors/{{setting}}/N{{n}}/{_name}.json",
+        log:
+            f"{OUT}/logs/train_selector/{{setting}}/N{{n}}/{_name}.log",
+        benchmark:
+            f"{OUT}/benchmarks/train_selector/{{setting}}/N{{n}}/{_name}.tsv"
+        params:
+            selector=_name,
+            seed=config["seed"],
+            setting=lambda w: setting_params(w.setting),
+            config=lambda w, name=_name: selector_params(name, w.n),
+            conflict_level=max(config["safety"]["threshold"]),
+            code=code_hash(*SELECTOR_CODE, "training",
+                           *(INTERACTION_CODE if _name == "interaction_gbm" else ())),
+        threads: config["training"]["mlp"]["torch_threads"]
+        conda:
+            CONDA_ENV
+        script:
+            "../scripts/train_selector.py"
+
+
+rule score_selectors:
+    input:
+        unpack(score_selectors_inputs),
+    output:
+        table=f"{OUT}/tables/{{setting}}_selectors.csv",
+        timing=f"{OUT}/tables/{{setting}}_selectors_online_timing.csv",
+    log:
+        f"{OUT}/logs/score_selectors/{{setting}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/score_selectors/{{setting}}.tsv"
+    params:
+        n_vehicles=NS,
+        selectors=canonical(SELECTORS),
+        trained=list(TRAINED_SELECTORS),
+        feature_map=canonical({"map": "ccw", "reference": config["features"].get("reference", "midway"),
+                               "heading_encoding": config["features"]["heading_encoding"]}),
+        simulation=lambda w: simulation_params(w.setting),
+        confidence=config["evaluation"]["confidence"],
+        code=code_hash(*SELECTOR_CODE, *INTERACTION_CODE, *SIM_CODE, "selector_tables"),
+    threads: 1
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/score_selectors.py"
