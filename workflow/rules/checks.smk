@@ -67,6 +67,8 @@ rule l_sweep_table:
                       category="L sweep", subcategory="{setting}"),
     log:
         f"{OUT}/logs/l_sweep/{{setting}}/table.log",
+    benchmark:
+        f"{OUT}/benchmarks/l_sweep_table/{{setting}}.tsv"
     params:
         code=code_hash("l_sweep", "io"),
     conda:

@@ -23,6 +23,8 @@ rule report_table:
                category="Tables", subcategory="{setting}"),
     log:
         f"{OUT}/logs/report/{{setting}}_paper_layout.log",
+    benchmark:
+        f"{OUT}/benchmarks/report_table/{{setting}}.tsv"
     params:
         code=code_hash("report_tables", "evaluation", "io"),
     conda:

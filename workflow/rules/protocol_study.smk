@@ -19,6 +19,8 @@ rule protocol_study_part:
         part=f"{OUT}/protocol_study/{{setting}}/{{protocol}}.csv",
     log:
         f"{OUT}/logs/protocol_study/{{setting}}/{{protocol}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/protocol_study/{{setting}}/{{protocol}}.tsv"
     params:
         seed=config["seed"],
         n_vehicles=NS,
@@ -43,6 +45,8 @@ rule protocol_study:
         summary=f"{OUT}/tables/protocol_study_summary.csv",
     log:
         f"{OUT}/logs/protocol_study/tables.log",
+    benchmark:
+        f"{OUT}/benchmarks/protocol_study/tables.tsv"
     params:
         code=code_hash("protocol_study", "evaluation"),
     conda:
@@ -59,6 +63,8 @@ rule fig_protocol_study:
                category="Evaluation", subcategory="protocol study"),
     log:
         f"{OUT}/logs/figures/protocol_study.log",
+    benchmark:
+        f"{OUT}/benchmarks/fig_protocol_study.tsv"
     params:
         default_protocol=config["scenario"].get("protocol", "region"),
         n_vehicles=NS,
