@@ -24,7 +24,9 @@ pytestmark = pytest.mark.slow
 
 
 def tiny_config(workdir):
-    config = yaml.safe_load((REPO / "config" / "ci.yaml").read_text())
+    from safeinit.config import read_config_file
+
+    config = read_config_file(REPO / "config" / "ci.yaml")  # resolves its `base:`
     config["output_dir"] = "results"
     config["mlflow"]["tracking_uri"] = "sqlite:///results/mlflow/mlflow.db"
     (Path(workdir) / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
