@@ -55,6 +55,9 @@ def test_variant_files_are_valid_and_write_apart():
 
 def test_tiny_safe3_runs_the_check_and_the_l_sweep(tmp_path):
     config = merged(tiny_config(), variant_keys("safe3"))
+    # N = 4 only: under the safe3 controller all 40 validation runs of the tiny N = 3 data set
+    # succeed, and training refuses a split without both classes (config.py's split check)
+    config["n_vehicles"] = [4]
     config["three_vehicle_check"] = TINY_CHECK
     config["l_sweep"] = TINY_SWEEP
     write_config(tmp_path, config)
@@ -73,7 +76,7 @@ def test_tiny_safe3_runs_the_check_and_the_l_sweep(tmp_path):
     assert len(sweep) == len(cells) * 3 * 4
     assert (tmp_path / "results" / "figures" / "v6_r4" / "l_sweep.png").stat().st_size > 0
     layout = pd.read_csv(tables / "v6_r4_paper_layout.csv", dtype=str)
-    assert list(layout["N"]) == ["3", "3", "4", "4"]
+    assert list(layout["N"]) == ["4", "4"]
 
 
 def test_tiny_large_n_reaches_ten_vehicles(tmp_path):
