@@ -36,8 +36,11 @@ def start(workdir, *args):
     cmd = [str(SNAKEMAKE), "-s", str(REPO / "Snakefile"), "-d", str(workdir), "--configfile",
            str(Path(workdir) / "config.yaml"), "--cores", "2", *args]
     log = open(Path(workdir) / f"snakemake.{time.time_ns()}.log", "w")
+    # SIGINT back to its default: a shell that starts a job with `&` hands it SIGINT ignored, and
+    # Python then installs no KeyboardInterrupt handler; the test measures Snakemake, not that
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                            env=dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true"))
+                            env=dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true"),
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def group_alive(pgid, grace=10.0):
