@@ -40,10 +40,11 @@ SYSTEM_CONF = Path("/etc/slurm/slurm.conf")
 CONF_MARK = "# written by safeinit tests/test_slurm.py (removed when the test ends)"
 # Rules the profile submits to SLURM; every other rule of the workflow is a localrule.
 REMOTE_RULES = {"value_grid", "data_shard", "train_mlp", "train_logistic", "train_gbm",
-                "evaluate_cell"}
-LOCAL_RULES = {"all", "mlflow_store", "track_training", "track_evaluation", "tables",
-               "report_table", "fig_value_grid", "fig_success", "fig_chosen_starts",
-               "fig_snapshots", "fig_roc"}
+                "evaluate_cell", "protocol_study_part", "three_vehicle_check", "l_sweep_cells",
+                "train_selector_paper_mlp", "train_selector_interaction_gbm", "score_selectors"}
+LOCAL_RULES = {"all", "mlflow_store", "track_setting", "tables", "report_table",
+               "fig_value_grid", "fig_success", "fig_chosen_starts", "fig_snapshots", "fig_roc",
+               "protocol_study", "fig_protocol_study", "l_sweep_table"}
 
 pytestmark = pytest.mark.slow
 

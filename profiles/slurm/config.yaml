@@ -8,8 +8,8 @@
 # file sets neither set-threads nor cpus_per_task: the config is the one source of truth.
 #
 # Local jobs: the MLflow-writing rules (mlflow_store, track_*), the tables and the figures are
-# `localrules:` and run on the submitting node; only value grids, data shards, training and
-# evaluation cells are submitted.
+# `localrules:` and run on the submitting node; the compute rules (value grids, data shards,
+# training, evaluation cells, the protocol study's parts, the checks, the selectors) are submitted.
 #
 # No `retries:`: a failed compute job is rerun by running the same command again (finished
 # outputs are kept), while an automatic retry of an MLflow logging job would log a second run and

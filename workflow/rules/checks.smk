@@ -5,6 +5,10 @@ THREE_VEHICLE_CODE = ("dynamics", "value_grid", "assignment", "controller", "sim
                       "scenarios", "seeding", "three_vehicle")
 
 
+localrules:
+    l_sweep_table,
+
+
 rule three_vehicle_check:
     input:
         grids=expand(f"{OUT}/value_grids/{{setting}}.npz", setting=SETTINGS),
