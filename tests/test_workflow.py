@@ -98,7 +98,7 @@ def test_end_to_end_builds_tables_models_and_mlflow_runs(tiny_run):
 
 def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
     figures = sorted((tiny_run / "results" / "figures").rglob("*.png"))
-    assert len(figures) == 2 + 3 * 2 + 1  # + the protocol study
+    assert len(figures) == 2 + 3 * 2 + 1 + 1  # + the protocol study, the L sweep
     for path in figures:
         data = path.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, path
@@ -131,7 +131,7 @@ def test_changing_n_runs_plans_only_evaluation_and_tables(tiny_run):
     rules = {rule for rule, _ in plan}
     assert "evaluate_cell" in rules and "tables" in rules
     assert rules <= {"evaluate_cell", "tables", "track_setting", "fig_success",
-                     "fig_chosen_starts", "fig_snapshots", "score_selectors"}
+                     "fig_chosen_starts", "fig_snapshots", "score_selectors", "report_table"}
 
 
 def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_run):
@@ -143,9 +143,13 @@ def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_
     # the setting's tables hold every N, so they and what logs them (one MLflow logging job per
     # setting; it reuses the runs whose inputs did not change) rerun; every other planned file is
     # of N = 4
+    # (so do the per-setting L-sweep table and figure, and the report's table)
     per_n_files = [f for rule, f in plan if rule not in ("tables", "fig_success", "track_setting",
-                                                               "score_selectors")]
-    assert per_n_files and all("/N4/" in f for f in per_n_files), per_n_files
+                                                               "score_selectors", "report_table",
+                                                               "l_sweep_table")]
+    # (the L sweep keeps one file per N: l_sweep/<setting>/N4.json)
+    assert per_n_files and all("/N4/" in f or f.endswith("/N4.json") for f in per_n_files), \
+        per_n_files
     assert not any("/N4/logistic" in f or "/N4/gbm" in f for rule, f in plan
                    if rule != "track_setting")
 
@@ -207,7 +211,8 @@ def test_killed_run_resumes_to_the_same_tables(tiny_run, tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     assert proc.returncode != 0, "the run finished before it could be killed"
-    assert not (tmp_path / "results" / "tables").exists()
+    # killed before the evaluation tables (the grid-only checks may already have written theirs)
+    assert not list((tmp_path / "results" / "tables").glob("*_cells.csv"))
     # no output may pass for complete: every Parquet shard present must be readable
     from safeinit.datasets import read_shard
 
