@@ -38,3 +38,21 @@ def run_logged(snakemake, name, body):
         raise
     logger.info("timing: start-up %.3f s, body %.3f s", reached - psutil.Process().create_time(),
                 time.time() - reached)
+
+
+def simulation_setup(snakemake):
+    """``(grid, sim, scenario)`` of a rule whose params hold ``simulation`` (and ``scenario``):
+    the setting's value grid, checked against its speed and danger radius, the simulation
+    parameters, and the scenario parameters (None when the rule has no ``scenario`` param)."""
+    from safeinit.datasets import simulation_config
+    from safeinit.scenarios import ScenarioParams
+    from safeinit.simulator import SimulationParams
+    from safeinit.value_grid import load_value_grid
+
+    p, setting = snakemake.params, snakemake.wildcards.setting
+    grid = load_value_grid(snakemake.input.grid, expected={
+        "speed": p.simulation["speed"], "danger_radius": p.simulation["danger_radius"]})
+    sim = SimulationParams.from_config(simulation_config(p.simulation, setting), setting)
+    scenario = (ScenarioParams.from_config({"scenario": p.scenario, "candidates": p.scenario})
+                if hasattr(p, "scenario") else None)
+    return grid, sim, scenario

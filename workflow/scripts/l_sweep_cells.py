@@ -4,23 +4,16 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
-from _common import run_logged  # noqa: E402
+from _common import run_logged, simulation_setup  # noqa: E402
 
-from safeinit.datasets import simulation_config  # noqa: E402
 from safeinit.io import write_json_atomic  # noqa: E402
 from safeinit.l_sweep import sweep_cell  # noqa: E402
 from safeinit.models import load_model  # noqa: E402
-from safeinit.scenarios import ScenarioParams  # noqa: E402
-from safeinit.simulator import SimulationParams  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
 
 
 def main(logger):
     w, p = snakemake.wildcards, snakemake.params
-    grid = load_value_grid(snakemake.input.grid, expected={
-        "speed": p.simulation["speed"], "danger_radius": p.simulation["danger_radius"]})
-    sim = SimulationParams.from_config(simulation_config(p.simulation, w.setting), w.setting)
-    scenario = ScenarioParams.from_config({"scenario": p.scenario, "candidates": p.scenario})
+    grid, sim, scenario = simulation_setup(snakemake)
     model = load_model(snakemake.input.model)
     rows = []
     for n_fixed in range(int(w.n)):

@@ -7,23 +7,16 @@ from pathlib import Path
 import pandas as pd
 
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
-from _common import run_logged  # noqa: E402
+from _common import run_logged, simulation_setup  # noqa: E402
 
 from safeinit.evaluation import load_paper_tables, write_csv_atomic  # noqa: E402
 from safeinit.protocol_study import plot_study, study_cell, study_summary, study_table  # noqa: E402
 
 
 def part(logger):
-    from safeinit.datasets import simulation_config
-    from safeinit.scenarios import ScenarioParams
-    from safeinit.simulator import SimulationParams
-    from safeinit.value_grid import load_value_grid
 
     w, p = snakemake.wildcards, snakemake.params
-    grid = load_value_grid(snakemake.input.grid, expected={
-        "speed": p.simulation["speed"], "danger_radius": p.simulation["danger_radius"]})
-    sim = SimulationParams.from_config(simulation_config(p.simulation, w.setting), w.setting)
-    scenario = ScenarioParams.from_config({"scenario": p.scenario, "candidates": p.scenario})
+    grid, sim, scenario = simulation_setup(snakemake)
     cells = []
     for n in p.n_vehicles:
         for n_fixed in range(n):

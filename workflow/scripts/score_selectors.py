@@ -4,22 +4,17 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
-from _common import run_logged  # noqa: E402
+from _common import run_logged, simulation_setup  # noqa: E402
 
-from safeinit.datasets import simulation_config  # noqa: E402
 from safeinit.evaluation import write_csv_atomic  # noqa: E402
 from safeinit.models import load_model  # noqa: E402
 from safeinit.selector_tables import score_setting  # noqa: E402
 from safeinit.selectors import FeatureModelSelector, load_selector  # noqa: E402
-from safeinit.simulator import SimulationParams  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
 
 
 def main(logger):
     w, p = snakemake.wildcards, snakemake.params
-    grid = load_value_grid(snakemake.input.grid, expected={
-        "speed": p.simulation["speed"], "danger_radius": p.simulation["danger_radius"]})
-    sim = SimulationParams.from_config(simulation_config(p.simulation, w.setting), w.setting)
+    grid, sim, _ = simulation_setup(snakemake)
     selectors = {}
     for n in p.n_vehicles:
         selectors[n] = {}
