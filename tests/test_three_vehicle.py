@@ -6,8 +6,9 @@ import pytest
 from scipy.stats import binom
 
 from safeinit.scenarios import ScenarioParams, nominal_starts
+from safeinit.specs import SimulationSpec
 from safeinit.three_vehicle import (COLUMNS, check_setting, clopper_pearson_upper, draw_hard_runs,
-                                    initial_min_value, passing_variants, variant_config)
+                                    initial_min_value, passing_variants)
 
 BASE = {
     "settings": {"v6_r4": {"speed": 6.0, "danger_radius": 4.0}},
@@ -47,17 +48,21 @@ def test_clopper_pearson_upper_bound_is_exact(k, n):
 
 
 def test_variant_overrides_safety_and_dt_only():
-    merged = variant_config(BASE, {"safety": {"threshold": [1.5, 3.0]}, "simulation": {"dt": 0.05},
-                                   "description": "x"})
-    assert merged["safety"]["threshold"] == [1.5, 3.0] and merged["simulation"]["dt"] == 0.05
-    assert merged["safety"]["objective_order"] == "keep_first"
-    assert BASE["simulation"]["dt"] == 0.1  # the base is not changed
+    base = SimulationSpec.from_config(BASE, "v6_r4")
+    merged = base.with_variant({"safety": {"threshold": [3.0, 1.5]}, "simulation": {"dt": 0.05},
+                                "description": "x"})
+    assert merged.thresholds == (1.5, 3.0) and merged.dt == 0.05
+    assert merged.objective_order == "keep_first" and merged.t_max == base.t_max
+    assert base.dt == 0.1  # the base is not changed
+    assert base.with_variant({"safety": {"prefer_positive_avoider": True}}).simulation_params() \
+        .prefer_positive_avoider is True
 
 
 def test_check_rows_count_eligible_runs_and_violations(small_value_grid):
     check = {"runs": 400, "start_value_above": 1.5, "confidence": 0.95, "variants": {
         "default": {}, "goal_only": {"safety": {"controller": "goal_only"}}}}
-    rows = check_setting("v6_r4", small_value_grid, BASE, check, 5, ScenarioParams())
+    rows = check_setting("v6_r4", small_value_grid, SimulationSpec.from_config(BASE, "v6_r4"),
+                         check, 5, ScenarioParams())
     table = pd.DataFrame(rows, columns=list(COLUMNS))
     assert list(table["variant"]) == ["default", "goal_only"]
     states, _ = draw_hard_runs(5, "v6_r4", 400, ScenarioParams())

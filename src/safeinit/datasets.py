@@ -25,14 +25,6 @@ def state_columns(n):
     return cols + [f"{name}_{k}" for k in range(n) for name in ("gx", "gy")]
 
 
-def simulation_config(sim_params, setting):
-    """The config-shaped dict :meth:`SimulationParams.from_config` reads, from a rule's params."""
-    return {"settings": {setting: {"speed": sim_params["speed"],
-                                   "danger_radius": sim_params["danger_radius"]}},
-            "vehicle": sim_params["vehicle"], "simulation": sim_params["simulation"],
-            "safety": sim_params["safety"]}
-
-
 def draw_training_states(seed, setting, n, start, stop, scenario_params):
     """Initial states ``[R, N, 3]``, goals ``[R, N, 2]`` and seed values ``[R]`` of runs
     ``start..stop-1``, each drawn from its own generator."""

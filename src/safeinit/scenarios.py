@@ -79,17 +79,11 @@ class ScenarioParams:
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any]) -> "ScenarioParams":
-        """Read ``config["scenario"]`` and ``config["candidates"]`` (the validated config dict)."""
-        scenario, candidates = config["scenario"], config["candidates"]
-        return cls(
-            base_radius=float(scenario["base_radius"]),
-            radius_per_vehicle=float(scenario["radius_per_vehicle"]),
-            origin_jitter_xy=float(scenario["origin_jitter_xy"]),
-            origin_jitter_heading=float(scenario["origin_jitter_heading"]),
-            box_xy=float(candidates["box_xy"]),
-            box_heading=float(candidates["box_heading"]),
-            protocol=str(scenario.get("protocol", DEFAULT_PROTOCOL)),
-        )
+        """Read ``config["scenario"]`` and ``config["candidates"]`` (the validated config dict)
+        through :class:`safeinit.specs.ScenarioSpec`."""
+        from .specs import ScenarioSpec
+
+        return ScenarioSpec.from_config(config).scenario_params()
 
     def nominal_radius(self, n: int) -> float:
         """Radius (m) of the nominal start circle for ``n`` vehicles."""

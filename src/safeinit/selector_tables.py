@@ -44,14 +44,10 @@ _DECIMALS = 6
 
 def read_cell(path) -> dict:
     """The arrays of one stored evaluation cell (``evaluate_cell``'s ``.npz``), its checksum
-    verified (:func:`safeinit.io.read_npz`); the one place a cell file is opened."""
-    from .io import DataFileError, read_npz
+    verified and its arrays checked (:func:`safeinit.cell_files.read_cell_runs`)."""
+    from .cell_files import read_cell_runs
 
-    arrays = read_npz(path)
-    missing = [k for k in CELL_ARRAYS if k not in arrays]
-    if missing:
-        raise DataFileError(f"{path}: evaluation cell lacks arrays {missing}")
-    return {k: arrays[k] for k in CELL_ARRAYS}
+    return read_cell_runs(path, CELL_ARRAYS)
 
 
 def hybrid_choice(scores, success, violations, k: int) -> np.ndarray:

@@ -107,27 +107,10 @@ class SimulationParams:
         heading_gain``, ``simulation.dt/t_max`` and ``safety.threshold/controller/
         objective_order/prefer_positive_avoider``; ``overrides`` replace any field.
         """
-        try:
-            setting = config["settings"][setting_name]
-            vehicle, simulation, safety = config["vehicle"], config["simulation"], config["safety"]
-            values = dict(
-                speed=setting["speed"],
-                danger_radius=setting["danger_radius"],
-                max_turn_rate=vehicle["max_turn_rate"],
-                goal_radius=vehicle["goal_radius"],
-                heading_gain=vehicle["heading_gain"],
-                dt=simulation["dt"],
-                t_max=simulation["t_max"],
-                thresholds=tuple(np.atleast_1d(safety["threshold"]).tolist()),
-                controller=safety["controller"],
-                objective_order=safety["objective_order"],
-                prefer_positive_avoider=safety["prefer_positive_avoider"],
-            )
-        except KeyError as exc:
-            raise ValueError(
-                f"config lacks key {exc.args[0]!r} needed for setting {setting_name!r}") from exc
-        values.update(overrides)
-        return cls(**values)
+        from .specs import SimulationSpec
+
+        spec = SimulationSpec.from_config(config, setting_name)  # SpecError is a ValueError
+        return cls(**{**{f.name: getattr(spec, f.name) for f in fields(spec)}, **overrides})
 
 
 @dataclass

@@ -22,7 +22,6 @@ mean goal-arrival time of the successful eligible runs (what the safety costs). 
 
 from __future__ import annotations
 
-import copy
 from typing import Any, Mapping
 
 import numpy as np
@@ -91,27 +90,17 @@ def clopper_pearson_upper(k: int, n: int, confidence: float) -> float:
     return float(beta.ppf(confidence, k + 1, n - k))
 
 
-def variant_config(config: Mapping[str, Any], variant: Mapping[str, Any]) -> dict:
-    """``config`` (with ``settings``, ``vehicle``, ``simulation``, ``safety``) with a variant's
-    ``safety.*`` and ``simulation.dt`` overrides merged in (other keys of the variant ignored)."""
-    merged = copy.deepcopy(dict(config))
-    merged["safety"] = {**merged["safety"], **dict(variant.get("safety", {}))}
-    merged["simulation"] = {**merged["simulation"], **dict(variant.get("simulation", {}))}
-    threshold = merged["safety"]["threshold"]
-    merged["safety"]["threshold"] = list(np.atleast_1d(threshold).tolist())
-    return merged
-
-
-def check_setting(setting: str, grid, config: Mapping[str, Any], check: Mapping[str, Any],
+def check_setting(setting: str, grid, base, check: Mapping[str, Any],
                   seed: int, scenario_params: ScenarioParams, threads: int | None = None,
                   progress=None) -> list[dict]:
     """Rows of the three-vehicle table for one setting, one per variant of ``check["variants"]``.
 
-    ``config`` holds ``settings``, ``vehicle``, ``simulation`` and ``safety`` (the base that the
-    variants override); ``check`` is the ``three_vehicle_check`` section (``runs``,
-    ``start_value_above``, ``confidence``, ``variants``).
+    ``base`` is the setting's :class:`safeinit.specs.SimulationSpec`, which the variants override
+    (:meth:`~safeinit.specs.SimulationSpec.with_variant`); ``check`` is the
+    ``three_vehicle_check`` section (``runs``, ``start_value_above``, ``confidence``,
+    ``variants``).
     """
-    from .simulator import SimulationParams, simulate
+    from .simulator import simulate
 
     n_runs = int(check["runs"])
     states, goals = draw_hard_runs(seed, setting, n_runs, scenario_params)
@@ -125,7 +114,7 @@ def check_setting(setting: str, grid, config: Mapping[str, Any], check: Mapping[
     rows = []
     for name in sorted(check["variants"]):
         variant = check["variants"][name]
-        params = SimulationParams.from_config(variant_config(config, variant), setting)
+        params = base.with_variant(variant).simulation_params()
         result = simulate(states[eligible], goals[eligible], grid, params, threads=threads)
         violating = int(np.count_nonzero(result.violations))
         arrival = result.arrival_time[result.success]

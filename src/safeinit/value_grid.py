@@ -193,8 +193,10 @@ def load_value_grid(path, expected=None):
     """Read a value grid written by :func:`save_value_grid` and check it.
 
     Checks the file opens, every array is there with consistent shapes, the checksum recorded at
-    write time matches, and every ``expected`` metadata item (e.g. ``{"speed": 6.0}``) matches.
-    Raises :class:`DataFileError` naming the file otherwise.
+    write time matches, and that the grid is the one ``expected`` describes: a
+    :class:`safeinit.specs.GridSpec` (every field the metadata records, see
+    :meth:`~safeinit.specs.GridSpec.recorded`), or a dict of metadata items (e.g.
+    ``{"speed": 6.0}``). Raises :class:`DataFileError` naming the file otherwise.
     """
     path = Path(path)
     if not path.exists():
@@ -207,6 +209,11 @@ def load_value_grid(path, expected=None):
         raise DataFileError(f"{path}: not a readable value grid ({type(exc).__name__}: {exc})") from exc
     if meta.get("checksum_sha256") != sha256_arrays(arrays):
         raise DataFileError(f"{path}: checksum mismatch, the value grid is corrupted")
+    if hasattr(expected, "mismatches"):  # a GridSpec: one check of every recorded field
+        wrong = expected.mismatches(meta)
+        if wrong:
+            raise DataFileError(f"{path}: value grid does not match its spec ({'; '.join(wrong)})")
+        expected = None
     for key, want in (expected or {}).items():
         have = meta.get(key)
         if isinstance(want, (list, tuple)):

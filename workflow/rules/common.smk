@@ -7,6 +7,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
 from safeinit.config import ConfigError, canonical, run_config, validate_config
+from safeinit.specs import EvaluationSpec, GridSpec, ScenarioSpec, SimulationSpec, TrainingSpec
 
 # --configfile replaces config.yaml (it is not merged into it), a file may start from another with
 # `base: <path>`, and --config key=value overrides last: safeinit.config.run_config says why this
@@ -66,16 +67,27 @@ def setting_params(setting):
     return canonical({"speed": s["speed"], "danger_radius": s["danger_radius"]})
 
 
+# The stage specs (safeinit.specs), built here from the validated config; a rule's params are
+# their to_params() and its script rebuilds them with from_params().
 def grid_params(setting):
-    grid = {k: v for k, v in config["value_grid"].items() if k != "threads"}
-    return canonical({**grid, **setting_params(setting),
-                      "max_turn_rate": config["vehicle"]["max_turn_rate"]})
+    return GridSpec.from_config(config, setting).to_params()
 
 
 def simulation_params(setting):
-    sim = {k: v for k, v in config["simulation"].items() if k != "threads"}
-    return canonical({**setting_params(setting), "vehicle": config["vehicle"],
-                      "simulation": sim, "safety": config["safety"]})
+    return SimulationSpec.from_config(config, setting).to_params()
+
+
+def scenario_params():
+    return ScenarioSpec.from_config(config).to_params()
+
+
+def training_scenario_params():
+    """Training data are region draws in every protocol (docs/method.md, "Training data")."""
+    return ScenarioSpec.from_config(config).for_training().to_params()
+
+
+def evaluation_params():
+    return EvaluationSpec.from_config(config).to_params()
 
 
 def n_shards(n):
@@ -123,11 +135,7 @@ def model_file(setting, n, kind):
 
 def training_params(kind, n):
     """Only what shapes a (kind, N) model: another N's hidden size reruns nothing here."""
-    tr = config["training"]
-    section = dict(tr[kind])
-    if kind == "mlp":
-        section["hidden_units"] = {str(n): section["hidden_units"][str(n)]}
-    return canonical({"validation_fraction": tr["validation_fraction"], kind: section})
+    return TrainingSpec.from_config(config, kind, n).to_params()
 
 
 # evaluation.smk

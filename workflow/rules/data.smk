@@ -15,9 +15,7 @@ rule data_shard:
         seed=config["seed"],
         runs=shard_range,
         simulation=lambda w: simulation_params(w.setting),
-        # training states are region draws in every protocol (docs/method.md, "Training data")
-        scenario=canonical({**{k: v for k, v in config["scenario"].items() if k != "protocol"},
-                            **config["candidates"]}),
+        scenario=training_scenario_params(),
         grid=lambda w: grid_params(w.setting),
         code=code_hash(*SIM_CODE),
     threads: config["simulation"]["threads"]

@@ -19,12 +19,10 @@ rule evaluate_cell:
     benchmark:
         f"{OUT}/benchmarks/evaluate/{{setting}}/N{{n}}/fixed{{fixed}}.tsv"
     params:
-        seed=config["seed"],
-        evaluation=canonical(config["evaluation"]),
+        evaluation=evaluation_params(),
         simulation=lambda w: simulation_params(w.setting),
-        scenario=canonical({**config["scenario"], **config["candidates"]}),
-        heading_encoding=config["features"]["heading_encoding"],
-        reference=config["features"].get("reference", "midway"),
+        scenario=scenario_params(),
+        grid=lambda w: grid_params(w.setting),
         code=code_hash(*EVAL_CODE, "online"),
     threads: config["simulation"]["threads"]
     conda:

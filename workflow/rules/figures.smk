@@ -1,5 +1,5 @@
 # Figures and report tables, gathered by `snakemake --report report.html`.
-FIG_RUNS = 3  # runs shown in the chosen-starts figure
+from safeinit.showcase import CHOSEN_STARTS_RUNS
 
 
 report: "../report/workflow.rst"
@@ -82,7 +82,7 @@ rule fig_chosen_starts:
     benchmark:
         f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/chosen_starts.tsv"
     params:
-        n_runs=FIG_RUNS,
+        n_runs=CHOSEN_STARTS_RUNS,
         setting=lambda w: setting_params(w.setting),
         code=code_hash("figures"),
     conda:
@@ -105,6 +105,7 @@ rule fig_snapshots:
         f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/snapshots.tsv"
     params:
         simulation=lambda w: simulation_params(w.setting),
+        grid=lambda w: grid_params(w.setting),
         code=code_hash("figures", *SIM_CODE),
     conda:
         CONDA_ENV

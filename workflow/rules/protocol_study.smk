@@ -27,7 +27,8 @@ rule protocol_study_part:
         n_runs=PROTOCOL_STUDY["n_runs"],
         n_candidates=config["evaluation"]["n_candidates"],
         simulation=lambda w: simulation_params(w.setting),
-        scenario=canonical({**config["scenario"], **config["candidates"]}),
+        scenario=scenario_params(),
+        grid=lambda w: grid_params(w.setting),
         code=code_hash(*SIM_CODE, "online", "protocol_study"),
     threads: config["simulation"]["threads"]
     conda:

@@ -21,6 +21,7 @@ for _name in TRAINED_SELECTORS:
             selector=_name,
             seed=config["seed"],
             setting=lambda w: setting_params(w.setting),
+            grid=lambda w: grid_params(w.setting),
             config=lambda w, name=_name: selector_params(name, w.n),
             conflict_level=max(config["safety"]["threshold"]),
             code=code_hash(*SELECTOR_CODE, "training",
@@ -49,6 +50,7 @@ rule score_selectors:
         feature_map=canonical({"map": "ccw", "reference": config["features"].get("reference", "midway"),
                                "heading_encoding": config["features"]["heading_encoding"]}),
         simulation=lambda w: simulation_params(w.setting),
+        grid=lambda w: grid_params(w.setting),
         confidence=config["evaluation"]["confidence"],
         code=code_hash(*SELECTOR_CODE, *INTERACTION_CODE, *SIM_CODE, "selector_tables"),
     threads: 1

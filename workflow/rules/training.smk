@@ -37,11 +37,7 @@ for _kind in MODEL_SUFFIX:
         benchmark:
             f"{OUT}/benchmarks/train/{{setting}}/N{{n}}/{_kind}.tsv"
         params:
-            kind=_kind,
-            seed=config["seed"],
             training=lambda w, kind=_kind: training_params(kind, w.n),
-            heading_encoding=config["features"]["heading_encoding"],
-            reference=config["features"].get("reference", "midway"),
             code=code_hash(*TRAIN_CODE, "training"),
         threads: config["training"]["mlp"]["torch_threads"]
         conda:

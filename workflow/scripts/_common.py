@@ -41,18 +41,15 @@ def run_logged(snakemake, name, body):
 
 
 def simulation_setup(snakemake):
-    """``(grid, sim, scenario)`` of a rule whose params hold ``simulation`` (and ``scenario``):
-    the setting's value grid, checked against its speed and danger radius, the simulation
-    parameters, and the scenario parameters (None when the rule has no ``scenario`` param)."""
-    from safeinit.datasets import simulation_config
-    from safeinit.scenarios import ScenarioParams
-    from safeinit.simulator import SimulationParams
+    """``(grid, sim, scenario)`` of a rule whose params hold the specs ``grid``, ``simulation``
+    (and ``scenario``, safeinit.specs): the setting's value grid checked against its GridSpec,
+    the SimulationParams, and the ScenarioParams (None when the rule has no ``scenario``)."""
+    from safeinit.specs import GridSpec, ScenarioSpec, SimulationSpec
     from safeinit.value_grid import load_value_grid
 
-    p, setting = snakemake.params, snakemake.wildcards.setting
-    grid = load_value_grid(snakemake.input.grid, expected={
-        "speed": p.simulation["speed"], "danger_radius": p.simulation["danger_radius"]})
-    sim = SimulationParams.from_config(simulation_config(p.simulation, setting), setting)
-    scenario = (ScenarioParams.from_config({"scenario": p.scenario, "candidates": p.scenario})
+    p = snakemake.params
+    grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))
+    sim = SimulationSpec.from_params(p.simulation).simulation_params()
+    scenario = (ScenarioSpec.from_params(p.scenario).scenario_params()
                 if hasattr(p, "scenario") else None)
     return grid, sim, scenario

@@ -4,22 +4,15 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
-from _common import run_logged  # noqa: E402
+from _common import run_logged, simulation_setup  # noqa: E402
 
-from safeinit.datasets import generate_shard, simulation_config, write_shard  # noqa: E402
-from safeinit.scenarios import ScenarioParams  # noqa: E402
-from safeinit.simulator import SimulationParams  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.datasets import generate_shard, write_shard  # noqa: E402
 
 
 def main(logger):
     w, p = snakemake.wildcards, snakemake.params
     n, (start, stop) = int(w.n), p.runs
-    g = p.grid
-    grid = load_value_grid(snakemake.input.grid, expected={
-        "speed": g["speed"], "danger_radius": g["danger_radius"], "n_points": g["n_points"]})
-    sim = SimulationParams.from_config(simulation_config(p.simulation, w.setting), w.setting)
-    scenario = ScenarioParams.from_config({"scenario": p.scenario, "candidates": p.scenario})
+    grid, sim, scenario = simulation_setup(snakemake)
     logger.info("shard %s of %s N=%d: runs [%d, %d)", w.shard, w.setting, n, start, stop)
     df = generate_shard(w.setting, n, start, stop, p.seed, scenario, sim, grid,
                         threads=snakemake.threads, progress=logger.info)

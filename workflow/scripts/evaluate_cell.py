@@ -6,25 +6,25 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged, simulation_setup  # noqa: E402
 
-from safeinit.io import write_json_atomic, write_npz_atomic  # noqa: E402
+from safeinit.cell_files import write_cell  # noqa: E402
 from safeinit.models import load_model  # noqa: E402
 from safeinit.online import evaluate_cell  # noqa: E402
+from safeinit.specs import EvaluationSpec  # noqa: E402
 
 
 def main(logger):
-    w, p = snakemake.wildcards, snakemake.params
+    w = snakemake.wildcards
     n, n_fixed = int(w.n), int(w.fixed)
+    ev = EvaluationSpec.from_params(snakemake.params.evaluation)
     grid, sim, scenario = simulation_setup(snakemake)
     model = load_model(snakemake.input.model)
     logger.info("evaluating %s N=%d N_fixed=%d: %d runs x %d candidates", w.setting, n, n_fixed,
-                p.evaluation["n_runs"], p.evaluation["n_candidates"])
-    metrics, timing, runs = evaluate_cell(w.setting, n, n_fixed, p.seed, model, grid, sim,
-                                          scenario, p.evaluation, p.heading_encoding,
+                ev.n_runs, ev.n_candidates)
+    metrics, timing, runs = evaluate_cell(w.setting, n, n_fixed, ev.seed, model, grid, sim,
+                                          scenario, ev.evaluation_config(), ev.heading_encoding,
                                           threads=snakemake.threads, progress=logger.info,
-                                          reference=p.reference)
-    write_npz_atomic(snakemake.output.runs, runs)
-    write_json_atomic(snakemake.output.timing, timing)
-    write_json_atomic(snakemake.output.metrics, metrics)
+                                          reference=ev.reference)
+    write_cell(snakemake.output, metrics, timing, runs)
     logger.info("learned p_s %.1f%% (N_col %.3f), random %.1f%% (N_col %.3f), oracle %.1f%%, "
                 "McNemar p %.3g", metrics["learned_p_s"], metrics["learned_N_col"],
                 metrics["random_p_s"], metrics["random_N_col"], metrics["oracle_p_s"],

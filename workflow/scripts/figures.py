@@ -10,11 +10,8 @@ sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
 from safeinit import figures  # noqa: E402
-from safeinit.io import read_json, read_npz  # noqa: E402
-
-
-def load_runs(path):
-    return read_npz(path)  # checksum verified; errors name the file and the remedy
+from safeinit.cell_files import read_cell_runs  # noqa: E402
+from safeinit.io import read_json  # noqa: E402
 
 
 def setting_label(setting, params):
@@ -32,38 +29,25 @@ def main(logger):
         cells = pd.read_csv(snakemake.input.cells)
         figures.success_by_cell(cells, out, f"{w.setting}: success rate per cell")
     elif rule == "fig_chosen_starts":
-        runs = load_runs(snakemake.input.runs)
-        figures.chosen_starts(runs, figures.showcase_runs(runs, snakemake.params.n_runs), out,
+        from safeinit.showcase import chosen_start_runs
+
+        runs = read_cell_runs(snakemake.input.runs)
+        figures.chosen_starts(runs, chosen_start_runs(runs, snakemake.params.n_runs), out,
                               setting_label(w.setting, snakemake.params.setting))
     elif rule == "fig_snapshots":
-        from safeinit.datasets import simulation_config
-        from safeinit.simulator import SimulationParams, simulate
+        from safeinit.showcase import snapshot_showcase
+        from safeinit.specs import GridSpec, SimulationSpec
         from safeinit.value_grid import load_value_grid
 
-        runs = load_runs(snakemake.input.runs)
-        grid = load_value_grid(snakemake.input.grid)
-        sim = SimulationParams.from_config(simulation_config(snakemake.params.simulation, w.setting),
-                                           w.setting)
-        r = figures.showcase_runs(runs, 1, random_failure="violation")[0]
-
-        def replay(run, choice):
-            start = runs["candidates"][run, choice][None]
-            return simulate(start, runs["goals"][run][None], grid, sim, record=True)
-
-        rows = [(f"{name} choice", replay(r, runs[f"{name}_choice"][r]))
-                for name in ("learned", "random")]
-        timeouts = figures.timeout_runs(runs, "random")
-        convoy = None
-        if timeouts:
-            t = timeouts[0]
-            convoy = (f"run {t}, random choice", replay(t, runs["random_choice"][t]),
-                      runs["goals"][t])
-        outcome = figures.outcome_text(runs["success"][r, runs["random_choice"][r]],
-                                       runs["violations"][r, runs["random_choice"][r]])
+        runs = read_cell_runs(snakemake.input.runs)
+        grid = load_value_grid(snakemake.input.grid,
+                               expected=GridSpec.from_params(snakemake.params.grid))
+        sim = SimulationSpec.from_params(snakemake.params.simulation).simulation_params()
+        show = snapshot_showcase(runs, grid, sim)
         title = (f"{setting_label(w.setting, snakemake.params.simulation)}, N = {w.n}, "
-                 f"N_fixed = 0: run {r} (random choice: {outcome})")
-        figures.snapshots(rows, runs["goals"][r], sim.danger_radius, sim.dt, out, title,
-                          convoy=convoy, turn_radius=sim.speed / sim.max_turn_rate)
+                 f"N_fixed = 0: run {show.run} (random choice: {show.outcome})")
+        figures.snapshots(show.rows, runs["goals"][show.run], sim.danger_radius, sim.dt, out,
+                          title, convoy=show.convoy, turn_radius=sim.speed / sim.max_turn_rate)
     elif rule == "fig_roc":
         reports = [read_json(p) for p in snakemake.input.reports]
         figures.roc_curves(reports, out, f"{w.setting} N={w.n}: validation ROC")

@@ -8,25 +8,23 @@ import pandas as pd
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.datasets import simulation_config  # noqa: E402
 from safeinit.evaluation import write_csv_atomic  # noqa: E402
-from safeinit.scenarios import ScenarioParams  # noqa: E402
+from safeinit.specs import GridSpec, ScenarioSpec, SimulationSpec  # noqa: E402
 from safeinit.three_vehicle import COLUMNS, check_setting  # noqa: E402
 from safeinit.value_grid import load_value_grid  # noqa: E402
 
 
 def main(logger):
     p = snakemake.params
-    scenario = ScenarioParams.from_config({"scenario": p.scenario, "candidates": p.scenario})
+    scenario = ScenarioSpec.from_params(p.scenario).scenario_params()
     rows = []
     for setting, grid_path in zip(p.settings, snakemake.input.grids):
-        sim = p.simulation[setting]
-        grid = load_value_grid(grid_path, expected={"speed": sim["speed"],
-                                                    "danger_radius": sim["danger_radius"]})
+        grid = load_value_grid(grid_path, expected=GridSpec.from_params(p.grid[setting]))
         logger.info("%s: %d hard three-vehicle runs, %d variants", setting, p.check["runs"],
                     len(p.check["variants"]))
-        rows += check_setting(setting, grid, simulation_config(sim, setting), p.check, p.seed,
-                              scenario, threads=snakemake.threads, progress=logger.info)
+        rows += check_setting(setting, grid, SimulationSpec.from_params(p.simulation[setting]),
+                              p.check, p.seed, scenario, threads=snakemake.threads,
+                              progress=logger.info)
     write_csv_atomic(pd.DataFrame(rows, columns=list(COLUMNS)), snakemake.output.table)
 
 

@@ -10,6 +10,7 @@ from _common import run_logged  # noqa: E402
 from safeinit import tracking  # noqa: E402
 from safeinit.features import feature_names  # noqa: E402
 from safeinit.io import read_json, write_json_atomic  # noqa: E402
+from safeinit.specs import registered_model_name  # noqa: E402
 
 RULE = "track_setting"
 SOURCE = "workflow/scripts/track_setting.py"
@@ -42,7 +43,7 @@ def main(logger):
                                    [model_file, report_file, *roc], {"logged": logged, "code": p.code})
             report = read_json(report_file)
             dataset = report["dataset"]
-            name = f"safeinit-{setting}-N{n}-{kind}"
+            name = registered_model_name(setting, n, kind)
             description = tracking.model_description(kind, setting, p.setting_values, n, names,
                                                      encoding, dataset)
             info = tracking.log_training_run(

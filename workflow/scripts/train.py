@@ -8,20 +8,21 @@ from _common import run_logged  # noqa: E402
 
 from safeinit.datasets import read_dataset  # noqa: E402
 from safeinit.io import write_json_atomic  # noqa: E402
-from safeinit.models import MODEL_KINDS, save_model  # noqa: E402
-from safeinit.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
+from safeinit.models import save_model  # noqa: E402
+from safeinit.specs import TrainingSpec  # noqa: E402
 from safeinit.training import train_classifier  # noqa: E402
 
 
 def main(logger):
-    w, p = snakemake.wildcards, snakemake.params
+    w = snakemake.wildcards
     n = int(w.n)
+    spec = TrainingSpec.from_params(snakemake.params.training)
     df = read_dataset(snakemake.input.shards, n)
-    seed = integer_seed(p.seed, STAGE_TRAINING, w.setting, n, MODEL_KINDS.index(p.kind))
-    logger.info("training %s for %s N=%d on %d runs (success rate %.3f)", p.kind, w.setting, n,
+    seed = spec.model_seed(w.setting, n)
+    logger.info("training %s for %s N=%d on %d runs (success rate %.3f)", spec.kind, w.setting, n,
                 len(df), df["label"].mean())
-    model, report = train_classifier(df, n, p.kind, p.training, p.heading_encoding, seed,
-                                     reference=p.reference)
+    model, report = train_classifier(df, n, spec.kind, spec.training_config(),
+                                     spec.heading_encoding, seed, reference=spec.reference)
     save_model(model, snakemake.output.model)
     report["setting"] = w.setting
     write_json_atomic(snakemake.output.report, report)

@@ -8,9 +8,8 @@ from _common import run_logged  # noqa: E402
 
 from safeinit.datasets import read_dataset, states_and_goals  # noqa: E402
 from safeinit.interaction import InteractionParams  # noqa: E402
-from safeinit.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
-from safeinit.selectors import (LEARNED_SELECTORS, fit_selector, make_trained_selector,  # noqa: E402
-                                save_selector)
+from safeinit.selectors import fit_selector, make_trained_selector, save_selector  # noqa: E402
+from safeinit.specs import GridSpec, selector_seed  # noqa: E402
 from safeinit.value_grid import load_value_grid  # noqa: E402
 
 
@@ -18,15 +17,12 @@ def main(logger):
     w, p = snakemake.wildcards, snakemake.params
     n = int(w.n)
     df = read_dataset(snakemake.input.shards, n)
-    grid = load_value_grid(snakemake.input.grid, expected={
-        "speed": p.setting["speed"], "danger_radius": p.setting["danger_radius"]})
+    grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))
     selectors = p.config["selectors"]
     interaction = (InteractionParams.from_config(selectors["interaction"], p.setting["speed"],
                                                  p.setting["danger_radius"], p.conflict_level)
                    if "interaction" in selectors else None)
-    # keyed past the training.models indices (0..2) so no selector shares a model's seed
-    seed = integer_seed(p.seed, STAGE_TRAINING, w.setting, n,
-                        100 + LEARNED_SELECTORS.index(p.selector))
+    seed = selector_seed(p.seed, w.setting, n, p.selector)
     selector = make_trained_selector(p.selector, n, p.config["training"], selectors, seed,
                                      interaction_params=interaction, grid=grid)
     states, goals = states_and_goals(df, n)

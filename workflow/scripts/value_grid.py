@@ -7,18 +7,14 @@ sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
 from safeinit.hj_solver import solve_value_grid  # noqa: E402
+from safeinit.specs import GridSpec  # noqa: E402
 from safeinit.value_grid import save_value_grid  # noqa: E402
 
 
 def main(logger):
-    p = snakemake.params.grid
-    logger.info("solving setting %s: %s", snakemake.wildcards.setting, p)
-    grid = solve_value_grid(
-        speed=p["speed"], danger_radius=p["danger_radius"], max_turn_rate=p["max_turn_rate"],
-        x_range=p["x_range"], y_range=p["y_range"], n_points=p["n_points"],
-        spatial_scheme=p["spatial_scheme"], time_scheme=p["time_scheme"], cfl=p["cfl"],
-        tolerance=p["tolerance"], residual_window=p["residual_window"],
-        time_limit=p["time_limit"], threads=snakemake.threads, progress=logger.info)
+    spec = GridSpec.from_params(snakemake.params.grid)
+    logger.info("solving setting %s: %s", snakemake.wildcards.setting, spec)
+    grid = solve_value_grid(**spec.solve_kwargs(), threads=snakemake.threads, progress=logger.info)
     grid.metadata["setting"] = snakemake.wildcards.setting
     checksum = save_value_grid(snakemake.output.grid, grid)
     m = grid.metadata
