@@ -26,23 +26,45 @@ from datetime import datetime
 from pathlib import Path
 
 TIMING = re.compile(r"timing: start-up ([0-9.]+) s, body ([0-9.]+) s")
-# a benchmark/log path's first folder -> rule (the figure and training folders name the rule by
-# the file's stem)
-FOLDER_RULE = {"data": "data_shard", "value_grid": "value_grid", "evaluate": "evaluate_cell",
-               "tables": "tables", "track_training": "track_training",
-               "track_evaluation": "track_evaluation"}
+# (rule, job) of a benchmark file (``b:``) or job log (``l:``) from its path under benchmarks/ or
+# logs/ without suffix: the first pattern that matches; the job is what the two paths share.
+JOBS = [
+    (r"[bl]:data/(?P<job>.+)", "data_shard"),
+    (r"[bl]:value_grid/(?P<job>.+)", "value_grid"),
+    (r"[bl]:evaluate/(?P<job>.+/fixed\d+)", "evaluate_cell"),
+    (r"[bl]:evaluate/(?P<job>.+/N\d+)", "evaluate_cells"),  # evaluate_cells_N<n>, all N
+    (r"[bl]:tables/(?P<job>.+)", "tables"),
+    (r"[bl]:train/(?P<job>.+/(?P<kind>mlp|logistic|gbm))", "train_{kind}"),
+    (r"l:figures/protocol_study", "fig_protocol_study"),
+    (r"b:fig_protocol_study", "fig_protocol_study"),
+    (r"[bl]:figures/(?P<job>[^/]+/N\d+)", "figures_n"),
+    (r"[bl]:figures/(?P<job>.+/(?P<name>[a-z_]+))", "fig_{name}"),
+    (r"[bl]:protocol_study/tables", "protocol_study"),
+    (r"[bl]:protocol_study/(?P<job>.+)", "protocol_study_part"),
+    (r"l:l_sweep/(?P<job>[^/]+)/table", "l_sweep_table"),
+    (r"b:l_sweep_table/(?P<job>.+)", "l_sweep_table"),
+    (r"[bl]:l_sweep/(?P<job>.+)", "l_sweep_cells"),
+    (r"l:report/(?P<job>.+)_paper_layout", "report_table"),
+    (r"b:report_table/(?P<job>.+)", "report_table"),
+    (r"[bl]:(?P<rule>[a-z_]+)/(?P<job>.+)", "{rule}"),
+    (r"[bl]:(?P<rule>[a-z_]+)", "{rule}"),
+]
+
+
+def job_of(relative, kind):
+    """``(rule, job)`` of a file ``relative`` to benchmarks/ (``kind="b"``) or logs/ (``"l"``)."""
+    key = f"{kind}:{relative.with_suffix('').as_posix()}"
+    for pattern, rule in JOBS:
+        match = re.fullmatch(pattern, key)
+        if match:
+            groups = match.groupdict()
+            return rule.format(**groups), groups.get("job") or ""
+    return key, ""
 
 
 def rule_of(relative):
-    """The rule a benchmark or log file belongs to, from its path under benchmarks/ or logs/."""
-    parts = relative.with_suffix("").parts
-    if parts[0] in FOLDER_RULE:
-        return FOLDER_RULE[parts[0]]
-    if parts[0] == "train":
-        return f"train_{parts[-1]}"
-    if parts[0] == "figures":
-        return f"fig_{parts[-1]}"
-    return parts[0]  # mlflow_store
+    """The rule a benchmark file belongs to, from its path under benchmarks/."""
+    return job_of(relative, "b")[0]
 
 
 def read_benchmarks(out):
@@ -53,8 +75,7 @@ def read_benchmarks(out):
         with path.open() as handle:
             rows = list(csv.DictReader(handle, delimiter="\t"))
         if rows:
-            relative = path.relative_to(root)
-            walls[(rule_of(relative), str(relative.with_suffix("")))] = \
+            walls[job_of(path.relative_to(root), "b")] = \
                 sum(float(r["s"]) for r in rows) / len(rows)
     return walls
 
@@ -66,8 +87,7 @@ def read_log_timings(out):
     for path in sorted(root.rglob("*.log")):
         found = TIMING.findall(path.read_text(errors="replace"))
         if found:
-            relative = path.relative_to(root)
-            timings[(rule_of(relative), str(relative.with_suffix("")))] = tuple(map(float, found[-1]))
+            timings[job_of(path.relative_to(root), "l")] = tuple(map(float, found[-1]))
     return timings
 
 
@@ -109,14 +129,14 @@ def main(argv=None):
     if not rows:
         print(f"no benchmark files under {args.output_dir / 'benchmarks'}", file=sys.stderr)
         return 1
-    print(f"{'rule':<18} {'jobs':>5} {'job-s':>9} {'s/job':>7} {'start-up s':>11} {'body s':>9} "
+    print(f"{'rule':<21} {'jobs':>5} {'job-s':>9} {'s/job':>7} {'start-up s':>11} {'body s':>9} "
           f"{'after s':>8} {'start-up share':>15}")
     total = [0, 0.0, 0.0, 0.0]
     for rule, jobs, seconds, mean, startup, body, share in rows:
-        print(f"{rule:<18} {jobs:>5d} {seconds:>9.1f} {mean:>7.2f} {startup:>11.1f} {body:>9.1f} "
+        print(f"{rule:<21} {jobs:>5d} {seconds:>9.1f} {mean:>7.2f} {startup:>11.1f} {body:>9.1f} "
               f"{seconds - startup - body:>8.1f} {share:>15.0%}")
         total = [total[0] + jobs, total[1] + seconds, total[2] + startup, total[3] + body]
-    print(f"{'all':<18} {total[0]:>5d} {total[1]:>9.1f} {total[1] / total[0]:>7.2f} {total[2]:>11.1f} "
+    print(f"{'all':<21} {total[0]:>5d} {total[1]:>9.1f} {total[1] / total[0]:>7.2f} {total[2]:>11.1f} "
           f"{total[3]:>9.1f} {total[1] - total[2] - total[3]:>8.1f} {total[2] / total[1]:>15.0%}")
     if args.snakemake_log:
         wall = snakemake_wall_time(args.snakemake_log)

@@ -39,11 +39,13 @@ DAEMONS = ("munged", "slurmctld", "slurmd")
 SYSTEM_CONF = Path("/etc/slurm/slurm.conf")
 CONF_MARK = "# written by safeinit tests/test_slurm.py (removed when the test ends)"
 # Rules the profile submits to SLURM; every other rule of the workflow is a localrule.
+# (config/ci.yaml has N = 3, 4: one evaluation rule per N, evaluate_cells_N<n>)
 REMOTE_RULES = {"value_grid", "data_shard", "train_mlp", "train_logistic", "train_gbm",
-                "evaluate_cell", "protocol_study_part", "three_vehicle_check", "l_sweep_cells",
+                "evaluate_cells_N3", "evaluate_cells_N4", "protocol_study_part", "three_vehicle_check",
+                "l_sweep_cells",
                 "train_selector_paper_mlp", "train_selector_interaction_gbm", "score_selectors"}
 LOCAL_RULES = {"all", "mlflow_store", "track_setting", "tables", "report_table",
-               "fig_value_grid", "fig_success", "fig_chosen_starts", "fig_snapshots", "fig_roc",
+               "fig_value_grid", "fig_success", "figures_n",
                "protocol_study", "fig_protocol_study", "l_sweep_table"}
 
 pytestmark = pytest.mark.slow

@@ -148,3 +148,29 @@ def test_cell_files_round_trip_and_refuse_foreign_arrays(tmp_path):
         write_cell(paths, {}, {}, {k: v for k, v in runs.items() if k != "timeout"})
     with pytest.raises(DataFileError, match="disagree in shape"):
         write_cell(paths, {}, {}, {**runs, "success": np.ones((4, 6), bool)})
+
+
+LIGHT_SCRIPT = """
+import os, sys
+os.environ["ATEN_CPU_CAPABILITY"] = "avx2"  # what a user's shell might hold
+import safeinit.specs, safeinit.cell_files, safeinit.showcase, safeinit.evaluation, safeinit.checks
+import safeinit.io, safeinit.report_tables
+tables = sorted(m for m in ("torch", "scipy", "numba") if m in sys.modules)
+import safeinit.datasets, safeinit.simulator, safeinit.online, safeinit.figures, safeinit.l_sweep
+import safeinit.protocol_study, safeinit.three_vehicle, safeinit.selectors, safeinit.tracking
+import safeinit.value_grid, safeinit.hj_solver
+no_model = "torch" in sys.modules
+import safeinit.models
+print(tables, no_model, os.environ["ATEN_CPU_CAPABILITY"], "torch" in sys.modules)
+"""
+
+
+def test_rules_without_a_torch_model_import_no_torch():
+    """Start-up: the table modules import neither torch, scipy nor numba, the simulation and
+    figure modules no torch; importing the models loads torch after the kernel pin (_torch_env)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", LIGHT_SCRIPT], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["[]", "False", "default", "True"], out

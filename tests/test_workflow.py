@@ -107,6 +107,11 @@ def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
     assert report.stat().st_size > 100_000
 
 
+def _family(rule):
+    """The rule family: evaluate_cells_N<n> (one rule per N of the config) is evaluate_cells."""
+    return "evaluate_cells" if rule.startswith("evaluate_cells_N") else rule
+
+
 def _changed(tiny_run, mutate, name):
     config = tiny_config()
     mutate(config)
@@ -128,17 +133,17 @@ def test_changing_nothing_or_key_order_plans_nothing(tiny_run):
 
 def test_changing_n_runs_plans_only_evaluation_and_tables(tiny_run):
     plan = _changed(tiny_run, lambda c: c["evaluation"].__setitem__("n_runs", 12), "n_runs.yaml")
-    rules = {rule for rule, _ in plan}
-    assert "evaluate_cell" in rules and "tables" in rules
-    assert rules <= {"evaluate_cell", "tables", "track_setting", "fig_success",
-                     "fig_chosen_starts", "fig_snapshots", "score_selectors", "report_table"}
+    rules = {_family(rule) for rule, _ in plan}
+    assert "evaluate_cells" in rules and "tables" in rules
+    assert rules <= {"evaluate_cells", "tables", "track_setting", "fig_success",
+                     "figures_n", "score_selectors", "report_table"}
 
 
 def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_run):
     plan = _changed(tiny_run, lambda c: c["training"]["mlp"]["hidden_units"].__setitem__("4", 12),
                     "hidden.yaml")
-    rules = {rule for rule, _ in plan}
-    assert {"train_mlp", "evaluate_cell", "track_setting"} <= rules
+    rules = {_family(rule) for rule, _ in plan}
+    assert {"train_mlp", "evaluate_cells", "track_setting"} <= rules
     assert not rules & {"value_grid", "data_shard", "train_logistic", "train_gbm", "mlflow_store"}
     # the setting's tables hold every N, so they and what logs them (one MLflow logging job per
     # setting; it reuses the runs whose inputs did not change) rerun; every other planned file is
@@ -178,8 +183,8 @@ def test_editing_the_simulator_reruns_shards_but_not_value_grids(tiny_run, tmp_p
     simulator.write_text(simulator.read_text() + "\n# an edit\n")
     os.utime(simulator, (stat.st_atime, stat.st_mtime))
     plan = planned(tiny_run, snakefile=copy_root / "Snakefile")
-    rules = {rule for rule, _ in plan}
-    assert "data_shard" in rules and "evaluate_cell" in rules
+    rules = {_family(rule) for rule, _ in plan}
+    assert "data_shard" in rules and "evaluate_cells" in rules
     assert "value_grid" not in rules and "fig_value_grid" not in rules
 
 

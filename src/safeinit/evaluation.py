@@ -60,7 +60,6 @@ from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from .io import atomic_path
 
@@ -189,6 +188,8 @@ def gap_closed(learned_p_s: float, expected_random_p_s: float, oracle_p_s: float
 def _z(confidence: float) -> float:
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    from scipy import stats  # imported here: the table rules need no scipy (start-up)
+
     return float(stats.norm.ppf(0.5 + confidence / 2.0))
 
 
@@ -265,6 +266,8 @@ def mcnemar_exact(b: int, c: int) -> float:
     n = b + c
     if n == 0:
         return 1.0
+    from scipy import stats
+
     return float(min(1.0, 2.0 * stats.binom.cdf(min(b, c), n, 0.5)))
 
 

@@ -1,5 +1,6 @@
-"""The runs the figures show, chosen and replayed in one place (rules fig_chosen_starts and
-fig_snapshots): deterministic, so a figure shows the same runs for the same cell file."""
+"""The runs the figures show, chosen and replayed in one place (the chosen-starts and snapshots
+figures of rule figures_n): deterministic, so a figure shows the same runs for the same cell
+file."""
 
 from __future__ import annotations
 

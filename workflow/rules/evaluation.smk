@@ -6,29 +6,37 @@ localrules:
     tables,
 
 
-rule evaluate_cell:
-    input:
-        grid=f"{OUT}/value_grids/{{setting}}.npz",
-        model=lambda w: model_file(w.setting, w.n, config["evaluation"]["model"]),
-    output:
-        metrics=f"{OUT}/evaluation/{{setting}}/N{{n}}/fixed{{fixed}}.json",
-        timing=f"{OUT}/evaluation/{{setting}}/N{{n}}/fixed{{fixed}}.timing.json",
-        runs=f"{OUT}/evaluation/{{setting}}/N{{n}}/fixed{{fixed}}.npz",
-    log:
-        f"{OUT}/logs/evaluate/{{setting}}/N{{n}}/fixed{{fixed}}.log",
-    benchmark:
-        f"{OUT}/benchmarks/evaluate/{{setting}}/N{{n}}/fixed{{fixed}}.tsv"
-    params:
-        evaluation=evaluation_params(),
-        simulation=lambda w: simulation_params(w.setting),
-        scenario=scenario_params(),
-        grid=lambda w: grid_params(w.setting),
-        code=code_hash(*EVAL_CODE, "online"),
-    threads: config["simulation"]["threads"]
-    conda:
-        CONDA_ENV
-    script:
-        "../scripts/evaluate_cell.py"
+# One job per (setting, N) for all its N_fixed cells: a cell's simulations take about a second, a
+# job's start-up (interpreter, numba, torch, the model) several. Outputs cannot depend on a
+# wildcard, so each N of the config gets its rule, evaluate_cells_N<n>; every cell keeps its files.
+for _n in NS:
+
+    rule:
+        name:
+            f"evaluate_cells_N{_n}"
+        input:
+            grid=f"{OUT}/value_grids/{{setting}}.npz",
+            model=lambda w, n=_n: model_file(w.setting, n, config["evaluation"]["model"]),
+        output:
+            metrics=[cell_file("{setting}", _n, f) for f in range(_n)],
+            timing=[cell_file("{setting}", _n, f, "timing.json") for f in range(_n)],
+            runs=[cell_file("{setting}", _n, f, "npz") for f in range(_n)],
+        log:
+            f"{OUT}/logs/evaluate/{{setting}}/N{_n}.log",
+        benchmark:
+            f"{OUT}/benchmarks/evaluate/{{setting}}/N{_n}.tsv"
+        params:
+            n_vehicles=_n,
+            evaluation=evaluation_params(),
+            simulation=lambda w: simulation_params(w.setting),
+            scenario=scenario_params(),
+            grid=lambda w: grid_params(w.setting),
+            code=code_hash(*EVAL_CODE, "online"),
+        threads: config["simulation"]["threads"]
+        conda:
+            CONDA_ENV
+        script:
+            "../scripts/evaluate_cells.py"
 
 
 rule tables:

@@ -10,9 +10,7 @@ localrules:
     report_table,
     fig_value_grid,
     fig_success,
-    fig_chosen_starts,
-    fig_snapshots,
-    fig_roc,
+    figures_n,
 
 
 rule report_table:
@@ -70,62 +68,31 @@ rule fig_success:
         "../scripts/figures.py"
 
 
-rule fig_chosen_starts:
-    input:
-        runs=f"{OUT}/evaluation/{{setting}}/N{{n}}/fixed0.npz",
-    output:
-        report(f"{OUT}/figures/{{setting}}/N{{n}}/chosen_starts.png",
-               caption="../report/chosen_starts.rst", category="Evaluation",
-               subcategory="{setting}"),
-    log:
-        f"{OUT}/logs/figures/{{setting}}/N{{n}}/chosen_starts.log",
-    benchmark:
-        f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/chosen_starts.tsv"
-    params:
-        n_runs=CHOSEN_STARTS_RUNS,
-        setting=lambda w: setting_params(w.setting),
-        code=code_hash("figures"),
-    conda:
-        CONDA_ENV
-    script:
-        "../scripts/figures.py"
-
-
-rule fig_snapshots:
+# the three figures of one (setting, N) in one job: each alone is mostly its start-up
+rule figures_n:
     input:
         runs=f"{OUT}/evaluation/{{setting}}/N{{n}}/fixed0.npz",
         grid=f"{OUT}/value_grids/{{setting}}.npz",
-    output:
-        report(f"{OUT}/figures/{{setting}}/N{{n}}/snapshots.png",
-               caption="../report/snapshots.rst", category="Controller",
-               subcategory="{setting}"),
-    log:
-        f"{OUT}/logs/figures/{{setting}}/N{{n}}/snapshots.log",
-    benchmark:
-        f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/snapshots.tsv"
-    params:
-        simulation=lambda w: simulation_params(w.setting),
-        grid=lambda w: grid_params(w.setting),
-        code=code_hash("figures", *SIM_CODE),
-    conda:
-        CONDA_ENV
-    script:
-        "../scripts/figures.py"
-
-
-rule fig_roc:
-    input:
         reports=lambda w: [f"{OUT}/models/{w.setting}/N{w.n}/{m}.json"
                            for m in config["training"]["models"]],
     output:
-        report(f"{OUT}/figures/{{setting}}/N{{n}}/roc.png", caption="../report/roc.rst",
-               category="Classifier", subcategory="{setting}"),
+        chosen_starts=report(f"{OUT}/figures/{{setting}}/N{{n}}/chosen_starts.png",
+                             caption="../report/chosen_starts.rst", category="Evaluation",
+                             subcategory="{setting}"),
+        snapshots=report(f"{OUT}/figures/{{setting}}/N{{n}}/snapshots.png",
+                         caption="../report/snapshots.rst", category="Controller",
+                         subcategory="{setting}"),
+        roc=report(f"{OUT}/figures/{{setting}}/N{{n}}/roc.png", caption="../report/roc.rst",
+                   category="Classifier", subcategory="{setting}"),
     log:
-        f"{OUT}/logs/figures/{{setting}}/N{{n}}/roc.log",
+        f"{OUT}/logs/figures/{{setting}}/N{{n}}.log",
     benchmark:
-        f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/roc.tsv"
+        f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}.tsv"
     params:
-        code=code_hash("figures"),
+        n_runs=CHOSEN_STARTS_RUNS,
+        simulation=lambda w: simulation_params(w.setting),
+        grid=lambda w: grid_params(w.setting),
+        code=code_hash("figures", *SIM_CODE),
     conda:
         CONDA_ENV
     script:

@@ -1,5 +1,5 @@
 # Selectors (docs/method.md, "Selectors"): other ways to choose among a cell's candidates, scored
-# on the outcomes rule evaluate_cell already stored (nothing is re-simulated). Learned selectors
+# on the outcomes the rules evaluate_cells_N<n> already stored (nothing is re-simulated). Learned selectors
 # trained here (paper_mlp, interaction_gbm) get a rule per (setting, N, selector); mlp / logistic /
 # gbm are the files of the rules train_<model>. One scoring job per setting writes the table.
 for _name in TRAINED_SELECTORS:

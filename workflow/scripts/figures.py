@@ -1,9 +1,9 @@
-"""Figure rules (fig_*): one script, dispatching on the rule name."""
+"""Figure rules: fig_value_grid and fig_success (one per setting) and figures_n (the chosen
+starts, snapshots and ROC figures of one (setting, N), one job: each alone is mostly start-up)."""
 
 import sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
@@ -18,42 +18,48 @@ def setting_label(setting, params):
     return f"{setting} (v = {params['speed']:g} m/s, R_c = {params['danger_radius']:g} m)"
 
 
+def chosen_starts(w, p, runs, out):
+    from safeinit.showcase import chosen_start_runs
+
+    figures.chosen_starts(runs, chosen_start_runs(runs, p.n_runs), out,
+                          setting_label(w.setting, p.simulation))
+
+
+def snapshots(w, p, runs, out):
+    from safeinit.showcase import snapshot_showcase
+    from safeinit.specs import GridSpec, SimulationSpec
+    from safeinit.value_grid import load_value_grid
+
+    grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))
+    sim = SimulationSpec.from_params(p.simulation).simulation_params()
+    show = snapshot_showcase(runs, grid, sim)
+    title = (f"{setting_label(w.setting, p.simulation)}, N = {w.n}, "
+             f"N_fixed = 0: run {show.run} (random choice: {show.outcome})")
+    figures.snapshots(show.rows, runs["goals"][show.run], sim.danger_radius, sim.dt, out,
+                      title, convoy=show.convoy, turn_radius=sim.speed / sim.max_turn_rate)
+
+
 def main(logger):
-    rule, w, out = snakemake.rule, snakemake.wildcards, snakemake.output[0]
+    rule, w, p = snakemake.rule, snakemake.wildcards, snakemake.params
     if rule == "fig_value_grid":
         from safeinit.value_grid import load_value_grid
 
-        figures.value_grid_slices(load_value_grid(snakemake.input.grid), out,
-                                  snakemake.params.threshold)
+        figures.value_grid_slices(load_value_grid(snakemake.input.grid), snakemake.output[0],
+                                  p.threshold)
     elif rule == "fig_success":
         cells = pd.read_csv(snakemake.input.cells)
-        figures.success_by_cell(cells, out, f"{w.setting}: success rate per cell")
-    elif rule == "fig_chosen_starts":
-        from safeinit.showcase import chosen_start_runs
-
+        figures.success_by_cell(cells, snakemake.output[0], f"{w.setting}: success rate per cell")
+    elif rule == "figures_n":
+        out = snakemake.output
         runs = read_cell_runs(snakemake.input.runs)
-        figures.chosen_starts(runs, chosen_start_runs(runs, snakemake.params.n_runs), out,
-                              setting_label(w.setting, snakemake.params.setting))
-    elif rule == "fig_snapshots":
-        from safeinit.showcase import snapshot_showcase
-        from safeinit.specs import GridSpec, SimulationSpec
-        from safeinit.value_grid import load_value_grid
-
-        runs = read_cell_runs(snakemake.input.runs)
-        grid = load_value_grid(snakemake.input.grid,
-                               expected=GridSpec.from_params(snakemake.params.grid))
-        sim = SimulationSpec.from_params(snakemake.params.simulation).simulation_params()
-        show = snapshot_showcase(runs, grid, sim)
-        title = (f"{setting_label(w.setting, snakemake.params.simulation)}, N = {w.n}, "
-                 f"N_fixed = 0: run {show.run} (random choice: {show.outcome})")
-        figures.snapshots(show.rows, runs["goals"][show.run], sim.danger_radius, sim.dt, out,
-                          title, convoy=show.convoy, turn_radius=sim.speed / sim.max_turn_rate)
-    elif rule == "fig_roc":
-        reports = [read_json(p) for p in snakemake.input.reports]
-        figures.roc_curves(reports, out, f"{w.setting} N={w.n}: validation ROC")
+        chosen_starts(w, p, runs, out.chosen_starts)
+        snapshots(w, p, runs, out.snapshots)
+        reports = [read_json(path) for path in snakemake.input.reports]
+        figures.roc_curves(reports, out.roc, f"{w.setting} N={w.n}: validation ROC")
     else:
         raise ValueError(f"figures.py does not know rule {rule!r}")
-    logger.info("wrote %s", out)
+    for path in snakemake.output:
+        logger.info("wrote %s", path)
 
 
 run_logged(snakemake, snakemake.rule, main)
