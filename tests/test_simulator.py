@@ -309,20 +309,21 @@ def test_invalid_inputs_are_rejected(small_value_grid):
         simulate(states, goals, small_value_grid, params, threads=0)
 
 
-def test_compiled_caches_track_the_files_they_call_into():
-    """numba's own cache check sees only the function's file; ours adds its callees' sources.
+def test_compiled_caches_live_in_the_folder_named_by_the_sources_they_call_into():
+    """numba's own cache check sees only the function's file; the cache folder's name adds the
+    sources of every kernel module (safeinit.codedeps.numba_cache_dir).
 
     The callees are found from the compiled functions themselves (the numba functions each one
-    names, transitively), not from the list ``cache_tracks_sources`` is given: every cached
-    function that calls into another file of the package must carry a stamp that is the digest
-    of exactly those files' sources.
+    names, transitively), not from the import graph the folder's key is taken from: every file a
+    cached function calls into must be among the key's modules, and every cached function of
+    the package (any module that compiles, found by its source) must keep its cache in the folder.
     """
-    import hashlib
     import importlib
-    import itertools
     import types
 
     from numba.core.registry import CPUDispatcher
+
+    from safeinit import codedeps
 
     def named_globals(function):
         code_objects, names = [function.__code__], set()
@@ -340,36 +341,34 @@ def test_compiled_caches_track_the_files_they_call_into():
         return found
 
     def callee_files(dispatcher):
-        own = dispatcher.py_func.__code__.co_filename
         seen, todo, files = set(), [dispatcher], set()
         while todo:
             current = todo.pop()
             if id(current) in seen:
                 continue
             seen.add(id(current))
-            files.add(current.py_func.__code__.co_filename)
+            files.add(Path(current.py_func.__code__.co_filename).resolve())
             todo += named_globals(current.py_func)
-        return sorted(files - {own})
+        return files
 
-    checked = 0
-    for name in ("simulator", "controller", "assignment", "value_grid", "hj_solver", "dynamics"):
-        module = importlib.import_module(f"safeinit.{name}")
+    package = codedeps.module_files()
+    keyed = {package[name].resolve() for name in codedeps.kernel_modules()}
+    folder = codedeps.numba_cache_dir().resolve()
+    checked, calling_out = 0, 0
+    for name, path in package.items():
+        if "jit(" not in path.read_text():
+            continue
+        module = importlib.import_module(name)
         for dispatcher in vars(module).values():
             if not isinstance(dispatcher, CPUDispatcher) or dispatcher.__module__ != module.__name__:
                 continue
+            if dispatcher.stats.cache_path is None:
+                continue  # not cached
+            assert Path(dispatcher.stats.cache_path).resolve().is_relative_to(folder), \
+                f"{name}.{dispatcher.__name__} caches in {dispatcher.stats.cache_path}, not {folder}"
             files = callee_files(dispatcher)
-            if not files:
-                continue
-            stamp = dispatcher._cache._cache_file._source_stamp
-            assert isinstance(stamp, tuple) and len(stamp) == 2 and isinstance(stamp[1], str), \
-                f"{name}.{dispatcher.__name__} calls into {files} but its cache does not track them"
-            # the order the digest was taken in is not recorded: try every order
-            digests = set()
-            for order in itertools.permutations(files):
-                digest = hashlib.sha256()
-                for path in order:
-                    digest.update(Path(path).read_bytes())
-                digests.add(digest.hexdigest())
-            assert stamp[1] in digests, f"{name}.{dispatcher.__name__}: stamp is not the digest of {files}"
+            assert files <= keyed, f"{name}.{dispatcher.__name__} calls into {files - keyed}"
             checked += 1
-    assert checked >= 3  # the simulator's two kernels and the controller's compiled functions
+            calling_out += len(files) > 1
+    assert calling_out >= 3  # the simulator's two kernels and the controller's compiled functions
+    assert checked >= 10

@@ -163,24 +163,78 @@ def test_changing_grid_resolution_plans_everything(tiny_run):
     assert plan == everything
 
 
-def test_editing_the_simulator_reruns_shards_but_not_value_grids(tiny_run, tmp_path):
-    copy_root = tmp_path / "repo"
-    copy_root.mkdir()
-    for name in ("Snakefile", "workflow", "src"):
+def _copy_repository(root):
+    """A scratch copy of what a run reads (Snakefile, workflow/, src/, config files)."""
+    root.mkdir()
+    for name in ("Snakefile", "workflow", "src", "config", "config.yaml"):
         src = REPO / name
         if src.is_dir():
-            shutil.copytree(src, copy_root / name, copy_function=shutil.copy2,
+            shutil.copytree(src, root / name, copy_function=shutil.copy2,
                             ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
         else:
-            shutil.copy2(src, copy_root / name)
-    simulator = copy_root / "src" / "safeinit" / "simulator.py"
-    stat = simulator.stat()
-    simulator.write_text(simulator.read_text() + "\n# an edit\n")
-    os.utime(simulator, (stat.st_atime, stat.st_mtime))
-    plan = planned(tiny_run, snakefile=copy_root / "Snakefile")
-    rules = {rule for rule, _ in plan}
-    assert "data_shard" in rules and "evaluate_cell" in rules
-    assert "value_grid" not in rules and "fig_value_grid" not in rules
+            shutil.copy2(src, root / name)
+    return root
+
+
+def _rule_scripts(root):
+    """``[(rule name pattern, script)]`` of the rule files (a rule made in a loop: its prefix)."""
+    import re
+
+    found = []
+    for smk in (root / "workflow" / "rules").glob("*.smk"):
+        for block in re.split(r"\n(?=rule |for _|    rule:)", smk.read_text())[1:]:
+            script = re.search(r'"\.\./scripts/(\w+\.py)"', block)
+            name = re.match(r"rule (\w+):", block) or re.search(r'name:\s*f"(\w+?)\{', block)
+            if script and name:
+                found.append((name.group(1), script.group(1), block.startswith("rule ")))
+    return found
+
+
+def _params_changed(workdir, snakefile):
+    """Rules with an output whose params (the code hash among them) differ from the run's
+    (`snakemake --list-changes params`: every job, also those an upstream rerun would rerun)."""
+    by_file = {file: rule for rule, file in summary(workdir, snakefile=snakefile)}
+    out = snakemake(workdir, "--list-changes", "params", snakefile=snakefile).stdout
+    return {by_file[line.strip()] for line in out.splitlines() if line.strip() in by_file}
+
+
+def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_run, tmp_path):
+    """Edit one package module in a scratch copy (keeping its date): exactly the rules whose
+    scripts reach it by imports (safeinit.codedeps) plan to rerun for their code; the copy itself,
+    elsewhere on disk, plans nothing."""
+    from safeinit.codedeps import script_closure
+
+    root = _copy_repository(tmp_path / "repo")
+    snakefile = root / "Snakefile"
+    assert _params_changed(tiny_run, snakefile) == set()
+    scripts = _rule_scripts(root)
+    all_rules = {rule for rule, _ in summary(tiny_run, snakefile=snakefile)}
+
+    def edit(module):
+        path = root / "src" / "safeinit" / f"{module}.py"
+        stat = path.stat()
+        path.write_text(path.read_text() + "\n# an edit\n")
+        os.utime(path, (stat.st_atime, stat.st_mtime))  # same date: only the content changed
+        return path
+
+    def reaching(module):
+        expected = set()
+        for pattern, script, exact in scripts:
+            if f"safeinit.{module}" in script_closure(root / "workflow" / "scripts" / script,
+                                                      root / "src" / "safeinit")[1]:
+                expected |= {r for r in all_rules if r == pattern or not exact and r.startswith(pattern)}
+        return expected
+
+    # the solver: only the value grid rule's script imports it (by hand: value_grid.py)
+    edit("hj_solver")
+    assert _params_changed(tiny_run, snakefile) == {"value_grid"}
+    # the simulator, on top: everything that simulates, not the tables or the report
+    edit("simulator")
+    changed = _params_changed(tiny_run, snakefile)
+    assert changed == reaching("simulator") | {"value_grid"}
+    assert {"data_shard", "evaluate_cell", "protocol_study_part", "three_vehicle_check",
+            "l_sweep_cells", "score_selectors", "fig_snapshots"} <= changed
+    assert not changed & {"tables", "report_table", "mlflow_store"}
 
 
 def _tables(workdir):

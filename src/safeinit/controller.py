@@ -17,40 +17,15 @@ there is one implementation of the science.  Units: m, s, rad, rad/s; values in 
 
 from __future__ import annotations
 
-import hashlib
-import warnings
-from pathlib import Path
-
 import numpy as np
 from numba import njit
 
-from . import assignment, dynamics, value_grid
 from .assignment import NONE, assign_avoiders_nb
 from .dynamics import relative_state
 from .value_grid import avoidance_turn_from_gradient, interpolate
 
 CONTROLLERS = ("assignment", "lowest_value", "goal_only")
 ASSIGNMENT, LOWEST_VALUE, GOAL_ONLY = 0, 1, 2
-
-
-def cache_tracks_sources(dispatcher, *modules):
-    """Make ``dispatcher``'s on-disk numba cache stale when any of ``modules`` changes.
-
-    numba (``cache=True``) checks only the source file of the cached function itself, yet the
-    cached machine code contains the functions it calls from other files: editing, say,
-    ``assignment.py`` would leave the simulator running the old assignment.  Adding a digest of
-    the callees' sources to the cache index's stamp closes that gap.  Returns ``dispatcher``.
-    """
-    index = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
-    if index is None or not hasattr(index, "_source_stamp"):
-        warnings.warn(f"numba cache internals changed: {dispatcher.__name__}'s cache does not "
-                      "track the files it calls into; clear __pycache__ after editing them")
-        return dispatcher
-    digest = hashlib.sha256()
-    for module in modules:
-        digest.update(Path(module.__file__).read_bytes())
-    index._source_stamp = (index._source_stamp, digest.hexdigest())
-    return dispatcher
 
 
 def controller_code(name: str) -> int:
@@ -201,11 +176,6 @@ def compute_controls(
                 states[i, 0], states[i, 1], states[i, 2], goals[i, 0], goals[i, 1],
                 speed, max_turn_rate, heading_gain,
             )
-
-
-# the compiled step functions that call into other files (goal_turn etc. are self-contained)
-cache_tracks_sources(pair_values, dynamics, value_grid)
-cache_tracks_sources(compute_controls, assignment, dynamics, value_grid)
 
 
 def team_controls(states, goals, grid, params, previous=None, flying=None, shortcut=False):

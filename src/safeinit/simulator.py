@@ -33,10 +33,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from . import assignment, controller, dynamics, value_grid
 from .assignment import NONE, OBJECTIVE_ORDERS
-from .controller import (CONTROLLERS, cache_tracks_sources, compute_controls, conflict_radius,
-                         controller_code)
+from .controller import CONTROLLERS, compute_controls, conflict_radius, controller_code
 from .dynamics import dubins_step
 
 
@@ -281,11 +279,6 @@ def _simulate_kernel(initial_states, goals, table, axes_spec, lookup_radius, spe
         min_distance[r] = d
         steps[r] = s
         vehicle_steps[r] = vs
-
-
-# the cached kernel contains the compiled controller, assignment, dynamics and grid lookup
-for _dispatcher in (_run_one, _simulate_kernel):
-    cache_tracks_sources(_dispatcher, controller, assignment, dynamics, value_grid)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,8 +1,6 @@
 # Checks beyond the paper's experiment: the controller's three-vehicle guarantee
 # (safeinit.three_vehicle) and the L sweep (safeinit.l_sweep).
 
-THREE_VEHICLE_CODE = ("dynamics", "value_grid", "assignment", "controller", "simulator",
-                      "scenarios", "seeding", "three_vehicle")
 
 
 localrules:
@@ -24,7 +22,7 @@ rule three_vehicle_check:
         simulation={s: simulation_params(s) for s in SETTINGS},
         scenario=canonical({**config["scenario"], **config["candidates"]}),
         check=canonical(config.get("three_vehicle_check") or {}),
-        code=code_hash(*THREE_VEHICLE_CODE),
+        code=script_code("three_vehicle_check.py"),
     threads: config["simulation"]["threads"]
     conda:
         CONDA_ENV
@@ -32,7 +30,6 @@ rule three_vehicle_check:
         "../scripts/three_vehicle_check.py"
 
 
-L_SWEEP_CODE = EVAL_CODE + ("online", "l_sweep")
 
 
 # one job per (setting, N) for all its N_fixed: the cells are small, a job's start-up is not
@@ -54,7 +51,7 @@ rule l_sweep_cells:
         scenario=canonical({**config["scenario"], **config["candidates"]}),
         heading_encoding=config["features"]["heading_encoding"],
         reference=config["features"].get("reference", "midway"),
-        code=code_hash(*L_SWEEP_CODE),
+        code=script_code("l_sweep_cells.py"),
     threads: config["simulation"]["threads"]
     conda:
         CONDA_ENV
@@ -74,7 +71,7 @@ rule l_sweep_table:
     benchmark:
         f"{OUT}/benchmarks/l_sweep_table/{{setting}}.tsv"
     params:
-        code=code_hash("l_sweep", "io"),
+        code=script_code("l_sweep_table.py"),
     conda:
         CONDA_ENV
     script:

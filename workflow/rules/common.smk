@@ -1,11 +1,11 @@
 # Shared helpers: config validation before any job, code hashes, file-name helpers.
-import hashlib
 import math
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
+from safeinit.codedeps import code_hash
 from safeinit.config import ConfigError, canonical, run_config, validate_config
 
 # --configfile replaces config.yaml (it is not merged into it), a file may start from another with
@@ -24,6 +24,7 @@ OUT = config["output_dir"]
 SETTINGS = sorted(config["settings"])
 NS = sorted(config["n_vehicles"])
 PKG = Path(workflow.basedir) / "src" / "safeinit"
+SCRIPTS = Path(workflow.basedir) / "workflow" / "scripts"
 # protocol study (workflow/rules/protocol_study.smk); the section is optional, these are its defaults
 # (null in a variant: not part of `all`)
 PROTOCOL_STUDY_ON = config.get("protocol_study", {}) is not None
@@ -43,22 +44,12 @@ wildcard_constraints:
     model=r"mlp|logistic|gbm",
 
 
-def code_hash(*modules):
-    """Content hash of package modules a rule's result depends on: an edit reruns that rule,
-    a touch does not (a hash in params, not an mtime input)."""
-    digest = hashlib.sha256()
-    for name in modules:
-        digest.update(name.encode())
-        digest.update((PKG / f"{name}.py").read_bytes())
-    return digest.hexdigest()[:16]
-
-
-# Module dependencies of each stage (the modules that stage imports and what they import).
-GRID_CODE = ("dynamics", "hj_solver", "value_grid", "io")
-SIM_CODE = ("dynamics", "value_grid", "io", "assignment", "controller", "simulator", "scenarios",
-            "seeding", "datasets")
-TRAIN_CODE = ("features", "models", "_torch_env", "datasets", "io", "seeding")
-EVAL_CODE = SIM_CODE + ("features", "models", "_torch_env", "evaluation")
+def script_code(script):
+    """The ``code=`` param of a rule: the content hash of its script ``workflow/scripts/<script>``,
+    the helpers it imports from and every package module it reaches by imports
+    (safeinit.codedeps.code_hash). An edit reruns exactly the rules that reach the edited file, a
+    touch reruns nothing (a hash in params, not an mtime input)."""
+    return code_hash(SCRIPTS / script, PKG)
 
 
 def setting_params(setting):
@@ -180,9 +171,6 @@ if _missing:
 if SELECTORS["hybrid_base"] not in SELECTORS["learned"]:
     sys.exit(f"Invalid configuration: config key 'selectors.hybrid_base': "
              f"{SELECTORS['hybrid_base']!r} is not in selectors.learned")
-SELECTOR_CODE = TRAIN_CODE + ("selectors", "evaluation", "value_grid")
-# the modules only a selector on the interaction features imports
-INTERACTION_CODE = ("interaction", "dynamics")
 
 
 def selector_files(setting, n, name):

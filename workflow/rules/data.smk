@@ -19,7 +19,7 @@ rule data_shard:
         scenario=canonical({**{k: v for k, v in config["scenario"].items() if k != "protocol"},
                             **config["candidates"]}),
         grid=lambda w: grid_params(w.setting),
-        code=code_hash(*SIM_CODE),
+        code=script_code("data_shard.py"),
     threads: config["simulation"]["threads"]
     conda:
         CONDA_ENV

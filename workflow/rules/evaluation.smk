@@ -25,7 +25,7 @@ rule evaluate_cell:
         scenario=canonical({**config["scenario"], **config["candidates"]}),
         heading_encoding=config["features"]["heading_encoding"],
         reference=config["features"].get("reference", "midway"),
-        code=code_hash(*EVAL_CODE, "online"),
+        code=script_code("evaluate_cell.py"),
     threads: config["simulation"]["threads"]
     conda:
         CONDA_ENV
@@ -48,7 +48,7 @@ rule tables:
         f"{OUT}/benchmarks/tables/{{setting}}.tsv"
     params:
         n_vehicles=NS,
-        code=code_hash("evaluation", "checks", "io"),
+        code=script_code("tables.py"),
     conda:
         CONDA_ENV
     script:

@@ -26,7 +26,7 @@ rule report_table:
     benchmark:
         f"{OUT}/benchmarks/report_table/{{setting}}.tsv"
     params:
-        code=code_hash("report_tables", "evaluation", "io"),
+        code=script_code("report_table.py"),
     conda:
         CONDA_ENV
     script:
@@ -45,7 +45,7 @@ rule fig_value_grid:
         f"{OUT}/benchmarks/figures/{{setting}}/value_grid.tsv"
     params:
         threshold=max(config["safety"]["threshold"]),
-        code=code_hash("figures"),
+        code=script_code("figures.py"),
     conda:
         CONDA_ENV
     script:
@@ -63,7 +63,7 @@ rule fig_success:
     benchmark:
         f"{OUT}/benchmarks/figures/{{setting}}/success.tsv"
     params:
-        code=code_hash("figures"),
+        code=script_code("figures.py"),
     conda:
         CONDA_ENV
     script:
@@ -84,7 +84,7 @@ rule fig_chosen_starts:
     params:
         n_runs=FIG_RUNS,
         setting=lambda w: setting_params(w.setting),
-        code=code_hash("figures"),
+        code=script_code("figures.py"),
     conda:
         CONDA_ENV
     script:
@@ -105,7 +105,7 @@ rule fig_snapshots:
         f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/snapshots.tsv"
     params:
         simulation=lambda w: simulation_params(w.setting),
-        code=code_hash("figures", *SIM_CODE),
+        code=script_code("figures.py"),
     conda:
         CONDA_ENV
     script:
@@ -124,7 +124,7 @@ rule fig_roc:
     benchmark:
         f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/roc.tsv"
     params:
-        code=code_hash("figures"),
+        code=script_code("figures.py"),
     conda:
         CONDA_ENV
     script:

@@ -28,7 +28,7 @@ rule protocol_study_part:
         n_candidates=config["evaluation"]["n_candidates"],
         simulation=lambda w: simulation_params(w.setting),
         scenario=canonical({**config["scenario"], **config["candidates"]}),
-        code=code_hash(*SIM_CODE, "online", "protocol_study"),
+        code=script_code("protocol_study.py"),
     threads: config["simulation"]["threads"]
     conda:
         CONDA_ENV
@@ -48,7 +48,7 @@ rule protocol_study:
     benchmark:
         f"{OUT}/benchmarks/protocol_study/tables.tsv"
     params:
-        code=code_hash("protocol_study", "evaluation"),
+        code=script_code("protocol_study.py"),
     conda:
         CONDA_ENV
     script:
@@ -68,7 +68,7 @@ rule fig_protocol_study:
     params:
         default_protocol=config["scenario"].get("protocol", "region"),
         n_vehicles=NS,
-        code=code_hash("protocol_study"),
+        code=script_code("protocol_study.py"),
     conda:
         CONDA_ENV
     script:

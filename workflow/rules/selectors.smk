@@ -23,8 +23,7 @@ for _name in TRAINED_SELECTORS:
             setting=lambda w: setting_params(w.setting),
             config=lambda w, name=_name: selector_params(name, w.n),
             conflict_level=max(config["safety"]["threshold"]),
-            code=code_hash(*SELECTOR_CODE, "training",
-                           *(INTERACTION_CODE if _name == "interaction_gbm" else ())),
+            code=script_code("train_selector.py"),
         threads: config["training"]["mlp"]["torch_threads"]
         conda:
             CONDA_ENV
@@ -50,7 +49,7 @@ rule score_selectors:
                                "heading_encoding": config["features"]["heading_encoding"]}),
         simulation=lambda w: simulation_params(w.setting),
         confidence=config["evaluation"]["confidence"],
-        code=code_hash(*SELECTOR_CODE, *INTERACTION_CODE, *SIM_CODE, "selector_tables"),
+        code=script_code("score_selectors.py"),
     threads: 1
     conda:
         CONDA_ENV

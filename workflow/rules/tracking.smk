@@ -44,7 +44,7 @@ rule track_setting:
             "simulation": simulation_params(w.setting), "value_grid": grid_params(w.setting),
             "scenario": config["scenario"], "candidates": config["candidates"]}
             for m in TRACKED_MODELS} for n in NS}),
-        code=code_hash("tracking", "io", "models", "features"),
+        code=script_code("track_setting.py"),
     conda:
         CONDA_ENV
     script:

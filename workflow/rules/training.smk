@@ -42,7 +42,7 @@ for _kind in MODEL_SUFFIX:
             training=lambda w, kind=_kind: training_params(kind, w.n),
             heading_encoding=config["features"]["heading_encoding"],
             reference=config["features"].get("reference", "midway"),
-            code=code_hash(*TRAIN_CODE, "training"),
+            code=script_code("train.py"),
         threads: config["training"]["mlp"]["torch_threads"]
         conda:
             CONDA_ENV

@@ -10,7 +10,7 @@ rule value_grid:
         f"{OUT}/benchmarks/value_grid/{{setting}}.tsv"
     params:
         grid=lambda w: grid_params(w.setting),
-        code=code_hash(*GRID_CODE),
+        code=script_code("value_grid.py"),
     threads: config["value_grid"]["threads"]
     conda:
         CONDA_ENV
