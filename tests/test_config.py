@@ -60,6 +60,10 @@ BAD = [
     ("dt above t_max", _set(["simulation", "dt"], 50.0), "simulation.dt"),
     ("confidence of 1", _set(["evaluation", "confidence"], 1.0), "evaluation.confidence"),
     ("zero threads", _set(["simulation", "threads"], 0), "simulation.threads"),
+    ("selector model not trained", _set(["training", "models"], ["mlp", "logistic"]),
+     "selectors.learned"),
+    ("hybrid base not scored", _set(["selectors", "learned"], ["paper_mlp", "mlp"]),
+     "selectors.hybrid_base"),
 ]
 
 
@@ -70,6 +74,20 @@ def test_bad_config_names_the_key(good, label, mutate, key):
     with pytest.raises(ConfigError) as info:
         validate_config(config)
     assert f"config key '{key}'" in str(info.value), str(info.value)
+
+
+def test_selector_checks_name_the_model_and_skip_a_switched_off_section(good):
+    config = copy.deepcopy(good)
+    config["training"]["models"] = ["mlp", "logistic"]
+    with pytest.raises(ConfigError, match=r"'selectors.learned': \['gbm'\] must also be in "
+                                          r"training.models"):
+        validate_config(config)
+    config["selectors"]["learned"] = ["paper_mlp", "mlp", "logistic", "interaction_gbm"]
+    assert validate_config(config)["selectors"]["learned"][-1] == "interaction_gbm"
+    config = copy.deepcopy(good)
+    config["training"]["models"] = ["mlp"]
+    config["selectors"] = None  # off: its defaults need no gbm
+    assert validate_config(config)["selectors"] is None
 
 
 def test_yaml_integer_keys_and_scalar_threshold_are_normalised(good):

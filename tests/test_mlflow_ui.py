@@ -9,7 +9,6 @@ it is missing and skips, saying why, only where apt itself is unavailable). Set
 
 import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -20,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _procs import stop_process_group
 from safeinit import models, tracking
 from safeinit.features import feature_names
 
@@ -98,12 +98,7 @@ def ui(store):
             time.sleep(0.5)
         yield base
     finally:
-        os.killpg(server.pid, signal.SIGTERM)
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(server.pid, signal.SIGKILL)
-            server.wait(timeout=10)
+        stop_process_group(server)
 
 
 def render(browser, url, tmp_path, screenshot=None):

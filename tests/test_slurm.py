@@ -31,6 +31,7 @@ from pathlib import Path
 
 import pytest
 
+from _procs import stop_process_group
 from safeinit.reproduce import compare_tables
 
 REPO = Path(__file__).resolve().parents[1]
@@ -156,14 +157,7 @@ class Cluster:
             except AssertionError:
                 pass  # the daemons are stopped regardless
         for name in reversed(list(self.procs)):
-            proc = self.procs[name]
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGTERM)
-                try:
-                    proc.wait(timeout=20)
-                except subprocess.TimeoutExpired:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                    proc.wait(timeout=10)
+            stop_process_group(self.procs[name])
         if self.wrote_conf:
             SYSTEM_CONF.unlink(missing_ok=True)
         still = [name for name, proc in self.procs.items() if proc.poll() is None]

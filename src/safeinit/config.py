@@ -136,6 +136,25 @@ def _check_consistency(config):
     _check_geometry(config)
     _check_splits(config)
     _check_output_dir(config["output_dir"])
+    _check_selectors(config)
+
+
+def _check_selectors(config):
+    """The selectors section (when on): its model selectors are models trained here, and the
+    hybrid's base is one of the learned selectors scored."""
+    if config.get("selectors") is None:
+        return  # off (null): nothing of it is built
+    from .selectors import MODEL_SELECTORS, selector_config
+
+    selectors = selector_config(config)
+    models = config["training"]["models"]
+    missing = [s for s in selectors["learned"] if s in MODEL_SELECTORS and s not in models]
+    if missing:
+        raise ConfigError(f"config key 'selectors.learned': {missing} must also be in "
+                          f"training.models {models} (they are its trained models)")
+    if selectors["hybrid_base"] not in selectors["learned"]:
+        raise ConfigError(f"config key 'selectors.hybrid_base': {selectors['hybrid_base']!r} is "
+                          f"not in selectors.learned {selectors['learned']}")
 
 
 def _check_seed(seed):

@@ -157,20 +157,12 @@ def check_targets():
 
 
 # selectors.smk
-from safeinit.selectors import (LEARNED_SELECTORS, MODEL_SELECTORS, SELECTOR_SUFFIX,
-                                TRAINED_SELECTORS, selector_config)
+from safeinit.selectors import (LEARNED_SELECTORS, SELECTOR_SUFFIX, TRAINED_SELECTORS,
+                                selector_config)
 
 # (null in a variant: not part of `all`)
 SELECTORS_ON = config.get("selectors", {}) is not None
-SELECTORS = selector_config(config)
-_missing = [s for s in SELECTORS["learned"]
-            if s in MODEL_SELECTORS and s not in config["training"]["models"]]
-if _missing:
-    sys.exit(f"Invalid configuration: config key 'selectors.learned': {_missing} must also be in "
-             f"training.models (they are its trained models)")
-if SELECTORS["hybrid_base"] not in SELECTORS["learned"]:
-    sys.exit(f"Invalid configuration: config key 'selectors.hybrid_base': "
-             f"{SELECTORS['hybrid_base']!r} is not in selectors.learned")
+SELECTORS = selector_config(config)  # checked against training.models by safeinit.config
 
 
 def selector_files(setting, n, name):
