@@ -2,8 +2,9 @@
 
 Each figure is one fresh ``python`` process that imports ``safeinit.simulator`` and simulates one
 tiny batch (4 runs of 3 vehicles, assignment controller, a synthetic 21^3 value grid): its wall
-time (interpreter start included), the time of the import and of the first ``simulate`` call,
-and the cache hits and misses of the package's compiled functions (numba's dispatcher ``stats``).
+time (interpreter start included) and CPU time, the time of the import and of the first
+``simulate`` call, and the cache hits and misses of the package's compiled functions (numba's
+dispatcher ``stats``).
 The cache lives in a fresh temporary base folder (``SAFEINIT_NUMBA_CACHE_BASE``, see
 ``safeinit.codedeps``; ``NUMBA_CACHE_DIR`` too, for a tree from before it, given with ``--src``):
 the first process finds it empty (cold), the next ones find the kernels it compiled (warm). The
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -64,10 +66,12 @@ print(json.dumps({"import_s": t1 - t0, "first_call_s": t2 - t1, "hits": hits, "m
 def run_child(src: Path, base: Path) -> dict:
     env = dict(os.environ, PYTHONPATH=str(src), SAFEINIT_NUMBA_CACHE_BASE=str(base),
                NUMBA_CACHE_DIR=str(base))
-    start = time.perf_counter()
+    start, before = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True,
                          check=True).stdout
-    return {"wall_s": time.perf_counter() - start, **json.loads(out.splitlines()[-1])}
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+    return {"wall_s": time.perf_counter() - start, "cpu_s": cpu, **json.loads(out.splitlines()[-1])}
 
 
 def main() -> None:
@@ -89,10 +93,10 @@ def main() -> None:
             module = copy / "safeinit" / f"{args.edit}.py"
             module.write_text(module.read_text() + "\n# an edit\n")
             rows.append((f"edited {args.edit}.py", run_child(copy, base)))
-        print(f"{'process':<22} {'wall s':>7} {'import s':>9} {'1st call s':>11} {'hits':>5} "
-              f"{'misses':>6}  cache folder")
+        print(f"{'process':<22} {'wall s':>7} {'CPU s':>6} {'import s':>9} {'1st call s':>11} "
+              f"{'hits':>5} {'misses':>6}  cache folder")
         for label, row in rows:
-            print(f"{label:<22} {row['wall_s']:7.2f} {row['import_s']:9.2f} "
+            print(f"{label:<22} {row['wall_s']:7.2f} {row['cpu_s']:6.2f} {row['import_s']:9.2f} "
                   f"{row['first_call_s']:11.2f} {row['hits']:5d} {row['misses']:6d}  "
                   f"{Path(row['folder']).name}")
 

@@ -136,7 +136,10 @@ def test_numba_key_covers_kernel_modules_and_their_callees_derived_from_imports(
 
 
 def test_numba_cache_dir_keeps_the_users_base_in_children_and_in_numba(fake):
+    import numba
+
     pkg = fake / "pkg"
+    ours = numba.config.CACHE_DIR
     write(fake, {"pkg/kernel.py": "import numba\n"})
     key = codedeps.numba_cache_key(pkg)
     assert codedeps.numba_cache_dir(pkg, {}) == pkg / "__pycache__" / f"numba-{key}"
@@ -152,8 +155,7 @@ def test_numba_cache_dir_keeps_the_users_base_in_children_and_in_numba(fake):
     folder = codedeps.use_numba_cache_dir(pkg, environ)
     assert environ["SAFEINIT_NUMBA_CACHE_BASE"] == "" and folder.parent == pkg / "__pycache__"
     assert codedeps.use_numba_cache_dir(pkg, dict(environ)).parent == pkg / "__pycache__"
-    import numba
-
+    assert numba.config.CACHE_DIR == ours  # another environment is not this process's numba
     assert numba.config.CACHE_DIR == os.environ["NUMBA_CACHE_DIR"]  # this process: set at import
     assert Path(numba.config.CACHE_DIR) == codedeps.numba_cache_dir(PACKAGE)
 

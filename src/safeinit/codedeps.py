@@ -274,8 +274,8 @@ def numba_cache_dir(package_dir=PACKAGE_DIR, environ=os.environ) -> Path:
 
 
 def use_numba_cache_dir(package_dir=PACKAGE_DIR, environ=os.environ) -> Path:
-    """Point numba's cache (``NUMBA_CACHE_DIR``, and ``numba.config.CACHE_DIR`` if numba is
-    already imported) at :func:`numba_cache_dir`; to be called before any kernel module is
+    """Point numba's cache (``NUMBA_CACHE_DIR`` in ``environ``; for ``os.environ`` also
+    ``numba.config.CACHE_DIR`` if numba is already imported) at :func:`numba_cache_dir`; to be called before any kernel module is
     imported (numba picks a cached function's folder when it is decorated). Returns the folder.
 
     The base folder is kept in ``$SAFEINIT_NUMBA_CACHE_BASE`` (set to ``""`` for the default), so
@@ -286,6 +286,6 @@ def use_numba_cache_dir(package_dir=PACKAGE_DIR, environ=os.environ) -> Path:
         environ[NUMBA_CACHE_BASE_VARIABLE] = environ.get("NUMBA_CACHE_DIR", "")
     folder = numba_cache_dir(package_dir, environ)
     environ["NUMBA_CACHE_DIR"] = str(folder)
-    if "numba" in sys.modules:  # numba read its environment already
+    if environ is os.environ and "numba" in sys.modules:  # numba read its environment already
         sys.modules["numba"].config.CACHE_DIR = str(folder)
     return folder
