@@ -10,7 +10,12 @@ include: "workflow/rules/data.smk"
 include: "workflow/rules/training.smk"
 include: "workflow/rules/evaluation.smk"
 include: "workflow/rules/figures.smk"
-include: "workflow/rules/protocol_study.smk"
+
+
+if PROTOCOL_STUDY_ON:  # a study beyond the paper's experiment: config/studies.yaml turns it on
+    include: "workflow/rules/protocol_study.smk"
+
+
 include: "workflow/rules/checks.smk"
 include: "workflow/rules/tracking.smk"
 include: "workflow/rules/selectors.smk"

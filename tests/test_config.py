@@ -121,8 +121,10 @@ def test_a_variant_file_starts_from_its_base(tmp_path):
            "selectors")
     assert {k: v for k, v in variant.items() if k not in own} == \
         {k: v for k, v in full.items() if k not in own}
-    # the studies of the default experiment are turned off in the variant
-    assert all(variant[k] is None for k in own[3:]) and all(full[k] for k in own[3:])
+    # the studies are off in the variant (as in config.yaml, config/studies.yaml turns them on);
+    # the selectors are the default experiment's
+    assert all(variant[k] is None for k in own[3:]) and all(full[k] is None for k in own[3:6])
+    assert full["selectors"]
     loop = tmp_path / "loop.yaml"
     loop.write_text("base: loop.yaml\nseed: 1\n")
     with pytest.raises(ConfigError, match="cycle"):
@@ -195,21 +197,31 @@ def test_every_schema_key_has_a_description_and_config_yaml_is_the_schemas_defau
     schema = _schema()
     keys = list(schema_keys(schema))
     assert len(keys) > 50
-    from_defaults = {}
+    from_defaults, sections_on = {}, {}
     for key, node in keys:
         assert node.get("description"), f"schema key {key} has no description"
+        if is_group(schema, node) and "default" in node:
+            # a study section, off by default (null); its keys' defaults are what turns it on
+            assert node["default"] is None and "null" in node["type"], key
+            from_defaults[key] = None
+            continue
         if is_group(schema, node) or "<name>" in key:
             # a group's default is that of its keys; a setting's keys have none of their own
             assert "default" not in node, f"schema key {key}: a group has no default of its own"
             continue
         assert "default" in node, f"schema key {key} has no default"
         *parents, last = key.split(".")
-        target = from_defaults
+        off = parents and from_defaults.get(parents[0], {}) is None  # a key of an off section
+        target = sections_on if off else from_defaults
         for part in parents:
             target = target.setdefault(part, {})
         target[last] = copy.deepcopy(node["default"])
+    assert sorted(sections_on) == ["l_sweep", "protocol_study", "three_vehicle_check"]
     # the configuration made of the schema's defaults is config.yaml, key for key
     assert validate_config(from_defaults) == load_config(REPO / "config.yaml")
+    # and config/studies.yaml is config.yaml with the off sections on at their keys' defaults
+    assert load_config(REPO / "config" / "studies.yaml") == validate_config({**from_defaults,
+                                                                               **sections_on})
 
 
 def test_readme_key_table_is_the_one_printed_from_the_schema():

@@ -30,9 +30,11 @@ def test_conda_environment_lists_exactly_environment_txt():
 
 
 @pytest.mark.slow
-def test_snakemake_lint_is_clean():
+@pytest.mark.parametrize("configfile", [[], ["--configfile", str(REPO / "config" / "studies.yaml")]],
+                         ids=["config.yaml", "studies"])  # the studies' rules exist only there
+def test_snakemake_lint_is_clean(configfile):
     snakemake = Path(sys.executable).with_name("snakemake")
-    proc = subprocess.run([str(snakemake), "--lint", "-s", str(REPO / "Snakefile"), "-d", str(REPO)],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([str(snakemake), "--lint", "-s", str(REPO / "Snakefile"), "-d", str(REPO),
+                           *configfile], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     assert "good condition" in proc.stdout + proc.stderr

@@ -237,6 +237,31 @@ def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_
     assert not changed & {"tables", "report_table", "mlflow_store"}
 
 
+STUDY_RULES = {"protocol_study_part", "protocol_study", "fig_protocol_study",
+               "three_vehicle_check", "l_sweep_cells", "l_sweep_table"}
+STUDIES = ("protocol_study", "three_vehicle_check", "l_sweep")
+
+
+def test_after_the_default_run_the_studies_config_plans_only_the_studies(tiny_run, tmp_path):
+    """config.yaml leaves the studies off, config/studies.yaml is it with them on: on a finished
+    default run the studies config plans exactly the study jobs. The default run is the tiny run
+    without the studies' outputs (every other job has the same params in both configs)."""
+    plan = summary(tiny_run)
+    assert {rule for rule, _ in plan} >= STUDY_RULES
+    work = tmp_path / "work"
+    shutil.copytree(tiny_run, work, symlinks=True, copy_function=shutil.copy2)
+    for rule, file in plan:
+        if rule in STUDY_RULES:
+            (work / file).unlink()
+    default = tiny_config()
+    for key in STUDIES:
+        default[key] = None
+    write_config(work, default, "default.yaml")
+    assert planned(work, config="default.yaml") == set()  # the default run is complete
+    studies = {(rule, file) for rule, file in plan if rule in STUDY_RULES}
+    assert planned(work) == studies  # config.yaml of the tiny run: ci.yaml, studies on
+
+
 def _tables(workdir):
     return {name: (Path(workdir) / "results" / "tables" / name).read_bytes() for name in TABLES}
 

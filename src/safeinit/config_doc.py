@@ -1,8 +1,10 @@
 """The README's configuration key table, printed from the config schema.
 
 ``python -m safeinit.config_doc`` prints one Markdown row per configuration key: its dotted name,
-its default (the schema's ``default``, which a test keeps equal to ``config.yaml``) and its
-``description``. ``tests/test_config.py`` checks that the README holds exactly this table.
+its default (the schema's ``default``, which a test keeps equal to ``config.yaml``; the keys of a
+section that is off by default, such as ``protocol_study``, give the values that turn it on in
+``config/studies.yaml``) and its ``description``. ``tests/test_config.py`` checks that the
+README holds exactly this table.
 """
 
 import json
@@ -43,11 +45,12 @@ def _format_default(value):
 
 
 def key_table(schema=None):
-    """The Markdown table: one row per key that has a value of its own (groups are left out)."""
+    """The Markdown table: one row per key that has a value of its own (groups are left out, but
+    for a section that is off by default, ``default: null``, whose row says so)."""
     schema = _read_schema(SCHEMA_PATH) if schema is None else schema
     rows = [HEADER]
     for key, node in schema_keys(schema):
-        if is_group(schema, node):
+        if is_group(schema, node) and "default" not in node:
             continue
         default = f"`{_format_default(node['default'])}`" if "default" in node else "per setting"
         meaning = node.get("description", "").replace("|", r"\|")

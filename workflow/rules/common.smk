@@ -25,11 +25,11 @@ SETTINGS = sorted(config["settings"])
 NS = sorted(config["n_vehicles"])
 PKG = Path(workflow.basedir) / "src" / "safeinit"
 SCRIPTS = Path(workflow.basedir) / "workflow" / "scripts"
-# protocol study (workflow/rules/protocol_study.smk); the section is optional, these are its defaults
-# (null in a variant: not part of `all`)
-PROTOCOL_STUDY_ON = config.get("protocol_study", {}) is not None
-PROTOCOL_STUDY = {"n_runs": 1000, "protocols": ["region", "jittered", "box_jitter"],
-                  **(config.get("protocol_study") or {})}
+# protocol study (workflow/rules/protocol_study.smk): its validated section, every key given (the
+# schema requires them; config/studies.yaml states the defaults). Null or left out (config.yaml):
+# its rules are not even defined (Snakefile)
+PROTOCOL_STUDY = config.get("protocol_study")
+PROTOCOL_STUDY_ON = PROTOCOL_STUDY is not None
 # The software environment of all rules, the pinned pip requirements of environment.txt (path
 # relative to workflow/rules/). Each of them declares it with `conda:` then `CONDA_ENV` on the next
 # line; a new rule gets the same two lines (snakemake --lint checks).

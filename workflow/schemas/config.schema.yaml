@@ -366,8 +366,10 @@ properties:
     additionalProperties: false
     description: >-
       the exact expected-random p_s of every evaluation cell under each protocol reading, beside
-      the paper's random rows (no model needed); tables/protocol_study.csv and a figure. Left
-      out, the defaults below; null (a variant config turning it off), not run.
+      the paper's random rows (no model needed); tables/protocol_study.csv and a figure. A study
+      beyond the paper's experiment: null or left out (config.yaml), not run; config/studies.yaml
+      turns it on with its keys' defaults below.
+    default: null
     required: [n_runs, protocols]
     properties:
       n_runs:
@@ -490,9 +492,11 @@ properties:
   three_vehicle_check:
     description: >-
       The three-vehicle check of the controller (safeinit.three_vehicle): hard three-vehicle runs
-      per setting, simulated under every variant; writes tables/three_vehicle_check.csv. Left out
-      or null (a variant config turning it off), the check is not run.
+      per setting, simulated under every variant; writes tables/three_vehicle_check.csv. A study
+      beyond the paper's experiment: null or left out (config.yaml), not run;
+      config/studies.yaml turns it on with its keys' defaults below.
     type: [object, "null"]
+    default: null
     additionalProperties: false
     required: [runs, start_value_above, confidence, variants]
     properties:
@@ -550,9 +554,11 @@ properties:
     description: >-
       The L sweep (safeinit.l_sweep): p_s of random, learned and oracle choice against the number
       of candidates L on every evaluation cell, from one simulation of the largest L per cell;
-      writes tables/<setting>_l_sweep.csv and figures/<setting>/l_sweep.png. Left out or null
-      (a variant config turning it off), not run.
+      writes tables/<setting>_l_sweep.csv and figures/<setting>/l_sweep.png. A study beyond the
+      paper's experiment: null or left out (config.yaml), not run; config/studies.yaml turns it
+      on with its keys' defaults below.
     type: [object, "null"]
+    default: null
     additionalProperties: false
     required: [sizes, n_runs]
     properties:
