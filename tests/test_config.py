@@ -60,6 +60,10 @@ BAD = [
     ("dt above t_max", _set(["simulation", "dt"], 50.0), "simulation.dt"),
     ("confidence of 1", _set(["evaluation", "confidence"], 1.0), "evaluation.confidence"),
     ("zero threads", _set(["simulation", "threads"], 0), "simulation.threads"),
+    ("selector model not trained", _set(["training", "models"], ["mlp", "logistic"]),
+     "selectors.learned"),
+    ("hybrid base not scored", _set(["selectors", "learned"], ["paper_mlp", "mlp"]),
+     "selectors.hybrid_base"),
 ]
 
 
@@ -70,6 +74,20 @@ def test_bad_config_names_the_key(good, label, mutate, key):
     with pytest.raises(ConfigError) as info:
         validate_config(config)
     assert f"config key '{key}'" in str(info.value), str(info.value)
+
+
+def test_selector_checks_name_the_model_and_skip_a_switched_off_section(good):
+    config = copy.deepcopy(good)
+    config["training"]["models"] = ["mlp", "logistic"]
+    with pytest.raises(ConfigError, match=r"'selectors.learned': \['gbm'\] must also be in "
+                                          r"training.models"):
+        validate_config(config)
+    config["selectors"]["learned"] = ["paper_mlp", "mlp", "logistic", "interaction_gbm"]
+    assert validate_config(config)["selectors"]["learned"][-1] == "interaction_gbm"
+    config = copy.deepcopy(good)
+    config["training"]["models"] = ["mlp"]
+    config["selectors"] = None  # off: its defaults need no gbm
+    assert validate_config(config)["selectors"] is None
 
 
 def test_yaml_integer_keys_and_scalar_threshold_are_normalised(good):
@@ -103,8 +121,10 @@ def test_a_variant_file_starts_from_its_base(tmp_path):
            "selectors")
     assert {k: v for k, v in variant.items() if k not in own} == \
         {k: v for k, v in full.items() if k not in own}
-    # the studies of the default experiment are turned off in the variant
-    assert all(variant[k] is None for k in own[3:]) and all(full[k] for k in own[3:])
+    # the studies are off in the variant (as in config.yaml, config/studies.yaml turns them on);
+    # the selectors are the default experiment's
+    assert all(variant[k] is None for k in own[3:]) and all(full[k] is None for k in own[3:6])
+    assert full["selectors"]
     loop = tmp_path / "loop.yaml"
     loop.write_text("base: loop.yaml\nseed: 1\n")
     with pytest.raises(ConfigError, match="cycle"):
@@ -177,21 +197,31 @@ def test_every_schema_key_has_a_description_and_config_yaml_is_the_schemas_defau
     schema = _schema()
     keys = list(schema_keys(schema))
     assert len(keys) > 50
-    from_defaults = {}
+    from_defaults, sections_on = {}, {}
     for key, node in keys:
         assert node.get("description"), f"schema key {key} has no description"
+        if is_group(schema, node) and "default" in node:
+            # a study section, off by default (null); its keys' defaults are what turns it on
+            assert node["default"] is None and "null" in node["type"], key
+            from_defaults[key] = None
+            continue
         if is_group(schema, node) or "<name>" in key:
             # a group's default is that of its keys; a setting's keys have none of their own
             assert "default" not in node, f"schema key {key}: a group has no default of its own"
             continue
         assert "default" in node, f"schema key {key} has no default"
         *parents, last = key.split(".")
-        target = from_defaults
+        off = parents and from_defaults.get(parents[0], {}) is None  # a key of an off section
+        target = sections_on if off else from_defaults
         for part in parents:
             target = target.setdefault(part, {})
         target[last] = copy.deepcopy(node["default"])
+    assert sorted(sections_on) == ["l_sweep", "protocol_study", "three_vehicle_check"]
     # the configuration made of the schema's defaults is config.yaml, key for key
     assert validate_config(from_defaults) == load_config(REPO / "config.yaml")
+    # and config/studies.yaml is config.yaml with the off sections on at their keys' defaults
+    assert load_config(REPO / "config" / "studies.yaml") == validate_config({**from_defaults,
+                                                                               **sections_on})
 
 
 def test_readme_key_table_is_the_one_printed_from_the_schema():

@@ -17,7 +17,7 @@ rule data_shard:
         simulation=lambda w: simulation_params(w.setting),
         scenario=training_scenario_params(),
         grid=lambda w: grid_params(w.setting),
-        code=code_hash(*SIM_CODE),
+        code=script_code("data_shard.py"),
     threads: config["simulation"]["threads"]
     conda:
         CONDA_ENV

@@ -31,7 +31,7 @@ for _n in NS:
             simulation=lambda w: simulation_params(w.setting),
             scenario=scenario_params(),
             grid=lambda w: grid_params(w.setting),
-            code=code_hash(*EVAL_CODE, "online"),
+            code=script_code("evaluate_cells.py"),
         threads: config["simulation"]["threads"]
         conda:
             CONDA_ENV
@@ -54,7 +54,7 @@ rule tables:
         f"{OUT}/benchmarks/tables/{{setting}}.tsv"
     params:
         n_vehicles=NS,
-        code=code_hash("evaluation", "checks", "io"),
+        code=script_code("tables.py"),
     conda:
         CONDA_ENV
     script:

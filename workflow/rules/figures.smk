@@ -24,7 +24,7 @@ rule report_table:
     benchmark:
         f"{OUT}/benchmarks/report_table/{{setting}}.tsv"
     params:
-        code=code_hash("report_tables", "evaluation", "io"),
+        code=script_code("report_table.py"),
     conda:
         CONDA_ENV
     script:
@@ -43,7 +43,7 @@ rule fig_value_grid:
         f"{OUT}/benchmarks/figures/{{setting}}/value_grid.tsv"
     params:
         threshold=max(config["safety"]["threshold"]),
-        code=code_hash("figures"),
+        code=script_code("figures.py"),
     conda:
         CONDA_ENV
     script:
@@ -61,7 +61,7 @@ rule fig_success:
     benchmark:
         f"{OUT}/benchmarks/figures/{{setting}}/success.tsv"
     params:
-        code=code_hash("figures"),
+        code=script_code("figures.py"),
     conda:
         CONDA_ENV
     script:
@@ -92,7 +92,7 @@ rule figures_n:
         n_runs=CHOSEN_STARTS_RUNS,
         simulation=lambda w: simulation_params(w.setting),
         grid=lambda w: grid_params(w.setting),
-        code=code_hash("figures", *SIM_CODE),
+        code=script_code("figures.py"),
     conda:
         CONDA_ENV
     script:

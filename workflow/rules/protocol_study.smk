@@ -29,7 +29,7 @@ rule protocol_study_part:
         simulation=lambda w: simulation_params(w.setting),
         scenario=scenario_params(),
         grid=lambda w: grid_params(w.setting),
-        code=code_hash(*SIM_CODE, "online", "protocol_study"),
+        code=script_code("protocol_study.py"),
     threads: config["simulation"]["threads"]
     conda:
         CONDA_ENV
@@ -49,7 +49,7 @@ rule protocol_study:
     benchmark:
         f"{OUT}/benchmarks/protocol_study/tables.tsv"
     params:
-        code=code_hash("protocol_study", "evaluation"),
+        code=script_code("protocol_study.py"),
     conda:
         CONDA_ENV
     script:
@@ -69,7 +69,7 @@ rule fig_protocol_study:
     params:
         default_protocol=config["scenario"].get("protocol", "region"),
         n_vehicles=NS,
-        code=code_hash("protocol_study"),
+        code=script_code("protocol_study.py"),
     conda:
         CONDA_ENV
     script:

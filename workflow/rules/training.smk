@@ -38,7 +38,7 @@ for _kind in MODEL_SUFFIX:
             f"{OUT}/benchmarks/train/{{setting}}/N{{n}}/{_kind}.tsv"
         params:
             training=lambda w, kind=_kind: training_params(kind, w.n),
-            code=code_hash(*TRAIN_CODE, "training"),
+            code=script_code("train.py"),
         threads: config["training"]["mlp"]["torch_threads"]
         conda:
             CONDA_ENV
