@@ -15,14 +15,14 @@ import sys
 
 TRAIN = """
 import sys, time, numpy as np, torch
-from safeinit.models import MLPClassifier
+from safeinit.models import TorchMLPClassifier
 rng = np.random.default_rng(0)
 X = rng.normal(size=(8000, 30))
 y = (X[:, 0] + 0.5 * X[:, 1] * X[:, 2] + rng.normal(size=8000) > 0).astype(float)
 times = []
 for _ in range(int(sys.argv[1])):
     start = time.perf_counter()
-    MLPClassifier(hidden_units=20, epochs=60, batch_size=128, random_state=3).fit(X, y)
+    TorchMLPClassifier(hidden_units=20, epochs=60, batch_size=128, random_state=3).fit(X, y)
     times.append(time.perf_counter() - start)
 times.sort()
 print(torch.backends.cpu.get_cpu_capability(), f"{times[0]:.2f}", f"{times[len(times) // 2]:.2f}")

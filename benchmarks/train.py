@@ -45,19 +45,18 @@ def main() -> None:
     args = parser.parse_args()
     config = yaml.safe_load(Path(args.config).read_text())
     training = config["training"]
-    warm_up = models.MLPClassifier(hidden_units=2, epochs=1, random_state=0)
+    warm_up = models.TorchMLPClassifier(hidden_units=2, epochs=1, random_state=0)
     start = time.perf_counter()
     warm_up.fit(np.zeros((8, 2)), np.array([0, 1] * 4))
     print(f"torch first-call setup (excluded below): {time.perf_counter() - start:.2f} s")
     print(f"{'N':>2} {'model':>9} {'rows':>6} {'features':>8} {'seconds':>8} {'val_auc':>8}")
     for n in args.n:
         X, y = synthetic_data(n, args.rows, config)
-        train, val = models.train_val_split(len(y), training["validation_fraction"],
-                                            np.random.default_rng(1))
+        train, val = models.validation_split(len(y), training["validation_fraction"], 0)
         for kind in training["models"]:
             model = models.make_model(kind, n, training, random_state=0)
             start = time.perf_counter()
-            model.fit(X[train], y[train], X[val], y[val])
+            models.fit_on_split(model, X, y, train, val)
             seconds = time.perf_counter() - start
             auc = models.classification_metrics(y[val], model.predict_proba(X[val]))["auc"]
             print(f"{n:>2} {kind:>9} {len(train):>6} {X.shape[1]:>8} {seconds:>8.2f} {auc:>8.3f}",

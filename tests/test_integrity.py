@@ -65,8 +65,8 @@ def _small_models():
     rng = np.random.default_rng(0)
     X = rng.normal(size=(200, 4))
     y = (X[:, 0] > 0).astype(int)
-    return X, {"pt": models.MLPClassifier(hidden_units=3, epochs=2, random_state=0).fit(X, y),
-               "skops": models.LogisticBaseline().fit(X, y)}
+    return X, {"pt": models.TorchMLPClassifier(hidden_units=3, epochs=2, random_state=0).fit(X, y),
+               "skops": models.logistic_baseline().fit(X, y)}
 
 
 @pytest.mark.slow  # about 20 s (.pt) and 10 s (.skops)

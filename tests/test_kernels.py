@@ -18,12 +18,12 @@ pytestmark = pytest.mark.slow
 TRAIN_AND_SCORE = """
 import hashlib
 import numpy as np
-from safeinit.models import MLPClassifier
+from safeinit.models import TorchMLPClassifier
 import torch
 rng = np.random.default_rng(0)
 X = rng.normal(size=(2000, 30))
 y = (X[:, 0] + 0.5 * X[:, 1] * X[:, 2] + rng.normal(size=2000) > 0).astype(float)
-model = MLPClassifier(hidden_units=20, epochs=8, random_state=3).fit(X, y)
+model = TorchMLPClassifier(hidden_units=20, epochs=8, random_state=3).fit(X, y)
 p = model.predict_proba(X)[:, 1]
 print(torch.backends.cpu.get_cpu_capability(), hashlib.sha256(p.tobytes()).hexdigest())
 """

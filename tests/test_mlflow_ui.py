@@ -57,14 +57,17 @@ def store(tmp_path_factory):
     X = rng.normal(size=(300, len(names)))
     y = (X[:, 0] > 0).astype(int)
     logged = {}
-    for kind, model in (("mlp", models.MLPClassifier(hidden_units=4, epochs=3)),
-                        ("logistic", models.LogisticBaseline())):
-        model.fit(X[:240], y[:240], X[240:], y[240:])
-        path = models.save_model(model, root / f"{kind}{models.MODEL_FILE_SUFFIXES[kind]}")
+    train, val = models.validation_split(len(y), 0.2, 0)
+    for kind, model in (("mlp", models.TorchMLPClassifier(hidden_units=4, epochs=3,
+                                                          validation_fraction=0.2)),
+                        ("logistic", models.logistic_baseline())):
+        history = models.fit_on_split(model, X, y, train, val)
+        path = models.save_model(model, root / f"{kind}{models.MODEL_FILE_SUFFIXES[kind]}",
+                                 history=history)
         name = f"safeinit-v6_r4-N3-{kind}"
         logged[kind] = tracking.log_training_run(
             uri, EXPERIMENT, f"train v6_r4 N3 {kind}", f"key-{kind}", {"model": kind},
-            model.history_, {"val": models.classification_metrics(y[240:], model.predict_proba(X[240:]))},
+            history, {"val": models.classification_metrics(y[val], model.predict_proba(X[val]))},
             {"size": 300}, path, names, name, description=f"{kind} of the UI test")
     tracking.log_evaluation_run(uri, EXPERIMENT, "evaluate v6_r4 N3", "key-eval",
                                 {"fixed0": {"learned_p_s": 80.0, "random_p_s": 60.0}},

@@ -107,12 +107,12 @@ def test_interaction_features_invariant_to_rotation_by_the_slot_spacing(small_va
 
 
 def test_interaction_selector_fits_saves_and_loads(small_value_grid, tmp_path):
-    from safeinit.models import GradientBoostingBaseline
+    from safeinit.models import gradient_boosting_baseline
 
     states, goals = _scenes(4, 120, seed=5)
     first = interaction_features(states, goals, small_value_grid, PARAMS)[:, 0]
     labels = (first > np.median(first)).astype(int)
-    selector = FeatureModelSelector("interaction_gbm", GradientBoostingBaseline(20, 2, 0.1, 0),
+    selector = FeatureModelSelector("interaction_gbm", gradient_boosting_baseline(20, 2, 0.1, 0),
                                     interaction_feature_map(PARAMS), grid=small_value_grid)
     report = fit_selector(selector, states, goals, labels, 0.25, 0)
     assert report["validation"]["auc"] > 0.9
@@ -124,13 +124,13 @@ def test_interaction_selector_fits_saves_and_loads(small_value_grid, tmp_path):
 
 
 def test_ccw_selector_scores_like_the_evaluation():
-    from safeinit.models import LogisticBaseline
+    from safeinit.models import logistic_baseline
     from safeinit.online import score_candidates
 
     rng = np.random.default_rng(4)
     states, goals = _scenes(5, 200, seed=6)
     from safeinit.features import feature_vector
-    model = LogisticBaseline().fit(feature_vector(states, goals), rng.integers(0, 2, 200))
+    model = logistic_baseline().fit(feature_vector(states, goals), rng.integers(0, 2, 200))
     selector = FeatureModelSelector("logistic", model, {"map": "ccw", "reference": "midway",
                                                         "heading_encoding": "cos_sin"})
     cand = np.stack([states[:100], states[100:]], axis=1)

@@ -87,7 +87,7 @@ def log_mlp(store, name, model_file, key, history=(), figure=None, report=None, 
 @pytest.fixture(scope="module")
 def mlp_file(store):
     X, y, X_val, y_val = small_data()
-    model = models.MLPClassifier(hidden_units=4, epochs=3, random_state=0).fit(X, y, X_val, y_val)
+    model = models.TorchMLPClassifier(hidden_units=4, epochs=3, random_state=0).fit(X, y)
     return {"model": model, "path": models.save_model(model, store["root"] / "models" / "mlp.pt"),
             "X_val": X_val}
 
@@ -100,7 +100,7 @@ def training_run(store, mlp_file):
     report.write_text(json.dumps({"validation": {"auc": 0.75}}))
     key = tracking.run_key(EXPERIMENT, "track_setting", {"n": 2}, [mlp_file["path"], report])
     result = log_mlp(store, "safeinit-test-N2-mlp", mlp_file["path"], key,
-                     history=mlp_file["model"].history_, figure=figure, report=report)
+                     history=models.loss_history(mlp_file["model"]), figure=figure, report=report)
     return {"result": result, "key": key, "figure": figure, "report": report}
 
 
@@ -269,7 +269,7 @@ def test_a_payload_planted_in_a_registered_weights_file_never_runs(store, tmp_pa
     import mlflow
 
     X, y, X_val, y_val = small_data(3)
-    model = models.MLPClassifier(hidden_units=3, epochs=1, random_state=3).fit(X, y)
+    model = models.TorchMLPClassifier(hidden_units=3, epochs=1, random_state=3).fit(X, y)
     path = models.save_model(model, tmp_path / "mlp.pt")
     name = "safeinit-test-planted"
     result = log_mlp(store, name, path, "key-planted")
@@ -362,10 +362,11 @@ JOB_SCRIPT = textwrap.dedent("""
     uri, experiment, seed, out = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
     rng = np.random.default_rng(seed)
     X = rng.normal(size=(200, 6)); y = (X[:, 0] > 0).astype(int)
-    model = models.LogisticBaseline(random_state=seed).fit(X, y)
-    path = models.save_model(model, f"{out}.skops")
+    model = models.logistic_baseline(random_state=seed).fit(X, y)
+    history = models.loss_history(model, X, y)
+    path = models.save_model(model, f"{out}.skops", history=history)
     result = tracking.log_training_run(uri, experiment, f"job-{seed}", f"key-{seed}", {"seed": seed},
-                                       model.history_, {}, {"n_rows": 200}, path,
+                                       history, {}, {"n_rows": 200}, path,
                                        [f"x{i}" for i in range(6)], "safeinit-test-concurrent")
     json.dump(result, open(f"{out}.json", "w"))
 """)

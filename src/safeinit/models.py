@@ -1,26 +1,66 @@
-"""Classifiers of run success behind one interface, their metrics, and safe save/load.
+"""Classifiers of run success as scikit-learn estimators, their metrics, and safe save/load.
 
-Every model has ``fit(X, y, X_val=None, y_val=None) -> self`` and ``predict_proba(X) -> [n, 2]``
-(column 1 is the probability of success, ``y = 1``), scikit-learn style, with an explicit integer
-``random_state``. ``X`` is ``[n, d]`` (``d = 5N`` or ``6N``, see features.py), ``y`` is ``[n]`` of
-0/1. After ``fit``, ``history_`` is a list of dicts, one per epoch:
-``{"epoch": 1-based int, "train_loss": float, "val_loss": float (only with a validation set)}``
-(binary cross-entropy in nats).
+``X`` is ``[n, d]`` (``d = 5N`` or ``6N``, see features.py), ``y`` is ``[n]`` of 0/1 (1: the run
+succeeded); ``predict_proba(X)[:, 1]`` is the probability of success.
 
-- ``MLPClassifier``: the paper's network (METHOD 6) in torch.
-- ``LogisticBaseline``, ``GradientBoostingBaseline``: scikit-learn baselines.
+The models (``make_model(kind, ...)``, ``kind`` in :data:`MODEL_KINDS`):
 
-Files (``save_model`` / ``load_model``), chosen by suffix, both written atomically (temp file in
-the same folder, then ``os.replace``):
+- ``mlp``: :class:`TorchMLPClassifier`, the paper's network (METHOD 6) in torch;
+- ``logistic``: :func:`logistic_baseline`, a plain scikit-learn ``Pipeline`` (``StandardScaler``,
+  ``LogisticRegression``);
+- ``gbm``: :func:`gradient_boosting_baseline`, a plain scikit-learn
+  ``GradientBoostingClassifier``.
+
+The estimator convention (every classifier of this package follows it; a new one, e.g. a set
+network, too):
+
+- ``class Name(ClassifierMixin, BaseEstimator)``; ``__init__`` takes keyword arguments with
+  defaults and only stores each under its own name (no validation, no coercion: ``clone``,
+  ``get_params`` / ``set_params`` and ``GridSearchCV`` rely on it); ``fit`` validates them.
+- ``fit(X, y) -> self`` with nothing else: a held-out validation split is a hyper-parameter,
+  ``validation_fraction`` (0: none), drawn inside ``fit`` by :func:`validation_split` from
+  ``random_state``; such an estimator says so with the class attribute ``splits_in_fit = True``
+  (scikit-learn's own ``validation_fraction``, e.g. of gradient boosting, is early stopping and
+  does not count).
+- ``random_state`` is a non-negative int (``None`` is refused: every result is reproducible). The
+  validation split is ``train_val_split(n, validation_fraction, np.random.default_rng(random_state))``
+  and torch's draws (initial weights, batch order) come from
+  ``torch.Generator().manual_seed(random_state)``; the pipeline derives ``random_state`` from the
+  config seed with ``SeedSequence`` (``safeinit.seeding.integer_seed``).
+- After ``fit``: ``classes_`` (the sorted labels; binary classifiers declare
+  ``classifier_tags.multi_class = False`` in ``__sklearn_tags__``), ``n_features_in_``,
+  ``loss_curve_`` (per-epoch mean training loss) and ``validation_loss_curve_`` (per-epoch loss on
+  the validation rows; empty without them), both binary cross-entropy in nats, ``n_iter_``.
+- ``predict_proba(X) -> [n, 2]`` float64 (columns in ``classes_`` order),
+  ``decision_function(X) -> [n]`` (the logit of class ``classes_[1]``), ``predict(X)``.
+
+The per-epoch history that training reports and the files keep, ``[{"epoch": 1-based int,
+"train_loss": float, "val_loss": float (only with validation rows)}]``, is
+:func:`loss_history`: the loss curves of an estimator that has them, one record of the fitted
+model's cross-entropy on the training and validation rows for the scikit-learn baselines.
+:func:`fit_on_split` fits any of them on a given split (the network splits inside ``fit``, the
+baselines are fitted on the training rows) and returns that history.
+
+Files (``save_model`` / ``load_model``; ``read_model_file`` also returns the history), chosen by
+suffix, both written atomically (temp file in the same folder, then ``os.replace``); only
+classifiers of 0/1 labels (``classes_ == [0, 1]``) are saved:
 
 - ``.pt`` (MLP): ``torch.save`` of a dict of tensors and plain Python values
   (``state_dict``, ``scaler_mean``, ``scaler_std``, ``config``, ``history``, ``format``), read back
   with ``torch.load(weights_only=True)``: no arbitrary pickle is ever executed. The dict also
   holds ``checksum_sha256`` over every tensor and value (:func:`mlp_checksum`), verified on load.
-- ``.skops`` (baselines): ``skops.io`` (a zip of JSON and numpy arrays, no pickle), loaded with an
-  explicit allow-list of types (``SKOPS_TRUSTED_TYPES``); a file that needs any other type is
-  refused. skops is what MLflow itself uses for scikit-learn models. The zip comment holds a
-  SHA-256 of every member (``safeinit-sha256:<hex>``), verified before skops reads the file.
+  ``config`` holds the network's hyper-parameters and ``n_features``, not ``validation_fraction``
+  (a loaded network has the default, 0; its history shows whether it was validated).
+- ``.skops`` (baselines): ``skops.io`` (a zip of JSON and numpy arrays, no pickle) of
+  ``{format, config, history, estimator}``, loaded with an explicit allow-list of types
+  (``SKOPS_TRUSTED_TYPES``); a file that needs any other type is refused. skops is what MLflow
+  itself uses for scikit-learn models. The zip comment holds a SHA-256 of every member
+  (``safeinit-sha256:<hex>``), verified before skops reads the file.
+
+No file names a safeinit class (the ``.pt`` holds tensors and builtins, the ``.skops`` only
+scikit-learn types), and MLflow registers these very files behind a pyfunc whose loader calls
+:func:`load_model` (``safeinit.tracking``): files written before the estimators became
+scikit-learn estimators (same formats) load unchanged.
 
 Both files are byte-reproducible: saving an equal model again gives the same bytes (see
 ``deterministic_skops``), so a file checksum tells a changed model from a re-saved one.
@@ -34,11 +74,15 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
 import torch
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.utils.multiclass import check_classification_targets, type_of_target
+from sklearn.utils.validation import check_is_fitted, validate_data
 from torch import nn
 
 from ._torch_env import check_torch_kernels
@@ -52,6 +96,8 @@ SKOPS_CHECKSUM_PREFIX = b"safeinit-sha256:"
 # Types outside skops' default trusted set that our baselines contain (the tree of a boosting
 # stage). Anything else in a .skops file is refused.
 SKOPS_TRUSTED_TYPES = ("sklearn.tree._tree.Tree",)
+#: the step names of the logistic baseline's pipeline
+LOGISTIC_STEPS = ("scaler", "logistic")
 _PROBABILITY_CLIP = 1e-15
 
 
@@ -77,6 +123,12 @@ def train_val_split(n: int, fraction: float, rng: np.random.Generator) -> tuple[
     return np.sort(permutation[n_val:]), np.sort(permutation[:n_val])
 
 
+def validation_split(n: int, fraction: float, random_state: int) -> tuple[np.ndarray, np.ndarray]:
+    """The split that ``fit`` of an estimator with ``validation_fraction`` and ``random_state``
+    holds out: :func:`train_val_split` with ``np.random.default_rng(random_state)``."""
+    return train_val_split(n, fraction, np.random.default_rng(_check_random_state(random_state)))
+
+
 def classification_metrics(y_true, p) -> dict[str, float]:
     """``{"auc", "accuracy", "brier", "log_loss"}`` of success probabilities ``p`` (``[n]`` or a
     ``predict_proba`` output ``[n, 2]``) against 0/1 labels ``y_true[n]``. Accuracy thresholds at
@@ -98,17 +150,6 @@ def classification_metrics(y_true, p) -> dict[str, float]:
         "brier": float(np.mean((p - y) ** 2)),
         "log_loss": float(-np.mean(y * np.log(clipped) + (1 - y) * np.log1p(-clipped))),
     }
-
-
-def _check_features(X, n_features: int | None = None) -> np.ndarray:
-    X = np.asarray(X, dtype=float)
-    if X.ndim != 2:
-        raise ValueError(f"X must be [n, d], got shape {X.shape}")
-    if n_features is not None and X.shape[1] != n_features:
-        raise ValueError(f"X has {X.shape[1]} features, the model was fitted on {n_features}")
-    if not np.all(np.isfinite(X)):
-        raise ValueError("X contains NaN or infinite values")
-    return X
 
 
 def _check_labels(y, n_rows: int | None = None) -> np.ndarray:
@@ -157,9 +198,9 @@ class StandardizedNetwork(nn.Module):
 
     ``forward`` returns the success probability ``[n, 1]``; ``logits`` takes already standardised
     features and returns ``[n]``. ``mean`` and ``std`` are buffers (training-split statistics).
-    This is the module that MLflow logs, so it must stay importable as
+    An older safeinit logged this module to MLflow, so it stays importable as
     ``safeinit.models.StandardizedNetwork``. The layers are created uninitialised
-    (``skip_init``: torch's global random generator is not touched); ``MLPClassifier``
+    (``skip_init``: torch's global random generator is not touched); ``TorchMLPClassifier``
     initialises them from its own seeded generator, or ``load_state_dict`` fills them.
     """
 
@@ -180,79 +221,130 @@ class StandardizedNetwork(nn.Module):
         return torch.sigmoid(self.logits(self.standardize(x))).unsqueeze(-1)
 
 
-class MLPClassifier:
+#: the hyper-parameters a ``.pt`` file records, in the order it records them
+MLP_FILE_PARAMS = {"hidden_units": int, "learning_rate": float, "epochs": int, "batch_size": int,
+                   "torch_threads": int, "random_state": int}
+
+
+class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
     """One hidden ReLU layer, sigmoid output, binary cross-entropy, Adam (METHOD 6).
 
-    The loss is ``BCEWithLogitsLoss`` on the pre-sigmoid output: the same binary cross-entropy as
-    sigmoid + ``BCELoss`` but computed stably (no ``log(0)`` for saturated outputs). Features are
-    standardised with the training split's mean and standard deviation (a zero deviation becomes
-    1), stored in the model. Weights are initialised as torch's ``nn.Linear`` default and batches
-    shuffled every epoch, both from a ``torch.Generator`` seeded with ``random_state``; training
-    runs with ``torch_threads`` threads and deterministic algorithms, so a retrain with the same
-    data and seed gives bit-identical weights.
+    Parameters: ``hidden_units`` (width h), ``learning_rate`` (Adam's), ``epochs``,
+    ``batch_size`` (rows per mini-batch), ``torch_threads`` (intra-op threads during fit and
+    predict), ``validation_fraction`` (share of the rows held out, in [0, 1); 0: none),
+    ``random_state`` (non-negative int; see the module docstring for what it seeds).
 
-    ``history_[e]["train_loss"]`` is the mean of the mini-batch losses during epoch ``e``
-    (weighted by batch size); ``"val_loss"`` is the loss on the validation set after the epoch.
+    ``fit(X, y)`` holds out ``validation_split(len(y), validation_fraction, random_state)`` and
+    trains on the rest. The loss is ``BCEWithLogitsLoss`` on the pre-sigmoid output: the same
+    binary cross-entropy as sigmoid + ``BCELoss`` but computed stably (no ``log(0)`` for saturated
+    outputs). Features are standardised with the training rows' mean and standard deviation (a
+    zero deviation becomes 1), stored in the network. Weights are initialised as torch's
+    ``nn.Linear`` default and batches shuffled every epoch, both from a ``torch.Generator``
+    seeded with ``random_state``; training runs with ``torch_threads`` threads and deterministic
+    algorithms, so a retrain with the same data and parameters gives bit-identical weights.
+
+    Fitted attributes: ``network_`` (the ``StandardizedNetwork``), ``classes_``,
+    ``n_features_in_``, ``loss_curve_[e]`` (mean of the mini-batch losses during epoch ``e + 1``,
+    weighted by batch size), ``validation_loss_curve_[e]`` (loss on the validation rows after the
+    epoch; empty without validation rows), ``n_iter_`` (epochs run). Binary only.
     """
 
     kind = "mlp"
+    splits_in_fit = True  # fit holds out validation_split(n, validation_fraction, random_state)
 
-    def __init__(self, hidden_units: int, learning_rate: float = 0.01, epochs: int = 60,
-                 batch_size: int = 128, torch_threads: int = 1, random_state: int = 0):
-        self.hidden_units = int(hidden_units)
-        self.learning_rate = float(learning_rate)
-        self.epochs = int(epochs)
-        self.batch_size = int(batch_size)
-        self.torch_threads = int(torch_threads)
-        self.random_state = _check_random_state(random_state)
-        if min(self.hidden_units, self.epochs, self.batch_size, self.torch_threads) < 1:
-            raise ValueError("hidden_units, epochs, batch_size and torch_threads must be >= 1")
-        self.network_ = None
-        self.history_: list[dict] = []
+    def __init__(self, hidden_units=10, learning_rate=0.01, epochs=60, batch_size=128,
+                 torch_threads=1, validation_fraction=0.0, random_state=0):
+        self.hidden_units = hidden_units
+        self.learning_rate = learning_rate
+        self.epochs = epochs
+        self.batch_size = batch_size
+        self.torch_threads = torch_threads
+        self.validation_fraction = validation_fraction
+        self.random_state = random_state
 
-    def params(self) -> dict[str, Any]:
-        """Hyper-parameters as a plain dict (what ``save_model`` and MLflow record)."""
-        return {"kind": self.kind, "hidden_units": self.hidden_units,
-                "learning_rate": self.learning_rate, "epochs": self.epochs,
-                "batch_size": self.batch_size, "torch_threads": self.torch_threads,
-                "random_state": self.random_state}
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.classifier_tags.multi_class = False
+        return tags
 
-    @property
-    def n_features_in_(self) -> int:
-        self._check_fitted()
-        return int(self.network_.mean.shape[0])
+    def _check_params(self) -> None:
+        for name in ("hidden_units", "epochs", "batch_size", "torch_threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        if isinstance(self.learning_rate, bool) or not isinstance(
+                self.learning_rate, (int, float, np.integer, np.floating)) \
+                or not self.learning_rate > 0:
+            raise ValueError(f"learning_rate must be a number > 0, got {self.learning_rate!r}")
+        if not isinstance(self.validation_fraction, (int, float, np.integer, np.floating)) \
+                or not 0.0 <= self.validation_fraction < 1.0:
+            raise ValueError(f"validation_fraction must be in [0, 1), got "
+                             f"{self.validation_fraction!r}")
+        _check_random_state(self.random_state)
 
-    def fit(self, X, y, X_val=None, y_val=None) -> "MLPClassifier":
-        """Train on ``X[n, d]``, ``y[n]``; with ``X_val``, ``y_val`` also record validation loss."""
-
-        X = _check_features(X)
-        y = _check_labels(y, X.shape[0])
-        validation = None
-        if X_val is not None:
-            X_val = _check_features(X_val, X.shape[1])
-            validation = (X_val, _check_labels(y_val, X_val.shape[0]))
-        with torch_determinism(self.torch_threads):
-            generator = torch.Generator().manual_seed(self.random_state)
-            network = self._initial_network(X, generator)
-            self.history_ = self._train(network, X, y, validation, generator)
+    def fit(self, X, y) -> "TorchMLPClassifier":
+        """Train on ``X[n, d]``, ``y[n]`` (two classes), holding out the validation split."""
+        self._check_params()
+        X, y = validate_data(self, X, y, dtype=np.float64)
+        check_classification_targets(y)
+        y_type = type_of_target(y, input_name="y")
+        if y_type != "binary":
+            raise ValueError(f"Only binary classification is supported. The type of the target "
+                             f"is {y_type}.")
+        self.classes_, y_index = np.unique(y, return_inverse=True)
+        if len(self.classes_) != 2:
+            raise ValueError(f"{type(self).__name__} is a binary classifier: y needs exactly 2 "
+                             f"classes, got {len(self.classes_)} class")
+        targets = y_index.astype(float)
+        train_idx, val_idx = validation_split(len(targets), float(self.validation_fraction),
+                                              self.random_state)
+        if len(train_idx) == 0:
+            raise ValueError(f"validation_fraction {self.validation_fraction} leaves no training "
+                             f"rows of {len(targets)} samples")
+        validation = (X[val_idx], targets[val_idx]) if len(val_idx) else None
+        with torch_determinism(int(self.torch_threads)):
+            generator = torch.Generator().manual_seed(int(self.random_state))
+            network = self._initial_network(X[train_idx], generator)
+            history = self._train(network, X[train_idx], targets[train_idx], validation,
+                                  generator)
         self.network_ = network.eval()
+        self.loss_curve_ = [record["train_loss"] for record in history]
+        self.validation_loss_curve_ = [record["val_loss"] for record in history
+                                       if "val_loss" in record]
+        self.n_iter_ = len(history)
         return self
 
     def predict_proba(self, X) -> np.ndarray:
-        """``[n, 2]`` float64: ``(1 - p, p)`` with ``p`` the predicted success probability."""
-        self._check_fitted()
-        p = predict_with_network(self.network_, _check_features(X, self.n_features_in_),
-                                 self.torch_threads)
+        """``[n, 2]`` float64: ``(1 - p, p)`` with ``p`` the probability of ``classes_[1]``
+        (success)."""
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False, dtype=np.float64)
+        p = predict_with_network(self.network_, X, int(self.torch_threads))
         return np.stack([1.0 - p, p], axis=1)
+
+    def decision_function(self, X) -> np.ndarray:
+        """``[n]`` float64: the network's pre-sigmoid output (logit of ``classes_[1]``)."""
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False, dtype=np.float64)
+        with torch_determinism(int(self.torch_threads)), torch.no_grad():
+            network = self.network_
+            out = network.logits(network.standardize(torch.as_tensor(X, dtype=torch.float32)))
+        return out.reshape(-1).double().numpy()
+
+    def predict(self, X) -> np.ndarray:
+        """``[n]``: ``classes_[1]`` where the decision function is positive, else
+        ``classes_[0]``."""
+        check_is_fitted(self)
+        return self.classes_[(self.decision_function(X) > 0).astype(int)]
 
     def torch_module(self):
         """The fitted ``StandardizedNetwork`` (raw features in, probability ``[n, 1]`` out)."""
-        self._check_fitted()
+        check_is_fitted(self)
         return self.network_
 
     def _initial_network(self, X: np.ndarray, generator):
 
-        network = StandardizedNetwork(X.shape[1], self.hidden_units)
+        network = StandardizedNetwork(X.shape[1], int(self.hidden_units))
         std = X.std(axis=0)
         network.mean.copy_(torch.as_tensor(X.mean(axis=0), dtype=torch.float32))
         network.std.copy_(torch.as_tensor(np.where(std > 0, std, 1.0), dtype=torch.float32))
@@ -273,15 +365,16 @@ class MLPClassifier:
             val_inputs = standardized(validation[0])
             val_targets = torch.as_tensor(validation[1], dtype=torch.float32)
         loss_function = torch.nn.BCEWithLogitsLoss()
-        optimizer = torch.optim.Adam(network.parameters(), lr=self.learning_rate)
+        optimizer = torch.optim.Adam(network.parameters(), lr=float(self.learning_rate))
+        batch_size = int(self.batch_size)
         history = []
         n_rows = inputs.shape[0]
-        for epoch in range(1, self.epochs + 1):
+        for epoch in range(1, int(self.epochs) + 1):
             network.train()
             order = torch.randperm(n_rows, generator=generator)
             loss_sum = 0.0
-            for start in range(0, n_rows, self.batch_size):
-                batch = order[start:start + self.batch_size]
+            for start in range(0, n_rows, batch_size):
+                batch = order[start:start + batch_size]
                 optimizer.zero_grad()
                 loss = loss_function(network.logits(inputs[batch]), targets[batch])
                 loss.backward()
@@ -296,10 +389,6 @@ class MLPClassifier:
             history.append(record)
         return history
 
-    def _check_fitted(self) -> None:
-        if self.network_ is None:
-            raise RuntimeError("MLPClassifier is not fitted: call fit first")
-
 
 def predict_with_network(network, X: np.ndarray, threads: int = 1) -> np.ndarray:
     """Success probabilities ``[n]`` (float64) of a ``StandardizedNetwork`` (or any module that
@@ -311,116 +400,34 @@ def predict_with_network(network, X: np.ndarray, threads: int = 1) -> np.ndarray
 
 
 # --------------------------------------------------------------------------------------------
-# scikit-learn baselines
+# scikit-learn baselines, the models of the config, fitting on a split
 # --------------------------------------------------------------------------------------------
 
-class _SklearnBaseline:
-    """Shared ``fit`` / ``predict_proba`` of the scikit-learn baselines. ``history_`` holds one
-    record (epoch 1) with the training and validation cross-entropy of the fitted model."""
+def logistic_baseline(C=1.0, max_iter=1000, random_state=0):
+    """Unfitted ``Pipeline([("scaler", StandardScaler()), ("logistic", LogisticRegression(C,
+    max_iter, random_state))])``: L2 logistic regression on standardised features."""
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import StandardScaler
 
-    kind = ""
-
-    def __init__(self, random_state: int = 0):
-        self.random_state = _check_random_state(random_state)
-        self.estimator_ = None
-        self.history_: list[dict] = []
-
-    def params(self) -> dict[str, Any]:
-        raise NotImplementedError
-
-    def make_estimator(self):
-        raise NotImplementedError
-
-    @property
-    def n_features_in_(self) -> int:
-        self._check_fitted()
-        return int(self.estimator_.n_features_in_)
-
-    def fit(self, X, y, X_val=None, y_val=None):
-        X = _check_features(X)
-        y = _check_labels(y, X.shape[0])
-        if np.unique(y).size < 2:
-            raise ValueError(f"{type(self).__name__} needs both classes in y")
-        self.estimator_ = self.make_estimator().fit(X, y.astype(int))
-        record = {"epoch": 1, "train_loss": _binary_cross_entropy(y, self._p1(X))}
-        if X_val is not None:
-            X_val = _check_features(X_val, X.shape[1])
-            y_val = _check_labels(y_val, X_val.shape[0])
-            record["val_loss"] = _binary_cross_entropy(y_val, self._p1(X_val))
-        self.history_ = [record]
-        return self
-
-    def predict_proba(self, X) -> np.ndarray:
-        """``[n, 2]`` float64: ``(1 - p, p)`` with ``p`` the predicted success probability."""
-        self._check_fitted()
-        p = self._p1(_check_features(X, self.n_features_in_))
-        return np.stack([1.0 - p, p], axis=1)
-
-    def _p1(self, X: np.ndarray) -> np.ndarray:
-        proba = self.estimator_.predict_proba(X)
-        return proba[:, list(self.estimator_.classes_).index(1)].astype(float)
-
-    def _check_fitted(self) -> None:
-        if self.estimator_ is None:
-            raise RuntimeError(f"{type(self).__name__} is not fitted: call fit first")
+    return Pipeline([(LOGISTIC_STEPS[0], StandardScaler()),
+                     (LOGISTIC_STEPS[1], LogisticRegression(C=C, max_iter=max_iter,
+                                                            random_state=random_state))])
 
 
-class LogisticBaseline(_SklearnBaseline):
-    """``StandardScaler`` then L2 ``LogisticRegression(C)`` in one scikit-learn ``Pipeline``."""
+def gradient_boosting_baseline(n_estimators=200, max_depth=3, learning_rate=0.1,
+                               random_state=0):
+    """Unfitted scikit-learn ``GradientBoostingClassifier`` (log-loss, depth-limited trees)."""
+    from sklearn.ensemble import GradientBoostingClassifier
 
-    kind = "logistic"
-
-    def __init__(self, C: float = 1.0, max_iter: int = 1000, random_state: int = 0):
-        super().__init__(random_state)
-        self.C = float(C)
-        self.max_iter = int(max_iter)
-
-    def params(self) -> dict[str, Any]:
-        return {"kind": self.kind, "C": self.C, "max_iter": self.max_iter,
-                "random_state": self.random_state}
-
-    def make_estimator(self):
-        from sklearn.linear_model import LogisticRegression
-        from sklearn.pipeline import Pipeline
-        from sklearn.preprocessing import StandardScaler
-
-        return Pipeline([("scaler", StandardScaler()),
-                         ("logistic", LogisticRegression(C=self.C, max_iter=self.max_iter,
-                                                         random_state=self.random_state))])
-
-
-class GradientBoostingBaseline(_SklearnBaseline):
-    """scikit-learn ``GradientBoostingClassifier`` (log-loss, depth-limited trees)."""
-
-    kind = "gbm"
-
-    def __init__(self, n_estimators: int = 200, max_depth: int = 3, learning_rate: float = 0.1,
-                 random_state: int = 0):
-        super().__init__(random_state)
-        self.n_estimators = int(n_estimators)
-        self.max_depth = int(max_depth)
-        self.learning_rate = float(learning_rate)
-
-    def params(self) -> dict[str, Any]:
-        return {"kind": self.kind, "n_estimators": self.n_estimators,
-                "max_depth": self.max_depth, "learning_rate": self.learning_rate,
-                "random_state": self.random_state}
-
-    def make_estimator(self):
-        from sklearn.ensemble import GradientBoostingClassifier
-
-        return GradientBoostingClassifier(n_estimators=self.n_estimators,
-                                          max_depth=self.max_depth,
-                                          learning_rate=self.learning_rate,
-                                          random_state=self.random_state)
-
-
-_BASELINE_CLASSES = {"logistic": LogisticBaseline, "gbm": GradientBoostingBaseline}
+    return GradientBoostingClassifier(n_estimators=n_estimators, max_depth=max_depth,
+                                      learning_rate=learning_rate, random_state=random_state)
 
 
 def make_model(kind: str, n_vehicles: int, training_config: Mapping[str, Any], random_state: int):
     """Build an unfitted model of ``kind`` (``mlp`` | ``logistic`` | ``gbm``) from the config's
-    ``training`` section; the MLP's width is ``training_config["mlp"]["hidden_units"][str(N)]``."""
+    ``training`` section; the MLP's width is ``training_config["mlp"]["hidden_units"][str(N)]``
+    and its ``validation_fraction`` is ``training_config["validation_fraction"]`` (0 if absent)."""
     if kind not in MODEL_KINDS:
         raise ValueError(f"model kind must be one of {MODEL_KINDS}, got {kind!r}")
     section = training_config[kind]
@@ -428,42 +435,169 @@ def make_model(kind: str, n_vehicles: int, training_config: Mapping[str, Any], r
         hidden = section["hidden_units"]
         if str(n_vehicles) not in hidden:
             raise KeyError(f"training.mlp.hidden_units has no entry for N = {n_vehicles}")
-        return MLPClassifier(hidden_units=int(hidden[str(n_vehicles)]),
-                             learning_rate=float(section["learning_rate"]),
-                             epochs=int(section["epochs"]), batch_size=int(section["batch_size"]),
-                             torch_threads=int(section["torch_threads"]),
-                             random_state=random_state)
+        return TorchMLPClassifier(
+            hidden_units=int(hidden[str(n_vehicles)]),
+            learning_rate=float(section["learning_rate"]), epochs=int(section["epochs"]),
+            batch_size=int(section["batch_size"]), torch_threads=int(section["torch_threads"]),
+            validation_fraction=float(training_config.get("validation_fraction", 0.0)),
+            random_state=random_state)
     if kind == "logistic":
-        return LogisticBaseline(C=float(section["C"]), random_state=random_state)
-    return GradientBoostingBaseline(n_estimators=int(section["n_estimators"]),
-                                    max_depth=int(section["max_depth"]),
-                                    learning_rate=float(section["learning_rate"]),
-                                    random_state=random_state)
+        return logistic_baseline(C=float(section["C"]), random_state=random_state)
+    return gradient_boosting_baseline(n_estimators=int(section["n_estimators"]),
+                                      max_depth=int(section["max_depth"]),
+                                      learning_rate=float(section["learning_rate"]),
+                                      random_state=random_state)
+
+
+def model_kind(model) -> str:
+    """``"mlp"``, ``"logistic"`` or ``"gbm"`` of a model :func:`make_model` builds (fitted or not);
+    ``TypeError`` for anything else."""
+    from sklearn.ensemble import GradientBoostingClassifier
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    if isinstance(model, TorchMLPClassifier):
+        return "mlp"
+    if type(model) is GradientBoostingClassifier:
+        return "gbm"
+    if type(model) is Pipeline and tuple(name for name, _ in model.steps) == LOGISTIC_STEPS \
+            and type(model.steps[0][1]) is StandardScaler \
+            and type(model.steps[1][1]) is LogisticRegression:
+        return "logistic"
+    raise TypeError(f"{type(model).__name__} is not a safeinit model (a TorchMLPClassifier, the "
+                    "logistic_baseline pipeline or a GradientBoostingClassifier)")
+
+
+def loss_history(model, X_train=None, y_train=None, X_val=None, y_val=None) -> list[dict]:
+    """Per-epoch records ``{"epoch", "train_loss", "val_loss"?}`` (binary cross-entropy, nats) of
+    a fitted classifier.
+
+    An estimator with ``loss_curve_`` (the torch network) gives its own curves (the data
+    arguments are not used). Any other fitted binary classifier gives one record, epoch 1: the
+    cross-entropy of ``predict_proba`` on the training rows and, when given and non-empty, on the
+    validation rows."""
+    if hasattr(model, "loss_curve_"):
+        validation = list(getattr(model, "validation_loss_curve_", []) or [])
+        if validation and len(validation) != len(model.loss_curve_):
+            raise ValueError("validation_loss_curve_ and loss_curve_ differ in length")
+        history = []
+        for index, train_loss in enumerate(model.loss_curve_):
+            record = {"epoch": index + 1, "train_loss": train_loss}
+            if validation:
+                record["val_loss"] = validation[index]
+            history.append(record)
+        return history
+    if X_train is None or y_train is None:
+        raise ValueError(f"the loss of a {type(model).__name__} needs its training rows")
+
+    def loss(X, y):
+        positive = np.asarray(model.classes_)[1]
+        return _binary_cross_entropy((np.asarray(y) == positive).astype(float),
+                                     model.predict_proba(X)[:, 1].astype(float))
+
+    record = {"epoch": 1, "train_loss": loss(X_train, y_train)}
+    if X_val is not None and len(X_val):
+        record["val_loss"] = loss(X_val, y_val)
+    return [record]
+
+
+def fit_on_split(model, X, y, train_idx, val_idx) -> list[dict]:
+    """Fit ``model`` on rows ``train_idx`` of ``X``, ``y``, with ``val_idx`` held out; return
+    :func:`loss_history`.
+
+    An estimator with ``splits_in_fit = True`` gets all rows and draws the split itself: it must
+    be exactly this one (``validation_split(len(y), validation_fraction, random_state)``), else
+    ``ValueError``. Any other estimator is fitted on the training rows."""
+    X, y = np.asarray(X), np.asarray(y)
+    train_idx, val_idx = np.asarray(train_idx), np.asarray(val_idx)
+    if getattr(model, "splits_in_fit", False) is True:
+        params = model.get_params(deep=False)
+        own = validation_split(len(y), float(params["validation_fraction"]),
+                               params["random_state"])
+        if not (np.array_equal(own[0], train_idx) and np.array_equal(own[1], val_idx)):
+            raise ValueError(
+                f"{type(model).__name__}(validation_fraction={params['validation_fraction']}, "
+                f"random_state={params['random_state']}) holds out other rows than the given "
+                "split; build it with the split's fraction and seed")
+        model.fit(X, y)
+    else:
+        model.fit(X[train_idx], y[train_idx])
+    return loss_history(model, X[train_idx], y[train_idx], X[val_idx], y[val_idx])
 
 
 # --------------------------------------------------------------------------------------------
 # Save / load
 # --------------------------------------------------------------------------------------------
 
-def save_model(model, path) -> Path:
-    """Write a fitted model to ``path`` (suffix ``.pt`` for the MLP, ``.skops`` for the
-    baselines), atomically. Returns the path."""
+@dataclass
+class SavedModel:
+    """What a model file holds: the fitted ``model`` (as :func:`make_model` builds it), its
+    ``kind``, the per-epoch ``history`` (:func:`loss_history`) and the recorded ``config``
+    (hyper-parameters, ``kind``; for the MLP also ``n_features``)."""
+
+    model: Any
+    kind: str
+    history: list = field(default_factory=list)
+    config: dict = field(default_factory=dict)
+
+
+def model_file_config(model) -> dict[str, Any]:
+    """The hyper-parameters a file records for ``model``, as plain values: ``{"kind", ...}``
+    (MLP: :data:`MLP_FILE_PARAMS`; logistic: ``C``, ``max_iter``, ``random_state``; gbm:
+    ``n_estimators``, ``max_depth``, ``learning_rate``, ``random_state``)."""
+    kind = model_kind(model)
+
+    def plain(cast, value):
+        return None if value is None else cast(value)
+
+    if kind == "mlp":
+        params = model.get_params(deep=False)
+        return {"kind": kind, **{name: plain(cast, params[name])
+                                 for name, cast in MLP_FILE_PARAMS.items()}}
+    if kind == "logistic":
+        logistic = model.named_steps[LOGISTIC_STEPS[1]]
+        return {"kind": kind, "C": plain(float, logistic.C),
+                "max_iter": plain(int, logistic.max_iter),
+                "random_state": plain(int, logistic.random_state)}
+    return {"kind": kind, "n_estimators": plain(int, model.n_estimators),
+            "max_depth": plain(int, model.max_depth),
+            "learning_rate": plain(float, model.learning_rate),
+            "random_state": plain(int, model.random_state)}
+
+
+def save_model(model, path, history=None) -> Path:
+    """Write a fitted model of 0/1 labels to ``path`` (suffix ``.pt`` for the MLP, ``.skops`` for
+    the baselines), atomically, with its per-epoch ``history`` (:func:`loss_history`). The MLP
+    records its own loss curves (a ``history`` given must equal them); for a baseline, pass the
+    history that training computed (None: an empty one). Returns the path."""
     path = Path(path)
-    expected = MODEL_FILE_SUFFIXES.get(getattr(model, "kind", ""))
-    if expected is None:
-        raise TypeError(f"cannot save {type(model).__name__}: not a safeinit model")
+    try:
+        kind = model_kind(model)
+    except TypeError as error:
+        raise TypeError(f"cannot save {type(model).__name__}: not a safeinit model") from error
+    expected = MODEL_FILE_SUFFIXES[kind]
     if path.suffix != expected:
-        raise ValueError(f"a {model.kind} model is saved to a '{expected}' file, got {path}")
-    if isinstance(model, MLPClassifier):
-        _write_atomically(path, lambda tmp: _save_mlp(model, tmp))
+        raise ValueError(f"a {kind} model is saved to a '{expected}' file, got {path}")
+    check_is_fitted(model)
+    if [int(c) if isinstance(c, (int, np.integer)) else c for c in model.classes_] != [0, 1]:
+        raise ValueError(f"only classifiers of 0/1 labels are saved, this one has classes "
+                         f"{list(model.classes_)}")
+    if kind == "mlp":
+        own = loss_history(model)
+        if history is not None and [dict(r) for r in history] != own:
+            raise ValueError("the history given differs from the network's loss curves")
+        _write_atomically(path, lambda tmp: _save_mlp(model, own, tmp))
     else:
-        _write_atomically(path, lambda tmp: _save_sklearn(model, tmp))
+        records = [dict(record) for record in (history or [])]
+        _write_atomically(path, lambda tmp: _save_sklearn(model, records, tmp))
     return path
 
 
-def load_model(path):
-    """Read a model written by ``save_model``; ``ModelFileError`` (naming the file) when it is
-    missing, corrupted, of an unknown format or inconsistent."""
+def read_model_file(path) -> SavedModel:
+    """Read a file written by :func:`save_model`: model, kind, history and config.
+    ``ModelFileError`` (naming the file) when it is missing, corrupted, of an unknown format or
+    inconsistent."""
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(path, "no such file")
@@ -474,25 +608,30 @@ def load_model(path):
     raise ModelFileError(path, "unknown suffix (expected .pt or .skops)")
 
 
+def load_model(path):
+    """The fitted model of a file written by :func:`save_model` (see :func:`read_model_file`)."""
+    return read_model_file(path).model
+
+
 def _write_atomically(path: Path, write: Callable[[str], None]) -> None:
     """``write(tmp)`` a temporary file beside ``path``, then rename it onto ``path``."""
     with atomic_path(path) as tmp:
         write(str(tmp))
 
 
-def _save_mlp(model: MLPClassifier, tmp: str) -> None:
+def _save_mlp(model: TorchMLPClassifier, history: list[dict], tmp: str) -> None:
     import io
 
     network = model.torch_module()
     weights = {name: tensor.detach().clone() for name, tensor in network.state_dict().items()
                if name not in ("mean", "std")}
-    config = dict(model.params(), n_features=model.n_features_in_)
+    config = dict(model_file_config(model), n_features=int(model.n_features_in_))
     # saved through a buffer: torch names the archive after the file it writes to (here a random
     # temp name), a buffer gets the fixed name "archive", so equal models give equal bytes
     payload = {"format": MLP_FILE_FORMAT, "config": config, "state_dict": weights,
                "scaler_mean": network.mean.detach().clone(),
                "scaler_std": network.std.detach().clone(),
-               "history": [dict(record) for record in model.history_]}
+               "history": [dict(record) for record in history]}
     payload["checksum_sha256"] = mlp_checksum(payload)
     buffer = io.BytesIO()
     torch.save(payload, buffer)
@@ -523,7 +662,7 @@ def _without_pickle_advice(error: Exception) -> str:
     return f"{type(error).__name__}: {first[:200]}"
 
 
-def _load_mlp(path: Path) -> MLPClassifier:
+def _load_mlp(path: Path) -> SavedModel:
 
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
@@ -546,22 +685,27 @@ def _load_mlp(path: Path) -> MLPClassifier:
         raise ModelFileError(path, "content does not match its checksum (damaged or edited)")
     try:
         config = dict(payload["config"])
-        model = MLPClassifier(**{key: config[key] for key in
-                                 ("hidden_units", "learning_rate", "epochs", "batch_size",
-                                  "torch_threads", "random_state")})
+        model = TorchMLPClassifier(**{name: config[name] for name in MLP_FILE_PARAMS})
+        model._check_params()
         n_features = int(config["n_features"])
-        network = StandardizedNetwork(n_features, model.hidden_units)
+        network = StandardizedNetwork(n_features, int(model.hidden_units))
         _check_mlp_tensors(payload, network)
         network.load_state_dict(dict(payload["state_dict"], mean=payload["scaler_mean"],
                                      std=payload["scaler_std"]))
+        history = [dict(record) for record in payload.get("history", [])]
+        model.loss_curve_ = [record["train_loss"] for record in history]
+        model.validation_loss_curve_ = [record["val_loss"] for record in history
+                                        if "val_loss" in record]
     except ModelFileError:
         raise
     except (KeyError, TypeError, ValueError, RuntimeError) as error:
         raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
             from error
     model.network_ = network.eval()
-    model.history_ = [dict(record) for record in payload.get("history", [])]
-    return model
+    model.classes_ = np.array([0, 1])
+    model.n_features_in_ = n_features
+    model.n_iter_ = len(history)
+    return SavedModel(model=model, kind="mlp", history=history, config=config)
 
 
 def _check_mlp_tensors(payload: dict, network) -> None:
@@ -580,13 +724,11 @@ def _check_mlp_tensors(payload: dict, network) -> None:
         raise ValueError("scaler_std must be positive")
 
 
-def _save_sklearn(model: _SklearnBaseline, tmp: str) -> None:
+def _save_sklearn(model, history: list[dict], tmp: str) -> None:
     import skops.io
 
-    model._check_fitted()
-    data = skops.io.dumps({"format": SKLEARN_FILE_FORMAT, "config": model.params(),
-                           "history": [dict(record) for record in model.history_],
-                           "estimator": model.estimator_})
+    data = skops.io.dumps({"format": SKLEARN_FILE_FORMAT, "config": model_file_config(model),
+                           "history": history, "estimator": model})
     Path(tmp).write_bytes(_with_skops_checksum(deterministic_skops(data)))
 
 
@@ -712,7 +854,7 @@ def deterministic_skops(data: bytes) -> bytes:
     return out.getvalue()
 
 
-def _load_sklearn(path: Path) -> _SklearnBaseline:
+def _load_sklearn(path: Path) -> SavedModel:
     import skops.io
 
     _check_skops_checksum(path)
@@ -733,16 +875,16 @@ def _load_sklearn(path: Path) -> _SklearnBaseline:
         raise ModelFileError(path, f"not a {SKLEARN_FILE_FORMAT} model file")
     try:
         config = dict(payload["config"])
-        cls = _BASELINE_CLASSES[config.pop("kind")]
-        model = cls(**config)
+        kind = config["kind"]
+        if kind not in ("logistic", "gbm"):
+            raise ValueError(f"kind {kind!r} is not a scikit-learn baseline")
         estimator = payload["estimator"]
-        if type(estimator) is not type(model.make_estimator()):
-            raise TypeError(f"estimator is a {type(estimator).__name__}")
+        if model_kind(estimator) != kind:
+            raise TypeError(f"estimator is a {type(estimator).__name__}, not a {kind} model")
         if not hasattr(estimator, "n_features_in_") or list(estimator.classes_) != [0, 1]:
             raise ValueError("estimator is not a fitted binary classifier")
-    except (KeyError, TypeError, ValueError) as error:
+    except (KeyError, TypeError, ValueError, AttributeError) as error:
         raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
             from error
-    model.estimator_ = estimator
-    model.history_ = [dict(record) for record in payload.get("history", [])]
-    return model
+    history = [dict(record) for record in payload.get("history", [])]
+    return SavedModel(model=estimator, kind=kind, history=history, config=config)

@@ -94,6 +94,7 @@ class FeatureModelSelector:
             fields = {k: v for k, v in self.feature_map.items() if k != "map"}
             self._interaction = InteractionParams(**fields)
         self.grid = grid
+        self.history = None  # per-epoch loss records of fit_selector (models.loss_history)
 
     def features(self, states, goals) -> np.ndarray:
         """Feature matrix of scenes ``states[..., N, 3]``, ``goals[..., N, 2]``."""
@@ -178,24 +179,18 @@ def make_trained_selector(name, n, training_config, selectors_config, random_sta
     """An unfitted selector of :data:`TRAINED_SELECTORS`: ``paper_mlp`` takes its network from
     ``training.mlp`` (width per N), ``interaction_gbm`` its trees from
     ``selectors.interaction_gbm``."""
-    from .models import GradientBoostingBaseline, MLPClassifier
+    from .models import gradient_boosting_baseline, make_model
 
     if name == "paper_mlp":
-        mlp = training_config["mlp"]
-        hidden = mlp["hidden_units"]
-        if str(n) not in hidden:
-            raise KeyError(f"training.mlp.hidden_units has no entry for N = {n}")
-        model = MLPClassifier(hidden_units=int(hidden[str(n)]),
-                              learning_rate=float(mlp["learning_rate"]), epochs=int(mlp["epochs"]),
-                              batch_size=int(mlp["batch_size"]),
-                              torch_threads=int(mlp["torch_threads"]), random_state=random_state)
+        # the network of training.mlp (width per N, validation_fraction of training)
+        model = make_model("mlp", n, training_config, random_state)
         return FeatureModelSelector(name, model, paper_feature_map(selectors_config["paper_mlp"]))
     if name == "interaction_gbm":
         gbm = selectors_config["interaction_gbm"]
-        model = GradientBoostingBaseline(n_estimators=int(gbm["n_estimators"]),
-                                         max_depth=int(gbm["max_depth"]),
-                                         learning_rate=float(gbm["learning_rate"]),
-                                         random_state=random_state)
+        model = gradient_boosting_baseline(n_estimators=int(gbm["n_estimators"]),
+                                           max_depth=int(gbm["max_depth"]),
+                                           learning_rate=float(gbm["learning_rate"]),
+                                           random_state=random_state)
         return FeatureModelSelector(name, model, interaction_feature_map(interaction_params),
                                     grid=grid)
     raise ValueError(f"selector {name!r} is not trained here; trained selectors are "
@@ -205,16 +200,17 @@ def make_trained_selector(name, n, training_config, selectors_config, random_sta
 def fit_selector(selector: FeatureModelSelector, states, goals, labels, validation_fraction,
                  random_state) -> dict:
     """Fit on training runs ``states[M, N, 3]``, ``goals[M, N, 2]``, ``labels[M]`` with a held-out
-    split (the split of :func:`safeinit.models.train_val_split`); return a report with the
-    validation metrics, data size and training time (s)."""
-    from .models import classification_metrics, train_val_split
+    split (:func:`safeinit.models.validation_split`, fitted by
+    :func:`safeinit.models.fit_on_split`); return a report with the validation metrics, data size
+    and training time (s). The per-epoch loss history goes to ``selector.history`` (the model
+    file keeps it)."""
+    from .models import classification_metrics, fit_on_split, validation_split
 
     X = selector.features(states, goals)
     y = np.asarray(labels, dtype=np.int64)
-    rng = np.random.default_rng(random_state)
-    train_idx, val_idx = train_val_split(len(y), validation_fraction, rng)
+    train_idx, val_idx = validation_split(len(y), validation_fraction, random_state)
     started = time.perf_counter()
-    selector.model.fit(X[train_idx], y[train_idx], X[val_idx], y[val_idx])
+    selector.history = fit_on_split(selector.model, X, y, train_idx, val_idx)
     train_time = time.perf_counter() - started
     p_val = selector.model.predict_proba(X[val_idx])[:, 1]
     return {"selector": selector.name, "feature_map": selector.feature_map,
@@ -227,11 +223,11 @@ def fit_selector(selector: FeatureModelSelector, states, goals, labels, validati
 
 def save_selector(selector: FeatureModelSelector, model_path, report: Mapping[str, Any],
                   report_path) -> None:
-    """Write the model file (``safeinit.models.save_model``) and the report with the feature map
-    (JSON), each atomically."""
+    """Write the model file (``safeinit.models.save_model``, with ``selector.history``) and the
+    report with the feature map (JSON), each atomically."""
     from .models import save_model
 
-    save_model(selector.model, model_path)
+    save_model(selector.model, model_path, history=selector.history)
     write_json_atomic(report_path, {**report, "feature_map": selector.feature_map})
 
 

@@ -544,7 +544,7 @@ def load_registered_model(tracking_uri: str, name: str, alias: str = DEFAULT_ALI
     import mlflow
     from mlflow.models import Model
 
-    from safeinit.models import load_model
+    from safeinit.models import load_model, model_kind
 
     client = _client(tracking_uri)
     if version is None:
@@ -574,7 +574,7 @@ def load_registered_model(tracking_uri: str, name: str, alias: str = DEFAULT_ALI
                                f"the one registered (SHA-256 {expected}); refused")
     model = load_model(weights)
     return RegisteredModel(name=name, version=int(found.version), run_id=found.run_id,
-                           kind=model.kind, model=model)
+                           kind=model_kind(model), model=model)
 
 
 def model_description(kind: str, setting: str, setting_values: Mapping[str, Any], n: int,

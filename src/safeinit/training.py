@@ -6,7 +6,7 @@ import numpy as np
 
 from .datasets import states_and_goals
 from .features import DEFAULT_REFERENCE, feature_vector
-from .models import classification_metrics, make_model, train_val_split
+from .models import classification_metrics, fit_on_split, make_model, validation_split
 
 
 def training_matrix(df, n, heading_encoding, reference=DEFAULT_REFERENCE):
@@ -21,16 +21,21 @@ def train_classifier(df, n, kind, training_config, heading_encoding, random_stat
                      reference=DEFAULT_REFERENCE):
     """Fit a ``kind`` model on a data set of N-vehicle runs; hold out a validation split.
 
+    The split is ``models.validation_split(len(y), training.validation_fraction, random_state)``
+    (the network draws the same one inside ``fit``, see ``models.fit_on_split``); the loss
+    history is ``models.loss_history`` (the network's loss curves, or the baseline's
+    cross-entropy on the training and validation rows).
+
     Returns ``(model, report)``; the report holds validation metrics, the per-epoch history, the
     data set's size and success rate, and the training wall time (s).
     """
     X, y = training_matrix(df, n, heading_encoding, reference)
-    rng = np.random.default_rng(random_state)
-    train_idx, val_idx = train_val_split(len(y), training_config["validation_fraction"], rng)
+    train_idx, val_idx = validation_split(len(y), training_config["validation_fraction"],
+                                          random_state)
     _check_both_classes(y, train_idx, val_idx, n, training_config["validation_fraction"])
     model = make_model(kind, n, training_config, random_state)
     started = time.perf_counter()
-    model.fit(X[train_idx], y[train_idx], X[val_idx], y[val_idx])
+    history = fit_on_split(model, X, y, train_idx, val_idx)
     train_time = time.perf_counter() - started
     p_val = model.predict_proba(X[val_idx])[:, 1]
     metrics = classification_metrics(y[val_idx], p_val)
@@ -38,7 +43,7 @@ def train_classifier(df, n, kind, training_config, heading_encoding, random_stat
         "kind": kind, "n_vehicles": n, "heading_encoding": heading_encoding,
         "reference": reference,
         "random_state": int(random_state), "validation": metrics,
-        "history": list(model.history_),
+        "history": history,
         "dataset": {"size": int(len(y)), "success_rate": float(y.mean()),
                     "train_size": int(len(train_idx)), "validation_size": int(len(val_idx))},
         "train_time_s": train_time,

@@ -22,7 +22,7 @@ def main(logger):
                 len(df), df["label"].mean())
     model, report = train_classifier(df, n, p.kind, p.training, p.heading_encoding, seed,
                                      reference=p.reference)
-    save_model(model, snakemake.output.model)
+    save_model(model, snakemake.output.model, history=report["history"])
     report["setting"] = w.setting
     write_json_atomic(snakemake.output.report, report)
     v = report["validation"]
