@@ -221,3 +221,25 @@ def test_retraining_with_the_new_api_rewrites_the_old_files(tmp_path):
             assert models.read_model_file(path).config == old.config
         else:
             assert path.read_bytes() == (OLD_MODELS / f"{kind}{suffix}").read_bytes(), kind
+
+
+def test_paper_selector_network_holds_out_the_selector_split():
+    """make_trained_selector's paper_mlp is make_model's network: fit_selector's split is the one
+    its fit draws, and the history it records is the network's loss curves."""
+    from safeinit.selectors import DEFAULTS, fit_selector, make_trained_selector
+
+    rng = np.random.default_rng(3)
+    states = np.concatenate([rng.uniform(-30, 30, size=(120, 3, 2)),
+                             rng.uniform(-np.pi, np.pi, size=(120, 3, 1))], axis=2)
+    goals = rng.uniform(-30, 30, size=(120, 3, 2))
+    labels = (states[:, 0, 0] > 0).astype(int)
+    training = {"validation_fraction": 0.25,
+                "mlp": {"hidden_units": {"3": 4}, "learning_rate": 0.05, "epochs": 3,
+                        "batch_size": 32, "torch_threads": 1}}
+    selector = make_trained_selector("paper_mlp", 3, training, DEFAULTS, 8)
+    assert isinstance(selector.model, models.TorchMLPClassifier)
+    assert selector.model.validation_fraction == 0.25
+    report = fit_selector(selector, states, goals, labels, 0.25, 8)
+    assert report["dataset"]["validation_size"] == 30
+    assert selector.history == models.loss_history(selector.model)
+    assert len(selector.model.validation_loss_curve_) == 3

@@ -249,7 +249,6 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
     epoch; empty without validation rows), ``n_iter_`` (epochs run). Binary only.
     """
 
-    kind = "mlp"
     splits_in_fit = True  # fit holds out validation_split(n, validation_fraction, random_state)
 
     def __init__(self, hidden_units=10, learning_rate=0.01, epochs=60, batch_size=128,
