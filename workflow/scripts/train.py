@@ -23,7 +23,7 @@ def main(logger):
                 len(df), df["label"].mean())
     model, report = train_classifier(df, n, spec.kind, spec.training_config(),
                                      spec.heading_encoding, seed, reference=spec.reference)
-    save_model(model, snakemake.output.model)
+    save_model(model, snakemake.output.model, history=report["history"])
     report["setting"] = w.setting
     write_json_atomic(snakemake.output.report, report)
     v = report["validation"]
