@@ -14,6 +14,7 @@ include: "workflow/rules/protocol_study.smk"
 include: "workflow/rules/checks.smk"
 include: "workflow/rules/tracking.smk"
 include: "workflow/rules/selectors.smk"
+include: "workflow/rules/learning_curve.smk"
 
 
 rule all:

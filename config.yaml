@@ -87,7 +87,7 @@ protocol_study:                 # expected-random p_s per reading beside the pap
 
 selectors:                      # other choices among the stored candidates (docs/method.md, "Selectors")
   learned: [paper_mlp, mlp, logistic, gbm, interaction_gbm]
-  paper_mlp: {reference: twelve_oclock, heading_encoding: raw}   # paper-literal map; network: training.mlp
+  paper_mlp: {reference: twelve_oclock, heading_encoding: raw, augment: []}   # paper-literal map; network: training.mlp
   interaction:
     meet_radius_factor: 1.5     # meeting: predicted closest approach below 1.5 R_c
     meet_window: 6.0            # ... within 6 s on the goal-directed paths [s]
@@ -97,6 +97,7 @@ selectors:                      # other choices among the stored candidates (doc
     n_estimators: 300
     max_depth: 3
     learning_rate: 0.1
+    augment: []                 # symmetry augmentation: [rotate | rotate_exact | mirror] (safeinit.augmentation)
   hybrid_base: interaction_gbm  # hybrid_k: top k of this selector, then rollout of those k
   hybrid_k: [2, 3]
   timing_runs: 5                # runs per cell re-simulated to time rollout
@@ -128,3 +129,5 @@ three_vehicle_check:            # the controller's three-vehicle guarantee (tabl
 l_sweep:                        # p_s against the number of candidates L (tables/<setting>_l_sweep.csv)
   sizes: [1, 2, 5, 10, 20, 50]  # the largest is simulated per cell; smaller L are its prefixes
   n_runs: 200                   # runs per (setting, N, N_fixed) cell
+
+learning_curve: null            # the learning curves are the variant config/learning_curve.yaml

@@ -43,10 +43,11 @@ SELECTOR_SUFFIX = {"paper_mlp": ".pt", "interaction_gbm": ".skops"}
 
 DEFAULTS = {
     "learned": list(LEARNED_SELECTORS),
-    "paper_mlp": {"reference": "twelve_oclock", "heading_encoding": "raw"},
+    "paper_mlp": {"reference": "twelve_oclock", "heading_encoding": "raw", "augment": []},
     "interaction": {"meet_radius_factor": 1.5, "meet_window": 6.0, "heading_horizon": 3.0,
                     "value_clip": 30.0},
-    "interaction_gbm": {"n_estimators": 300, "max_depth": 3, "learning_rate": 0.1},
+    "interaction_gbm": {"n_estimators": 300, "max_depth": 3, "learning_rate": 0.1,
+                        "augment": []},
     "hybrid_base": "interaction_gbm",
     "hybrid_k": [2, 3],
     "timing_runs": 5,
@@ -203,22 +204,36 @@ def make_trained_selector(name, n, training_config, selectors_config, random_sta
 
 
 def fit_selector(selector: FeatureModelSelector, states, goals, labels, validation_fraction,
-                 random_state) -> dict:
+                 random_state, augment=()) -> dict:
     """Fit on training runs ``states[M, N, 3]``, ``goals[M, N, 2]``, ``labels[M]`` with a held-out
     split (the split of :func:`safeinit.models.train_val_split`); return a report with the
-    validation metrics, data size and training time (s)."""
+    validation metrics, data size and training time (s). ``augment`` (transforms of
+    :mod:`safeinit.augmentation`, ``selectors.<name>.augment``) adds the images of the training
+    part under the group they generate; the validation part stays as drawn."""
     from .models import classification_metrics, train_val_split
 
-    X = selector.features(states, goals)
     y = np.asarray(labels, dtype=np.int64)
     rng = np.random.default_rng(random_state)
     train_idx, val_idx = train_val_split(len(y), validation_fraction, rng)
+    augment = [str(t) for t in (augment or ())]
+    if augment:
+        from .augmentation import augment as augment_rows
+
+        states, goals = np.asarray(states, dtype=float), np.asarray(goals, dtype=float)
+        s_train, g_train, y_train = augment_rows(states[train_idx], goals[train_idx],
+                                                 y[train_idx], augment)
+        X_train = selector.features(s_train, g_train)
+        X_val = selector.features(states[val_idx], goals[val_idx])
+    else:
+        X = selector.features(states, goals)
+        X_train, y_train, X_val = X[train_idx], y[train_idx], X[val_idx]
     started = time.perf_counter()
-    selector.model.fit(X[train_idx], y[train_idx], X[val_idx], y[val_idx])
+    selector.model.fit(X_train, y_train, X_val, y[val_idx])
     train_time = time.perf_counter() - started
-    p_val = selector.model.predict_proba(X[val_idx])[:, 1]
+    p_val = selector.model.predict_proba(X_val)[:, 1]
     return {"selector": selector.name, "feature_map": selector.feature_map,
-            "n_features": int(X.shape[1]), "random_state": int(random_state),
+            "n_features": int(X_train.shape[1]), "random_state": int(random_state),
+            "augment": augment, "augmented_train_size": int(len(y_train)),
             "validation": classification_metrics(y[val_idx], p_val),
             "dataset": {"size": int(len(y)), "success_rate": float(y.mean()),
                         "train_size": int(len(train_idx)), "validation_size": int(len(val_idx))},

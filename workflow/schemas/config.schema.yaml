@@ -414,6 +414,16 @@ properties:
             enum: [cos_sin, raw]
             default: raw
             description: heading encoding of paper_mlp's features
+          augment: &augment
+            type: array
+            uniqueItems: true
+            items: {enum: [rotate, rotate_exact, mirror]}
+            default: []
+            description: >-
+              symmetry augmentation of the training runs (safeinit.augmentation): rotate (all N
+              slot rotations), rotate_exact (those that keep the axis-aligned region box), mirror
+              (about the axis through slot 0); the images of the training split are added, the
+              validation split stays as drawn; [] off
       interaction:
         type: object
         additionalProperties: false
@@ -456,6 +466,7 @@ properties:
             $ref: "#/$defs/positive"
             default: 0.1
             description: shrinkage of interaction_gbm
+          augment: *augment
       hybrid_base:
         enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm]
         default: interaction_gbm
@@ -568,3 +579,18 @@ properties:
         type: integer
         minimum: 1
         default: 200
+  learning_curve:
+    description: >-
+      Learning curves (safeinit.learning_curve, config/learning_curve.yaml; target rule
+      learning_curve: tables/<setting>_learning_curve.csv, figures/<setting>/learning_curve.png).
+      Null (the default experiment): not run. Keys, checked by safeinit.learning_curve.curve_settings:
+      selectors (default [paper_mlp, mlp, interaction_gbm]: trained by train_selector or models
+      of training.models, built by the selector registry), multiples (default [1, 3, 10, 30]:
+      training-set sizes as multiples of data.runs[N], nested prefixes of one data set),
+      n_vehicles (default [5], each in n_vehicles), max_multiple (default {}: per selector the
+      largest multiple trained, a budget cap), cells (default null: this run's own evaluation
+      cells; else a folder holding evaluation/<setting>/N<n>/fixed<f>.npz, relative to the working
+      directory, valid while the scenario, candidates, simulation, safety and evaluation keys
+      equal that run's)
+    type: [object, "null"]
+    default: null

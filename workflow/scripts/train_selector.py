@@ -32,7 +32,8 @@ def main(logger):
     states, goals = states_and_goals(df, n)
     logger.info("training selector %s for %s N=%d on %d runs", p.selector, w.setting, n, len(df))
     report = fit_selector(selector, states, goals, df["label"].to_numpy(),
-                          p.config["training"]["validation_fraction"], seed)
+                          p.config["training"]["validation_fraction"], seed,
+                          augment=selectors.get(p.selector, {}).get("augment", []))
     report.update(setting=w.setting, n_vehicles=n)
     save_selector(selector, snakemake.output.model, report, snakemake.output.report)
     v = report["validation"]

@@ -1,0 +1,103 @@
+"""Learning curves (safeinit.learning_curve): sizes, nested shards, cell metrics, the table."""
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from safeinit.config import run_config, validate_config
+from safeinit.learning_curve import (cell_metrics, curve_point, curve_runs, curve_settings,
+                                     curve_table,
+                                     make_curve_selector, plot_curves, prefix_rows, shard_ranges,
+                                     shards_for)
+from safeinit.scenarios import ScenarioParams, training_runs
+from safeinit.selectors import ConstantSelector, OutcomeSelector
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_sizes_and_nested_shard_ranges():
+    assert curve_runs(5000, [1, 3, 10, 30]) == [5000, 15000, 50000, 150000]
+    with pytest.raises(ValueError, match="multiples"):
+        curve_runs(5000, [0])
+    small, large = shard_ranges(10000, 2500), shard_ranges(300000, 2500)
+    assert small == large[:len(small)]  # the smaller set's shards are the larger set's first ones
+    assert shard_ranges(6000, 2500) == [(0, 2500), (2500, 5000), (5000, 6000)]
+    assert shards_for(15000, 2500) == 6 and shards_for(5000, 2500) == 2
+
+
+def test_prefix_rows_takes_the_first_runs_and_refuses_gaps():
+    df = pd.DataFrame({"run_index": [3, 0, 2, 1, 4], "label": [1, 0, 1, 0, 1]})
+    out = prefix_rows(df, 3)
+    assert out["run_index"].tolist() == [0, 1, 2] and out["label"].tolist() == [0, 0, 1]
+    with pytest.raises(ValueError, match="runs 0..5"):
+        prefix_rows(df.iloc[1:], 6)
+
+
+def _cell(rng, runs=30, n_cand=5, n=4):
+    success = rng.random((runs, n_cand)) < 0.4
+    return {"candidates": rng.uniform(-10, 10, size=(runs, n_cand, n, 3)),
+            "goals": rng.uniform(-10, 10, size=(runs, n, 2)),
+            "fixed_mask": np.zeros((runs, n), dtype=bool), "success": success,
+            "violations": np.where(success, 0, 1)}
+
+
+def test_cell_metrics_of_the_oracle_and_of_a_fixed_index():
+    rng = np.random.default_rng(0)
+    cells = {0: _cell(rng), 1: _cell(rng)}
+    for f, cell in cells.items():
+        oracle = cell_metrics(OutcomeSelector(cell["success"], cell["violations"]), {f: cell})[0]
+        assert oracle["chosen_p_s"] == oracle["oracle_p_s"] and oracle["gap_closed"] == 1.0
+        assert oracle["random_p_s"] == pytest.approx(100 * cell["success"].mean())
+    first = cell_metrics(ConstantSelector([1.0, 0, 0, 0, 0]), cells)
+    assert [r["n_fixed"] for r in first] == [0, 1]
+    for r, cell in zip(first, cells.values()):
+        assert r["chosen_p_s"] == pytest.approx(100 * cell["success"][:, 0].mean())
+
+
+@pytest.mark.slow  # a fit, a plot and matplotlib's import: about 10 s
+def test_a_curve_point_and_its_table_row(tmp_path):
+    config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
+    selector = make_curve_selector("logistic", 4, config, random_state=1)
+    states, goals = training_runs(np.random.default_rng(2), 4, 300, ScenarioParams())
+    # learnable from the plain map (linear in its cos th columns, whatever the vehicle order)
+    score = np.cos(states[..., 2]).sum(axis=1)
+    labels = (score > np.median(score)).astype(int)
+    cells = {0: _cell(np.random.default_rng(3), n=4)}
+    point = curve_point(selector, states, goals, labels, cells, 0.2, 1)
+    assert point["dataset"]["size"] == 300 and point["validation"]["auc"] > 0.6
+    assert len(point["cells"]) == 1 and point["mean_gap_closed"] == point["cells"][0]["gap_closed"]
+    point.update(setting="s", n_vehicles=4, multiple=1, runs=300)
+    table = curve_table([{**point, "multiple": 3, "runs": 900}, point])
+    assert table["runs"].tolist() == [300, 900]
+    plot_curves(table, tmp_path / "curve.png")
+    assert (tmp_path / "curve.png").stat().st_size > 1000
+    with pytest.raises(ValueError, match="learning_curve.selectors"):
+        make_curve_selector("nope", 4, config, 1)
+
+
+def test_augmented_fit_adds_the_images_of_the_training_split_only():
+    config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
+    selector = make_curve_selector("logistic", 4, config, random_state=1)
+    states, goals = training_runs(np.random.default_rng(5), 4, 200, ScenarioParams())
+    labels = np.arange(200) % 2
+    from safeinit.selectors import fit_selector
+
+    report = fit_selector(selector, states, goals, labels, 0.2, 1, augment=["mirror"])
+    assert report["augment"] == ["mirror"]
+    assert report["augmented_train_size"] == 2 * report["dataset"]["train_size"]
+    assert report["dataset"]["validation_size"] == 40
+
+
+def test_curve_settings_fill_defaults_and_name_bad_keys():
+    config = {"n_vehicles": [4, 5, 6], "learning_curve": None}
+    assert curve_settings(config) is None
+    config["learning_curve"] = {"n_vehicles": [4]}
+    out = curve_settings(config)
+    assert out["multiples"] == [1, 3, 10, 30] and out["n_vehicles"] == [4] and out["cells"] is None
+    for bad, key in (({"n_vehicles": [7]}, "n_vehicles"), ({"multiples": [0]}, "multiples"),
+                     ({"bogus": 1}, "unknown"), ({"max_multiple": {"mlp": 0}}, "max_multiple")):
+        config["learning_curve"] = bad
+        with pytest.raises(ValueError, match=key):
+            curve_settings(config)
