@@ -33,8 +33,8 @@ def main(logger):
                                    grid=grid)
     cells = {f: read_cell(path) for f, path in enumerate(snakemake.input.cells)}
     states, goals = states_and_goals(df, n)
-    augment = (selectors.get(name) or {}).get("augment", []) if isinstance(
-        selectors.get(name), dict) else []
+    section = selectors.get(name)  # selectors.<name>.augment, where the selector has a section
+    augment = section.get("augment", []) if isinstance(section, dict) else []
     logger.info("%s %s N=%d: %d runs (x%s)", name, w.setting, n, len(df), w.multiple)
     point = curve_point(selector, states, goals, df["label"].to_numpy(), cells,
                         p.config["training"]["validation_fraction"], seed, augment=augment)
