@@ -1,5 +1,6 @@
 """Learning curves (safeinit.learning_curve): sizes, nested shards, cell metrics, the table."""
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -101,3 +102,38 @@ def test_curve_settings_fill_defaults_and_name_bad_keys():
         config["learning_curve"] = bad
         with pytest.raises(ValueError, match=key):
             curve_settings(config)
+
+
+@pytest.mark.slow  # one snakemake dry run, about 10 s
+def test_the_learning_curve_rules_plan_nested_shards_and_capped_points(tmp_path):
+    """Rules of workflow/rules/learning_curve.smk on the tiny configuration: 3x of 300 runs in
+    shards of 150 is 6 shards; the 1x point reads the first 2 of them; max_multiple drops the
+    capped selector's 3x point; without the section no learning-curve rule exists."""
+    import re
+    import subprocess
+
+    import yaml
+
+    from safeinit.config import read_config_file
+
+    config = read_config_file(ROOT / "config" / "ci.yaml")
+    config.pop("base", None)
+    config["learning_curve"] = {"selectors": ["paper_mlp", "logistic"], "multiples": [1, 3],
+                                "n_vehicles": [4], "max_multiple": {"logistic": 1}}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
+    snakemake = Path(sys.executable).parent / "snakemake"
+    proc = subprocess.run([str(snakemake), "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path),
+                           "--configfile", str(tmp_path / "c.yaml"), "-n", "learning_curve",
+                           "--cores", "1"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    counts = dict(re.findall(r"^(learning_curve\w*)\s+(\d+)$", proc.stdout, re.M))
+    assert counts == {"learning_curve_shard": "6", "learning_curve_point": "3",
+                      "learning_curve_table": "1", "learning_curve": "1"}, proc.stdout[-2000:]
+    point_1x = proc.stdout.split("output: results/ci/learning_curve/v6_r4/N4/paper_mlp_x1.json")[0]
+    assert "shard001.parquet" in point_1x.rsplit("rule learning_curve_point", 1)[-1]
+    config["learning_curve"] = None
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
+    proc = subprocess.run([str(snakemake), "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path),
+                           "--configfile", str(tmp_path / "c.yaml"), "-n", "learning_curve",
+                           "--cores", "1"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0 and "learning_curve" in proc.stdout + proc.stderr
