@@ -137,3 +137,14 @@ def test_the_learning_curve_rules_plan_nested_shards_and_capped_points(tmp_path)
                            "--configfile", str(tmp_path / "c.yaml"), "-n", "learning_curve",
                            "--cores", "1"], capture_output=True, text=True, timeout=300)
     assert proc.returncode != 0 and "learning_curve" in proc.stdout + proc.stderr
+
+
+def test_readme_table_has_a_column_per_size_and_dashes_for_capped_points():
+    from safeinit.learning_curve import readme_table
+
+    table = pd.DataFrame({"setting": ["s"] * 3, "n_vehicles": [4] * 3,
+                          "selector": ["a", "a", "b"], "multiple": [1, 3, 1],
+                          "validation_auc": [0.7, 0.75, 0.8], "mean_gap_closed": [0.3, 0.4, 0.5]})
+    text = readme_table(table)
+    assert "| s | 4 | a | 0.700 / 0.30 | 0.750 / 0.40 |" in text
+    assert "| s | 4 | b | 0.800 / 0.50 | - |" in text

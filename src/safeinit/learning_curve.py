@@ -208,3 +208,37 @@ def plot_curves(table: pd.DataFrame, path, title: str = "") -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=90)
     plt.close(fig)
+
+
+def readme_table(table: pd.DataFrame) -> str:
+    """Markdown: one row per (setting, N, selector), one column per size with ``AUC / closure``."""
+    sizes = sorted(table["multiple"].unique())
+    lines = ["| setting | N | selector | " + " | ".join(f"{m}x" for m in sizes) + " |",
+             "|---|---|---|" + "---|" * len(sizes)]
+    for (setting, n, name), group in table.groupby(["setting", "n_vehicles", "selector"],
+                                                   sort=True):
+        by = {int(r["multiple"]): r for _, r in group.iterrows()}
+        cells = [f"{by[m]['validation_auc']:.3f} / {by[m]['mean_gap_closed']:.2f}" if m in by
+                 else "-" for m in sizes]
+        lines.append(f"| {setting} | {n} | {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    """``python -m safeinit.learning_curve TABLES_DIR``: the README table of every
+    ``*_learning_curve.csv`` there (validation AUC / mean gap closed per size)."""
+    import argparse
+    from pathlib import Path
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("tables")
+    args = ap.parse_args(argv)
+    paths = sorted(Path(args.tables).glob("*_learning_curve.csv"))
+    if not paths:
+        raise SystemExit(f"{args.tables}: no *_learning_curve.csv")
+    print(readme_table(pd.concat([pd.read_csv(p) for p in paths], ignore_index=True)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
