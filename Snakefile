@@ -19,6 +19,7 @@ if PROTOCOL_STUDY_ON:  # a study beyond the paper's experiment: config/studies.y
 include: "workflow/rules/checks.smk"
 include: "workflow/rules/tracking.smk"
 include: "workflow/rules/selectors.smk"
+include: "workflow/rules/learning_curve.smk"
 
 
 rule all:

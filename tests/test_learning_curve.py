@@ -1,0 +1,150 @@
+"""Learning curves (safeinit.learning_curve): sizes, nested shards, cell metrics, the table."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from safeinit.config import run_config, validate_config
+from safeinit.learning_curve import (cell_metrics, curve_point, curve_runs, curve_settings,
+                                     curve_table,
+                                     make_curve_selector, plot_curves, prefix_rows, shard_ranges,
+                                     shards_for)
+from safeinit.scenarios import ScenarioParams, training_runs
+from safeinit.selectors import ConstantSelector, OutcomeSelector
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_sizes_and_nested_shard_ranges():
+    assert curve_runs(5000, [1, 3, 10, 30]) == [5000, 15000, 50000, 150000]
+    with pytest.raises(ValueError, match="multiples"):
+        curve_runs(5000, [0])
+    small, large = shard_ranges(10000, 2500), shard_ranges(300000, 2500)
+    assert small == large[:len(small)]  # the smaller set's shards are the larger set's first ones
+    assert shard_ranges(6000, 2500) == [(0, 2500), (2500, 5000), (5000, 6000)]
+    assert shards_for(15000, 2500) == 6 and shards_for(5000, 2500) == 2
+
+
+def test_prefix_rows_takes_the_first_runs_and_refuses_gaps():
+    df = pd.DataFrame({"run_index": [3, 0, 2, 1, 4], "label": [1, 0, 1, 0, 1]})
+    out = prefix_rows(df, 3)
+    assert out["run_index"].tolist() == [0, 1, 2] and out["label"].tolist() == [0, 0, 1]
+    with pytest.raises(ValueError, match="runs 0..5"):
+        prefix_rows(df.iloc[1:], 6)
+
+
+def _cell(rng, runs=30, n_cand=5, n=4):
+    success = rng.random((runs, n_cand)) < 0.4
+    return {"candidates": rng.uniform(-10, 10, size=(runs, n_cand, n, 3)),
+            "goals": rng.uniform(-10, 10, size=(runs, n, 2)),
+            "fixed_mask": np.zeros((runs, n), dtype=bool), "success": success,
+            "violations": np.where(success, 0, 1)}
+
+
+def test_cell_metrics_of_the_oracle_and_of_a_fixed_index():
+    rng = np.random.default_rng(0)
+    cells = {0: _cell(rng), 1: _cell(rng)}
+    for f, cell in cells.items():
+        oracle = cell_metrics(OutcomeSelector(cell["success"], cell["violations"]), {f: cell})[0]
+        assert oracle["chosen_p_s"] == oracle["oracle_p_s"] and oracle["gap_closed"] == 1.0
+        assert oracle["random_p_s"] == pytest.approx(100 * cell["success"].mean())
+    first = cell_metrics(ConstantSelector([1.0, 0, 0, 0, 0]), cells)
+    assert [r["n_fixed"] for r in first] == [0, 1]
+    for r, cell in zip(first, cells.values()):
+        assert r["chosen_p_s"] == pytest.approx(100 * cell["success"][:, 0].mean())
+
+
+@pytest.mark.slow  # a fit, a plot and matplotlib's import: about 10 s
+def test_a_curve_point_and_its_table_row(tmp_path):
+    config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
+    selector = make_curve_selector("logistic", 4, config, random_state=1)
+    states, goals = training_runs(np.random.default_rng(2), 4, 300, ScenarioParams())
+    # learnable from the plain map (linear in its cos th columns, whatever the vehicle order)
+    score = np.cos(states[..., 2]).sum(axis=1)
+    labels = (score > np.median(score)).astype(int)
+    cells = {0: _cell(np.random.default_rng(3), n=4)}
+    point = curve_point(selector, states, goals, labels, cells, 0.2, 1)
+    assert point["dataset"]["size"] == 300 and point["validation"]["auc"] > 0.6
+    assert len(point["cells"]) == 1 and point["mean_gap_closed"] == point["cells"][0]["gap_closed"]
+    point.update(setting="s", n_vehicles=4, multiple=1, runs=300)
+    table = curve_table([{**point, "multiple": 3, "runs": 900}, point])
+    assert table["runs"].tolist() == [300, 900]
+    plot_curves(table, tmp_path / "curve.png")
+    assert (tmp_path / "curve.png").stat().st_size > 1000
+    with pytest.raises(ValueError, match="learning_curve.selectors"):
+        make_curve_selector("nope", 4, config, 1)
+
+
+def test_augmented_fit_adds_the_images_of_the_training_split_only():
+    config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
+    selector = make_curve_selector("logistic", 4, config, random_state=1)
+    states, goals = training_runs(np.random.default_rng(5), 4, 200, ScenarioParams())
+    labels = np.arange(200) % 2
+    from safeinit.selectors import fit_selector
+
+    report = fit_selector(selector, states, goals, labels, 0.2, 1, augment=["mirror"])
+    assert report["augment"] == ["mirror"]
+    assert report["augmented_train_size"] == 2 * report["dataset"]["train_size"]
+    assert report["dataset"]["validation_size"] == 40
+
+
+def test_curve_settings_fill_defaults_and_name_bad_keys():
+    config = {"n_vehicles": [4, 5, 6], "learning_curve": None}
+    assert curve_settings(config) is None
+    config["learning_curve"] = {"n_vehicles": [4]}
+    out = curve_settings(config)
+    assert out["multiples"] == [1, 3, 10, 30] and out["n_vehicles"] == [4] and out["cells"] is None
+    for bad, key in (({"n_vehicles": [7]}, "n_vehicles"), ({"multiples": [0]}, "multiples"),
+                     ({"bogus": 1}, "unknown"), ({"max_multiple": {"mlp": 0}}, "max_multiple")):
+        config["learning_curve"] = bad
+        with pytest.raises(ValueError, match=key):
+            curve_settings(config)
+
+
+@pytest.mark.slow  # one snakemake dry run, about 10 s
+def test_the_learning_curve_rules_plan_nested_shards_and_capped_points(tmp_path):
+    """Rules of workflow/rules/learning_curve.smk on the tiny configuration: 3x of 300 runs in
+    shards of 150 is 6 shards; the 1x point reads the first 2 of them; max_multiple drops the
+    capped selector's 3x point; without the section no learning-curve rule exists."""
+    import re
+    import subprocess
+
+    import yaml
+
+    from safeinit.config import read_config_file
+
+    config = read_config_file(ROOT / "config" / "ci.yaml")
+    config.pop("base", None)
+    config["learning_curve"] = {"selectors": ["paper_mlp", "logistic"], "multiples": [1, 3],
+                                "n_vehicles": [4], "max_multiple": {"logistic": 1}}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
+    snakemake = Path(sys.executable).parent / "snakemake"
+    proc = subprocess.run([str(snakemake), "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path),
+                           "--configfile", str(tmp_path / "c.yaml"), "-n", "learning_curve",
+                           "--cores", "1"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    counts = dict(re.findall(r"^(learning_curve\w*)\s+(\d+)$", proc.stdout, re.M))
+    assert counts == {"learning_curve_shard": "6", "learning_curve_point": "3",
+                      "learning_curve_table": "1", "learning_curve": "1"}, proc.stdout[-2000:]
+    point_1x = proc.stdout.split("output: results/ci/learning_curve/v6_r4/N4/paper_mlp_x1.json")[0]
+    assert "shard001.parquet" in point_1x.rsplit("rule learning_curve_point", 1)[-1]
+    config["learning_curve"] = None
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
+    proc = subprocess.run([str(snakemake), "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path),
+                           "--configfile", str(tmp_path / "c.yaml"), "-n", "learning_curve",
+                           "--cores", "1"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0 and "learning_curve" in proc.stdout + proc.stderr
+
+
+def test_readme_table_has_a_column_per_size_and_dashes_for_capped_points():
+    from safeinit.learning_curve import readme_table
+
+    table = pd.DataFrame({"setting": ["s"] * 3, "n_vehicles": [4] * 3,
+                          "selector": ["a", "a", "b"], "multiple": [1, 3, 1],
+                          "validation_auc": [0.7, 0.75, 0.8], "mean_gap_closed": [0.3, 0.4, 0.5]})
+    text = readme_table(table)
+    assert "| s | 4 | a | 0.700 / 0.30 | 0.750 / 0.40 |" in text
+    assert "| s | 4 | b | 0.800 / 0.50 | - |" in text
