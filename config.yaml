@@ -86,7 +86,7 @@ protocol_study:                 # expected-random p_s per reading beside the pap
   protocols: [region, jittered, box_jitter]
 
 selectors:                      # other choices among the stored candidates (docs/method.md, "Selectors")
-  learned: [paper_mlp, mlp, logistic, gbm, interaction_gbm]
+  learned: [paper_mlp, mlp, logistic, gbm, interaction_gbm, set_net]
   paper_mlp: {reference: twelve_oclock, heading_encoding: raw}   # paper-literal map; network: training.mlp
   interaction:
     meet_radius_factor: 1.5     # meeting: predicted closest approach below 1.5 R_c
@@ -97,6 +97,17 @@ selectors:                      # other choices among the stored candidates (doc
     n_estimators: 300
     max_depth: 3
     learning_rate: 0.1
+  scenes:                       # scene data: runs drawn as in evaluation, every candidate simulated
+    runs: {"4": 1000, "5": 1000, "6": 1000}   # scenes per N (x evaluation.n_candidates simulations)
+    runs_per_shard: 1000
+  set_net:                      # permutation-invariant network with a ranking loss (safeinit.set_network)
+    hidden_units: 32
+    loss: listwise              # listwise | pairwise | pointwise
+    bce_weight: 0.5             # + this x binary cross-entropy
+    learning_rate: 0.003
+    weight_decay: 0.0
+    epochs: 30
+    batch_scenes: 32
   hybrid_base: interaction_gbm  # hybrid_k: top k of this selector, then rollout of those k
   hybrid_k: [2, 3]
   timing_runs: 5                # runs per cell re-simulated to time rollout

@@ -23,3 +23,6 @@ l_sweep: {sizes: [1, 2, 4], n_runs: 10}
 mlflow:
   tracking_uri: sqlite:///results/ci/mlflow/mlflow.db
   experiment: safeinit-ci
+selectors:
+  scenes: {runs: {"3": 50, "4": 50}, runs_per_shard: 50}
+  set_net: {hidden_units: 8, epochs: 3}

@@ -14,6 +14,7 @@ STAGE_EVALUATION = 2  # evaluation runs
 STAGE_TRAINING = 3    # model initialisation, data split
 STAGE_THREE_VEHICLE = 4  # the three-vehicle check of the controller (three_vehicle.py)
 STAGE_L_SWEEP = 5     # the random choice of the L sweep (l_sweep.py)
+STAGE_SCENES = 6      # scene-grouped selector training data (scene_data.py)
 
 
 def setting_id(name):

@@ -15,7 +15,10 @@ Learned selectors (config ``selectors.learned``):
   (the seam-free ``midway`` + ``cos_sin`` by default), the very files the rules ``train_<model>``
   write: nothing is retrained;
 - ``interaction_gbm``: gradient boosting (``selectors.interaction_gbm``) on the interaction
-  features of :mod:`safeinit.interaction`, trained here.
+  features of :mod:`safeinit.interaction`, trained here;
+- ``set_net``: the permutation-invariant network of :mod:`safeinit.set_network`
+  (``selectors.set_net``) on per-vehicle and per-pair features, trained here with a ranking loss
+  on the scene-grouped data of :mod:`safeinit.scene_data` (``selectors.scenes``).
 
 Reference selectors that need the outcomes (``rollout``, ``hybrid_k``) are not scorers: they
 are choices computed from the stored outcomes in :mod:`safeinit.selector_tables`.
@@ -34,12 +37,14 @@ from .io import read_json, write_json_atomic
 # numba, torch, scikit-learn and scipy are imported where used, so that the rule files can read
 # this module's names without paying for them
 
-LEARNED_SELECTORS = ("paper_mlp", "mlp", "logistic", "gbm", "interaction_gbm")
+LEARNED_SELECTORS = ("paper_mlp", "mlp", "logistic", "gbm", "interaction_gbm", "set_net")
 #: selectors that are the files of the rules train_<model> (training.models)
 MODEL_SELECTORS = ("mlp", "logistic", "gbm")
 #: selectors trained by the rule train_selector
-TRAINED_SELECTORS = ("paper_mlp", "interaction_gbm")
-SELECTOR_SUFFIX = {"paper_mlp": ".pt", "interaction_gbm": ".skops"}
+TRAINED_SELECTORS = ("paper_mlp", "interaction_gbm", "set_net")
+SELECTOR_SUFFIX = {"paper_mlp": ".pt", "interaction_gbm": ".skops", "set_net": ".pt"}
+#: selectors trained on the scene-grouped data (rule scene_shard) rather than the training shards
+SCENE_SELECTORS = ("set_net",)
 
 DEFAULTS = {
     "learned": list(LEARNED_SELECTORS),
@@ -47,6 +52,9 @@ DEFAULTS = {
     "interaction": {"meet_radius_factor": 1.5, "meet_window": 6.0, "heading_horizon": 3.0,
                     "value_clip": 30.0},
     "interaction_gbm": {"n_estimators": 300, "max_depth": 3, "learning_rate": 0.1},
+    "scenes": {"runs": {"4": 1000, "5": 1000, "6": 1000}, "runs_per_shard": 1000},
+    "set_net": {"hidden_units": 32, "loss": "listwise", "bce_weight": 0.5,
+                "learning_rate": 0.003, "weight_decay": 0.0, "epochs": 30, "batch_scenes": 32},
     "hybrid_base": "interaction_gbm",
     "hybrid_k": [2, 3],
     "timing_runs": 5,
@@ -74,18 +82,26 @@ class FeatureModelSelector:
     """A classifier of success on a feature map: the score is the predicted probability.
 
     ``feature_map`` is ``{"map": "ccw", "reference": ..., "heading_encoding": ...}`` (the paper's
-    ordered states and goals, :func:`safeinit.features.feature_vector`) or ``{"map":
+    ordered states and goals, :func:`safeinit.features.feature_vector`), ``{"map":
     "interaction", **InteractionParams fields}`` (:func:`safeinit.interaction.interaction_features`,
-    which needs ``grid``).
+    which needs ``grid``) or ``{"map": "set", **SetFeatureParams fields}``
+    (:func:`safeinit.set_network.set_feature_matrix`, which needs ``grid``).
     """
 
     def __init__(self, name: str, model, feature_map: Mapping[str, Any], grid=None):
         self.name = name
         self.model = model
         self.feature_map = dict(feature_map)
-        if self.feature_map.get("map") not in ("ccw", "interaction"):
-            raise ValueError(f"selector {name}: feature map must be 'ccw' or 'interaction', got "
-                             f"{self.feature_map.get('map')!r}")
+        if self.feature_map.get("map") not in ("ccw", "interaction", "set"):
+            raise ValueError(f"selector {name}: feature map must be 'ccw', 'interaction' or "
+                             f"'set', got {self.feature_map.get('map')!r}")
+        if self.feature_map["map"] == "set":
+            from .set_network import SetFeatureParams
+
+            if grid is None:
+                raise ValueError(f"selector {name}: set features need the value grid")
+            self._set = SetFeatureParams(**{k: v for k, v in self.feature_map.items()
+                                            if k != "map"})
         if self.feature_map["map"] == "interaction":
             from .interaction import InteractionParams
 
@@ -103,6 +119,10 @@ class FeatureModelSelector:
         if self.feature_map["map"] == "ccw":
             return feature_vector(states, goals, self.feature_map["heading_encoding"],
                                   self.feature_map["reference"])
+        if self.feature_map["map"] == "set":
+            from .set_network import set_feature_matrix
+
+            return set_feature_matrix(states, goals, self.grid, self._set)
         return interaction_features(states, goals, self.grid, self._interaction)
 
     def score(self, candidates, goals, fixed_mask=None) -> np.ndarray:
@@ -229,9 +249,14 @@ def save_selector(selector: FeatureModelSelector, model_path, report: Mapping[st
                   report_path) -> None:
     """Write the model file (``safeinit.models.save_model``) and the report with the feature map
     (JSON), each atomically."""
-    from .models import save_model
+    if selector.feature_map.get("map") == "set":
+        from .set_network import save_set_network
 
-    save_model(selector.model, model_path)
+        save_set_network(selector.model, model_path)
+    else:
+        from .models import save_model
+
+        save_model(selector.model, model_path)
     write_json_atomic(report_path, {**report, "feature_map": selector.feature_map})
 
 
@@ -242,6 +267,11 @@ def load_selector(name, model_path, feature_map=None, report_path=None, grid=Non
         if report_path is None:
             raise ValueError(f"selector {name}: give a feature map or the report file")
         feature_map = read_json(report_path)["feature_map"]
+    if feature_map.get("map") == "set":
+        from .set_network import load_set_network
+
+        return FeatureModelSelector(name, load_set_network(Path(model_path)), feature_map,
+                                    grid=grid)
     from .models import load_model
 
     return FeatureModelSelector(name, load_model(Path(model_path)), feature_map, grid=grid)

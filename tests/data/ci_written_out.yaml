@@ -1,6 +1,6 @@
 # config/ci.yaml as it was written out in full (every key restated) before it became a `base:`
 # variant of config.yaml, with the keys added since (protocol, feature reference, protocol study,
-# three-vehicle check, L sweep);
+# three-vehicle check, L sweep, the selectors' scene data and set network);
 # tests/test_config.py checks that both give the same validated config.
 output_dir: results/ci
 seed: 7
@@ -73,3 +73,6 @@ l_sweep: {sizes: [1, 2, 4], n_runs: 10}
 mlflow:
   tracking_uri: sqlite:///results/ci/mlflow/mlflow.db
   experiment: safeinit-ci
+selectors:
+  scenes: {runs: {"3": 50, "4": 50}, runs_per_shard: 50}
+  set_net: {hidden_units: 8, epochs: 3}

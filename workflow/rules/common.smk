@@ -166,8 +166,8 @@ def check_targets():
 
 
 # selectors.smk
-from safeinit.selectors import (LEARNED_SELECTORS, MODEL_SELECTORS, SELECTOR_SUFFIX,
-                                TRAINED_SELECTORS, selector_config)
+from safeinit.selectors import (LEARNED_SELECTORS, MODEL_SELECTORS, SCENE_SELECTORS,
+                                SELECTOR_SUFFIX, TRAINED_SELECTORS, selector_config)
 
 # (null in a variant: not part of `all`)
 SELECTORS_ON = config.get("selectors", {}) is not None
@@ -177,6 +177,10 @@ _missing = [s for s in SELECTORS["learned"]
 if _missing:
     sys.exit(f"Invalid configuration: config key 'selectors.learned': {_missing} must also be in "
              f"training.models (they are its trained models)")
+_no_scenes = [n for n in NS if str(n) not in SELECTORS["scenes"]["runs"]]
+if SELECTORS_ON and _no_scenes:
+    sys.exit(f"Invalid configuration: config key 'selectors.scenes.runs' has no entry for N = "
+             f"{_no_scenes} (one per n_vehicles)")
 if SELECTORS["hybrid_base"] not in SELECTORS["learned"]:
     sys.exit(f"Invalid configuration: config key 'selectors.hybrid_base': "
              f"{SELECTORS['hybrid_base']!r} is not in selectors.learned")
@@ -216,5 +220,27 @@ def selector_params(name, n):
         mlp["hidden_units"] = {str(n): mlp["hidden_units"][str(n)]}
         return canonical({"training": {**validation, "mlp": mlp},
                           "selectors": {"paper_mlp": SELECTORS["paper_mlp"]}})
+    if name == "set_net":
+        return canonical({"training": validation,
+                          "selectors": {k: SELECTORS[k] for k in ("interaction", "set_net")}})
     return canonical({"training": validation,
                       "selectors": {k: SELECTORS[k] for k in ("interaction", "interaction_gbm")}})
+
+
+# scene-grouped selector data (rule scene_shard, safeinit.scene_data)
+SCENE_CODE = ("scene_data", "scene_training", "set_network")
+
+
+def n_scene_shards(n):
+    scenes = SELECTORS["scenes"]
+    return math.ceil(scenes["runs"][str(n)] / scenes["runs_per_shard"])
+
+
+def scene_files(setting, n):
+    return [f"{OUT}/scenes/{setting}/N{n}/scenes{k:03d}.npz" for k in range(n_scene_shards(int(n)))]
+
+
+def scene_range(wildcards):
+    scenes = SELECTORS["scenes"]
+    start = int(wildcards.shard) * scenes["runs_per_shard"]
+    return [start, min(start + scenes["runs_per_shard"], scenes["runs"][wildcards.n])]

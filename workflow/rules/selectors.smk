@@ -1,14 +1,43 @@
 # Selectors (docs/method.md, "Selectors"): other ways to choose among a cell's candidates, scored
 # on the outcomes rule evaluate_cell already stored (nothing is re-simulated). Learned selectors
-# trained here (paper_mlp, interaction_gbm) get a rule per (setting, N, selector); mlp / logistic /
-# gbm are the files of the rules train_<model>. One scoring job per setting writes the table.
+# trained here (paper_mlp, interaction_gbm, set_net) get a rule per (setting, N, selector); mlp /
+# logistic / gbm are the files of the rules train_<model>. One scoring job per setting writes the
+# table. Scene shards (rule scene_shard): runs drawn as the evaluation draws them, every candidate
+# simulated: the training data of set_net and the held-out scenes of every trained selector.
+
+
+rule scene_shard:
+    input:
+        grid=f"{OUT}/value_grids/{{setting}}.npz",
+    output:
+        shard=f"{OUT}/scenes/{{setting}}/N{{n}}/scenes{{shard}}.npz",
+    log:
+        f"{OUT}/logs/scenes/{{setting}}/N{{n}}/scenes{{shard}}.log",
+    benchmark:
+        f"{OUT}/benchmarks/scenes/{{setting}}/N{{n}}/scenes{{shard}}.tsv"
+    params:
+        seed=config["seed"],
+        scenes=scene_range,
+        n_candidates=config["evaluation"]["n_candidates"],
+        simulation=lambda w: simulation_params(w.setting),
+        scenario=canonical({**config["scenario"], **config["candidates"]}),
+        code=code_hash(*SIM_CODE, "scene_data"),
+    threads: config["simulation"]["threads"]
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/scene_shard.py"
+
 for _name in TRAINED_SELECTORS:
 
     rule:
         name:
             f"train_selector_{_name}"
         input:
-            shards=lambda w: shard_files(w.setting, w.n),
+            shards=lambda w, name=_name: [] if name in SCENE_SELECTORS
+            else shard_files(w.setting, w.n),
+            # every trained selector is judged on the held-out scenes; set_net trains on the rest
+            scenes=lambda w: scene_files(w.setting, w.n),
             grid=f"{OUT}/value_grids/{{setting}}.npz",
         output:
             model=f"{OUT}/selectors/{{setting}}/N{{n}}/{_name}{SELECTOR_SUFFIX[_name]}",
@@ -23,7 +52,7 @@ for _name in TRAINED_SELECTORS:
             setting=lambda w: setting_params(w.setting),
             config=lambda w, name=_name: selector_params(name, w.n),
             conflict_level=max(config["safety"]["threshold"]),
-            code=code_hash(*SELECTOR_CODE, "training",
+            code=code_hash(*SELECTOR_CODE, "training", *SCENE_CODE,
                            *(INTERACTION_CODE if _name == "interaction_gbm" else ())),
         threads: config["training"]["mlp"]["torch_threads"]
         conda:

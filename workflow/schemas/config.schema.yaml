@@ -394,12 +394,13 @@ properties:
         type: array
         minItems: 1
         uniqueItems: true
-        items: {enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm]}
-        default: [paper_mlp, mlp, logistic, gbm, interaction_gbm]
+        items: {enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm, set_net]}
+        default: [paper_mlp, mlp, logistic, gbm, interaction_gbm, set_net]
         description: >-
           learned selectors to score: paper_mlp (the paper's network on the paper-literal map),
           mlp / logistic / gbm (the models of training.models, which must list them),
-          interaction_gbm (gradient boosting on the interaction features)
+          interaction_gbm (gradient boosting on the interaction features), set_net (the
+          permutation-invariant network trained with a ranking loss on the scene data)
       paper_mlp:
         type: object
         additionalProperties: false
@@ -456,8 +457,70 @@ properties:
             $ref: "#/$defs/positive"
             default: 0.1
             description: shrinkage of interaction_gbm
+      scenes:
+        type: object
+        additionalProperties: false
+        required: [runs, runs_per_shard]
+        description: >-
+          scene-grouped selector data (rule scene_shard, safeinit.scene_data): runs drawn as the
+          evaluation draws them (N_fixed uniform on 0..N-1), every one of the evaluation.n_candidates
+          candidates simulated; set_net trains on them, every trained selector is judged on the
+          held-out share (training.validation_fraction)
+        properties:
+          runs:
+            type: object
+            additionalProperties: {type: integer, minimum: 2}
+            default: {"4": 1000, "5": 1000, "6": 1000}
+            description: scenes per N (each costs evaluation.n_candidates simulations); a key per N of n_vehicles
+          runs_per_shard:
+            type: integer
+            minimum: 1
+            default: 1000
+            description: scenes per shard file; a scene's content never depends on it
+      set_net:
+        type: object
+        additionalProperties: false
+        required: [hidden_units, loss, bce_weight, learning_rate, weight_decay, epochs, batch_scenes]
+        description: the set network of the selector set_net (safeinit.set_network); threads from training.mlp.torch_threads
+        properties:
+          hidden_units:
+            type: integer
+            minimum: 1
+            default: 32
+            description: width of every hidden layer of set_net (edge, vehicle and readout MLPs)
+          loss:
+            enum: [listwise, pairwise, pointwise]
+            default: listwise
+            description: >-
+              listwise (softmax over a scene's candidates), pairwise (logistic loss on score
+              differences of a scene's successful and failed candidates) or pointwise (binary
+              cross-entropy only)
+          bce_weight:
+            type: number
+            minimum: 0
+            default: 0.5
+            description: weight of the added pointwise binary cross-entropy (> 0 for loss pointwise)
+          learning_rate:
+            $ref: "#/$defs/positive"
+            default: 0.003
+            description: Adam step size of set_net
+          weight_decay:
+            type: number
+            minimum: 0
+            default: 0.0
+            description: Adam weight decay of set_net
+          epochs:
+            type: integer
+            minimum: 1
+            default: 30
+            description: passes over the training scenes
+          batch_scenes:
+            type: integer
+            minimum: 1
+            default: 32
+            description: scenes per mini-batch (all candidates of a scene are in one batch)
       hybrid_base:
-        enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm]
+        enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm, set_net]
         default: interaction_gbm
         description: learned selector whose top k candidates hybrid_k rolls out (must be in selectors.learned)
       hybrid_k:

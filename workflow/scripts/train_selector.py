@@ -14,8 +14,51 @@ from safeinit.selectors import (LEARNED_SELECTORS, fit_selector, make_trained_se
 from safeinit.value_grid import load_value_grid  # noqa: E402
 
 
+def held_out_scenes(w, p, n):
+    """``(train, val)`` scenes of this (setting, N): the split every trained selector shares."""
+    from safeinit.scene_data import read_scenes
+    from safeinit.scene_training import split_scenes, take_scenes
+
+    scenes = read_scenes(snakemake.input.scenes, n)
+    train_idx, val_idx = split_scenes(len(scenes["scene_index"]),
+                                      p.config["training"]["validation_fraction"], p.seed,
+                                      w.setting, n)
+    return take_scenes(scenes, train_idx), take_scenes(scenes, val_idx)
+
+
+def main_set_net(logger):
+    """set_net: the permutation-invariant network trained with its ranking loss on the scenes."""
+    from safeinit.scene_training import fit_set_selector, make_set_selector
+    from safeinit.set_network import SetFeatureParams
+
+    w, p = snakemake.wildcards, snakemake.params
+    n = int(w.n)
+    grid = load_value_grid(snakemake.input.grid, expected={
+        "speed": p.setting["speed"], "danger_radius": p.setting["danger_radius"]})
+    selectors = p.config["selectors"]
+    features = SetFeatureParams.from_config(selectors["interaction"], p.setting["speed"],
+                                            p.setting["danger_radius"])
+    seed = integer_seed(p.seed, STAGE_TRAINING, w.setting, n,
+                        100 + LEARNED_SELECTORS.index(p.selector))
+    selector = make_set_selector(selectors["set_net"], features, grid, seed,
+                                 torch_threads=snakemake.threads)
+    train, val = held_out_scenes(w, p, n)
+    logger.info("training selector set_net for %s N=%d on %d scenes (%s loss), %d held out",
+                w.setting, n, len(train["scene_index"]), selectors["set_net"]["loss"],
+                len(val["scene_index"]))
+    report = fit_set_selector(selector, train, val)
+    report.update(setting=w.setting, n_vehicles=n)
+    save_selector(selector, snakemake.output.model, report, snakemake.output.report)
+    m = report["within_scene"]
+    logger.info("held-out scenes: within-scene AUC %.3f, top-1 success %.3f (random %.3f, oracle "
+                "%.3f); trained in %.1f s", m["within_scene_auc"], m["top1_success"],
+                m["expected_random_success"], m["oracle_success"], report["train_time_s"])
+
+
 def main(logger):
     w, p = snakemake.wildcards, snakemake.params
+    if p.selector == "set_net":
+        return main_set_net(logger)
     n = int(w.n)
     df = read_dataset(snakemake.input.shards, n)
     grid = load_value_grid(snakemake.input.grid, expected={
@@ -34,6 +77,10 @@ def main(logger):
     report = fit_selector(selector, states, goals, df["label"].to_numpy(),
                           p.config["training"]["validation_fraction"], seed)
     report.update(setting=w.setting, n_vehicles=n)
+    if snakemake.input.scenes:  # judged on the held-out scenes that set_net leaves out
+        from safeinit.scene_training import within_scene_report
+
+        report["within_scene"] = within_scene_report(selector, held_out_scenes(w, p, n)[1])
     save_selector(selector, snakemake.output.model, report, snakemake.output.report)
     v = report["validation"]
     logger.info("validation AUC %.3f, accuracy %.3f, Brier %.4f; %d features; trained in %.1f s",
