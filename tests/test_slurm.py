@@ -41,7 +41,8 @@ CONF_MARK = "# written by safeinit tests/test_slurm.py (removed when the test en
 # Rules the profile submits to SLURM; every other rule of the workflow is a localrule.
 REMOTE_RULES = {"value_grid", "data_shard", "train_mlp", "train_logistic", "train_gbm",
                 "evaluate_cell", "protocol_study_part", "three_vehicle_check", "l_sweep_cells",
-                "train_selector_paper_mlp", "train_selector_interaction_gbm", "score_selectors"}
+                "train_selector_paper_mlp", "train_selector_interaction_gbm",
+                "train_selector_set_net", "scene_shard", "score_selectors"}
 LOCAL_RULES = {"all", "mlflow_store", "track_setting", "tables", "report_table",
                "fig_value_grid", "fig_success", "fig_chosen_starts", "fig_snapshots", "fig_roc",
                "protocol_study", "fig_protocol_study", "l_sweep_table"}

@@ -79,7 +79,8 @@ rule score_selectors:
                                "heading_encoding": config["features"]["heading_encoding"]}),
         simulation=lambda w: simulation_params(w.setting),
         confidence=config["evaluation"]["confidence"],
-        code=code_hash(*SELECTOR_CODE, *INTERACTION_CODE, *SIM_CODE, *SCENE_CODE, "selector_tables"),
+        code=code_hash(*SELECTOR_CODE, *INTERACTION_CODE, *SIM_CODE, *SCENE_CODE,
+                       "selector_tables"),
     threads: 1
     conda:
         CONDA_ENV
