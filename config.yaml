@@ -98,15 +98,15 @@ selectors:                      # other choices among the stored candidates (doc
     max_depth: 3
     learning_rate: 0.1
   scenes:                       # scene data: runs drawn as in evaluation, every candidate simulated
-    runs: {"4": 1000, "5": 1000, "6": 1000}   # scenes per N (x evaluation.n_candidates simulations)
+    runs: {"4": 2000, "5": 2000, "6": 2000}   # scenes per N (x evaluation.n_candidates simulations)
     runs_per_shard: 1000
   set_net:                      # permutation-invariant network with a ranking loss (safeinit.set_network)
     hidden_units: 32
-    loss: listwise              # listwise | pairwise | pointwise
-    bce_weight: 0.5             # + this x binary cross-entropy
+    loss: pointwise             # listwise | pairwise | pointwise (best on held-out training scenes)
+    bce_weight: 1.0             # + this x binary cross-entropy
     learning_rate: 0.003
     weight_decay: 0.0
-    epochs: 30
+    epochs: 15
     batch_scenes: 32
   hybrid_base: interaction_gbm  # hybrid_k: top k of this selector, then rollout of those k
   hybrid_k: [2, 3]

@@ -68,7 +68,7 @@ def main() -> None:
     parser.add_argument("--out", required=True)
     parser.add_argument("--scenes", type=int, default=3000)
     parser.add_argument("--epochs", type=int, default=None)
-    parser.add_argument("--variants", nargs="+", default=["listwise"])
+    parser.add_argument("--variants", nargs="*", default=["pointwise"])
     parser.add_argument("--gbm-scenes", action="store_true",
                         help="also interaction_gbm trained pointwise on the scene rows")
     parser.add_argument("--settings", nargs="+", default=["v6_r4", "v5_r5"])

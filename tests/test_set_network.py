@@ -71,7 +71,7 @@ def test_a_scene_without_both_outcomes_gives_zero_loss():
     scores = torch.zeros((1, 3), requires_grad=True)
     valid = torch.ones((1, 3), dtype=torch.bool)
     for f in (listwise_loss, pairwise_loss):
-        assert float(f(scores, torch.ones((1, 3)), valid)) == 0.0
+        assert float(f(scores, torch.ones((1, 3)), valid).detach()) == 0.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -149,7 +149,8 @@ def test_retrain_is_bit_identical_and_file_round_trips(small_value_grid, tmp_pat
         load_set_network(tmp_path / "edited.pt")
 
 
-def test_training_with_the_ranking_loss_learns_a_planted_rule(small_value_grid):
+@pytest.mark.parametrize("loss", ["listwise", "pairwise"])
+def test_training_with_the_ranking_loss_learns_a_planted_rule(small_value_grid, loss):
     """Candidates whose closest pair is farther apart succeed: the trained network ranks the
     successful candidate of held-out scenes first far more often than chance."""
     n, scenes, cand = 3, 120, 4
@@ -160,7 +161,7 @@ def test_training_with_the_ranking_loss_learns_a_planted_rule(small_value_grid):
     y = (gap == gap.max(axis=1, keepdims=True)).reshape(-1).astype(int)  # one success per scene
     groups = np.repeat(np.arange(scenes), cand)
     train = groups < 90
-    model = SetNetworkRanker(hidden_units=16, epochs=40, batch_groups=16, bce_weight=0.0,
+    model = SetNetworkRanker(hidden_units=16, epochs=40, batch_groups=16, bce_weight=0.0, loss=loss,
                              learning_rate=0.01, random_state=2)
     model.fit(X[train], y[train], groups[train])
     s = model.decision_function(X[~train]).reshape(-1, cand)

@@ -470,7 +470,7 @@ properties:
           runs:
             type: object
             additionalProperties: {type: integer, minimum: 2}
-            default: {"4": 1000, "5": 1000, "6": 1000}
+            default: {"4": 2000, "5": 2000, "6": 2000}
             description: scenes per N (each costs evaluation.n_candidates simulations); a key per N of n_vehicles
           runs_per_shard:
             type: integer
@@ -490,7 +490,7 @@ properties:
             description: width of every hidden layer of set_net (edge, vehicle and readout MLPs)
           loss:
             enum: [listwise, pairwise, pointwise]
-            default: listwise
+            default: pointwise
             description: >-
               listwise (softmax over a scene's candidates), pairwise (logistic loss on score
               differences of a scene's successful and failed candidates) or pointwise (binary
@@ -498,7 +498,7 @@ properties:
           bce_weight:
             type: number
             minimum: 0
-            default: 0.5
+            default: 1.0
             description: weight of the added pointwise binary cross-entropy (> 0 for loss pointwise)
           learning_rate:
             $ref: "#/$defs/positive"
@@ -512,7 +512,7 @@ properties:
           epochs:
             type: integer
             minimum: 1
-            default: 30
+            default: 15
             description: passes over the training scenes
           batch_scenes:
             type: integer
