@@ -86,7 +86,7 @@ evaluation:
 protocol_study: null            # expected-random p_s per reading beside the paper's random rows
 
 selectors:                      # other choices among the stored candidates (docs/method.md, "Selectors")
-  learned: [paper_mlp, mlp, logistic, gbm, interaction_gbm]
+  learned: [paper_mlp, mlp, logistic, gbm, interaction_gbm, set_net]
   paper_mlp: {reference: twelve_oclock, heading_encoding: raw, augment: []}   # paper-literal map; network: training.mlp
   interaction:
     meet_radius_factor: 1.5     # meeting: predicted closest approach below 1.5 R_c
@@ -98,6 +98,17 @@ selectors:                      # other choices among the stored candidates (doc
     max_depth: 3
     learning_rate: 0.1
     augment: []                 # symmetry augmentation: [rotate | rotate_exact | mirror] (safeinit.augmentation)
+  scenes:                       # scene data: runs drawn as in evaluation, every candidate simulated
+    runs: {"4": 2000, "5": 2000, "6": 2000}   # scenes per N (x evaluation.n_candidates simulations)
+    runs_per_shard: 1000
+  set_net:                      # permutation-invariant network with a ranking loss (safeinit.set_network)
+    hidden_units: 32
+    loss: pointwise             # listwise | pairwise | pointwise (best on held-out training scenes)
+    bce_weight: 1.0             # + this x binary cross-entropy
+    learning_rate: 0.003
+    weight_decay: 0.0
+    epochs: 15
+    batch_scenes: 32
   hybrid_base: interaction_gbm  # hybrid_k: top k of this selector, then rollout of those k
   hybrid_k: [2, 3]
   timing_runs: 5                # runs per cell re-simulated to time rollout

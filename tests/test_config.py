@@ -64,6 +64,8 @@ BAD = [
      "selectors.learned"),
     ("hybrid base not scored", _set(["selectors", "learned"], ["paper_mlp", "mlp"]),
      "selectors.hybrid_base"),
+    ("no scenes for an N", _set(["selectors", "scenes", "runs"], {"4": 10, "5": 10}),
+     "selectors.scenes.runs"),
 ]
 
 

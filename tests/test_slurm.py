@@ -44,7 +44,8 @@ CONF_MARK = "# written by safeinit tests/test_slurm.py (removed when the test en
 REMOTE_RULES = {"value_grid", "data_shard", "train_mlp", "train_logistic", "train_gbm",
                 "evaluate_cells_N3", "evaluate_cells_N4", "protocol_study_part", "three_vehicle_check",
                 "l_sweep_cells",
-                "train_selector_paper_mlp", "train_selector_interaction_gbm", "score_selectors"}
+                "train_selector_paper_mlp", "train_selector_interaction_gbm",
+                "train_selector_set_net", "scene_shard", "score_selectors"}
 LOCAL_RULES = {"all", "mlflow_store", "track_setting", "tables", "report_table",
                "fig_value_grid", "fig_success", "figures_n",
                "protocol_study", "fig_protocol_study", "l_sweep_table"}

@@ -140,8 +140,8 @@ def _check_consistency(config):
 
 
 def _check_selectors(config):
-    """The selectors section (when on): its model selectors are models trained here, and the
-    hybrid's base is one of the learned selectors scored."""
+    """The selectors section (when on): its model selectors are models trained here, the
+    hybrid's base is one of the learned selectors scored, and every N has its scene count."""
     if config.get("selectors") is None:
         return  # off (null): nothing of it is built
     from .selectors import MODEL_SELECTORS, selector_config
@@ -155,6 +155,10 @@ def _check_selectors(config):
     if selectors["hybrid_base"] not in selectors["learned"]:
         raise ConfigError(f"config key 'selectors.hybrid_base': {selectors['hybrid_base']!r} is "
                           f"not in selectors.learned {selectors['learned']}")
+    no_scenes = [n for n in config["n_vehicles"] if str(n) not in selectors["scenes"]["runs"]]
+    if no_scenes:
+        raise ConfigError(f"config key 'selectors.scenes.runs' has no entry for N = {no_scenes} "
+                          f"(one per n_vehicles)")
 
 
 def _check_seed(seed):
