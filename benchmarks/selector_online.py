@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from safeinit.models import load_model  # noqa: E402
 from safeinit.selector_tables import read_cell, simulation_seconds_per_candidate  # noqa: E402
 from safeinit.selectors import FeatureModelSelector, load_selector, timed_choice  # noqa: E402
+from safeinit.simulator import SimulationParams  # noqa: E402
 from safeinit.specs import SimulationSpec  # noqa: E402
 from safeinit.value_grid import load_value_grid  # noqa: E402
 
@@ -62,7 +63,7 @@ def main() -> None:
                  for _ in range(args.repeats)]
         print(f"  {name:16s} median {1000 * np.median(times):7.2f} ms, fastest "
               f"{1000 * min(times):7.2f} ms per cell")
-    sim = SimulationSpec.from_config(config, args.setting).simulation_params()
+    sim = SimulationParams.from_spec(SimulationSpec.from_config(config, args.setting))
     per = simulation_seconds_per_candidate(cell, grid, sim, timing_runs=10)
     print(f"  simulation {1000 * per:.2f} ms per candidate (one thread): rollout of the cell "
           f"{per * runs * n_cand:.2f} s")

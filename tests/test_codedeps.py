@@ -196,6 +196,6 @@ def test_rules_get_their_own_scripts_closure():
     assert not modules("tables.py") & {"simulator", "models", "hj_solver"}
     assert {"simulator", "controller", "assignment", "dynamics", "scenarios", "datasets"} <= \
         modules("data_shard.py")
-    assert {"online", "models", "simulator", "features"} <= modules("evaluate_cell.py")
+    assert {"online", "models", "simulator", "features"} <= modules("evaluate_cells.py")
     assert {"interaction", "selectors", "selector_tables"} <= modules("score_selectors.py")
-    assert "hj_solver" not in modules("evaluate_cell.py")
+    assert "hj_solver" not in modules("evaluate_cells.py")

@@ -68,10 +68,10 @@ def test_specs_mirror_the_kernel_parameter_objects(config):
     for spec, cls in ((SimulationSpec.from_config(config, "v6_r4"), SimulationParams),
                       (ScenarioSpec.from_config(config), ScenarioParams)):
         assert [f.name for f in dataclasses.fields(spec)] == [f.name for f in dataclasses.fields(cls)]
-    sim = SimulationSpec.from_config(config, "v6_r4").simulation_params()
+    sim = SimulationParams.from_spec(SimulationSpec.from_config(config, "v6_r4"))
     assert sim == SimulationParams.from_config(config, "v6_r4")
     assert (sim.speed, sim.danger_radius, sim.thresholds) == (6.0, 4.0, (1.5,))
-    assert ScenarioSpec.from_config(config).scenario_params() == ScenarioParams.from_config(config)
+    assert ScenarioParams.from_spec(ScenarioSpec.from_config(config)) == ScenarioParams.from_config(config)
     jittered = ScenarioSpec.from_config(config).replace(protocol="jittered")
     assert jittered.for_training().protocol == "region"
 
@@ -91,15 +91,15 @@ def test_stage_configs_are_what_the_package_functions_take(config):
 def test_training_seeds_and_registered_names():
     from safeinit.models import MODEL_KINDS
     from safeinit.seeding import STAGE_TRAINING, integer_seed
-    from safeinit.selectors import LEARNED_SELECTORS
+    from safeinit.selectors import LEARNED_SELECTORS, selector_seed
 
     # the frozen seed keys are the model kinds' positions (the models' bytes depend on them)
     assert list(specs.MODEL_SEED_KEYS) == list(MODEL_KINDS)
     assert specs.training_seed(7, "v6_r4", 3, "gbm") == integer_seed(7, STAGE_TRAINING, "v6_r4", 3, 2)
-    assert specs.selector_seed(7, "v6_r4", 3, "interaction_gbm") == integer_seed(
+    assert selector_seed(7, "v6_r4", 3, "interaction_gbm") == integer_seed(
         7, STAGE_TRAINING, "v6_r4", 3, 100 + LEARNED_SELECTORS.index("interaction_gbm"))
     seeds = {specs.training_seed(7, "v6_r4", 3, k) for k in MODEL_KINDS}
-    seeds |= {specs.selector_seed(7, "v6_r4", 3, s) for s in LEARNED_SELECTORS}
+    seeds |= {selector_seed(7, "v6_r4", 3, s) for s in LEARNED_SELECTORS}
     assert len(seeds) == len(MODEL_KINDS) + len(LEARNED_SELECTORS)
     with pytest.raises(SpecError, match="no training seed for model kind 'svm'"):
         specs.training_seed(7, "v6_r4", 3, "svm")

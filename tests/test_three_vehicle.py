@@ -6,6 +6,7 @@ import pytest
 from scipy.stats import binom
 
 from safeinit.scenarios import ScenarioParams, nominal_starts
+from safeinit.simulator import SimulationParams
 from safeinit.specs import SimulationSpec
 from safeinit.three_vehicle import (COLUMNS, check_setting, clopper_pearson_upper, draw_hard_runs,
                                     initial_min_value, passing_variants)
@@ -54,7 +55,7 @@ def test_variant_overrides_safety_and_dt_only():
     assert merged.thresholds == (1.5, 3.0) and merged.dt == 0.05
     assert merged.objective_order == "keep_first" and merged.t_max == base.t_max
     assert base.dt == 0.1  # the base is not changed
-    assert base.with_variant({"safety": {"prefer_positive_avoider": True}}).simulation_params() \
+    assert SimulationParams.from_spec(base.with_variant({"safety": {"prefer_positive_avoider": True}})) \
         .prefer_positive_avoider is True
 
 

@@ -392,7 +392,8 @@ def load_config(path):
         raise ConfigError(f"{path}: {exc}") from None
 
 
-def canonical(value):
-    """A param value Snakemake compares by ``repr`` in a form independent of dict key order."""
-    return json.loads(json.dumps(value, sort_keys=True))
+# canonical (a param value in a form independent of dict key order) lives in safeinit.specs, which
+# must not import this module (its cross-checks reach the selectors and the scenarios: a rule
+# that reads a spec would otherwise depend on their code, safeinit.codedeps); re-exported here.
+from .specs import canonical  # noqa: E402
 

@@ -13,14 +13,14 @@ function is fixed, so equal generators give equal scenarios.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
 import numpy as np
 
 #: The readings of the evaluation protocol (``scenario.protocol``), see :class:`ScenarioParams`.
 PROTOCOLS = ("region", "jittered", "box_jitter")
-DEFAULT_PROTOCOL = "region"
+from .specs import DEFAULT_PROTOCOL  # re-exported: the protocol's default lives with the specs
 
 # Tolerance (m) for "this goal lies on that start": nominal points sit on a circle of radius
 # >= 10 m with neighbours >= 5 m apart, so anything far below that and far above rounding works.
@@ -83,7 +83,12 @@ class ScenarioParams:
         through :class:`safeinit.specs.ScenarioSpec`."""
         from .specs import ScenarioSpec
 
-        return ScenarioSpec.from_config(config).scenario_params()
+        return cls.from_spec(ScenarioSpec.from_config(config))
+
+    @classmethod
+    def from_spec(cls, spec) -> "ScenarioParams":
+        """The validated parameters of a :class:`safeinit.specs.ScenarioSpec` (same fields)."""
+        return cls(**{f.name: getattr(spec, f.name) for f in fields(spec)})
 
     def nominal_radius(self, n: int) -> float:
         """Radius (m) of the nominal start circle for ``n`` vehicles."""

@@ -195,6 +195,18 @@ def interaction_feature_map(params) -> dict:
     return {"map": "interaction", **{k: float(v) for k, v in params.__dict__.items()}}
 
 
+def selector_seed(seed: int, setting: str, n: int, name: str) -> int:
+    """The integer seed of trained selector ``name`` of (setting, N) (``100 +`` its position in
+    :data:`LEARNED_SELECTORS`)."""
+    from .seeding import STAGE_TRAINING, integer_seed
+    from .specs import SELECTOR_SEED_OFFSET, SpecError
+
+    if name not in LEARNED_SELECTORS:
+        raise SpecError(f"no seed for selector {name!r}: one of {list(LEARNED_SELECTORS)}")
+    return integer_seed(seed, STAGE_TRAINING, setting, int(n),
+                        SELECTOR_SEED_OFFSET + LEARNED_SELECTORS.index(name))
+
+
 def make_trained_selector(name, n, training_config, selectors_config, random_state,
                           interaction_params=None, grid=None) -> FeatureModelSelector:
     """An unfitted selector of :data:`TRAINED_SELECTORS`: ``paper_mlp`` takes its network from

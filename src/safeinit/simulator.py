@@ -110,6 +110,11 @@ class SimulationParams:
         spec = SimulationSpec.from_config(config, setting_name)  # SpecError is a ValueError
         return cls(**{**{f.name: getattr(spec, f.name) for f in fields(spec)}, **overrides})
 
+    @classmethod
+    def from_spec(cls, spec) -> "SimulationParams":
+        """The validated parameters of a :class:`safeinit.specs.SimulationSpec` (same fields)."""
+        return cls(**{f.name: getattr(spec, f.name) for f in fields(spec)})
+
 
 @dataclass
 class SimulationResult:

@@ -12,17 +12,21 @@ The specs import nothing heavy (no numba, no torch): ``common.smk`` builds them 
 validated parameter objects the kernels take; their fields are one to one.
 
 Also here, because scripts decided them before: the training seed of a model or selector
-(:func:`training_seed`, :func:`selector_seed`) and the registered MLflow model name
+(:func:`training_seed`; a selector's: :func:`safeinit.selectors.selector_seed`) and the registered MLflow model name
 (:func:`registered_model_name`).
 """
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
-from .config import canonical
+
+def canonical(value):
+    """A param value Snakemake compares by ``repr`` in a form independent of dict key order."""
+    return json.loads(json.dumps(value, sort_keys=True))
 
 
 class SpecError(ValueError):
@@ -88,6 +92,10 @@ def _number(spec, name, positive=True):
 # ----------------------------------------------------------------------------------------------
 # Value grid
 # ----------------------------------------------------------------------------------------------
+#: the evaluation protocol when ``scenario.protocol`` is absent, and always the training data's
+#: (docs/method.md, "Training data"); safeinit.scenarios re-exports it
+DEFAULT_PROTOCOL = "region"
+
 @dataclass(frozen=True)
 class GridSpec(StageSpec):
     """The value grid of one setting: the pair's parameters and the solver's.
@@ -219,11 +227,9 @@ class SimulationSpec(StageSpec):
         changes.update(safety)
         return replace(self, **changes)
 
-    def simulation_params(self):
-        """The validated :class:`safeinit.simulator.SimulationParams` of this spec."""
-        from .simulator import SimulationParams
-
-        return SimulationParams(**{f.name: getattr(self, f.name) for f in fields(self)})
+    # SimulationParams.from_spec(spec) builds the kernel's parameters: the specs import no
+    # simulation module, so a rule that only reads a spec does not depend on the simulator's code
+    # (safeinit.codedeps follows imports).
 
 
 @dataclass(frozen=True)
@@ -251,8 +257,6 @@ class ScenarioSpec(StageSpec):
     @classmethod
     def from_config(cls, config: Mapping[str, Any]) -> "ScenarioSpec":
         """The scenarios of a validated config (``scenario.protocol`` defaults to ``region``)."""
-        from .scenarios import DEFAULT_PROTOCOL
-
         scenario, candidates = config["scenario"], config["candidates"]
         return cls(base_radius=scenario["base_radius"],
                    radius_per_vehicle=scenario["radius_per_vehicle"],
@@ -264,15 +268,9 @@ class ScenarioSpec(StageSpec):
     def for_training(self) -> "ScenarioSpec":
         """The spec of the training data: region draws whatever the evaluation protocol
         (docs/method.md, "Training data"), so a protocol change reruns no simulation."""
-        from .scenarios import DEFAULT_PROTOCOL
-
         return replace(self, protocol=DEFAULT_PROTOCOL)
 
-    def scenario_params(self):
-        """The validated :class:`safeinit.scenarios.ScenarioParams` of this spec."""
-        from .scenarios import ScenarioParams
-
-        return ScenarioParams(**{f.name: getattr(self, f.name) for f in fields(self)})
+    # ScenarioParams.from_spec(spec) builds the scenario parameters (see SimulationSpec).
 
 
 # ----------------------------------------------------------------------------------------------
@@ -294,16 +292,6 @@ def training_seed(seed: int, setting: str, n: int, kind: str) -> int:
     return integer_seed(seed, STAGE_TRAINING, setting, int(n), MODEL_SEED_KEYS[kind])
 
 
-def selector_seed(seed: int, setting: str, n: int, name: str) -> int:
-    """The integer seed of trained selector ``name`` of (setting, N) (``100 +`` its position in
-    :data:`safeinit.selectors.LEARNED_SELECTORS`)."""
-    from .seeding import STAGE_TRAINING, integer_seed
-    from .selectors import LEARNED_SELECTORS
-
-    if name not in LEARNED_SELECTORS:
-        raise SpecError(f"no seed for selector {name!r}: one of {list(LEARNED_SELECTORS)}")
-    return integer_seed(seed, STAGE_TRAINING, setting, int(n),
-                        SELECTOR_SEED_OFFSET + LEARNED_SELECTORS.index(name))
 
 
 def registered_model_name(setting: str, n: int, kind: str) -> str:

@@ -100,7 +100,7 @@ def check_setting(setting: str, grid, base, check: Mapping[str, Any],
     ``three_vehicle_check`` section (``runs``, ``start_value_above``, ``confidence``,
     ``variants``).
     """
-    from .simulator import simulate
+    from .simulator import SimulationParams, simulate
 
     n_runs = int(check["runs"])
     states, goals = draw_hard_runs(seed, setting, n_runs, scenario_params)
@@ -114,7 +114,7 @@ def check_setting(setting: str, grid, base, check: Mapping[str, Any],
     rows = []
     for name in sorted(check["variants"]):
         variant = check["variants"][name]
-        params = base.with_variant(variant).simulation_params()
+        params = SimulationParams.from_spec(base.with_variant(variant))
         result = simulate(states[eligible], goals[eligible], grid, params, threads=threads)
         violating = int(np.count_nonzero(result.violations))
         arrival = result.arrival_time[result.success]

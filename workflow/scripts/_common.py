@@ -44,12 +44,14 @@ def simulation_setup(snakemake):
     """``(grid, sim, scenario)`` of a rule whose params hold the specs ``grid``, ``simulation``
     (and ``scenario``, safeinit.specs): the setting's value grid checked against its GridSpec,
     the SimulationParams, and the ScenarioParams (None when the rule has no ``scenario``)."""
+    from safeinit.scenarios import ScenarioParams
+    from safeinit.simulator import SimulationParams
     from safeinit.specs import GridSpec, ScenarioSpec, SimulationSpec
     from safeinit.value_grid import load_value_grid
 
     p = snakemake.params
     grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))
-    sim = SimulationSpec.from_params(p.simulation).simulation_params()
-    scenario = (ScenarioSpec.from_params(p.scenario).scenario_params()
+    sim = SimulationParams.from_spec(SimulationSpec.from_params(p.simulation))
+    scenario = (ScenarioParams.from_spec(ScenarioSpec.from_params(p.scenario))
                 if hasattr(p, "scenario") else None)
     return grid, sim, scenario

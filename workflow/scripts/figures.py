@@ -27,11 +27,12 @@ def chosen_starts(w, p, runs, out):
 
 def snapshots(w, p, runs, out):
     from safeinit.showcase import snapshot_showcase
+    from safeinit.simulator import SimulationParams
     from safeinit.specs import GridSpec, SimulationSpec
     from safeinit.value_grid import load_value_grid
 
     grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))
-    sim = SimulationSpec.from_params(p.simulation).simulation_params()
+    sim = SimulationParams.from_spec(SimulationSpec.from_params(p.simulation))
     show = snapshot_showcase(runs, grid, sim)
     title = (f"{setting_label(w.setting, p.simulation)}, N = {w.n}, "
              f"N_fixed = 0: run {show.run} (random choice: {show.outcome})")

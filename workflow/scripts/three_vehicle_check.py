@@ -9,6 +9,7 @@ sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
 from safeinit.evaluation import write_csv_atomic  # noqa: E402
+from safeinit.scenarios import ScenarioParams  # noqa: E402
 from safeinit.specs import GridSpec, ScenarioSpec, SimulationSpec  # noqa: E402
 from safeinit.three_vehicle import COLUMNS, check_setting  # noqa: E402
 from safeinit.value_grid import load_value_grid  # noqa: E402
@@ -16,7 +17,7 @@ from safeinit.value_grid import load_value_grid  # noqa: E402
 
 def main(logger):
     p = snakemake.params
-    scenario = ScenarioSpec.from_params(p.scenario).scenario_params()
+    scenario = ScenarioParams.from_spec(ScenarioSpec.from_params(p.scenario))
     rows = []
     for setting, grid_path in zip(p.settings, snakemake.input.grids):
         grid = load_value_grid(grid_path, expected=GridSpec.from_params(p.grid[setting]))

@@ -9,7 +9,8 @@ from _common import run_logged  # noqa: E402
 from safeinit.datasets import read_dataset, states_and_goals  # noqa: E402
 from safeinit.interaction import InteractionParams  # noqa: E402
 from safeinit.selectors import fit_selector, make_trained_selector, save_selector  # noqa: E402
-from safeinit.specs import GridSpec, selector_seed  # noqa: E402
+from safeinit.selectors import selector_seed  # noqa: E402
+from safeinit.specs import GridSpec  # noqa: E402
 from safeinit.value_grid import load_value_grid  # noqa: E402
 
 
