@@ -160,17 +160,20 @@ import safeinit.datasets, safeinit.simulator, safeinit.online, safeinit.figures,
 import safeinit.protocol_study, safeinit.three_vehicle, safeinit.selectors, safeinit.tracking
 import safeinit.value_grid, safeinit.hj_solver
 no_model = "torch" in sys.modules
-import safeinit.models
-print(tables, no_model, os.environ["ATEN_CPU_CAPABILITY"], "torch" in sys.modules)
+import safeinit.models, safeinit.training
+baselines = "torch" in sys.modules
+import safeinit.torch_mlp
+print(tables, no_model, baselines, os.environ["ATEN_CPU_CAPABILITY"], "torch" in sys.modules)
 """
 
 
 def test_rules_without_a_torch_model_import_no_torch():
     """Start-up: the table modules import neither torch, scipy nor numba, the simulation and
-    figure modules no torch; importing the models loads torch after the kernel pin (_torch_env)."""
+    figure modules no torch, the models and training modules no torch either (the baselines need
+    none); the network's module loads torch, after the kernel pin (_torch_env)."""
     import subprocess
     import sys
 
     out = subprocess.run([sys.executable, "-c", LIGHT_SCRIPT], capture_output=True, text=True,
                          check=True).stdout.split()
-    assert out == ["[]", "False", "default", "True"], out
+    assert out == ["[]", "False", "False", "default", "True"], out
