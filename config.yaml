@@ -93,10 +93,11 @@ selectors:                      # other choices among the stored candidates (doc
     meet_window: 6.0            # ... within 6 s on the goal-directed paths [s]
     heading_horizon: 3.0        # straight path along the start heading [s]
     value_clip: 30.0            # pair values clipped to this [m]
-  interaction_gbm:
-    n_estimators: 300
-    max_depth: 3
-    learning_rate: 0.1
+  interaction_gbm:              # HistGradientBoostingClassifier on the interaction features
+    max_iter: 400
+    learning_rate: 0.03
+    max_leaf_nodes: 15
+    l2_regularization: 0.0
   hybrid_base: interaction_gbm  # hybrid_k: top k of this selector, then rollout of those k
   hybrid_k: [2, 3]
   timing_runs: 5                # runs per cell re-simulated to time rollout

@@ -106,13 +106,31 @@ def test_interaction_features_invariant_to_rotation_by_the_slot_spacing(small_va
     assert not np.allclose(interaction_features(moved, goals, small_value_grid, PARAMS), base)
 
 
+@pytest.mark.parametrize("n", [2, 4, 6])
+def test_interaction_kernel_gives_the_bits_of_the_numpy_formulation(small_value_grid, n):
+    from safeinit.interaction import interaction_features_numpy
+
+    states, goals = _scenes(n, 200, seed=11 + n)
+    states[:5, 0, :2] += 40.0  # some pairs off the grid (V = +inf, clipped)
+    states[5, 1] = states[5, 0]  # coincident vehicles (zero relative velocity)
+    goals[6] = states[6, :, :2]  # at the goal (zero range)
+    fast = interaction_features(states, goals, small_value_grid, PARAMS)
+    np.testing.assert_array_equal(fast, interaction_features_numpy(states, goals,
+                                                                   small_value_grid, PARAMS))
+    bad = states.copy()
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        interaction_features(bad, goals, small_value_grid, PARAMS)
+
+
 def test_interaction_selector_fits_saves_and_loads(small_value_grid, tmp_path):
-    from safeinit.models import GradientBoostingBaseline
+    from safeinit.models import HistGradientBoostingBaseline
 
     states, goals = _scenes(4, 120, seed=5)
     first = interaction_features(states, goals, small_value_grid, PARAMS)[:, 0]
     labels = (first > np.median(first)).astype(int)
-    selector = FeatureModelSelector("interaction_gbm", GradientBoostingBaseline(20, 2, 0.1, 0),
+    selector = FeatureModelSelector("interaction_gbm",
+                                    HistGradientBoostingBaseline(20, 0.1, 7, 0.0, 0),
                                     interaction_feature_map(PARAMS), grid=small_value_grid)
     report = fit_selector(selector, states, goals, labels, 0.25, 0)
     assert report["validation"]["auc"] > 0.9
@@ -121,6 +139,10 @@ def test_interaction_selector_fits_saves_and_loads(small_value_grid, tmp_path):
                            grid=small_value_grid)
     cand = np.stack([states[:20], states[20:40]], axis=1)
     np.testing.assert_array_equal(loaded.score(cand, goals[:20]), selector.score(cand, goals[:20]))
+    # the compiled ensemble scores with the bits of scikit-learn's predict_proba
+    X = loaded.features(cand.reshape(-1, 4, 3), np.repeat(goals[:20], 2, axis=0))
+    assert loaded._compiled is not None
+    np.testing.assert_array_equal(loaded.predict_p1(X), loaded.model.predict_proba(X)[:, 1])
 
 
 def test_ccw_selector_scores_like_the_evaluation():
@@ -194,8 +216,8 @@ def test_cell_file_problems_name_the_file(tmp_path):
 def test_selector_config_fills_defaults_key_by_key():
     from safeinit.selectors import DEFAULTS, selector_config
 
-    out = selector_config({"selectors": {"interaction_gbm": {"n_estimators": 5}, "hybrid_k": [4]}})
-    assert out["interaction_gbm"] == {**DEFAULTS["interaction_gbm"], "n_estimators": 5}
+    out = selector_config({"selectors": {"interaction_gbm": {"max_iter": 5}, "hybrid_k": [4]}})
+    assert out["interaction_gbm"] == {**DEFAULTS["interaction_gbm"], "max_iter": 5}
     assert out["hybrid_k"] == [4] and out["learned"] == DEFAULTS["learned"]
     assert selector_config({}) == DEFAULTS
 

@@ -26,6 +26,12 @@ sums) or on a rotation of the whole scene about the origin (only relative states
 times and angles enter), so the features are invariant under relabelling and under rotation by
 the slot spacing with the goals rotated too (and under every rotation). The length is
 ``6 N (N - 1) / 2 + 6 N + 3``.
+
+:func:`interaction_features` computes them in one numba kernel (``_features_kernel``: one pass
+per scene, the pair values read with :func:`safeinit.value_grid.interpolate`), with the headings'
+``cos``/``sin`` and the goal bearings taken from numpy first, so it returns the same bits as the
+numpy formulation :func:`interaction_features_numpy` (kept as the reference the tests compare
+against).
 """
 
 from __future__ import annotations
@@ -34,8 +40,10 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
+from numba import njit
 
 from .dynamics import relative_states, wrap_angle
+from .value_grid import interpolate
 
 PAIR_COLUMNS = ("min_value", "max_value", "goal_distance", "goal_time", "heading_distance",
                 "heading_time")
@@ -93,9 +101,208 @@ def _closest_approach(p_i, u_i, p_j, u_j, horizon):
     return np.sqrt(np.einsum("...k,...k->...", closest, closest)), t
 
 
+def _check_scene(states, goals):
+    states = np.asarray(states, dtype=float)
+    goals = np.asarray(goals, dtype=float)
+    if states.ndim < 2 or states.shape[-1] != 3:
+        raise ValueError(f"states must have shape [..., N, 3], got {states.shape}")
+    if goals.shape != states.shape[:-1] + (2,):
+        raise ValueError(f"goals must have shape {states.shape[:-1] + (2,)}, got {goals.shape}")
+    n = states.shape[-2]
+    if n < 2:
+        raise ValueError(f"interaction features need N >= 2 vehicles, got {n}")
+    if np.isnan(states).any() or np.isnan(goals).any():
+        raise ValueError("states or goals hold NaN: a NaN position would read as V = +inf "
+                         "(no conflict)")
+    return states, goals
+
+
 def interaction_features(states, goals, grid, params: InteractionParams) -> np.ndarray:
     """Features ``[..., n_interaction_features(N)]`` of scenes ``states[..., N, 3]``,
-    ``goals[..., N, 2]`` (module docstring), with ``V`` from ``grid`` (a ``ValueGrid``)."""
+    ``goals[..., N, 2]`` (module docstring), with ``V`` from ``grid`` (a ``ValueGrid``); the
+    numba kernel, bit-identical to :func:`interaction_features_numpy`."""
+    states, goals = _check_scene(states, goals)
+    n = states.shape[-2]
+    lead = states.shape[:-2]
+    s = np.ascontiguousarray(states.reshape((-1, n, 3)))
+    g = np.ascontiguousarray(goals.reshape((-1, n, 2)))
+    # the transcendental functions in numpy, as the reference computes them (numpy's and
+    # numba's cos/sin/arctan2 may differ in the last bit)
+    cos_th = np.cos(s[..., 2])
+    sin_th = np.sin(s[..., 2])
+    to_goal = g - s[..., :2]
+    bearing = np.arctan2(to_goal[..., 1], to_goal[..., 0])
+    out = np.empty((s.shape[0], n_interaction_features(n)))
+    _features_kernel(s, g, cos_th, sin_th, bearing, grid.table, grid.axes_spec,
+                     float(params.speed), float(params.value_clip),
+                     float(params.meet_radius_factor * params.danger_radius),
+                     float(params.meet_window), float(params.heading_horizon),
+                     float(params.conflict_level), out)
+    return out.reshape(lead + (out.shape[-1],))
+
+
+@njit(cache=True)
+def _wrap(angle):
+    """:func:`safeinit.dynamics.wrap_angle` of one angle (rad), the same float operations."""
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True)
+def _approach(pix, piy, uix, uiy, pjx, pjy, ujx, ujy, horizon):
+    """:func:`_closest_approach` of one pair: ``(distance m, time s)``."""
+    r0x = pjx - pix
+    r0y = pjy - piy
+    wx = ujx - uix
+    wy = ujy - uiy
+    ww = wx * wx + wy * wy
+    if ww > 1e-12:
+        t = -(r0x * wx + r0y * wy) / max(ww, 1e-12)
+    else:
+        t = 0.0
+    t = min(max(t, 0.0), horizon)
+    cx = r0x + wx * t
+    cy = r0y + wy * t
+    return np.sqrt(cx * cx + cy * cy), t
+
+
+@njit(cache=True)
+def _row_less(rows, a, b):
+    """Row ``a`` of ``rows`` before row ``b`` lexicographically (first column the primary key)."""
+    for c in range(rows.shape[1]):
+        if rows[a, c] < rows[b, c]:
+            return True
+        if rows[a, c] > rows[b, c]:
+            return False
+    return False
+
+
+@njit(cache=True)
+def _sort_in_place(x):
+    """Ascending insertion sort of a short 1-D array (the vehicle columns: N <= 12 entries)."""
+    for a in range(1, x.shape[0]):
+        current = x[a]
+        b = a - 1
+        while b >= 0 and x[b] > current:
+            x[b + 1] = x[b]
+            b -= 1
+        x[b + 1] = current
+
+
+@njit(cache=True)
+def _features_kernel(s, g, cos_th, sin_th, bearing, table, axes_spec, v, value_clip, meet_radius,
+                     meet_window, heading_horizon, conflict_level, out):
+    """Fill ``out[M, F]`` with the features of scenes ``s[M, N, 3]``, ``g[M, N, 2]``."""
+    m, n = s.shape[0], s.shape[1]
+    n_pairs = n * (n - 1) // 2
+    values = np.empty((n, n))
+    pair = np.empty((n_pairs, 6))
+    order = np.empty(n_pairs, dtype=np.int64)
+    goal_vel = np.empty((n, 2))
+    head_vel = np.empty((n, 2))
+    arrival = np.empty(n)
+    goal_range = np.empty(n)
+    vehicle = np.empty((6, n))
+    goal_meets = np.empty(n)
+    head_meets = np.empty(n)
+    for k in range(m):
+        for i in range(n):
+            for j in range(n):
+                if i == j:
+                    values[i, j] = np.inf
+                    continue
+                dx = s[k, j, 0] - s[k, i, 0]
+                dy = s[k, j, 1] - s[k, i, 1]
+                c = cos_th[k, i]
+                sn = sin_th[k, i]
+                val = interpolate(table, axes_spec, c * dx + sn * dy, -sn * dx + c * dy,
+                                  _wrap(s[k, j, 2] - s[k, i, 2]))[0]
+                if not np.isfinite(val):
+                    val = value_clip
+                values[i, j] = min(val, value_clip)
+        for i in range(n):
+            tx = g[k, i, 0] - s[k, i, 0]
+            ty = g[k, i, 1] - s[k, i, 1]
+            rng = np.sqrt(tx * tx + ty * ty)
+            goal_range[i] = rng
+            d = max(rng, 1e-12)
+            goal_vel[i, 0] = v * (tx / d)
+            goal_vel[i, 1] = v * (ty / d)
+            arrival[i] = rng / v
+            head_vel[i, 0] = v * cos_th[k, i]
+            head_vel[i, 1] = v * sin_th[k, i]
+            goal_meets[i] = 0.0
+            head_meets[i] = 0.0
+        p = 0
+        conflict = 0
+        goal_pairs = 0
+        head_pairs = 0
+        for i in range(n):
+            for j in range(i + 1, n):
+                gd, gt = _approach(s[k, i, 0], s[k, i, 1], goal_vel[i, 0], goal_vel[i, 1],
+                                   s[k, j, 0], s[k, j, 1], goal_vel[j, 0], goal_vel[j, 1],
+                                   min(arrival[i], arrival[j]))
+                hd, ht = _approach(s[k, i, 0], s[k, i, 1], head_vel[i, 0], head_vel[i, 1],
+                                   s[k, j, 0], s[k, j, 1], head_vel[j, 0], head_vel[j, 1],
+                                   heading_horizon)
+                vij, vji = values[i, j], values[j, i]
+                pair[p, 0] = min(vij, vji)
+                pair[p, 1] = max(vij, vji)
+                pair[p, 2] = gd
+                pair[p, 3] = gt
+                pair[p, 4] = hd
+                pair[p, 5] = ht
+                if gd < meet_radius and gt <= meet_window:
+                    goal_meets[i] += 1.0
+                    goal_meets[j] += 1.0
+                    goal_pairs += 1
+                if hd < meet_radius:
+                    head_meets[i] += 1.0
+                    head_meets[j] += 1.0
+                    head_pairs += 1
+                if pair[p, 0] <= conflict_level:
+                    conflict += 1
+                p += 1
+        # stable insertion sort of the pair rows (lexicographic), by index
+        for a in range(n_pairs):
+            order[a] = a
+        for a in range(1, n_pairs):
+            current = order[a]
+            b = a - 1
+            while b >= 0 and _row_less(pair, current, order[b]):
+                order[b + 1] = order[b]
+                b -= 1
+            order[b + 1] = current
+        for i in range(n):
+            min_first = np.inf
+            min_second = np.inf
+            for j in range(n):
+                if values[i, j] < min_first:
+                    min_first = values[i, j]
+                if values[j, i] < min_second:
+                    min_second = values[j, i]
+            vehicle[0, i] = goal_meets[i]
+            vehicle[1, i] = head_meets[i]
+            vehicle[2, i] = min_first
+            vehicle[3, i] = min_second
+            vehicle[4, i] = goal_range[i]
+            vehicle[5, i] = abs(_wrap(bearing[k, i] - s[k, i, 2]))
+        col = 0
+        for a in range(n_pairs):
+            for c in range(6):
+                out[k, col] = pair[order[a], c]
+                col += 1
+        for c in range(6):
+            _sort_in_place(vehicle[c])
+            for i in range(n):
+                out[k, col] = vehicle[c, i]
+                col += 1
+        out[k, col] = conflict
+        out[k, col + 1] = goal_pairs
+        out[k, col + 2] = head_pairs
+
+
+def interaction_features_numpy(states, goals, grid, params: InteractionParams) -> np.ndarray:
+    """The numpy formulation of :func:`interaction_features` (the reference of its kernel)."""
     states = np.asarray(states, dtype=float)
     goals = np.asarray(goals, dtype=float)
     if states.ndim < 2 or states.shape[-1] != 3:

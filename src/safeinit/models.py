@@ -45,13 +45,15 @@ from ._torch_env import check_torch_kernels
 from .io import DataFileError, atomic_path, sha256_arrays, sha256_bytes
 
 MODEL_KINDS = ("mlp", "logistic", "gbm")
-MODEL_FILE_SUFFIXES = {"mlp": ".pt", "logistic": ".skops", "gbm": ".skops"}
+MODEL_FILE_SUFFIXES = {"mlp": ".pt", "logistic": ".skops", "gbm": ".skops", "hgb": ".skops"}
 MLP_FILE_FORMAT = "safeinit-mlp/2"        # /2: with checksum_sha256 (/1 had none)
 SKLEARN_FILE_FORMAT = "safeinit-sklearn/2"  # /2: with the checksum in the zip comment
 SKOPS_CHECKSUM_PREFIX = b"safeinit-sha256:"
 # Types outside skops' default trusted set that our baselines contain (the tree of a boosting
 # stage). Anything else in a .skops file is refused.
-SKOPS_TRUSTED_TYPES = ("sklearn.tree._tree.Tree",)
+SKOPS_TRUSTED_TYPES = ("sklearn.tree._tree.Tree",
+                       # a tree of HistGradientBoostingClassifier (the selector interaction_gbm)
+                       "sklearn.ensemble._hist_gradient_boosting.predictor.TreePredictor")
 _PROBABILITY_CLIP = 1e-15
 
 
@@ -415,7 +417,40 @@ class GradientBoostingBaseline(_SklearnBaseline):
                                           random_state=self.random_state)
 
 
-_BASELINE_CLASSES = {"logistic": LogisticBaseline, "gbm": GradientBoostingBaseline}
+class HistGradientBoostingBaseline(_SklearnBaseline):
+    """scikit-learn ``HistGradientBoostingClassifier`` (log-loss, binned features, leaf-limited
+    trees, no early stopping: every iteration is kept). The model of the selector
+    ``interaction_gbm`` (``selectors.interaction_gbm``), not one of ``training.models``."""
+
+    kind = "hgb"
+
+    def __init__(self, max_iter: int = 200, learning_rate: float = 0.05,
+                 max_leaf_nodes: int = 31, l2_regularization: float = 0.0,
+                 random_state: int = 0):
+        super().__init__(random_state)
+        self.max_iter = int(max_iter)
+        self.learning_rate = float(learning_rate)
+        self.max_leaf_nodes = int(max_leaf_nodes)
+        self.l2_regularization = float(l2_regularization)
+
+    def params(self) -> dict[str, Any]:
+        return {"kind": self.kind, "max_iter": self.max_iter,
+                "learning_rate": self.learning_rate, "max_leaf_nodes": self.max_leaf_nodes,
+                "l2_regularization": self.l2_regularization, "random_state": self.random_state}
+
+    def make_estimator(self):
+        from sklearn.ensemble import HistGradientBoostingClassifier
+
+        return HistGradientBoostingClassifier(max_iter=self.max_iter,
+                                              learning_rate=self.learning_rate,
+                                              max_leaf_nodes=self.max_leaf_nodes,
+                                              l2_regularization=self.l2_regularization,
+                                              early_stopping=False,
+                                              random_state=self.random_state)
+
+
+_BASELINE_CLASSES = {"logistic": LogisticBaseline, "gbm": GradientBoostingBaseline,
+                     "hgb": HistGradientBoostingBaseline}
 
 
 def make_model(kind: str, n_vehicles: int, training_config: Mapping[str, Any], random_state: int):

@@ -14,8 +14,10 @@ Learned selectors (config ``selectors.learned``):
 - ``mlp``, ``logistic``, ``gbm``: the models of ``training.models`` on the configured feature map
   (the seam-free ``midway`` + ``cos_sin`` by default), the very files the rules ``train_<model>``
   write: nothing is retrained;
-- ``interaction_gbm``: gradient boosting (``selectors.interaction_gbm``) on the interaction
-  features of :mod:`safeinit.interaction`, trained here.
+- ``interaction_gbm``: histogram gradient boosting (``selectors.interaction_gbm``,
+  ``safeinit.models.HistGradientBoostingBaseline``) on the interaction features of
+  :mod:`safeinit.interaction`, trained here; scored online by the compiled ensemble of
+  :mod:`safeinit.tree_scoring` (bit-identical to scikit-learn's ``predict_proba``).
 
 Reference selectors that need the outcomes (``rollout``, ``hybrid_k``) are not scorers: they
 are choices computed from the stored outcomes in :mod:`safeinit.selector_tables`.
@@ -46,7 +48,8 @@ DEFAULTS = {
     "paper_mlp": {"reference": "twelve_oclock", "heading_encoding": "raw"},
     "interaction": {"meet_radius_factor": 1.5, "meet_window": 6.0, "heading_horizon": 3.0,
                     "value_clip": 30.0},
-    "interaction_gbm": {"n_estimators": 300, "max_depth": 3, "learning_rate": 0.1},
+    "interaction_gbm": {"max_iter": 400, "learning_rate": 0.03, "max_leaf_nodes": 15,
+                        "l2_regularization": 0.0},
     "hybrid_base": "interaction_gbm",
     "hybrid_k": [2, 3],
     "timing_runs": 5,
@@ -94,6 +97,26 @@ class FeatureModelSelector:
             fields = {k: v for k, v in self.feature_map.items() if k != "map"}
             self._interaction = InteractionParams(**fields)
         self.grid = grid
+        self.compile()
+
+    def compile(self) -> None:
+        """Compile a fitted histogram-boosting model for online scoring (:mod:`safeinit.tree_scoring`);
+        called on construction and after fitting."""
+        self._compiled = None
+        if getattr(self.model, "kind", None) == "hgb" and \
+                getattr(self.model, "estimator_", None) is not None:
+            from .tree_scoring import compile_ensemble
+
+            self._compiled = compile_ensemble(self.model.estimator_)
+
+    def predict_p1(self, X) -> np.ndarray:
+        """Predicted success probability of feature rows ``X[n, d]`` (a histogram-boosting
+        model through its compiled ensemble, the same bits as its ``predict_proba``)."""
+        if self._compiled is not None:
+            from .tree_scoring import predict_p1
+
+            return predict_p1(self._compiled, X)
+        return self.model.predict_proba(X)[:, 1]
 
     def features(self, states, goals) -> np.ndarray:
         """Feature matrix of scenes ``states[..., N, 3]``, ``goals[..., N, 2]``."""
@@ -113,7 +136,7 @@ class FeatureModelSelector:
         rep_goals = np.broadcast_to(np.asarray(goals, dtype=float)[:, None],
                                     (runs, n_cand, n, 2))
         X = self.features(candidates.reshape(-1, n, 3), rep_goals.reshape(-1, n, 2))
-        return self.model.predict_proba(X)[:, 1].reshape(runs, n_cand)
+        return self.predict_p1(X).reshape(runs, n_cand)
 
 
 class ConstantSelector:
@@ -176,9 +199,9 @@ def interaction_feature_map(params) -> dict:
 def make_trained_selector(name, n, training_config, selectors_config, random_state,
                           interaction_params=None, grid=None) -> FeatureModelSelector:
     """An unfitted selector of :data:`TRAINED_SELECTORS`: ``paper_mlp`` takes its network from
-    ``training.mlp`` (width per N), ``interaction_gbm`` its trees from
+    ``training.mlp`` (width per N), ``interaction_gbm`` its histogram-boosting trees from
     ``selectors.interaction_gbm``."""
-    from .models import GradientBoostingBaseline, MLPClassifier
+    from .models import HistGradientBoostingBaseline, MLPClassifier
 
     if name == "paper_mlp":
         mlp = training_config["mlp"]
@@ -192,10 +215,11 @@ def make_trained_selector(name, n, training_config, selectors_config, random_sta
         return FeatureModelSelector(name, model, paper_feature_map(selectors_config["paper_mlp"]))
     if name == "interaction_gbm":
         gbm = selectors_config["interaction_gbm"]
-        model = GradientBoostingBaseline(n_estimators=int(gbm["n_estimators"]),
-                                         max_depth=int(gbm["max_depth"]),
-                                         learning_rate=float(gbm["learning_rate"]),
-                                         random_state=random_state)
+        model = HistGradientBoostingBaseline(max_iter=int(gbm["max_iter"]),
+                                             learning_rate=float(gbm["learning_rate"]),
+                                             max_leaf_nodes=int(gbm["max_leaf_nodes"]),
+                                             l2_regularization=float(gbm["l2_regularization"]),
+                                             random_state=random_state)
         return FeatureModelSelector(name, model, interaction_feature_map(interaction_params),
                                     grid=grid)
     raise ValueError(f"selector {name!r} is not trained here; trained selectors are "
@@ -216,7 +240,8 @@ def fit_selector(selector: FeatureModelSelector, states, goals, labels, validati
     started = time.perf_counter()
     selector.model.fit(X[train_idx], y[train_idx], X[val_idx], y[val_idx])
     train_time = time.perf_counter() - started
-    p_val = selector.model.predict_proba(X[val_idx])[:, 1]
+    selector.compile()
+    p_val = selector.predict_p1(X[val_idx])
     return {"selector": selector.name, "feature_map": selector.feature_map,
             "n_features": int(X.shape[1]), "random_state": int(random_state),
             "validation": classification_metrics(y[val_idx], p_val),
@@ -245,3 +270,40 @@ def load_selector(name, model_path, feature_map=None, report_path=None, grid=Non
     from .models import load_model
 
     return FeatureModelSelector(name, load_model(Path(model_path)), feature_map, grid=grid)
+
+
+# --------------------------------------------------------------------------------------------
+# registry: feature names and descriptions of a trained selector's registered model
+# --------------------------------------------------------------------------------------------
+def selector_feature_names(feature_map: Mapping[str, Any], n: int) -> list[str]:
+    """Column names of a selector's model input: :func:`safeinit.features.feature_names` of a
+    ``ccw`` map, :func:`safeinit.interaction.interaction_feature_names` of an ``interaction``
+    map (the registered model's signature)."""
+    if feature_map.get("map") == "ccw":
+        from .features import feature_names
+
+        return feature_names(n, feature_map["heading_encoding"])
+    if feature_map.get("map") == "interaction":
+        from .interaction import interaction_feature_names
+
+        return interaction_feature_names(n)
+    raise ValueError(f"unknown feature map {feature_map.get('map')!r}")
+
+
+def selector_model_description(name: str, feature_map: Mapping[str, Any], setting: str,
+                               setting_values: Mapping[str, Any], n: int, n_features: int,
+                               dataset: Mapping[str, Any]) -> str:
+    """The registered selector model's description: what it scores, its features, data size, and
+    how to call it online (``safeinit.choose``)."""
+    if feature_map.get("map") == "ccw":
+        inputs = (f"the paper's feature map (reference {feature_map['reference']}, heading "
+                  f"encoding {feature_map['heading_encoding']}, vehicles in counter-clockwise order)")
+    else:
+        inputs = ("the interaction features of safeinit.interaction (pair values, closest "
+                  "approaches, predicted meetings; invariant to relabelling and rotation)")
+    return (f"safeinit selector {name} for setting {setting} (speed {setting_values['speed']} m/s, "
+            f"danger radius {setting_values['danger_radius']} m), N = {n} vehicles: predicted "
+            f"success probability of a candidate start set from {n_features} features, {inputs}. "
+            f"Trained on {dataset.get('train_size', '?')} of {dataset.get('size', '?')} simulated "
+            f"runs. Choose starts online with `python -m safeinit.choose --model <this name>` "
+            "(safeinit.online_api.choose_starts); stored as its safe weights file, no pickle.")

@@ -439,23 +439,30 @@ properties:
       interaction_gbm:
         type: object
         additionalProperties: false
-        required: [n_estimators, max_depth, learning_rate]
-        description: gradient boosting of the selector interaction_gbm
+        required: [max_iter, learning_rate, max_leaf_nodes, l2_regularization]
+        description: >-
+          histogram gradient boosting (scikit-learn HistGradientBoostingClassifier, no early
+          stopping) of the selector interaction_gbm
         properties:
-          n_estimators:
+          max_iter:
             type: integer
             minimum: 1
-            default: 300
-            description: number of trees of interaction_gbm
-          max_depth:
-            type: integer
-            minimum: 1
-            default: 3
-            description: depth of each tree of interaction_gbm
+            default: 400
+            description: number of boosting iterations (trees) of interaction_gbm
           learning_rate:
             $ref: "#/$defs/positive"
-            default: 0.1
+            default: 0.03
             description: shrinkage of interaction_gbm
+          max_leaf_nodes:
+            type: integer
+            minimum: 2
+            default: 15
+            description: leaves per tree of interaction_gbm
+          l2_regularization:
+            type: number
+            minimum: 0
+            default: 0.0
+            description: L2 penalty on the leaf values of interaction_gbm
       hybrid_base:
         enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm]
         default: interaction_gbm

@@ -1,0 +1,96 @@
+"""Fast online scoring of a fitted ``HistGradientBoostingClassifier`` (the selector ``interaction_gbm``).
+
+scikit-learn predicts a histogram-boosting ensemble tree by tree from Python (one compiled call
+and one OpenMP region per tree: about 40 us per tree and call, so 200 trees cost ~8 ms for a cell of
+2000 candidates). :func:`compile_ensemble` copies the trees' node arrays once into flat arrays and
+:func:`predict_p1` walks all trees of all rows in one numba kernel with exactly scikit-learn's
+arithmetic: the raw score starts at the baseline and adds each tree's leaf value in tree order
+(a NaN feature goes to the side ``missing_go_to_left`` says, otherwise left when ``x <=
+num_threshold``), then ``p = expit(raw)`` (``scipy.special.expit``, as scikit-learn's binomial
+loss). The probabilities are therefore bit-identical to ``predict_proba(X)[:, 1]``
+(``tests/test_online_api.py::test_compiled_ensemble_is_bit_identical_to_scikit_learn``).
+Numerical splits only (the selector's features are all numerical): a categorical split is refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@dataclass(frozen=True)
+class CompiledEnsemble:
+    """Flat node arrays of every tree: tree ``t`` owns nodes ``offsets[t]:offsets[t + 1]``
+    (child indices relative to the tree), plus the baseline raw score and the input width."""
+
+    feature: np.ndarray      # int64[nodes]
+    threshold: np.ndarray    # float64[nodes]
+    left: np.ndarray         # int64[nodes]
+    right: np.ndarray        # int64[nodes]
+    missing_left: np.ndarray  # bool[nodes]
+    is_leaf: np.ndarray      # bool[nodes]
+    value: np.ndarray        # float64[nodes]
+    offsets: np.ndarray      # int64[trees + 1]
+    baseline: float
+    n_features: int
+
+
+def compile_ensemble(estimator) -> CompiledEnsemble:
+    """Flatten a fitted binary ``HistGradientBoostingClassifier``'s trees."""
+    predictors = [tree for iteration in estimator._predictors for tree in iteration]
+    if getattr(estimator, "n_trees_per_iteration_", 1) != 1:
+        raise ValueError("only a binary classifier (one tree per iteration) can be compiled")
+    nodes = [p.nodes for p in predictors]
+    if any(bool(n["is_categorical"].any()) for n in nodes):
+        raise ValueError("categorical splits are not supported by the compiled ensemble")
+    sizes = np.array([len(n) for n in nodes], dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    allnodes = np.concatenate(nodes) if nodes else np.zeros(0, dtype=np.float64)
+    baseline = np.asarray(estimator._baseline_prediction, dtype=np.float64).reshape(-1)
+    return CompiledEnsemble(
+        feature=np.ascontiguousarray(allnodes["feature_idx"], dtype=np.int64),
+        threshold=np.ascontiguousarray(allnodes["num_threshold"], dtype=np.float64),
+        left=np.ascontiguousarray(allnodes["left"], dtype=np.int64),
+        right=np.ascontiguousarray(allnodes["right"], dtype=np.int64),
+        missing_left=np.ascontiguousarray(allnodes["missing_go_to_left"], dtype=np.bool_),
+        is_leaf=np.ascontiguousarray(allnodes["is_leaf"], dtype=np.bool_),
+        value=np.ascontiguousarray(allnodes["value"], dtype=np.float64),
+        offsets=offsets, baseline=float(baseline[0]),
+        n_features=int(estimator.n_features_in_))
+
+
+@njit(cache=True)
+def _raw_scores(X, feature, threshold, left, right, missing_left, is_leaf, value, offsets,
+                baseline, out):
+    n_trees = offsets.shape[0] - 1
+    for r in range(X.shape[0]):
+        out[r] = 0.0
+        out[r] += baseline
+    for t in range(n_trees):
+        base = offsets[t]
+        for r in range(X.shape[0]):
+            k = base
+            while not is_leaf[k]:
+                x = X[r, feature[k]]
+                if np.isnan(x):
+                    go_left = missing_left[k]
+                else:
+                    go_left = x <= threshold[k]
+                k = base + (left[k] if go_left else right[k])
+            out[r] += value[k]
+
+
+def predict_p1(ensemble: CompiledEnsemble, X) -> np.ndarray:
+    """Predicted probability of class 1, ``p[n]``, of feature rows ``X[n, d]``."""
+    from scipy.special import expit
+
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    if X.ndim != 2 or X.shape[1] != ensemble.n_features:
+        raise ValueError(f"X must have shape [n, {ensemble.n_features}], got {X.shape}")
+    raw = np.empty(X.shape[0])
+    e = ensemble
+    _raw_scores(X, e.feature, e.threshold, e.left, e.right, e.missing_left, e.is_leaf, e.value,
+                e.offsets, e.baseline, raw)
+    return expit(raw)
