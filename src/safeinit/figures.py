@@ -221,6 +221,43 @@ def success_by_cell(long_df, path, title):
     _save(fig, path)
 
 
+SELECTOR_MARKERS = "osD^vP*Xh<>"
+
+
+def selector_closure(tables, path, title="Share of the expected-random -> oracle gap closed per cell"):
+    """One panel per setting (``tables``: ``{setting: tables/<setting>_selectors.csv as a
+    DataFrame}``): x the cells (N, N_fixed), y the share of the gap closed (``gap_closed``; 0 =
+    expected random, 1 = oracle), one line per selector in table order. Cells with no gap (NaN)
+    leave a hole in the line."""
+    settings = list(tables)
+    fig, axes = plt.subplots(1, len(settings), figsize=(6.5 * len(settings), 4.6), sharey=True,
+                             squeeze=False)
+    for ax, setting in zip(axes[0], settings):
+        df = tables[setting]
+        cells = df[df["n_vehicles"].astype(str) != "all"].copy()
+        cells["_n"] = cells["n_vehicles"].astype(int)
+        cells["_f"] = cells["n_fixed"].astype(int)
+        order = cells[["_n", "_f"]].drop_duplicates().sort_values(["_n", "_f"])
+        keys = list(zip(order["_n"], order["_f"]))
+        x = np.arange(len(keys))
+        for k, (name, group) in enumerate(cells.groupby("selector", sort=False)):
+            y = group.set_index(["_n", "_f"])["gap_closed"].reindex(keys).to_numpy(dtype=float)
+            ax.plot(x, y, marker=SELECTOR_MARKERS[k % len(SELECTOR_MARKERS)], markersize=4,
+                    color=COLORS[k % len(COLORS)], lw=1.3, label=name)
+        ax.axhline(0.0, color="0.5", lw=0.8, linestyle=":")
+        ax.axhline(1.0, color="0.5", lw=0.8, linestyle=":")
+        ax.set_xticks(x, [f"N={n}\nfix {f}" for n, f in keys], fontsize=7)
+        ax.set_xlabel("cell: number of vehicles N, fixed vehicles N_fixed")
+        ax.set_title(setting)
+    axes[0][0].set_ylabel("share of the gap closed (0 random, 1 oracle)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 9), fontsize=8,
+               bbox_to_anchor=(0.5, -0.04))
+    fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    _save(fig, path)
+
+
 def showcase_runs(runs, count, random_failure="violation"):
     """Indices of the evaluation runs worth drawing, best first, ``count`` of them at most.
 

@@ -616,13 +616,16 @@ def log_evaluation_run(tracking_uri: str, experiment: str, run_name: str, key: s
                        metrics: Mapping[str, Any], artifacts: Mapping[str, Iterable] | None = None,
                        model_name: str | None = None, model_version: int | None = None,
                        params: Mapping[str, Any] | None = None,
-                       tags: Mapping[str, Any] | None = None) -> dict:
+                       tags: Mapping[str, Any] | None = None,
+                       series: Mapping[str, Iterable] | None = None) -> dict:
     """Record one evaluation job, at most once per ``key`` (see ``log_training_run``).
 
     metrics: nested dict, flattened to keys such as ``fixed2.learned_p_s``; non-numeric and
     infinite entries are skipped, NaN is kept. artifacts: ``{folder: [files]}`` (tables,
     figures). model_name / model_version: the registered model that chose the candidates,
     recorded as tags ``safeinit.model_name``, ``safeinit.model_version`` and param ``model_uri``.
+    series: ``{metric: [value per step]}``, logged as step metrics (step 0, 1, ...; non-finite
+    values skipped), e.g. the share of the gap closed per cell, which the UI charts as a line.
     Returns ``{"run_id", "experiment_id", "reused"}``.
     """
     import mlflow
@@ -641,9 +644,80 @@ def log_evaluation_run(tracking_uri: str, experiment: str, run_name: str, key: s
             all_params["model_uri"] = f"models:/{model_name}/{int(model_version)}"
     cell_metrics = [_metric(k, v) for k, v in flatten(metrics).items()
                     if _is_number(v) and not math.isinf(float(v))]
+    stamp = int(time.time() * 1000)
+    for name, values in dict(series or {}).items():
+        cell_metrics += [_metric(name, v, step, stamp) for step, v in enumerate(values)
+                         if _is_number(v) and math.isfinite(float(v))]
     with mlflow.start_run(experiment_id=experiment_id, run_name=run_name,
                           tags={k: str(v) for k, v in all_tags.items()}) as run:
         _log_batched(client, run.info.run_id, params=all_params, metrics=cell_metrics)
         _log_artifacts(client, run.info.run_id, artifacts or {})
     run_id = _keep_one_finished(client, experiment_id, key, run.info.run_id)
     return {"run_id": run_id, "experiment_id": experiment_id, "reused": False}
+
+
+# --------------------------------------------------------------------------------------------
+# Selectors: one evaluation run per (setting, selector)
+# --------------------------------------------------------------------------------------------
+
+#: the metrics every selector's evaluation run carries, pooled over the setting's cells and per
+#: cell (``N<n>.fixed<f>.<metric>``), so that the UI's compare view lines the selectors up
+SELECTOR_METRICS = ("p_s", "p_s_low", "p_s_high", "violations_per_run", "gap_closed",
+                    "expected_random_p_s", "oracle_p_s", "mcnemar_b", "mcnemar_c", "mcnemar_p",
+                    "online_time_ms")
+#: step metrics of a selector's evaluation run: one value per cell (step = the cell's index in
+#: the (N, N_fixed) order of ``cells``)
+SELECTOR_SERIES = ("gap_closed", "p_s")
+
+
+def selector_evaluation_metrics(table, timing, selector: str) -> tuple[dict, dict, list[str]]:
+    """``(metrics, series, cells)`` of one selector from ``tables/<setting>_selectors.csv``
+    (``table``, a DataFrame) and its online timing CSV (``timing``).
+
+    ``metrics``: the pooled row's :data:`SELECTOR_METRICS` (``gap_closed`` the mean over the cells,
+    McNemar against ``paper_mlp`` on the summed discordant counts; ``online_time_ms`` the mean
+    online time per cell, ms: measured for learned selectors, estimated for ``rollout`` and
+    ``hybrid_k``) and the same names per cell under ``N<n>.fixed<f>``; entries missing from the
+    table (no ``paper_mlp``, so no McNemar) are left out. ``series``: ``{"cell.<metric>": [value
+    per cell]}`` for :data:`SELECTOR_SERIES`. ``cells``: the cells' labels ``N<n>.fixed<f>`` in
+    step order."""
+    mine = table[table["selector"] == selector]
+    if mine.empty:
+        raise ValueError(f"selector {selector!r} has no rows in the selectors table")
+    pooled = mine[mine["n_vehicles"].astype(str) == "all"]
+    cells = mine[mine["n_vehicles"].astype(str) != "all"].copy()
+    cells["_n"] = cells["n_vehicles"].astype(int)
+    cells["_f"] = cells["n_fixed"].astype(int)
+    cells = cells.sort_values(["_n", "_f"])
+    times = timing[timing["selector"] == selector].copy()
+    times["online_time_ms"] = 1000.0 * times["online_time_s"].astype(float)
+    times = {(int(r.n_vehicles), int(r.n_fixed)): float(r.online_time_ms)
+             for r in times.itertuples()}
+
+    def pick(row, extra=None):
+        out = {k: float(row[k]) for k in SELECTOR_METRICS
+               if k in row.index and _is_number(row[k]) and not _is_missing(row[k])}
+        if extra is not None:
+            out["online_time_ms"] = extra
+        return out
+
+    metrics = {}
+    if len(pooled):
+        metrics.update(pick(pooled.iloc[0], float(np.mean(list(times.values())))
+                            if times else None))
+    labels = []
+    series = {f"cell.{k}": [] for k in SELECTOR_SERIES}
+    for _, row in cells.iterrows():
+        label = f"N{row['_n']}.fixed{row['_f']}"
+        labels.append(label)
+        metrics[label] = pick(row, times.get((row["_n"], row["_f"])))
+        for k in SELECTOR_SERIES:
+            series[f"cell.{k}"].append(float(row[k]))
+    return metrics, series, labels
+
+
+def _is_missing(value) -> bool:
+    try:
+        return bool(np.isnan(value))
+    except TypeError:
+        return value is None

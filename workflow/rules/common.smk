@@ -204,7 +204,8 @@ def score_selectors_inputs(wildcards):
 
 
 def selector_targets():
-    return [f"{OUT}/tables/{s}_selectors.csv" for s in SETTINGS]
+    return [f"{OUT}/tables/{s}_selectors.csv" for s in SETTINGS] + [
+        f"{OUT}/figures/selector_closure.png"]
 
 
 def selector_params(name, n):

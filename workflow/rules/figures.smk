@@ -13,6 +13,7 @@ localrules:
     fig_chosen_starts,
     fig_snapshots,
     fig_roc,
+    fig_selector_closure,
 
 
 rule report_table:
@@ -124,6 +125,25 @@ rule fig_roc:
     benchmark:
         f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}/roc.tsv"
     params:
+        code=code_hash("figures"),
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/figures.py"
+
+
+rule fig_selector_closure:
+    input:
+        tables=[f"{OUT}/tables/{s}_selectors.csv" for s in SETTINGS],
+    output:
+        report(f"{OUT}/figures/selector_closure.png", caption="../report/selector_closure.rst",
+               category="Selectors"),
+    log:
+        f"{OUT}/logs/figures/selector_closure.log",
+    benchmark:
+        f"{OUT}/benchmarks/figures/selector_closure.tsv"
+    params:
+        settings=list(SETTINGS),
         code=code_hash("figures"),
     conda:
         CONDA_ENV

@@ -4,6 +4,22 @@
 # rerun finds the runs it logged before by their key (tracking.run_key) and adds none.
 
 TRACKED_MODELS = tuple(config["training"]["models"])
+# selectors trained by train_selector_* (the others are the models above) and every selector's
+# evaluation over the setting's cells (rows of tables/<setting>_selectors.csv)
+TRACKED_SELECTORS = ([s for s in SELECTORS["learned"] if s in TRAINED_SELECTORS]
+                     if SELECTORS_ON else [])
+
+
+def tracked_selector_inputs(wildcards):
+    if not SELECTORS_ON:
+        return {}
+    files = {"selector_table": f"{OUT}/tables/{wildcards.setting}_selectors.csv",
+             "selector_timing": f"{OUT}/tables/{wildcards.setting}_selectors_online_timing.csv"}
+    files["selector_models"] = [selector_files(wildcards.setting, n, s)[f"{s}_N{n}"]
+                                for n in NS for s in TRACKED_SELECTORS]
+    files["selector_reports"] = [selector_files(wildcards.setting, n, s)[f"{s}_N{n}_report"]
+                                 for n in NS for s in TRACKED_SELECTORS]
+    return files
 
 
 localrules:
@@ -19,10 +35,14 @@ rule track_setting:
         cells=lambda w: [cell_file(w.setting, n, f) for n, f in cells(w.setting)],
         tables=rules.tables.output,
         figures=lambda w: [p for p in figure_targets() if p.startswith(f"{OUT}/figures/{w.setting}/")],
+        unpack(tracked_selector_inputs),
     output:
         training=[f"{OUT}/models/{{setting}}/N{n}/{m}.mlflow.json" for n in NS
                   for m in TRACKED_MODELS],
         evaluation=[f"{OUT}/evaluation/{{setting}}/N{n}/mlflow.json" for n in NS],
+        selector_training=[f"{OUT}/selectors/{{setting}}/N{n}/{s}.mlflow.json" for n in NS
+                           for s in TRACKED_SELECTORS],
+        selector_evaluation=([f"{OUT}/selectors/{{setting}}/mlflow.json"] if SELECTORS_ON else []),
     log:
         f"{OUT}/logs/track_setting/{{setting}}.log",
     benchmark:
@@ -44,7 +64,13 @@ rule track_setting:
             "simulation": simulation_params(w.setting), "value_grid": grid_params(w.setting),
             "scenario": config["scenario"], "candidates": config["candidates"]}
             for m in TRACKED_MODELS} for n in NS}),
-        code=code_hash("tracking", "io", "models", "features"),
+        selectors=canonical({"learned": SELECTORS["learned"], "trained": TRACKED_SELECTORS,
+                             "reference": "paper_mlp"}) if SELECTORS_ON else None,
+        selectors_logged=lambda w: canonical({f"N{n}": {s: {
+            "setting": w.setting, "n_vehicles": n, "selector": s, "seed": config["seed"],
+            **setting_params(w.setting), **selector_params(s, n)}
+            for s in TRACKED_SELECTORS} for n in NS}),
+        code=code_hash("tracking", "io", "models", "features", "interaction"),
     conda:
         CONDA_ENV
     script:

@@ -67,6 +67,10 @@ def main(logger):
     elif rule == "fig_roc":
         reports = [read_json(p) for p in snakemake.input.reports]
         figures.roc_curves(reports, out, f"{w.setting} N={w.n}: validation ROC")
+    elif rule == "fig_selector_closure":
+        tables = {s: pd.read_csv(t, dtype={"n_vehicles": str, "n_fixed": str})
+                  for s, t in zip(snakemake.params.settings, snakemake.input.tables)}
+        figures.selector_closure(tables, out)
     else:
         raise ValueError(f"figures.py does not know rule {rule!r}")
     logger.info("wrote %s", out)

@@ -10,6 +10,7 @@ from _common import run_logged  # noqa: E402
 from safeinit import tracking  # noqa: E402
 from safeinit.features import feature_names  # noqa: E402
 from safeinit.io import read_json, write_json_atomic  # noqa: E402
+from safeinit.selectors import selector_feature_names, selector_model_description  # noqa: E402
 
 RULE = "track_setting"
 SOURCE = "workflow/scripts/track_setting.py"
@@ -90,6 +91,79 @@ def main(logger):
         logger.info("%s evaluation run %s (model %s v%s)",
                     "reused" if reused else "logged", info["run_id"],
                     model["registered_name"], model["model_version"])
+    if p.selectors is not None:
+        track_selectors(logger, setting, p, provenance, chosen)
+
+
+def track_selectors(logger, setting, p, provenance, chosen):
+    """A training run with its registered version per trained selector and (setting, N) (the
+    models of training.models are already logged above: their runs serve as the selectors mlp /
+    logistic / gbm), then one evaluation run per (setting, selector) of the selectors table, all
+    with the same metric names (``tracking.SELECTOR_METRICS``)."""
+    import pandas as pd
+
+    for n in p.n_vehicles:
+        for name in p.selectors["trained"]:
+            model_file = next(m for m in snakemake.input.selector_models
+                              if m.split("/N")[-1].startswith(f"{n}/{name}."))
+            report_file = next(r for r in snakemake.input.selector_reports
+                               if r.endswith(f"/N{n}/{name}.json"))
+            report = read_json(report_file)
+            names = selector_feature_names(report["feature_map"], n)
+            logged = p.selectors_logged[f"N{n}"][name]
+            key = tracking.run_key(p.experiment, RULE, {"setting": setting, "n": n,
+                                                        "selector": name},
+                                   [model_file, report_file], {"logged": logged, "code": p.code})
+            registered = f"safeinit-{setting}-N{n}-{name}"
+            dataset = report["dataset"]
+            info = tracking.log_training_run(
+                p.tracking_uri, p.experiment, run_name=f"train {setting} N{n} {name}", key=key,
+                params=logged, history=report.get("history", []),
+                metrics={"val": report["validation"], "train_time_s": report["train_time_s"]},
+                dataset_info=dataset, model_file=model_file, feature_names=names,
+                registered_name=registered,
+                description=selector_model_description(name, report["feature_map"], setting,
+                                                       p.setting_values, n, len(names), dataset),
+                model_tags={"setting": setting, "n_vehicles": n, "selector": name,
+                            "feature_map": report["feature_map"]["map"],
+                            "n_features": len(names), "data.size": dataset["size"]},
+                artifacts={"metrics": [report_file]},
+                tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
+                      "safeinit.model_kind": name, "safeinit.selector": name})
+            info["validation"] = report["validation"]
+            reused = info.pop("reused")
+            write_json_atomic(next(o for o in snakemake.output.selector_training
+                                   if o.endswith(f"/N{n}/{name}.mlflow.json")), info)
+            chosen.setdefault(n, {})[name] = info
+            logger.info("%s selector run %s, %s version %s", "reused" if reused else "logged",
+                        info["run_id"], registered, info["model_version"])
+    table = pd.read_csv(snakemake.input.selector_table, dtype={"n_vehicles": str, "n_fixed": str})
+    timing = pd.read_csv(snakemake.input.selector_timing)
+    files = [snakemake.input.selector_table, snakemake.input.selector_timing]
+    runs = {}
+    for name in dict.fromkeys(table["selector"]):
+        metrics, series, cells = tracking.selector_evaluation_metrics(table, timing, name)
+        learned = name in p.selectors["learned"]
+        models = {f"N{n}": chosen[n][name]["model_uri"] for n in p.n_vehicles} if learned else {}
+        params = {"setting": setting, "selector": name, "n_vehicles": list(p.n_vehicles),
+                  "kind": "learned" if learned else "reference", "cells": cells,
+                  "reference": p.selectors["reference"], "evaluation": p.evaluation,
+                  "model_uri": models}
+        key = tracking.run_key(p.experiment, RULE, {"setting": setting, "selector": name}, files,
+                               {"params": params, "code": p.code})
+        info = tracking.log_evaluation_run(
+            p.tracking_uri, p.experiment, run_name=f"select {setting} {name}", key=key,
+            metrics=metrics, series=series, artifacts={"tables": files}, params=params,
+            tags={**provenance, "safeinit.stage": "selector_evaluation",
+                  "safeinit.setting": setting, "safeinit.selector": name,
+                  **({f"safeinit.model_uri.N{n}": chosen[n][name]["model_uri"]
+                      for n in p.n_vehicles} if learned else {})})
+        reused = info.pop("reused")
+        runs[name] = {**info, "model_uri": models}
+        logger.info("%s selector evaluation run %s (%s: gap closed %.3f)",
+                    "reused" if reused else "logged", info["run_id"], name,
+                    metrics.get("gap_closed", float("nan")))
+    write_json_atomic(snakemake.output.selector_evaluation[0], {"setting": setting, "runs": runs})
 
 
 run_logged(snakemake, "track_setting", main)
