@@ -28,6 +28,7 @@ localrules:
 
 rule track_setting:
     input:
+        unpack(tracked_selector_inputs),
         store=rules.mlflow_store.output.marker,
         models=lambda w: [model_file(w.setting, n, m) for n in NS for m in TRACKED_MODELS],
         reports=lambda w: [f"{OUT}/models/{w.setting}/N{n}/{m}.json" for n in NS
@@ -35,7 +36,6 @@ rule track_setting:
         cells=lambda w: [cell_file(w.setting, n, f) for n, f in cells(w.setting)],
         tables=rules.tables.output,
         figures=lambda w: [p for p in figure_targets() if p.startswith(f"{OUT}/figures/{w.setting}/")],
-        unpack(tracked_selector_inputs),
     output:
         training=[f"{OUT}/models/{{setting}}/N{n}/{m}.mlflow.json" for n in NS
                   for m in TRACKED_MODELS],
