@@ -398,3 +398,73 @@ def test_two_training_jobs_at_once_both_land(store, tmp_path):
         X = np.random.default_rng(seed).normal(size=(20, 6))
         saved = models.load_model(tmp_path / f"job{seed}.skops")
         np.testing.assert_array_equal(registered.predict_proba(X), saved.predict_proba(X))
+
+
+# --------------------------------------------------------------------------------------------
+# Selectors: one evaluation run per (setting, selector), the same metric names for every one
+# --------------------------------------------------------------------------------------------
+
+def _selector_tables():
+    import pandas as pd
+
+    rows = []
+    for name, base in (("paper_mlp", 50.0), ("interaction_gbm", 70.0), ("rollout", 100.0)):
+        for n, f in ((3, 0), (3, 1), (4, 0)):
+            rows.append({"setting": "v6_r4", "selector": name, "n_vehicles": str(n),
+                         "n_fixed": str(f), "p_s": base + f, "p_s_low": base - 5, "p_s_high": base + 5,
+                         "violations_per_run": 0.1, "gap_closed": base / 100 + 0.01 * n,
+                         "expected_random_p_s": 40.0, "oracle_p_s": 100.0, "mcnemar_b": 2,
+                         "mcnemar_c": 1, "mcnemar_p": 0.5})
+        rows.append({**rows[-1], "n_vehicles": "all", "n_fixed": "all", "gap_closed": base / 100})
+    timing = pd.DataFrame([{"selector": r["selector"], "n_vehicles": int(r["n_vehicles"]),
+                            "n_fixed": int(r["n_fixed"]), "online_time_s": 0.002 * (1 + i % 4)}
+                           for i, r in enumerate(rows) if r["n_vehicles"] != "all"])
+    return pd.DataFrame(rows), timing
+
+
+def test_selector_metrics_have_the_same_names_for_every_selector():
+    table, timing = _selector_tables()
+    seen = []
+    for name in ("paper_mlp", "interaction_gbm", "rollout"):
+        metrics, series, cells = tracking.selector_evaluation_metrics(table, timing, name)
+        assert cells == ["N3.fixed0", "N3.fixed1", "N4.fixed0"]
+        assert set(metrics) == set(tracking.SELECTOR_METRICS) | set(cells)
+        assert set(metrics["N3.fixed1"]) == set(tracking.SELECTOR_METRICS)
+        assert series["cell.gap_closed"] == [float(metrics[c]["gap_closed"]) for c in cells]
+        seen.append(sorted(tracking.flatten(metrics)))
+    assert seen[0] == seen[1] == seen[2]
+    metrics, _, _ = tracking.selector_evaluation_metrics(table, timing, "interaction_gbm")
+    assert metrics["gap_closed"] == 0.7 and metrics["N4.fixed0"]["p_s"] == 70.0
+    own = timing[timing["selector"] == "interaction_gbm"]["online_time_s"]
+    assert metrics["online_time_ms"] == pytest.approx(1000 * own.mean())
+    with pytest.raises(ValueError, match="no rows"):
+        tracking.selector_evaluation_metrics(table, timing, "hybrid_2")
+
+
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
+def test_selector_evaluation_runs_chart_the_cells_and_are_idempotent(store, tmp_path):
+    table, timing = _selector_tables()
+    path = tmp_path / "v6_r4_selectors.csv"
+    table.to_csv(path, index=False)
+    ids = {}
+    for name in ("paper_mlp", "interaction_gbm"):
+        metrics, series, cells = tracking.selector_evaluation_metrics(table, timing, name)
+        key = tracking.run_key(EXPERIMENT, "track_setting", {"selector": name}, [path])
+
+        def log():
+            return tracking.log_evaluation_run(
+                store["uri"], EXPERIMENT, f"select v6_r4 {name}", key, metrics=metrics,
+                series=series, artifacts={"tables": [path]},
+                params={"selector": name, "cells": cells},
+                tags={"safeinit.stage": "selector_evaluation"})
+
+        first = log()
+        assert log() == {**first, "reused": True}
+        ids[name] = first["run_id"]
+    client = client_of(store)
+    runs = {n: client.get_run(i) for n, i in ids.items()}
+    assert set(runs["paper_mlp"].data.metrics) == set(runs["interaction_gbm"].data.metrics)
+    assert runs["interaction_gbm"].data.tags["safeinit.stage"] == "selector_evaluation"
+    history = client.get_metric_history(ids["interaction_gbm"], "cell.gap_closed")
+    assert [(m.step, m.value) for m in sorted(history, key=lambda m: m.step)] == \
+        [(0, 0.73), (1, 0.73), (2, 0.74)]
