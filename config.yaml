@@ -94,8 +94,8 @@ selectors:                      # other choices among the stored candidates (doc
     heading_horizon: 3.0        # straight path along the start heading [s]
     value_clip: 30.0            # pair values clipped to this [m]
   interaction_gbm:              # HistGradientBoostingClassifier on the interaction features
-    max_iter: 400
-    learning_rate: 0.03
+    max_iter: 200
+    learning_rate: 0.05
     max_leaf_nodes: 15
     l2_regularization: 0.0
   hybrid_base: interaction_gbm  # hybrid_k: top k of this selector, then rollout of those k

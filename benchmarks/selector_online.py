@@ -7,7 +7,12 @@ then times scoring and choosing among all candidates of the cell
 and prints the median and the fastest time per cell (ms). Also the measured simulation time per
 candidate with one thread, and what a rollout of the cell costs at that rate.
 
-    python benchmarks/selector_online.py [--results results] [--setting v6_r4] [--n 6] [--fixed 0]
+For a selector on the interaction features it also prints the split: computing the features
+(numba kernel) and scoring them with the model (compiled ensemble for histogram boosting). The
+trained selectors are read from ``--selectors`` (default ``<results>/selectors``), so a selector
+retrained elsewhere can be timed against the run's cells.
+
+    python benchmarks/selector_online.py [--results results] [--selectors DIR] [--setting v6_r4] [--n 6] [--fixed 0]
 """
 
 from __future__ import annotations
@@ -29,6 +34,28 @@ from safeinit.simulator import SimulationParams  # noqa: E402
 from safeinit.value_grid import load_value_grid  # noqa: E402
 
 
+def split_time(selector, cell, repeats) -> str:
+    """Median time (ms) of the features and of the model on the cell's candidates."""
+    import time
+
+    runs, n_cand, n = cell["candidates"].shape[:3]
+    states = cell["candidates"].reshape(-1, n, 3)
+    goals = np.broadcast_to(cell["goals"][:, None], (runs, n_cand, n, 2)).reshape(-1, n, 2)
+    X = selector.features(states, goals)
+    selector.predict_p1(X)
+    feature_s, model_s = [], []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        X = selector.features(states, goals)
+        middle = time.perf_counter()
+        selector.predict_p1(X)
+        model_s.append(time.perf_counter() - middle)
+        feature_s.append(middle - started)
+    kind = getattr(selector.model, "kind", "?")
+    return (f"features {1000 * np.median(feature_s):.2f} ms, model ({kind}, "
+            f"{X.shape[1]} features) {1000 * np.median(model_s):.2f} ms (medians)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", default="results")
@@ -37,6 +64,7 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=6)
     parser.add_argument("--fixed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--selectors", default=None, help="folder of the trained selectors")
     args = parser.parse_args()
     config = yaml.safe_load(Path(args.config).read_text())
     base = Path(args.results)
@@ -47,7 +75,7 @@ def main() -> None:
                    "heading_encoding": config["features"]["heading_encoding"]}
     selectors = {}
     for name in ("paper_mlp", "interaction_gbm"):
-        path = base / "selectors" / args.setting / f"N{args.n}"
+        path = Path(args.selectors or base / "selectors") / args.setting / f"N{args.n}"
         model = next(path.glob(f"{name}.[ps][tk]*"), None)
         if model is not None:
             selectors[name] = load_selector(name, model, report_path=path / f"{name}.json",
@@ -63,6 +91,8 @@ def main() -> None:
                  for _ in range(args.repeats)]
         print(f"  {name:16s} median {1000 * np.median(times):7.2f} ms, fastest "
               f"{1000 * min(times):7.2f} ms per cell")
+        if selector.feature_map["map"] == "interaction":
+            print("    " + split_time(selector, cell, args.repeats))
     sim = SimulationParams.from_config(simulation_config(
         {**config["settings"][args.setting], "vehicle": config["vehicle"],
          "simulation": {k: v for k, v in config["simulation"].items() if k != "threads"},

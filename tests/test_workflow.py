@@ -254,3 +254,37 @@ def test_corrupted_grid_fails_the_consuming_rule_naming_the_file(tiny_run, tmp_p
     output = proc.stdout + proc.stderr
     assert "DataFileError: results/value_grids/v6_r4.npz: not a readable value grid" in output
     assert "python -m safeinit.verify OUTPUT_DIR --delete" in output  # and says how to recover
+
+
+def test_selectors_are_tracked_and_the_choose_command_uses_the_registry(tiny_run):
+    import json
+
+    import mlflow
+
+    results = tiny_run / "results"
+    uri = f"sqlite:///{results}/mlflow/mlflow.db"
+    client = mlflow.MlflowClient(tracking_uri=uri, registry_uri=uri)
+    runs = json.loads((results / "selectors/v6_r4/mlflow.json").read_text())["runs"]
+    assert {"paper_mlp", "interaction_gbm", "rollout", "hybrid_2"} <= set(runs)
+    names = [set(client.get_run(r["run_id"]).data.metrics) for r in runs.values()]
+    assert all(n == names[0] for n in names) and {"gap_closed", "p_s", "mcnemar_p",
+                                                  "online_time_ms"} <= names[0]
+    trained = json.loads((results / "selectors/v6_r4/N4/interaction_gbm.mlflow.json").read_text())
+    assert trained["registered_name"] == "safeinit-v6_r4-N4-interaction_gbm"
+    scene = tiny_run / "scene.json"
+    starts = [[12.5, -1.3, -2.9], [-2.0, -9.5, 1.4], [-11.2, 3.0, -0.3], [-1.7, 14.3, -1.8]]
+    scene.write_text(json.dumps({"starts": starts, "goals": [[-12, 0], [0, 12], [12, 0], [0, -12]],
+                                 "fixed": [False, False, True, False]}))
+    command = [sys.executable, "-m", "safeinit.choose", "--scene", str(scene), "--model",
+               trained["registered_name"], "--alias", "newest", "--tracking-uri", uri,
+               "--candidates", "4"]
+    env = dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true")
+    done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    out = json.loads(done.stdout)
+    assert out["model"] == f"models:/{trained['registered_name']}/{trained['model_version']}"
+    assert out["chosen"] == max(range(4), key=lambda k: out["scores"][k])
+    assert out["chosen_starts"][2] == starts[2]
+    bad = subprocess.run(command[:-2] + ["--alias", "no-such-alias"], capture_output=True,
+                         text=True, env=env, timeout=300)
+    assert bad.returncode == 2 and "alias 'no-such-alias' not found" in bad.stderr

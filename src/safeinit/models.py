@@ -425,7 +425,7 @@ class HistGradientBoostingBaseline(_SklearnBaseline):
     kind = "hgb"
 
     def __init__(self, max_iter: int = 200, learning_rate: float = 0.05,
-                 max_leaf_nodes: int = 31, l2_regularization: float = 0.0,
+                 max_leaf_nodes: int = 15, l2_regularization: float = 0.0,
                  random_state: int = 0):
         super().__init__(random_state)
         self.max_iter = int(max_iter)

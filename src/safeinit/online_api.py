@@ -150,9 +150,20 @@ def _grid_for(feature_map: dict, grid, default_path: Path | None, source: str):
     return load_value_grid(path, expected=meta)
 
 
+def _warm_up(selector, n) -> None:
+    """One untimed scoring of a made-up scene of ``n`` vehicles: loading the compiled kernels
+    (numba's cache) is a load cost, not an online one."""
+    if n is None:
+        return
+    angles = 2.0 * np.pi * np.arange(int(n)) / int(n)
+    starts = np.stack([10 * np.cos(angles), 10 * np.sin(angles), angles + np.pi], axis=-1)
+    selector.score(starts[None, None], -starts[None, :, :2], np.zeros((1, int(n)), dtype=bool))
+
+
 def load_file_selector(model_path, report_path, grid=None, name: str = "selector") -> LoadedSelector:
     """A selector from its model file (``.pt`` / ``.skops``) and report JSON (the one
-    ``train_selector`` or ``train_<model>`` wrote beside it)."""
+    ``train_selector`` or ``train_<model>`` wrote beside it), warmed up (``load_ms`` includes
+    loading its compiled kernels)."""
     from .io import read_json
     from .selectors import FeatureModelSelector
     from .models import load_model
@@ -167,6 +178,7 @@ def load_file_selector(model_path, report_path, grid=None, name: str = "selector
     selector = FeatureModelSelector(name, load_model(Path(model_path)), feature_map,
                                     grid=loaded_grid)
     n = report.get("n_vehicles")
+    _warm_up(selector, n)
     return LoadedSelector(selector=selector, source=str(model_path),
                           n_vehicles=int(n) if n is not None else None,
                           load_ms=1000.0 * (time.perf_counter() - started), name=name)
@@ -214,6 +226,7 @@ def load_registered_selector(tracking_uri: str, name: str, alias: str | None = N
     loaded_grid = _grid_for(feature_map, grid, default_grid, label)
     selector = FeatureModelSelector(name, registered.model, feature_map, grid=loaded_grid)
     n = details.tags.get("n_vehicles", report.get("n_vehicles"))
+    _warm_up(selector, n)
     return LoadedSelector(selector=selector, source=f"models:/{name}/{registered.version}",
                           n_vehicles=int(n) if n is not None else None,
                           load_ms=1000.0 * (time.perf_counter() - started), name=name,

@@ -48,7 +48,7 @@ DEFAULTS = {
     "paper_mlp": {"reference": "twelve_oclock", "heading_encoding": "raw"},
     "interaction": {"meet_radius_factor": 1.5, "meet_window": 6.0, "heading_horizon": 3.0,
                     "value_clip": 30.0},
-    "interaction_gbm": {"max_iter": 400, "learning_rate": 0.03, "max_leaf_nodes": 15,
+    "interaction_gbm": {"max_iter": 200, "learning_rate": 0.05, "max_leaf_nodes": 15,
                         "l2_regularization": 0.0},
     "hybrid_base": "interaction_gbm",
     "hybrid_k": [2, 3],

@@ -22,13 +22,13 @@ from numba import njit
 
 @dataclass(frozen=True)
 class CompiledEnsemble:
-    """Flat node arrays of every tree: tree ``t`` owns nodes ``offsets[t]:offsets[t + 1]``
-    (child indices relative to the tree), plus the baseline raw score and the input width."""
+    """Flat node arrays of every tree: tree ``t`` owns nodes ``offsets[t]:offsets[t + 1]``, its
+    root first (child indices absolute), plus the baseline raw score and the input width."""
 
-    feature: np.ndarray      # int64[nodes]
+    feature: np.ndarray      # int32[nodes]
     threshold: np.ndarray    # float64[nodes]
-    left: np.ndarray         # int64[nodes]
-    right: np.ndarray        # int64[nodes]
+    left: np.ndarray         # int32[nodes]
+    right: np.ndarray        # int32[nodes]
     missing_left: np.ndarray  # bool[nodes]
     is_leaf: np.ndarray      # bool[nodes]
     value: np.ndarray        # float64[nodes]
@@ -49,11 +49,12 @@ def compile_ensemble(estimator) -> CompiledEnsemble:
     offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
     allnodes = np.concatenate(nodes) if nodes else np.zeros(0, dtype=np.float64)
     baseline = np.asarray(estimator._baseline_prediction, dtype=np.float64).reshape(-1)
+    tree_of_node = np.repeat(offsets[:-1], sizes)  # children become absolute node indices
     return CompiledEnsemble(
-        feature=np.ascontiguousarray(allnodes["feature_idx"], dtype=np.int64),
+        feature=np.ascontiguousarray(allnodes["feature_idx"], dtype=np.int32),
         threshold=np.ascontiguousarray(allnodes["num_threshold"], dtype=np.float64),
-        left=np.ascontiguousarray(allnodes["left"], dtype=np.int64),
-        right=np.ascontiguousarray(allnodes["right"], dtype=np.int64),
+        left=np.ascontiguousarray(allnodes["left"].astype(np.int64) + tree_of_node, dtype=np.int32),
+        right=np.ascontiguousarray(allnodes["right"].astype(np.int64) + tree_of_node, dtype=np.int32),
         missing_left=np.ascontiguousarray(allnodes["missing_go_to_left"], dtype=np.bool_),
         is_leaf=np.ascontiguousarray(allnodes["is_leaf"], dtype=np.bool_),
         value=np.ascontiguousarray(allnodes["value"], dtype=np.float64),
@@ -64,21 +65,23 @@ def compile_ensemble(estimator) -> CompiledEnsemble:
 @njit(cache=True)
 def _raw_scores(X, feature, threshold, left, right, missing_left, is_leaf, value, offsets,
                 baseline, out):
+    # tree by tree (its nodes stay in cache), adding to every row's sum in tree order as
+    # scikit-learn does; child indices are absolute (compile_ensemble)
     n_trees = offsets.shape[0] - 1
     for r in range(X.shape[0]):
         out[r] = 0.0
         out[r] += baseline
     for t in range(n_trees):
-        base = offsets[t]
+        root = offsets[t]
         for r in range(X.shape[0]):
-            k = base
+            k = root
             while not is_leaf[k]:
                 x = X[r, feature[k]]
                 if np.isnan(x):
                     go_left = missing_left[k]
                 else:
                     go_left = x <= threshold[k]
-                k = base + (left[k] if go_left else right[k])
+                k = left[k] if go_left else right[k]
             out[r] += value[k]
 
 

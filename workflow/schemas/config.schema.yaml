@@ -447,11 +447,11 @@ properties:
           max_iter:
             type: integer
             minimum: 1
-            default: 400
+            default: 200
             description: number of boosting iterations (trees) of interaction_gbm
           learning_rate:
             $ref: "#/$defs/positive"
-            default: 0.03
+            default: 0.05
             description: shrinkage of interaction_gbm
           max_leaf_nodes:
             type: integer
