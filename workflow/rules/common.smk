@@ -203,6 +203,24 @@ def score_selectors_inputs(wildcards):
     return files
 
 
+# tracking.smk: selectors trained by train_selector_* (the others are the models above) and every selector's
+# evaluation over the setting's cells (rows of tables/<setting>_selectors.csv)
+TRACKED_SELECTORS = ([s for s in SELECTORS["learned"] if s in TRAINED_SELECTORS]
+                     if SELECTORS_ON else [])
+
+
+def tracked_selector_inputs(wildcards):
+    if not SELECTORS_ON:
+        return {}
+    files = {"selector_table": f"{OUT}/tables/{wildcards.setting}_selectors.csv",
+             "selector_timing": f"{OUT}/tables/{wildcards.setting}_selectors_online_timing.csv"}
+    files["selector_models"] = [selector_files(wildcards.setting, n, s)[f"{s}_N{n}"]
+                                for n in NS for s in TRACKED_SELECTORS]
+    files["selector_reports"] = [selector_files(wildcards.setting, n, s)[f"{s}_N{n}_report"]
+                                 for n in NS for s in TRACKED_SELECTORS]
+    return files
+
+
 def selector_targets():
     return [f"{OUT}/tables/{s}_selectors.csv" for s in SETTINGS] + [
         f"{OUT}/figures/selector_closure.png"]
