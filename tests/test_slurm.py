@@ -44,7 +44,7 @@ REMOTE_RULES = {"value_grid", "data_shard", "train_mlp", "train_logistic", "trai
                 "train_selector_paper_mlp", "train_selector_interaction_gbm", "score_selectors"}
 LOCAL_RULES = {"all", "mlflow_store", "track_setting", "tables", "report_table",
                "fig_value_grid", "fig_success", "fig_chosen_starts", "fig_snapshots", "fig_roc",
-               "protocol_study", "fig_protocol_study", "l_sweep_table"}
+               "fig_selector_closure", "protocol_study", "fig_protocol_study", "l_sweep_table"}
 
 pytestmark = pytest.mark.slow
 

@@ -131,7 +131,8 @@ def test_changing_n_runs_plans_only_evaluation_and_tables(tiny_run):
     rules = {rule for rule, _ in plan}
     assert "evaluate_cell" in rules and "tables" in rules
     assert rules <= {"evaluate_cell", "tables", "track_setting", "fig_success",
-                     "fig_chosen_starts", "fig_snapshots", "score_selectors", "report_table"}
+                     "fig_chosen_starts", "fig_snapshots", "score_selectors", "report_table",
+                     "fig_selector_closure"}
 
 
 def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_run):
@@ -146,7 +147,8 @@ def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_
     # (so do the per-setting L-sweep table and figure, and the report's table)
     per_n_files = [f for rule, f in plan if rule not in ("tables", "fig_success", "track_setting",
                                                                "score_selectors", "report_table",
-                                                               "l_sweep_table")]
+                                                               "l_sweep_table",
+                                                               "fig_selector_closure")]
     # (the L sweep keeps one file per N: l_sweep/<setting>/N4.json)
     assert per_n_files and all("/N4/" in f or f.endswith("/N4.json") for f in per_n_files), \
         per_n_files
