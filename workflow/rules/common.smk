@@ -182,7 +182,7 @@ if SELECTORS["hybrid_base"] not in SELECTORS["learned"]:
              f"{SELECTORS['hybrid_base']!r} is not in selectors.learned")
 SELECTOR_CODE = TRAIN_CODE + ("selectors", "evaluation", "value_grid")
 # the modules only a selector on the interaction features imports
-INTERACTION_CODE = ("interaction", "dynamics")
+INTERACTION_CODE = ("interaction", "dynamics", "tree_scoring")
 
 
 def selector_files(setting, n, name):
