@@ -1,8 +1,8 @@
 """Fast online scoring of a fitted ``HistGradientBoostingClassifier`` (the selector ``interaction_gbm``).
 
 scikit-learn predicts a histogram-boosting ensemble tree by tree from Python (one compiled call
-and one OpenMP region per tree: about 40 us per tree and call, so 200 trees cost ~8 ms for a cell of
-2000 candidates). :func:`compile_ensemble` copies the trees' node arrays once into flat arrays and
+and one OpenMP region per tree): 16.6 ms for 200 trees of 15 leaves on a cell of 2000 candidates
+here, against 11.3 ms for the kernel below (``benchmarks/selector_online.py``). :func:`compile_ensemble` copies the trees' node arrays once into flat arrays and
 :func:`predict_p1` walks all trees of all rows in one numba kernel with exactly scikit-learn's
 arithmetic: the raw score starts at the baseline and adds each tree's leaf value in tree order
 (a NaN feature goes to the side ``missing_go_to_left`` says, otherwise left when ``x <=
