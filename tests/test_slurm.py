@@ -48,6 +48,7 @@ REMOTE_RULES = {"value_grid", "data_shard", "train_mlp", "train_logistic", "trai
                 "train_selector_set_net", "scene_shard", "score_selectors"}
 LOCAL_RULES = {"all", "mlflow_store", "track_setting", "tables", "report_table",
                "fig_value_grid", "fig_success", "figures_n",
+               "fig_selector_closure",
                "protocol_study", "fig_protocol_study", "l_sweep_table"}
 
 pytestmark = pytest.mark.slow

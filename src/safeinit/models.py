@@ -84,13 +84,15 @@ from sklearn.utils.validation import check_is_fitted
 from .io import DataFileError, atomic_path
 
 MODEL_KINDS = ("mlp", "logistic", "gbm")
-MODEL_FILE_SUFFIXES = {"mlp": ".pt", "logistic": ".skops", "gbm": ".skops"}
+MODEL_FILE_SUFFIXES = {"mlp": ".pt", "logistic": ".skops", "gbm": ".skops", "hgb": ".skops"}
 MLP_FILE_FORMAT = "safeinit-mlp/2"        # /2: with checksum_sha256 (/1 had none)
 SKLEARN_FILE_FORMAT = "safeinit-sklearn/2"  # /2: with the checksum in the zip comment
 SKOPS_CHECKSUM_PREFIX = b"safeinit-sha256:"
 # Types outside skops' default trusted set that our baselines contain (the tree of a boosting
 # stage). Anything else in a .skops file is refused.
-SKOPS_TRUSTED_TYPES = ("sklearn.tree._tree.Tree",)
+SKOPS_TRUSTED_TYPES = ("sklearn.tree._tree.Tree",
+                       # a tree of HistGradientBoostingClassifier (the selector interaction_gbm)
+                       "sklearn.ensemble._hist_gradient_boosting.predictor.TreePredictor")
 #: the step names of the logistic baseline's pipeline
 LOGISTIC_STEPS = ("scaler", "logistic")
 _PROBABILITY_CLIP = 1e-15
@@ -198,6 +200,19 @@ def gradient_boosting_baseline(n_estimators=200, max_depth=3, learning_rate=0.1,
                                       learning_rate=learning_rate, random_state=random_state)
 
 
+def hist_gradient_boosting_baseline(max_iter=200, learning_rate=0.05, max_leaf_nodes=15,
+                                    l2_regularization=0.0, random_state=0):
+    """Unfitted scikit-learn ``HistGradientBoostingClassifier`` (log-loss, binned features,
+    leaf-limited trees, no early stopping: every iteration is kept). Kind ``hgb``: the model of the
+    selector ``interaction_gbm`` (``selectors.interaction_gbm``), not one of ``training.models``."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    return HistGradientBoostingClassifier(max_iter=max_iter, learning_rate=learning_rate,
+                                          max_leaf_nodes=max_leaf_nodes,
+                                          l2_regularization=l2_regularization,
+                                          early_stopping=False, random_state=random_state)
+
+
 def make_model(kind: str, n_vehicles: int, training_config: Mapping[str, Any], random_state: int):
     """Build an unfitted model of ``kind`` (``mlp`` | ``logistic`` | ``gbm``) from the config's
     ``training`` section; the MLP's width is ``training_config["mlp"]["hidden_units"][str(N)]``
@@ -226,9 +241,9 @@ def make_model(kind: str, n_vehicles: int, training_config: Mapping[str, Any], r
 
 
 def model_kind(model) -> str:
-    """``"mlp"``, ``"logistic"`` or ``"gbm"`` of a model :func:`make_model` builds (fitted or not);
-    ``TypeError`` for anything else."""
-    from sklearn.ensemble import GradientBoostingClassifier
+    """``"mlp"``, ``"logistic"`` or ``"gbm"`` of a model :func:`make_model` builds, ``"hgb"`` of
+    :func:`hist_gradient_boosting_baseline` (fitted or not); ``TypeError`` for anything else."""
+    from sklearn.ensemble import GradientBoostingClassifier, HistGradientBoostingClassifier
     from sklearn.linear_model import LogisticRegression
     from sklearn.pipeline import Pipeline
     from sklearn.preprocessing import StandardScaler
@@ -238,12 +253,15 @@ def model_kind(model) -> str:
         return "mlp"
     if type(model) is GradientBoostingClassifier:
         return "gbm"
+    if type(model) is HistGradientBoostingClassifier:
+        return "hgb"
     if type(model) is Pipeline and tuple(name for name, _ in model.steps) == LOGISTIC_STEPS \
             and type(model.steps[0][1]) is StandardScaler \
             and type(model.steps[1][1]) is LogisticRegression:
         return "logistic"
     raise TypeError(f"{type(model).__name__} is not a safeinit model (a TorchMLPClassifier, the "
-                    "logistic_baseline pipeline or a GradientBoostingClassifier)")
+                    "logistic_baseline pipeline, a GradientBoostingClassifier or a "
+                    "HistGradientBoostingClassifier)")
 
 
 def loss_history(model, X_train=None, y_train=None, X_val=None, y_val=None) -> list[dict]:
@@ -337,6 +355,12 @@ def model_file_config(model) -> dict[str, Any]:
         return {"kind": kind, "C": plain(float, logistic.C),
                 "max_iter": plain(int, logistic.max_iter),
                 "random_state": plain(int, logistic.random_state)}
+    if kind == "hgb":
+        return {"kind": kind, "max_iter": plain(int, model.max_iter),
+                "learning_rate": plain(float, model.learning_rate),
+                "max_leaf_nodes": plain(int, model.max_leaf_nodes),
+                "l2_regularization": plain(float, model.l2_regularization),
+                "random_state": plain(int, model.random_state)}
     return {"kind": kind, "n_estimators": plain(int, model.n_estimators),
             "max_depth": plain(int, model.max_depth),
             "learning_rate": plain(float, model.learning_rate),
@@ -552,7 +576,7 @@ def _load_sklearn(path: Path) -> SavedModel:
     try:
         config = dict(payload["config"])
         kind = config["kind"]
-        if kind not in ("logistic", "gbm"):
+        if kind not in ("logistic", "gbm", "hgb"):
             raise ValueError(f"kind {kind!r} is not a scikit-learn baseline")
         estimator = payload["estimator"]
         if model_kind(estimator) != kind:

@@ -11,6 +11,7 @@ localrules:
     fig_value_grid,
     fig_success,
     figures_n,
+    fig_selector_closure,
 
 
 rule report_table:
@@ -92,6 +93,25 @@ rule figures_n:
         n_runs=CHOSEN_STARTS_RUNS,
         simulation=lambda w: simulation_params(w.setting),
         grid=lambda w: grid_params(w.setting),
+        code=script_code("figures.py"),
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/figures.py"
+
+
+rule fig_selector_closure:
+    input:
+        tables=[f"{OUT}/tables/{s}_selectors.csv" for s in SETTINGS],
+    output:
+        report(f"{OUT}/figures/selector_closure.png", caption="../report/selector_closure.rst",
+               category="Selectors"),
+    log:
+        f"{OUT}/logs/figures/selector_closure.log",
+    benchmark:
+        f"{OUT}/benchmarks/figures/selector_closure.tsv"
+    params:
+        settings=list(SETTINGS),
         code=script_code("figures.py"),
     conda:
         CONDA_ENV

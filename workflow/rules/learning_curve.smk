@@ -40,7 +40,7 @@ if LEARNING_CURVE:
             scenario=canonical({**{k: v for k, v in config["scenario"].items() if k != "protocol"},
                                 **config["candidates"]}),
             grid=lambda w: grid_params(w.setting),
-            code=code_hash(*SIM_CODE),
+            code=script_code("data_shard.py"),
         threads: config["simulation"]["threads"]
         conda:
             CONDA_ENV
@@ -69,7 +69,7 @@ if LEARNING_CURVE:
             setting=lambda w: setting_params(w.setting),
             runs=lambda w: int(w.multiple) * config["data"]["runs"][w.n],
             config=canonical({k: config[k] for k in ("training", "features", "selectors", "safety")}),
-            code=code_hash(*SELECTOR_CODE, *INTERACTION_CODE, "learning_curve", "augmentation"),
+            code=script_code("learning_curve_point.py"),
         threads: config["training"]["mlp"]["torch_threads"]
         conda:
             CONDA_ENV
@@ -88,7 +88,7 @@ if LEARNING_CURVE:
         benchmark:
             f"{OUT}/benchmarks/learning_curve/{{setting}}_table.tsv"
         params:
-            code=code_hash("learning_curve"),
+            code=script_code("learning_curve_table.py"),
         threads: 1
         conda:
             CONDA_ENV

@@ -12,6 +12,7 @@ localrules:
 
 rule track_setting:
     input:
+        unpack(tracked_selector_inputs),
         store=rules.mlflow_store.output.marker,
         models=lambda w: [model_file(w.setting, n, m) for n in NS for m in TRACKED_MODELS],
         reports=lambda w: [f"{OUT}/models/{w.setting}/N{n}/{m}.json" for n in NS
@@ -23,6 +24,9 @@ rule track_setting:
         training=[f"{OUT}/models/{{setting}}/N{n}/{m}.mlflow.json" for n in NS
                   for m in TRACKED_MODELS],
         evaluation=[f"{OUT}/evaluation/{{setting}}/N{n}/mlflow.json" for n in NS],
+        selector_training=[f"{OUT}/selectors/{{setting}}/N{n}/{s}.mlflow.json" for n in NS
+                           for s in TRACKED_SELECTORS],
+        selector_evaluation=([f"{OUT}/selectors/{{setting}}/mlflow.json"] if SELECTORS_ON else []),
     log:
         f"{OUT}/logs/track_setting/{{setting}}.log",
     benchmark:
@@ -44,6 +48,12 @@ rule track_setting:
             "simulation": simulation_params(w.setting), "value_grid": grid_params(w.setting),
             "scenario": config["scenario"], "candidates": config["candidates"]}
             for m in TRACKED_MODELS} for n in NS}),
+        selectors=canonical({"learned": SELECTORS["learned"], "trained": TRACKED_SELECTORS,
+                             "reference": "paper_mlp"}) if SELECTORS_ON else None,
+        selectors_logged=lambda w: canonical({f"N{n}": {s: {
+            "setting": w.setting, "n_vehicles": n, "selector": s, "seed": config["seed"],
+            **setting_params(w.setting), **selector_params(s, n)}
+            for s in TRACKED_SELECTORS} for n in NS}),
         code=script_code("track_setting.py"),
     conda:
         CONDA_ENV

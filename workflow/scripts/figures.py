@@ -57,6 +57,10 @@ def main(logger):
         snapshots(w, p, runs, out.snapshots)
         reports = [read_json(path) for path in snakemake.input.reports]
         figures.roc_curves(reports, out.roc, f"{w.setting} N={w.n}: validation ROC")
+    elif rule == "fig_selector_closure":
+        tables = {s: pd.read_csv(t, dtype={"n_vehicles": str, "n_fixed": str})
+                  for s, t in zip(p.settings, snakemake.input.tables)}
+        figures.selector_closure(tables, snakemake.output[0])
     else:
         raise ValueError(f"figures.py does not know rule {rule!r}")
     for path in snakemake.output:
