@@ -2,8 +2,8 @@
 
 ``small_value_grid``: a real, converged pairwise value grid of the (v=6, R_c=4) setting on a
 41 x 41 x 41 grid over [-25, 25]^2 x [-pi, pi).  It is solved once and kept in pytest's cache
-directory (``.pytest_cache``, git-ignored), keyed by the solver parameters and the source of
-``hj_solver.py``, so a change of the solver re-solves it; ``pytest --cache-clear`` does too.
+directory (``.pytest_cache``, git-ignored), keyed by the solver parameters and the sources of
+``hj_solver.py`` and ``pair_system.py``, so a change of the solver re-solves it; ``pytest --cache-clear`` does too.
 Coarse, but it gives the same qualitative simulator results as 101^3 (see test_simulator.py).
 """
 
@@ -18,10 +18,10 @@ SMALL_GRID = dict(speed=6.0, danger_radius=4.0, max_turn_rate=1.0, n_points=(41,
 
 @pytest.fixture(scope="session")
 def small_value_grid(request):
-    from safeinit import hj_solver
+    from safeinit import hj_solver, pair_system
     from safeinit.value_grid import load_value_grid, save_value_grid
 
-    source = Path(hj_solver.__file__).read_bytes()
+    source = Path(hj_solver.__file__).read_bytes() + Path(pair_system.__file__).read_bytes()
     key = hashlib.sha256(source + json.dumps(SMALL_GRID, sort_keys=True).encode()).hexdigest()[:16]
     path = Path(request.config.cache.mkdir("safeinit_value_grids")) / f"grid_{key}.npz"
     if path.exists():

@@ -5,9 +5,12 @@ import pytest
 
 from safeinit.assignment import NONE, assign_avoiders
 from safeinit.controller import (
+    CONTROLLERS,
     compute_controls,
     conflict_radius,
+    control_work,
     controller_code,
+    controller_params,
     goal_turn,
     pair_values,
     team_controls,
@@ -60,8 +63,9 @@ def test_pair_values_match_the_grid_lookup(small_value_grid):
     states[4] = [200.0, 0.0, 0.0]  # far from everybody: off the grid
     flying = np.array([True, True, True, False, True])
     values, turns = np.empty((n, n)), np.empty((n, n))
-    pair_values(states, flying, small_value_grid.table, small_value_grid.axes_spec, W_MAX, np.inf,
-                values, turns)
+    params = controller_params(SimulationParams(V, 4.0, max_turn_rate=W_MAX), small_value_grid.table,
+                               small_value_grid.axes_spec, np.inf)
+    pair_values(states, flying, params, values, turns)
     rel = relative_states(states[:, None, :], states[None, :, :])
     expected_v, _ = small_value_grid.lookup(rel)
     expected_turn = small_value_grid.avoidance_turn(rel, W_MAX)
@@ -163,11 +167,14 @@ def test_python_body_gives_the_same_controls_as_the_compiled_function(small_valu
         code = k % 3
         outs = []
         for fn in (compute_controls, compute_controls.py_func):
-            values, turns, controls = np.empty((n, n)), np.empty((n, n)), np.empty(n)
-            partners = np.empty(n, dtype=np.int64)
-            fn(code, states, goals, flying, previous, g.table, g.axes_spec, radius, V, W_MAX, K_H,
-               np.array([1.5, 3.0]), True, bool(k % 2), values, turns, controls, partners)
-            outs.append((controls, partners))
+            work = control_work(n)
+            params = controller_params(
+                SimulationParams(V, 4.0, max_turn_rate=W_MAX, heading_gain=K_H,
+                                 thresholds=(1.5, 3.0), controller=CONTROLLERS[code],
+                                 prefer_positive_avoider=bool(k % 2)),
+                g.table, g.axes_spec, radius)
+            fn(params, states, goals, flying, previous, work)
+            outs.append((work.controls, work.partners))
         np.testing.assert_array_equal(outs[0][1], outs[1][1])
         np.testing.assert_allclose(outs[0][0], outs[1][0], rtol=0, atol=1e-12)
 

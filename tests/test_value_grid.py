@@ -16,8 +16,8 @@ from numba import njit
 from safeinit.dynamics import dubins_step, relative_dynamics, relative_states
 from safeinit.hj_solver import ConvergenceError, grid_axes, solve_value_grid
 from safeinit.io import DataFileError
-from safeinit.value_grid import (ValueGrid, avoidance_turn_from_gradient, interpolate,
-                                 load_value_grid, save_value_grid)
+from safeinit.pair_system import optimal_control, pair_system
+from safeinit.value_grid import ValueGrid, interpolate, load_value_grid, save_value_grid
 
 SPEED = 6.0
 DANGER_RADIUS = 4.0
@@ -322,7 +322,7 @@ def test_avoidance_turn_sign_rule():
         grad = np.broadcast_to(np.array(p), shape + (3,))
         g = ValueGrid(xs, ys, psis, np.zeros(shape), grad)
         assert g.avoidance_turn(np.array(rel), max_turn_rate=2.5) == expected
-        assert avoidance_turn_from_gradient(rel[0], rel[1], *p, 2.5) == expected
+        assert optimal_control(pair_system(SPEED, 2.5), rel[0], rel[1], *p) == expected
     g = ValueGrid(xs, ys, psis, np.zeros(shape), np.broadcast_to(np.array([0, 0, 1.0]),
                                                                    shape + (3,)))
     assert g.avoidance_turn(np.array([50.0, 0.0, 0.0]), 1.0) == 1.0

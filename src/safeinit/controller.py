@@ -12,25 +12,52 @@
 
 All of them are numba functions: the simulator kernel calls them for every run and step, and the
 reference path of the simulator calls the very same functions (``.py_func`` of the step), so
-there is one implementation of the science.  Units: m, s, rad, rad/s; values in metres.
+there is one implementation of the science.  Their parameters travel as one record,
+:class:`ControllerParams` (built by :func:`controller_params`), their work and output arrays as
+another, :class:`ControlWork`.  Units: m, s, rad, rad/s; values in metres.
 """
 
 from __future__ import annotations
 
 import hashlib
 import warnings
+from collections import namedtuple
 from pathlib import Path
 
 import numpy as np
 from numba import njit
 
-from . import assignment, dynamics, value_grid
+from . import assignment, dynamics, pair_system, value_grid
 from .assignment import NONE, assign_avoiders_nb
 from .dynamics import relative_state
-from .value_grid import avoidance_turn_from_gradient, interpolate
+from .pair_system import optimal_control
+from .value_grid import interpolate
 
 CONTROLLERS = ("assignment", "lowest_value", "goal_only")
 ASSIGNMENT, LOWEST_VALUE, GOAL_ONLY = 0, 1, 2
+
+ControllerParams = namedtuple("ControllerParams", [
+    "controller", "speed", "max_turn_rate", "heading_gain", "levels", "keep_first",
+    "prefer_positive", "table", "axes", "lookup_radius"])
+ControllerParams.__doc__ = """Everything one controller step needs besides the team's state (a record
+for the numba functions; build it with :func:`controller_params`).
+
+``controller`` (int code of :data:`CONTROLLERS`), ``speed`` v (m/s) and ``max_turn_rate``
+w_max (rad/s) of the pair system (:func:`system_of`), ``heading_gain`` k_h (1/rad), ``levels``
+float64[L] the sorted safety levels (m; the conflict threshold is their maximum),
+``keep_first`` (objective order keep_first, else value_first), ``prefer_positive``
+(prefer_positive_avoider), ``table`` float64[nx, ny, npsi, 4] the value grid's
+:attr:`~safeinit.value_grid.ValueGrid.table`, ``axes`` float64[9] its
+:class:`~safeinit.value_grid.AxesSpec` as an array, ``lookup_radius`` (m): pairs farther apart
+are not looked up (:func:`conflict_radius`).
+
+Flat on purpose: numba's parallel loop (the simulator kernel) takes a record of scalars and
+arrays, but not one that holds another record."""
+
+ControlWork = namedtuple("ControlWork", ["values", "turns", "controls", "partners"])
+ControlWork.__doc__ = """Work and output arrays of one team's step: ``values[N, N]`` (filled with
+``V_ij``), ``turns[N, N]`` (``w*_ij``, rad/s), ``controls[N]`` (rad/s) and ``partners[N]``
+(int64, -1 none)."""
 
 
 def cache_tracks_sources(dispatcher, *modules):
@@ -106,15 +133,31 @@ def conflict_radius(grid, thresholds) -> float:
 
 
 @njit(cache=True)
-def pair_values(states, flying, table, axes_spec, max_turn_rate, conflict_radius, values, turns):
+def system_of(params):
+    """The :class:`~safeinit.pair_system.PairSystem` of a :class:`ControllerParams`."""
+    return pair_system.PairSystem(params.speed, params.max_turn_rate)
+
+
+@njit(cache=True)
+def axes_spec_of(params):
+    """The value grid's :class:`~safeinit.value_grid.AxesSpec` of a :class:`ControllerParams`."""
+    a = params.axes
+    return value_grid.AxesSpec(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8])
+
+
+@njit(cache=True)
+def pair_values(states, flying, params, values, turns):
     """Fill ``values[i, j] = V_ij`` and ``turns[i, j] = w*_ij`` for every ordered flying pair.
 
-    ``states[N, 3]``, ``flying[N]`` bool.  Pairs with a non-flying vehicle, the diagonal, pairs
-    farther apart than ``conflict_radius`` (m, see :func:`conflict_radius`; no conflict
-    possible) and pairs off the grid get ``V = +inf`` and turn 0.
+    ``states[N, 3]``, ``flying[N]`` bool, ``params`` a :class:`ControllerParams` (its grid,
+    pair system and lookup radius are used).  Pairs with a non-flying vehicle, the diagonal,
+    pairs farther apart than ``params.lookup_radius`` (m, see :func:`conflict_radius`; no
+    conflict possible) and pairs off the grid get ``V = +inf`` and turn 0.  ``w*_ij`` is the
+    pair system's :func:`~safeinit.pair_system.optimal_control` at the interpolated gradient.
     """
+    table, axes_spec, system = params.table, axes_spec_of(params), system_of(params)
     n = states.shape[0]
-    radius_sq = conflict_radius * conflict_radius
+    radius_sq = params.lookup_radius * params.lookup_radius
     for i in range(n):
         for j in range(n):
             values[i, j] = np.inf
@@ -131,7 +174,7 @@ def pair_values(states, flying, table, axes_spec, max_turn_rate, conflict_radius
             v, p1, p2, p3 = interpolate(table, axes_spec, x, y, psi)
             values[i, j] = v
             if v < np.inf:
-                turns[i, j] = avoidance_turn_from_gradient(x, y, p1, p2, p3, max_turn_rate)
+                turns[i, j] = optimal_control(system, x, y, p1, p2, p3)
 
 
 @njit(cache=True)
@@ -149,47 +192,30 @@ def lowest_value_partners(values, threshold, partners):
 
 
 @njit(cache=True)
-def compute_controls(
-    controller,
-    states,
-    goals,
-    flying,
-    previous,
-    table,
-    axes_spec,
-    conflict_radius,
-    speed,
-    max_turn_rate,
-    heading_gain,
-    levels,
-    keep_first,
-    prefer_positive,
-    values,
-    turns,
-    controls,
-    partners,
-):
-    """Turn rates of one step for one team; writes ``controls[N]`` (rad/s) and ``partners[N]``.
+def compute_controls(params, states, goals, flying, previous, work):
+    """Turn rates of one step for one team; writes ``work.controls[N]`` (rad/s) and ``work.partners[N]``.
 
-    ``controller``: 0 assignment, 1 lowest_value, 2 goal_only (:data:`CONTROLLERS`).
-    ``states[N, 3]``, ``goals[N, 2]``, ``flying[N]`` bool, ``previous[N]`` last step's partners
-    (-1 none; the assignment's memory).  ``conflict_radius`` (m): pairs farther apart need no
-    lookup (:func:`conflict_radius`).  ``levels`` the safety levels (the conflict threshold is
-    their maximum).  ``values``, ``turns`` are ``[N, N]`` work arrays (filled with ``V_ij`` and
-    ``w*_ij``).  Vehicles that are not flying get control 0 and partner -1.
+    ``params`` a :class:`ControllerParams` (``params.controller``: 0 assignment, 1
+    lowest_value, 2 goal_only).  ``states[N, 3]``, ``goals[N, 2]``, ``flying[N]`` bool,
+    ``previous[N]`` last step's partners (-1 none; the assignment's memory).  ``work`` a
+    :class:`ControlWork` whose ``values``, ``turns`` (``[N, N]``) are filled with ``V_ij`` and
+    ``w*_ij``.  Vehicles that are not flying get control 0 and partner -1.
     """
+    values, turns, controls, partners = work.values, work.turns, work.controls, work.partners
+    controller, levels = params.controller, params.levels
     n = states.shape[0]
     if controller == GOAL_ONLY:
         for i in range(n):
             partners[i] = NONE
     else:
-        pair_values(states, flying, table, axes_spec, max_turn_rate, conflict_radius, values,
-                    turns)
+        pair_values(states, flying, params, values, turns)
         if controller == ASSIGNMENT:
-            assigned = assign_avoiders_nb(values, levels, previous, keep_first, prefer_positive)
+            assigned = assign_avoiders_nb(values, levels, previous, params.keep_first,
+                                          params.prefer_positive)
             partners[:] = assigned
         else:
             lowest_value_partners(values, levels.max(), partners)
+    speed, max_turn_rate = params.speed, params.max_turn_rate
     for i in range(n):
         if not flying[i]:
             controls[i] = 0.0
@@ -199,13 +225,30 @@ def compute_controls(
         else:
             controls[i] = goal_turn(
                 states[i, 0], states[i, 1], states[i, 2], goals[i, 0], goals[i, 1],
-                speed, max_turn_rate, heading_gain,
+                speed, max_turn_rate, params.heading_gain,
             )
 
 
 # the compiled step functions that call into other files (goal_turn etc. are self-contained)
-cache_tracks_sources(pair_values, dynamics, value_grid)
-cache_tracks_sources(compute_controls, assignment, dynamics, value_grid)
+cache_tracks_sources(pair_values, dynamics, pair_system, value_grid)
+cache_tracks_sources(compute_controls, assignment, dynamics, pair_system, value_grid)
+
+
+def controller_params(params, table, axes_spec, lookup_radius) -> ControllerParams:
+    """The :class:`ControllerParams` of ``params`` (a :class:`~safeinit.simulator.SimulationParams`)
+    with value-grid ``table`` and ``axes_spec`` and the lookup radius (m, :func:`conflict_radius`
+    or ``inf``)."""
+    return ControllerParams(
+        controller_code(params.controller), float(params.speed), float(params.max_turn_rate),
+        float(params.heading_gain), np.asarray(params.thresholds, dtype=np.float64),
+        params.objective_order == "keep_first", bool(params.prefer_positive_avoider), table,
+        np.array(value_grid.AxesSpec(*axes_spec), dtype=np.float64), float(lookup_radius))
+
+
+def control_work(n) -> ControlWork:
+    """Fresh :class:`ControlWork` arrays for a team of ``n`` vehicles."""
+    return ControlWork(np.empty((n, n)), np.empty((n, n)), np.empty(n),
+                       np.empty(n, dtype=np.int64))
 
 
 def team_controls(states, goals, grid, params, previous=None, flying=None, shortcut=False):
@@ -226,15 +269,8 @@ def team_controls(states, goals, grid, params, previous=None, flying=None, short
         raise ValueError("states and goals must be finite (a NaN would read as no conflict)")
     flying = np.ones(n, dtype=np.bool_) if flying is None else np.asarray(flying, dtype=np.bool_)
     previous = np.full(n, NONE, np.int64) if previous is None else np.asarray(previous, np.int64)
-    values = np.empty((n, n))
-    turns = np.empty((n, n))
-    controls = np.empty(n)
-    partners = np.empty(n, dtype=np.int64)
-    compute_controls(
-        controller_code(params.controller), states, goals, flying, previous, grid.table,
-        grid.axes_spec, conflict_radius(grid, params.thresholds) if shortcut else np.inf,
-        params.speed, params.max_turn_rate, params.heading_gain,
-        np.asarray(params.thresholds, dtype=np.float64), params.objective_order == "keep_first",
-        params.prefer_positive_avoider, values, turns, controls, partners,
-    )
-    return controls, partners, values
+    work = control_work(n)
+    record = controller_params(params, grid.table, grid.axes_spec,
+                               conflict_radius(grid, params.thresholds) if shortcut else np.inf)
+    compute_controls(record, states, goals, flying, previous, work)
+    return work.controls, work.partners, work.values

@@ -1,4 +1,5 @@
-"""Dubins-car dynamics: exact arcs, relative states of ordered pairs, relative dynamics.
+"""Dubins-car dynamics: exact arcs and relative states of ordered pairs (the pair's relative
+dynamics and Hamiltonian: :mod:`safeinit.pair_system`).
 
 Units: positions in metres, headings in radians, speeds in m/s, turn rates in rad/s, times in s.
 A vehicle state is ``(qx, qy, th)`` with ``qx' = v cos th``, ``qy' = v sin th``, ``th' = w``.
@@ -6,6 +7,9 @@ A vehicle state is ``(qx, qy, th)`` with ``qx' = v cos th``, ``qy' = v sin th``,
 
 import numpy as np
 from numba import njit
+
+# the pair's relative dynamics live with the Hamiltonian they define, in the pair-system module
+from .pair_system import relative_dynamics_array as relative_dynamics  # noqa: F401
 
 TWO_PI = 2.0 * np.pi
 
@@ -63,18 +67,4 @@ def relative_states(states_i, states_j):
     out[..., 0] = c * dx + s * dy
     out[..., 1] = -s * dx + c * dy
     out[..., 2] = wrap_angle(states_j[..., 2] - states_i[..., 2])
-    return out
-
-
-def relative_dynamics(rel, w_i, w_j, speed):
-    """Time derivative of the relative state ``[..., 3]`` under turn rates ``w_i``, ``w_j``.
-
-    ``x' = -v + v cos psi + w_i y``, ``y' = v sin psi - w_i x``, ``psi' = w_j - w_i``.
-    """
-    rel = np.asarray(rel, dtype=float)
-    x, y, psi = rel[..., 0], rel[..., 1], rel[..., 2]
-    out = np.empty_like(rel)
-    out[..., 0] = -speed + speed * np.cos(psi) + w_i * y
-    out[..., 1] = speed * np.sin(psi) - w_i * x
-    out[..., 2] = w_j - w_i
     return out

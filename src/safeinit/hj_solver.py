@@ -11,7 +11,9 @@ minimises):
 
 The pieces, each in its own place, after hj_reachability's layout:
 
-* :func:`hamiltonian` -- the pair's Hamiltonian and its partial-derivative bounds (``alpha``);
+* :mod:`safeinit.pair_system` -- the pair's Hamiltonian and its partial-derivative bounds
+  (``alpha``), shared with the value-grid lookup and the controller;
+* :class:`SolverAxes` -- the grid's node coordinates and spacings, one record for the kernels;
 * :func:`_eno2_pair`, :func:`_weno5_pair` -- upwind left/right derivatives along one axis;
 * :func:`_rate` -- the local Lax-Friedrichs numerical Hamiltonian on every node;
 * :func:`_step_tvd_rk` -- one TVD Runge-Kutta time step;
@@ -23,10 +25,14 @@ linearly (far from the danger disk ``V`` is close to a distance, which is linear
 
 import math
 import time
+from collections import namedtuple
 
 import numpy as np
 from numba import get_num_threads, njit, prange, set_num_threads
 
+from . import pair_system as _pair_system_module
+from .controller import cache_tracks_sources
+from .pair_system import dissipation_bounds, hamiltonian, pair_system
 from .value_grid import ValueGrid
 
 GHOST = 3  # ghost layers: WENO5 needs three, ENO2 two
@@ -38,24 +44,16 @@ class ConvergenceError(RuntimeError):
     """The value function did not converge within the configured simulated-time limit."""
 
 
-@njit(cache=True)
-def hamiltonian(x, y, cos_psi, sin_psi, p1, p2, p3, speed, max_turn_rate):
-    """Pair Hamiltonian ``max_{w_i} min_{w_j} p . f(x, w_i, w_j)`` (units of V per second).
-
-    Takes ``cos psi`` and ``sin psi`` rather than ``psi`` so the solver computes them once per
-    heading node instead of once per node and stage.
-    """
-    return (p1 * (-speed + speed * cos_psi) + p2 * speed * sin_psi
-            + max_turn_rate * abs(p1 * y - p2 * x - p3) - max_turn_rate * abs(p3))
+SolverAxes = namedtuple("SolverAxes", ["xs", "ys", "psis", "cos_psi", "sin_psi", "dx", "dy", "dpsi"])
+SolverAxes.__doc__ = """The solver's grid: node coordinates ``xs[nx]``, ``ys[ny]`` (m), ``psis[npsi]`` (rad),
+``cos_psi``/``sin_psi`` of the heading nodes (computed once), spacings ``dx``, ``dy`` (m) and
+``dpsi`` (rad). Built by :func:`solver_axes`."""
 
 
-@njit(cache=True)
-def dissipation_coefficients(x, y, cos_psi, sin_psi, speed, max_turn_rate):
-    """Bounds ``(alpha_x, alpha_y, alpha_psi)`` of ``|dH/dp|`` at a node, for Lax-Friedrichs."""
-    alpha_x = abs(-speed + speed * cos_psi) + max_turn_rate * abs(y)
-    alpha_y = abs(speed * sin_psi) + max_turn_rate * abs(x)
-    alpha_psi = 2.0 * max_turn_rate
-    return alpha_x, alpha_y, alpha_psi
+def solver_axes(xs, ys, psis):
+    """The :class:`SolverAxes` of node coordinates ``xs``, ``ys``, ``psis`` (:func:`grid_axes`)."""
+    return SolverAxes(xs, ys, psis, np.cos(psis), np.sin(psis), xs[1] - xs[0], ys[1] - ys[0],
+                      2.0 * np.pi / psis.size)
 
 
 @njit(cache=True)
@@ -134,8 +132,10 @@ def _fill_ghosts(values, padded):
 
 
 @njit(cache=True)
-def _axis_pair(p, i, j, k, di, dj, dk, h, weno):
-    """Left/right derivatives along the axis (di, dj, dk) at padded node (i, j, k)."""
+def _axis_pair(p, node, step, h, weno):
+    """Left/right derivatives along the axis ``step = (di, dj, dk)`` at padded ``node = (i, j, k)``."""
+    i, j, k = node
+    di, dj, dk = step
     u0 = p[i, j, k]
     um1 = p[i - di, j - dj, k - dk]
     um2 = p[i - 2 * di, j - 2 * dj, k - 2 * dk]
@@ -149,12 +149,17 @@ def _axis_pair(p, i, j, k, di, dj, dk, h, weno):
 
 
 @njit(cache=True, parallel=True)
-def _rate(padded, xs, ys, cos_psi, sin_psi, dx, dy, dpsi, speed, max_turn_rate, weno, out):
+def _rate(padded, axes, system, weno, out):
     """``D_tau V = min(0, H_LLF)`` on every node, local Lax-Friedrichs numerical Hamiltonian.
 
-    In time-to-go the equation is ``V_tau = H``; its upwind-stable Lax-Friedrichs form is
+    ``padded`` the values with ghost layers (:func:`_fill_ghosts`), ``axes`` a
+    :class:`SolverAxes`, ``system`` a :class:`~safeinit.pair_system.PairSystem`, ``weno`` True
+    for WENO5 (else ENO2) derivatives; writes ``out[nx, ny, npsi]``. In time-to-go the equation
+    is ``V_tau = H``; its upwind-stable Lax-Friedrichs form is
     ``H(x, (p+ + p-)/2) + sum_d alpha_d (p+_d - p-_d) / 2``.
     """
+    xs, ys, cos_psi, sin_psi = axes.xs, axes.ys, axes.cos_psi, axes.sin_psi
+    dx, dy, dpsi = axes.dx, axes.dy, axes.dpsi
     nx, ny, npsi = out.shape
     g = GHOST
     for i in prange(nx):
@@ -163,42 +168,47 @@ def _rate(padded, xs, ys, cos_psi, sin_psi, dx, dy, dpsi, speed, max_turn_rate, 
             y = ys[j]
             for k in range(npsi):
                 cp, sp = cos_psi[k], sin_psi[k]
-                pi_, pj_, pk_ = i + g, j + g, k + g
-                l1, r1 = _axis_pair(padded, pi_, pj_, pk_, 1, 0, 0, dx, weno)
-                l2, r2 = _axis_pair(padded, pi_, pj_, pk_, 0, 1, 0, dy, weno)
-                l3, r3 = _axis_pair(padded, pi_, pj_, pk_, 0, 0, 1, dpsi, weno)
-                h = hamiltonian(x, y, cp, sp, 0.5 * (l1 + r1), 0.5 * (l2 + r2), 0.5 * (l3 + r3),
-                                speed, max_turn_rate)
-                ax, ay, ap = dissipation_coefficients(x, y, cp, sp, speed, max_turn_rate)
+                node = (i + g, j + g, k + g)
+                l1, r1 = _axis_pair(padded, node, (1, 0, 0), dx, weno)
+                l2, r2 = _axis_pair(padded, node, (0, 1, 0), dy, weno)
+                l3, r3 = _axis_pair(padded, node, (0, 0, 1), dpsi, weno)
+                h = hamiltonian(system, x, y, cp, sp, 0.5 * (l1 + r1), 0.5 * (l2 + r2),
+                                0.5 * (l3 + r3))
+                ax, ay, ap = dissipation_bounds(system, x, y, cp, sp)
                 h += 0.5 * (ax * (r1 - l1) + ay * (r2 - l2) + ap * (r3 - l3))
                 out[i, j, k] = h if h < 0.0 else 0.0
 
 
 @njit(cache=True)
-def max_cfl_rate(xs, ys, psis, dx, dy, dpsi, speed, max_turn_rate):
-    """``max over nodes of sum_d alpha_d / h_d`` (1/s): the CFL step is ``cfl`` over this."""
+def max_cfl_rate(axes, system):
+    """``max over nodes of sum_d alpha_d / h_d`` (1/s): the CFL step is ``cfl`` over this.
+
+    ``axes`` a :class:`SolverAxes`, ``system`` a :class:`~safeinit.pair_system.PairSystem`.
+    """
+    xs, ys, psis = axes.xs, axes.ys, axes.psis
+    dx, dy, dpsi = axes.dx, axes.dy, axes.dpsi
     best = 0.0
     for i in range(xs.size):
         for j in range(ys.size):
             for k in range(psis.size):
-                ax, ay, ap = dissipation_coefficients(xs[i], ys[j], math.cos(psis[k]),
-                                                      math.sin(psis[k]), speed, max_turn_rate)
+                ax, ay, ap = dissipation_bounds(system, xs[i], ys[j], math.cos(psis[k]),
+                                                math.sin(psis[k]))
                 r = ax / dx + ay / dy + ap / dpsi
                 if r > best:
                     best = r
     return best
 
 
+# the compiled solver kernels contain the pair system's Hamiltonian and dissipation bounds
+for _dispatcher in (_rate, max_cfl_rate):
+    cache_tracks_sources(_dispatcher, _pair_system_module)
+
+
 class _Stepper:
     """TVD Runge-Kutta stepping of ``V_tau = L(V)`` with preallocated buffers."""
 
-    def __init__(self, shape, xs, ys, psis, speed, max_turn_rate, spatial_scheme, order):
-        self.xs, self.ys = xs, ys
-        self.cos_psi, self.sin_psi = np.cos(psis), np.sin(psis)
-        self.dx = xs[1] - xs[0]
-        self.dy = ys[1] - ys[0]
-        self.dpsi = 2.0 * np.pi / psis.size
-        self.speed, self.max_turn_rate = speed, max_turn_rate
+    def __init__(self, shape, axes, system, spatial_scheme, order):
+        self.axes, self.system = axes, system
         self.weno = spatial_scheme == "weno5"
         self.order = order
         g2 = 2 * GHOST
@@ -209,8 +219,7 @@ class _Stepper:
 
     def _euler(self, values, dt, out):
         _fill_ghosts(values, self.padded)
-        _rate(self.padded, self.xs, self.ys, self.cos_psi, self.sin_psi, self.dx, self.dy, self.dpsi,
-              self.speed, self.max_turn_rate, self.weno, self.rate)
+        _rate(self.padded, self.axes, self.system, self.weno, self.rate)
         np.multiply(self.rate, dt, out=out)
         out += values
 
@@ -281,10 +290,9 @@ def solve_value_grid(speed, danger_radius, max_turn_rate=1.0, x_range=(-25.0, 25
         started = time.perf_counter()
         xs, ys, psis = grid_axes(x_range, y_range, n_points)
         values = target_function(xs, ys, psis, danger_radius)
-        stepper = _Stepper(values.shape, xs, ys, psis, speed, max_turn_rate, spatial_scheme,
-                           TIME_SCHEMES[time_scheme])
-        dt_max = cfl / max_cfl_rate(xs, ys, psis, stepper.dx, stepper.dy, stepper.dpsi,
-                                    speed, max_turn_rate)
+        axes, system = solver_axes(xs, ys, psis), pair_system(speed, max_turn_rate)
+        stepper = _Stepper(values.shape, axes, system, spatial_scheme, TIME_SCHEMES[time_scheme])
+        dt_max = cfl / max_cfl_rate(axes, system)
         steps_per_window = int(math.ceil(residual_window / dt_max - 1e-9))
         dt = residual_window / steps_per_window
         simulated, steps, residual, history = 0.0, 0, math.inf, []

@@ -19,6 +19,9 @@ not stop at a violation.
 
 :func:`simulate` runs the numba kernel, parallel over runs (``prange``); every run is independent
 of the others, so a run's result depends neither on the batch it is in nor on the thread count.
+The kernel's parameters travel as two records, :class:`~safeinit.controller.ControllerParams`
+and :class:`RunParams` (:func:`kernel_params`), its outputs as :class:`RunOutputs` and
+:class:`Recording`.
 :func:`simulate_reference` is the plain-Python path over the same per-step functions, with its
 own bookkeeping, for tests.
 """
@@ -26,6 +29,7 @@ own bookkeeping, for tests.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass, fields
 from typing import Mapping
 
@@ -33,11 +37,12 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from . import assignment, controller, dynamics, value_grid
+from . import assignment, controller, dynamics, pair_system, value_grid
 from .assignment import NONE, OBJECTIVE_ORDERS
-from .controller import (CONTROLLERS, cache_tracks_sources, compute_controls, conflict_radius,
-                         controller_code)
+from .controller import (CONTROLLERS, ControlWork, cache_tracks_sources, compute_controls,
+                         conflict_radius, control_work, controller_params)
 from .dynamics import dubins_step
+from .value_grid import AxesSpec
 
 
 # --------------------------------------------------------------------------------------------
@@ -165,6 +170,27 @@ class SimulationResult:
 
 
 # --------------------------------------------------------------------------------------------
+# Kernel records
+# --------------------------------------------------------------------------------------------
+RunParams = namedtuple("RunParams", ["danger_radius", "goal_radius", "dt", "n_steps", "record"])
+RunParams.__doc__ = """The run loop's parameters besides the controller's (built by
+:func:`kernel_params`): ``danger_radius`` R_c (m), ``goal_radius`` (m), ``dt`` (s),
+``n_steps`` (int, steps of a run that times out) and ``record`` (fill the :class:`Recording`).
+The speed is the controller's (:class:`~safeinit.controller.ControllerParams`)."""
+
+RunOutputs = namedtuple("RunOutputs", ["violations", "min_distance", "steps", "vehicle_steps",
+                                       "arrived", "arrival_time"])
+RunOutputs.__doc__ = """Per-run output arrays of a batch of R runs of N vehicles: ``violations[R]``,
+``min_distance[R]`` (m), ``steps[R]``, ``vehicle_steps[R]`` (int64), ``arrived[R, N]`` (bool),
+``arrival_time[R, N]`` (s)."""
+
+Recording = namedtuple("Recording", ["states", "controls", "partners", "flying"])
+Recording.__doc__ = """Recorded trajectories: ``states[.., T+1, N, 3]``, ``controls[.., T, N]``
+(rad/s), ``partners[.., T, N]`` (int64), ``flying[.., T+1, N]`` (bool); for the whole batch
+(leading axis R, or one dummy row without recording) or, inside the kernel, one run's rows."""
+
+
+# --------------------------------------------------------------------------------------------
 # The per-run kernel
 # --------------------------------------------------------------------------------------------
 @njit(cache=True)
@@ -204,21 +230,24 @@ def _count_violations(state, flying, danger_radius):
 
 
 @njit(cache=True)
-def _run_one(initial, goals, table, axes_spec, lookup_radius, speed, danger_radius, max_turn_rate,
-             goal_radius, heading_gain, dt, n_steps, levels, controller, keep_first, prefer_positive,
-             arrived, arrival_time, record, rec_states, rec_controls, rec_partners, rec_flying):
-    """Simulate one run; writes ``arrived[N]``, ``arrival_time[N]`` and the records.
+def _run_one(initial, goals, control, run, arrived, arrival_time, recording):
+    """Simulate one run; writes ``arrived[N]``, ``arrival_time[N]`` and, if ``run.record``, the
+    run's :class:`Recording` rows.  ``control`` a :class:`~safeinit.controller.ControllerParams`,
+    ``run`` a :class:`RunParams`.
 
     Returns ``(violations, min_distance, steps, vehicle_steps)``.
     """
+    rec_states, rec_controls = recording.states, recording.controls
+    rec_partners, rec_flying = recording.partners, recording.flying
+    speed, danger_radius, goal_radius = control.speed, run.danger_radius, run.goal_radius
+    dt, n_steps, record = run.dt, run.n_steps, run.record
     n = initial.shape[0]
     state = initial.copy()
     flying = np.ones(n, dtype=np.bool_)
     previous = np.full(n, NONE, dtype=np.int64)
     partners = np.full(n, NONE, dtype=np.int64)
     controls = np.zeros(n)
-    values = np.empty((n, n))
-    turns = np.empty((n, n))
+    work = ControlWork(np.empty((n, n)), np.empty((n, n)), controls, partners)
     arrived[:] = False
     arrival_time[:] = np.nan
 
@@ -230,9 +259,7 @@ def _run_one(initial, goals, table, axes_spec, lookup_radius, speed, danger_radi
     steps = 0
     vehicle_steps = 0
     while steps < n_steps and n_flying > 0:
-        compute_controls(controller, state, goals, flying, previous, table, axes_spec,
-                         lookup_radius, speed, max_turn_rate, heading_gain, levels, keep_first,
-                         prefer_positive, values, turns, controls, partners)
+        compute_controls(control, state, goals, flying, previous, work)
         previous[:] = partners
         for i in range(n):
             if flying[i]:
@@ -262,21 +289,27 @@ def _run_one(initial, goals, table, axes_spec, lookup_radius, speed, danger_radi
 
 
 @njit(parallel=True, cache=True)
-def _simulate_kernel(initial_states, goals, table, axes_spec, lookup_radius, speed, danger_radius,
-                     max_turn_rate, goal_radius, heading_gain, dt, n_steps, levels, controller,
-                     keep_first, prefer_positive, record, violations, min_distance, steps,
-                     vehicle_steps, arrived, arrival_time, rec_states, rec_controls,
-                     rec_partners, rec_flying):
-    """All runs in parallel; every run only reads its inputs and writes its own output rows."""
+def _simulate_kernel(initial_states, goals, control, run, outputs, recording):
+    """All runs in parallel; every run only reads its inputs and writes its own output rows.
+
+    ``initial_states[R, N, 3]``, ``goals[R, N, 2]``, ``control`` a
+    :class:`~safeinit.controller.ControllerParams`, ``run`` a :class:`RunParams`, ``outputs`` a
+    :class:`RunOutputs`, ``recording`` a :class:`Recording` (R rows if ``run.record``, else one
+    dummy row).
+    """
+    violations, min_distance = outputs.violations, outputs.min_distance
+    steps, vehicle_steps = outputs.steps, outputs.vehicle_steps
+    arrived, arrival_time = outputs.arrived, outputs.arrival_time
+    rec_states, rec_controls = recording.states, recording.controls
+    rec_partners, rec_flying = recording.partners, recording.flying
+    record = run.record
     for r in prange(initial_states.shape[0]):
         # without recording the record arrays are one dummy row (explicit int64: prange index
         # and literal would otherwise unify to float)
         k = np.int64(r) if record else np.int64(0)
         v, d, s, vs = _run_one(
-            initial_states[r], goals[r], table, axes_spec, lookup_radius, speed, danger_radius,
-            max_turn_rate, goal_radius, heading_gain, dt, n_steps, levels, controller,
-            keep_first, prefer_positive, arrived[r], arrival_time[r], record, rec_states[k],
-            rec_controls[k], rec_partners[k], rec_flying[k])
+            initial_states[r], goals[r], control, run, arrived[r], arrival_time[r],
+            Recording(rec_states[k], rec_controls[k], rec_partners[k], rec_flying[k]))
         violations[r] = v
         min_distance[r] = d
         steps[r] = s
@@ -285,7 +318,7 @@ def _simulate_kernel(initial_states, goals, table, axes_spec, lookup_radius, spe
 
 # the cached kernel contains the compiled controller, assignment, dynamics and grid lookup
 for _dispatcher in (_run_one, _simulate_kernel):
-    cache_tracks_sources(_dispatcher, controller, assignment, dynamics, value_grid)
+    cache_tracks_sources(_dispatcher, controller, assignment, dynamics, pair_system, value_grid)
 
 
 # --------------------------------------------------------------------------------------------
@@ -356,23 +389,21 @@ def _finish(out, record) -> SimulationResult:
 
 # goal_only needs no value grid; the kernel still takes a table of the right type
 _NO_GRID_TABLE = np.zeros((2, 2, 2, 4))
-_NO_GRID_AXES = (0.0, 0.0, -np.pi, 1.0, 1.0, np.pi, 2.0, 2.0, 2.0)
+_NO_GRID_AXES = AxesSpec(0.0, 0.0, -np.pi, 1.0, 1.0, np.pi, 2.0, 2.0, 2.0)
 
 
-def _numba_params(grid, params):
-    """The positional scalar/array arguments shared by the kernel and the reference path."""
+def kernel_params(grid, params, record=False):
+    """``(ControllerParams, RunParams)`` of ``params`` and ``grid``, shared by the kernel and the
+    reference path."""
     if grid is None or params.controller == "goal_only":
         table, axes_spec, lookup_radius = _NO_GRID_TABLE, _NO_GRID_AXES, 0.0
     else:
         # pairs farther apart cannot conflict: skipping their lookup changes no decision
         table, axes_spec = grid.table, grid.axes_spec
         lookup_radius = conflict_radius(grid, params.thresholds)
-    return (
-        table, axes_spec, lookup_radius, params.speed, params.danger_radius, params.max_turn_rate,
-        params.goal_radius, params.heading_gain, params.dt, params.n_steps,
-        np.asarray(params.thresholds, dtype=np.float64), controller_code(params.controller),
-        params.objective_order == "keep_first", params.prefer_positive_avoider,
-    )
+    return (controller_params(params, table, axes_spec, lookup_radius),
+            RunParams(params.danger_radius, params.goal_radius, params.dt, params.n_steps,
+                      bool(record)))
 
 
 def simulate(initial_states, goals, grid, params: SimulationParams, record: bool = False,
@@ -394,9 +425,9 @@ def simulate(initial_states, goals, grid, params: SimulationParams, record: bool
         numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
     try:
         _simulate_kernel(
-            states, goals, *_numba_params(grid, params), bool(record), out["violations"],
-            out["min_distance"], out["steps"], out["vehicle_steps"], out["arrived"],
-            out["arrival_time"], out["states"], out["controls"], out["partners"], out["flying"])
+            states, goals, *kernel_params(grid, params, record),
+            RunOutputs(*(out[name] for name in RunOutputs._fields)),
+            Recording(*(out[name] for name in Recording._fields)))
     finally:
         numba.set_num_threads(previous_threads)
     return _finish(out, record)
@@ -415,8 +446,7 @@ def simulate_reference(initial_states, goals, grid, params: SimulationParams,
     n_runs, n = states0.shape[:2]
     n_steps = params.n_steps
     out = _allocate(n_runs, n, n_steps, record)
-    args = _numba_params(grid, params)
-    table, axes_spec, lookup_radius, _, _, _, _, _, _, _, levels, code, keep_first, prefer_positive = args
+    control, _ = kernel_params(grid, params)
     step_controls = compute_controls.py_func
     arc = dubins_step.py_func
     upper = np.triu(np.ones((n, n), dtype=bool), k=1)
@@ -426,10 +456,10 @@ def simulate_reference(initial_states, goals, grid, params: SimulationParams,
         goal = goals_all[r]
         flying = np.ones(n, dtype=bool)
         previous = np.full(n, NONE, dtype=np.int64)
-        partners = np.full(n, NONE, dtype=np.int64)
-        controls = np.zeros(n)
-        values = np.empty((n, n))
-        turns = np.empty((n, n))
+        work = control_work(n)
+        work.partners[:] = NONE
+        work.controls[:] = 0.0
+        partners, controls = work.partners, work.controls
 
         def arrive_and_check(t):
             at_goal = flying & (np.hypot(*(state[:, :2] - goal).T) <= params.goal_radius)
@@ -448,9 +478,7 @@ def simulate_reference(initial_states, goals, grid, params: SimulationParams,
             out["flying"][r, 0] = flying
         step = 0
         while step < n_steps and flying.any():
-            step_controls(code, state, goal, flying, previous, table, axes_spec, lookup_radius,
-                          params.speed, params.max_turn_rate, params.heading_gain, levels, keep_first,
-                          prefer_positive, values, turns, controls, partners)
+            step_controls(control, state, goal, flying, previous, work)
             previous = partners.copy()
             out["vehicle_steps"][r] += int(flying.sum())
             for i in np.flatnonzero(flying):

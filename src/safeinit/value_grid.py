@@ -4,9 +4,11 @@ The grid holds the converged Hamilton-Jacobi value ``V(x, y, psi)`` of an ordere
 cars in the first car's body frame (see :mod:`safeinit.dynamics`), with ``V <= 0`` the unsafe set,
 and the gradient ``(p1, p2, p3) = grad V`` precomputed on the same nodes. ``psi`` is periodic on
 ``[-pi, pi)``; a relative position off the grid is far away and means "no conflict" (``V = +inf``).
+The avoidance turn that the gradient implies is :func:`safeinit.pair_system.optimal_control`.
 """
 
 import json
+from collections import namedtuple
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,16 +16,23 @@ import numpy as np
 from numba import njit
 
 from .io import DataFileError, atomic_path, sha256_arrays
+from .pair_system import optimal_control_array
 
 FORMAT_VERSION = 1
 EDGE_TOLERANCE = 1e-9  # cells: round-off slack at the x/y edges in interpolate
+
+AxesSpec = namedtuple("AxesSpec", ["x0", "y0", "psi0", "dx", "dy", "dpsi", "nx", "ny", "npsi"])
+AxesSpec.__doc__ = """The grid's axes as nine floats for :func:`interpolate`: first nodes ``x0``,
+``y0`` (m), ``psi0`` (rad), spacings ``dx``, ``dy`` (m), ``dpsi`` (rad) and node counts ``nx``,
+``ny``, ``npsi`` (as floats, so that the record is one numba type). A tuple: it unpacks and
+compares like ``(x0, y0, psi0, dx, dy, dpsi, nx, ny, npsi)``."""
 
 
 @njit(cache=True)
 def interpolate(table, axes_spec, x, y, psi):
     """Trilinear interpolation of ``(V, p1, p2, p3)`` at one relative state.
 
-    ``table`` is ``float64[nx, ny, npsi, 4]``; ``axes_spec`` is
+    ``table`` is ``float64[nx, ny, npsi, 4]``; ``axes_spec`` an :class:`AxesSpec`
     ``(x0, y0, psi0, dx, dy, dpsi, nx, ny, npsi)``. Periodic in ``psi``. Off the ``x``/``y``
     extent the pair is far apart: returns ``(+inf, 0, 0, 0)``. A NaN coordinate also returns
     ``+inf`` (it fails the extent test): callers check their inputs once, outside the hot loop
@@ -77,14 +86,6 @@ def interpolate(table, axes_spec, x, y, psi):
 
 
 @njit(cache=True)
-def avoidance_turn_from_gradient(x, y, p1, p2, p3, max_turn_rate):
-    """Optimal avoidance turn of car i against j: ``+w_max`` if ``p1 y - p2 x - p3 >= 0``."""
-    if p1 * y - p2 * x - p3 >= 0.0:
-        return max_turn_rate
-    return -max_turn_rate
-
-
-@njit(cache=True)
 def _lookup_many(table, axes_spec, rel, out):
     for k in range(rel.shape[0]):
         v, p1, p2, p3 = interpolate(table, axes_spec, rel[k, 0], rel[k, 1], rel[k, 2])
@@ -130,9 +131,9 @@ class ValueGrid:
 
     @property
     def axes_spec(self):
-        """``(x0, y0, psi0, dx, dy, dpsi, nx, ny, npsi)`` as floats, for :func:`interpolate`."""
+        """The :class:`AxesSpec` ``(x0, y0, psi0, dx, dy, dpsi, nx, ny, npsi)``, for :func:`interpolate`."""
         nx, ny, npsi = self.shape
-        return (
+        return AxesSpec(
             float(self.x[0]), float(self.y[0]), float(self.psi[0]),
             float(self.x[1] - self.x[0]), float(self.y[1] - self.y[0]), 2.0 * np.pi / npsi,
             float(nx), float(ny), float(npsi),
@@ -165,11 +166,11 @@ class ValueGrid:
         return out[..., 0], out[..., 1:]
 
     def avoidance_turn(self, rel, max_turn_rate=1.0):
-        """Optimal avoidance turn rate (rad/s) of car i against j at relative states ``rel``."""
+        """Optimal avoidance turn rate (rad/s) of car i against j at relative states ``rel``
+        (:func:`~safeinit.pair_system.optimal_control` of the interpolated gradient)."""
         rel = np.asarray(rel, dtype=np.float64)
         _, grad = self.lookup(rel)
-        switch = grad[..., 0] * rel[..., 1] - grad[..., 1] * rel[..., 0] - grad[..., 2]
-        return np.where(switch >= 0.0, max_turn_rate, -max_turn_rate)
+        return optimal_control_array(rel, grad, max_turn_rate)
 
     def unsafe_fraction(self):
         """Share of grid nodes with ``V <= 0``."""
