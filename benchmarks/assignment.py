@@ -33,7 +33,7 @@ from numba import njit
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from safeinit.assignment import NONE, assign_avoiders_nb, conflict_matrix  # noqa: E402
-from safeinit.controller import conflict_radius, pair_values  # noqa: E402
+from safeinit.controller import conflict_radius, controller_params, pair_values  # noqa: E402
 from safeinit.scenarios import ScenarioParams, training_runs  # noqa: E402
 from safeinit.simulator import SimulationParams, simulate  # noqa: E402
 from safeinit.value_grid import load_value_grid  # noqa: E402
@@ -115,10 +115,10 @@ def recorded_steps(grid, n, runs, seed, params):
     step_previous = np.ascontiguousarray(previous[steps_mask])
     values = np.empty((len(step_states), n, n))
     turns = np.empty((n, n))
-    radius = conflict_radius(grid, params.thresholds)
+    control = controller_params(params, grid.table, grid.axes_spec,
+                                conflict_radius(grid, params.thresholds))
     for k in range(len(step_states)):
-        pair_values(step_states[k], step_flying[k], grid.table, grid.axes_spec,
-                    params.max_turn_rate, radius, values[k], turns)
+        pair_values(step_states[k], step_flying[k], control, values[k], turns)
     return values, step_previous, rec.success.mean()
 
 

@@ -30,7 +30,7 @@ from numba import njit
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from safeinit.assignment import assign_avoiders_nb  # noqa: E402
-from safeinit.controller import conflict_radius, pair_values  # noqa: E402
+from safeinit.controller import conflict_radius, controller_params, pair_values  # noqa: E402
 from safeinit.hj_solver import solve_value_grid  # noqa: E402
 from safeinit.scenarios import ScenarioParams, draw_scenarios  # noqa: E402
 from safeinit.simulator import SimulationParams, simulate  # noqa: E402
@@ -59,13 +59,13 @@ def circle_scenario(rng: np.random.Generator, n: int, runs: int):
 
 
 @njit(cache=True)
-def _replay_pair_values(states, flying, table, axes_spec, max_turn_rate, radius, values_out):
-    """Pair values of every recorded step (``states[K, N, 3]``) into ``values_out[K, N, N]``."""
+def _replay_pair_values(states, flying, control, values_out):
+    """Pair values of every recorded step (``states[K, N, 3]``) into ``values_out[K, N, N]``;
+    ``control`` a :class:`~safeinit.controller.ControllerParams`."""
     n = states.shape[1]
     turns = np.empty((n, n))
     for k in range(states.shape[0]):
-        pair_values(states[k], flying[k], table, axes_spec, max_turn_rate, radius, values_out[k],
-                    turns)
+        pair_values(states[k], flying[k], control, values_out[k], turns)
 
 
 @njit(cache=True)
@@ -99,11 +99,11 @@ def controller_shares(states, goals, grid, params, single_thread_seconds):
     values = np.empty(step_states.shape[:2] + (step_states.shape[1],))
     levels = np.asarray(params.thresholds)
     keep_first = params.objective_order == "keep_first"
-    radius = conflict_radius(grid, params.thresholds)  # as the simulator does
+    control = controller_params(params, grid.table, grid.axes_spec,
+                                conflict_radius(grid, params.thresholds))  # as the simulator does
 
     def lookups():
-        _replay_pair_values(step_states, step_flying, grid.table, grid.axes_spec,
-                            params.max_turn_rate, radius, values)
+        _replay_pair_values(step_states, step_flying, control, values)
 
     def assignment():
         _replay_assignment(values, step_previous, levels, keep_first,
