@@ -132,20 +132,18 @@ def _fill_ghosts(values, padded):
 
 
 @njit(cache=True)
-def _axis_pair(p, node, step, h, weno):
-    """Left/right derivatives along the axis ``step = (di, dj, dk)`` at padded ``node = (i, j, k)``."""
-    i, j, k = node
-    di, dj, dk = step
-    u0 = p[i, j, k]
-    um1 = p[i - di, j - dj, k - dk]
-    um2 = p[i - 2 * di, j - 2 * dj, k - 2 * dk]
-    up1 = p[i + di, j + dj, k + dk]
-    up2 = p[i + 2 * di, j + 2 * dj, k + 2 * dk]
-    if weno:
-        um3 = p[i - 3 * di, j - 3 * dj, k - 3 * dk]
-        up3 = p[i + 3 * di, j + 3 * dj, k + 3 * dk]
-        return _weno5_pair(um3, um2, um1, u0, up1, up2, up3, h)
-    return _eno2_pair(um2, um1, u0, up1, up2, h)
+def _eno2_axis(p, i, j, k, di, dj, dk, h):
+    """ENO2 left/right derivatives along the axis ``(di, dj, dk)`` at padded node ``(i, j, k)``."""
+    return _eno2_pair(p[i - 2 * di, j - 2 * dj, k - 2 * dk], p[i - di, j - dj, k - dk], p[i, j, k],
+                      p[i + di, j + dj, k + dk], p[i + 2 * di, j + 2 * dj, k + 2 * dk], h)
+
+
+@njit(cache=True)
+def _weno5_axis(p, i, j, k, di, dj, dk, h):
+    """WENO5 left/right derivatives along the axis ``(di, dj, dk)`` at padded node ``(i, j, k)``."""
+    return _weno5_pair(p[i - 3 * di, j - 3 * dj, k - 3 * dk], p[i - 2 * di, j - 2 * dj, k - 2 * dk],
+                       p[i - di, j - dj, k - dk], p[i, j, k], p[i + di, j + dj, k + dk],
+                       p[i + 2 * di, j + 2 * dj, k + 2 * dk], p[i + 3 * di, j + 3 * dj, k + 3 * dk], h)
 
 
 @njit(cache=True, parallel=True)
@@ -168,10 +166,15 @@ def _rate(padded, axes, system, weno, out):
             y = ys[j]
             for k in range(npsi):
                 cp, sp = cos_psi[k], sin_psi[k]
-                node = (i + g, j + g, k + g)
-                l1, r1 = _axis_pair(padded, node, (1, 0, 0), dx, weno)
-                l2, r2 = _axis_pair(padded, node, (0, 1, 0), dy, weno)
-                l3, r3 = _axis_pair(padded, node, (0, 0, 1), dpsi, weno)
+                a, b, c = i + g, j + g, k + g
+                if weno:
+                    l1, r1 = _weno5_axis(padded, a, b, c, 1, 0, 0, dx)
+                    l2, r2 = _weno5_axis(padded, a, b, c, 0, 1, 0, dy)
+                    l3, r3 = _weno5_axis(padded, a, b, c, 0, 0, 1, dpsi)
+                else:
+                    l1, r1 = _eno2_axis(padded, a, b, c, 1, 0, 0, dx)
+                    l2, r2 = _eno2_axis(padded, a, b, c, 0, 1, 0, dy)
+                    l3, r3 = _eno2_axis(padded, a, b, c, 0, 0, 1, dpsi)
                 h = hamiltonian(system, x, y, cp, sp, 0.5 * (l1 + r1), 0.5 * (l2 + r2),
                                 0.5 * (l3 + r3))
                 ax, ay, ap = dissipation_bounds(system, x, y, cp, sp)
