@@ -133,11 +133,12 @@ def interaction_features(states, goals, grid, params: InteractionParams) -> np.n
     to_goal = g - s[..., :2]
     bearing = np.arctan2(to_goal[..., 1], to_goal[..., 0])
     out = np.empty((s.shape[0], n_interaction_features(n)))
-    _features_kernel(s, g, cos_th, sin_th, bearing, grid.table, grid.axes_spec,
-                     float(params.speed), float(params.value_clip),
+    kernel_params = (float(params.speed), float(params.value_clip),
                      float(params.meet_radius_factor * params.danger_radius),
                      float(params.meet_window), float(params.heading_horizon),
-                     float(params.conflict_level), out)
+                     float(params.conflict_level))
+    _features_kernel(s, g, (cos_th, sin_th, bearing), grid.table, grid.axes_spec, kernel_params,
+                     out)
     return out.reshape(lead + (out.shape[-1],))
 
 
@@ -148,8 +149,13 @@ def _wrap(angle):
 
 
 @njit(cache=True)
-def _approach(pix, piy, uix, uiy, pjx, pjy, ujx, ujy, horizon):
-    """:func:`_closest_approach` of one pair: ``(distance m, time s)``."""
+def _approach(p_i, u_i, p_j, u_j, horizon):
+    """:func:`_closest_approach` of one pair (positions ``p`` and velocities ``u`` as ``(x, y)``
+    tuples): ``(distance m, time s)``."""
+    pix, piy = p_i
+    uix, uiy = u_i
+    pjx, pjy = p_j
+    ujx, ujy = u_j
     r0x = pjx - pix
     r0y = pjy - piy
     wx = ujx - uix
@@ -189,9 +195,12 @@ def _sort_in_place(x):
 
 
 @njit(cache=True)
-def _features_kernel(s, g, cos_th, sin_th, bearing, table, axes_spec, v, value_clip, meet_radius,
-                     meet_window, heading_horizon, conflict_level, out):
-    """Fill ``out[M, F]`` with the features of scenes ``s[M, N, 3]``, ``g[M, N, 2]``."""
+def _features_kernel(s, g, trig, table, axes_spec, kernel_params, out):
+    """Fill ``out[M, F]`` with the features of scenes ``s[M, N, 3]``, ``g[M, N, 2]``; ``trig`` is
+    ``(cos th, sin th, bearing to the goal)`` ``[M, N]`` each, ``kernel_params`` ``(v, value_clip,
+    meet_radius, meet_window, heading_horizon, conflict_level)`` (m/s, m, m, s, s, m)."""
+    cos_th, sin_th, bearing = trig
+    v, value_clip, meet_radius, meet_window, heading_horizon, conflict_level = kernel_params
     m, n = s.shape[0], s.shape[1]
     n_pairs = n * (n - 1) // 2
     values = np.empty((n, n))
@@ -238,12 +247,11 @@ def _features_kernel(s, g, cos_th, sin_th, bearing, table, axes_spec, v, value_c
         head_pairs = 0
         for i in range(n):
             for j in range(i + 1, n):
-                gd, gt = _approach(s[k, i, 0], s[k, i, 1], goal_vel[i, 0], goal_vel[i, 1],
-                                   s[k, j, 0], s[k, j, 1], goal_vel[j, 0], goal_vel[j, 1],
-                                   min(arrival[i], arrival[j]))
-                hd, ht = _approach(s[k, i, 0], s[k, i, 1], head_vel[i, 0], head_vel[i, 1],
-                                   s[k, j, 0], s[k, j, 1], head_vel[j, 0], head_vel[j, 1],
-                                   heading_horizon)
+                p_i, p_j = (s[k, i, 0], s[k, i, 1]), (s[k, j, 0], s[k, j, 1])
+                gd, gt = _approach(p_i, (goal_vel[i, 0], goal_vel[i, 1]), p_j,
+                                   (goal_vel[j, 0], goal_vel[j, 1]), min(arrival[i], arrival[j]))
+                hd, ht = _approach(p_i, (head_vel[i, 0], head_vel[i, 1]), p_j,
+                                   (head_vel[j, 0], head_vel[j, 1]), heading_horizon)
                 vij, vji = values[i, j], values[j, i]
                 pair[p, 0] = min(vij, vji)
                 pair[p, 1] = max(vij, vji)

@@ -63,8 +63,10 @@ def compile_ensemble(estimator) -> CompiledEnsemble:
 
 
 @njit(cache=True)
-def _raw_scores(X, feature, threshold, left, right, missing_left, is_leaf, value, offsets,
-                baseline, out):
+def _raw_scores(X, nodes, baseline, out):
+    # nodes: the CompiledEnsemble's node arrays (feature, threshold, left, right, missing_left,
+    # is_leaf, value) and tree offsets, as one tuple
+    feature, threshold, left, right, missing_left, is_leaf, value, offsets = nodes
     # tree by tree (its nodes stay in cache), adding to every row's sum in tree order as
     # scikit-learn does; child indices are absolute (compile_ensemble)
     n_trees = offsets.shape[0] - 1
@@ -94,6 +96,6 @@ def predict_p1(ensemble: CompiledEnsemble, X) -> np.ndarray:
         raise ValueError(f"X must have shape [n, {ensemble.n_features}], got {X.shape}")
     raw = np.empty(X.shape[0])
     e = ensemble
-    _raw_scores(X, e.feature, e.threshold, e.left, e.right, e.missing_left, e.is_leaf, e.value,
-                e.offsets, e.baseline, raw)
+    _raw_scores(X, (e.feature, e.threshold, e.left, e.right, e.missing_left, e.is_leaf, e.value,
+                    e.offsets), e.baseline, raw)
     return expit(raw)
