@@ -110,7 +110,7 @@ selectors:                      # other choices among the stored candidates (doc
     weight_decay: 0.0
     epochs: 15
     batch_scenes: 32
-  hybrid_base: interaction_gbm  # hybrid_k: top k of this selector, then rollout of those k
+  hybrid_base: set_net          # hybrid_k: top k of this selector (the best learned one), then rollout of those k
   hybrid_k: [2, 3]
   timing_runs: 5                # runs per cell re-simulated to time rollout
 

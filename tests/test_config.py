@@ -84,8 +84,8 @@ def test_selector_checks_name_the_model_and_skip_a_switched_off_section(good):
     with pytest.raises(ConfigError, match=r"'selectors.learned': \['gbm'\] must also be in "
                                           r"training.models"):
         validate_config(config)
-    config["selectors"]["learned"] = ["paper_mlp", "mlp", "logistic", "interaction_gbm"]
-    assert validate_config(config)["selectors"]["learned"][-1] == "interaction_gbm"
+    config["selectors"]["learned"] = ["paper_mlp", "mlp", "logistic", "interaction_gbm", "set_net"]
+    assert validate_config(config)["selectors"]["learned"][-2] == "interaction_gbm"
     config = copy.deepcopy(good)
     config["training"]["models"] = ["mlp"]
     config["selectors"] = None  # off: its defaults need no gbm

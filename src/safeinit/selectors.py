@@ -58,7 +58,7 @@ DEFAULTS = {
     "scenes": {"runs": {"4": 2000, "5": 2000, "6": 2000}, "runs_per_shard": 1000},
     "set_net": {"hidden_units": 32, "loss": "pointwise", "bce_weight": 1.0,
                 "learning_rate": 0.003, "weight_decay": 0.0, "epochs": 15, "batch_scenes": 32},
-    "hybrid_base": "interaction_gbm",
+    "hybrid_base": "set_net",
     "hybrid_k": [2, 3],
     "timing_runs": 5,
 }

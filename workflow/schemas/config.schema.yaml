@@ -541,7 +541,7 @@ properties:
             description: scenes per mini-batch (all candidates of a scene are in one batch)
       hybrid_base:
         enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm, set_net]
-        default: interaction_gbm
+        default: set_net
         description: learned selector whose top k candidates hybrid_k rolls out (must be in selectors.learned)
       hybrid_k:
         type: array
