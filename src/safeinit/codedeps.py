@@ -78,18 +78,17 @@ def module_files(package_dir=PACKAGE_DIR) -> dict[str, Path]:
     """``{dotted name: file}`` of every module of the package in ``package_dir`` (its name is the
     package's), ``__init__.py`` files under their package's name, subpackages included."""
     package_dir = Path(package_dir)
-    found, todo = {}, [(package_dir, (package_dir.name,))]
+    found, todo = {}, [(str(package_dir), package_dir.name)]
     while todo:
         folder, prefix = todo.pop()
         with os.scandir(folder) as entries:
             for entry in entries:
-                if entry.is_dir() and os.path.isfile(os.path.join(entry.path, "__init__.py")):
-                    todo.append((Path(entry.path), (*prefix, entry.name)))
-                elif entry.name.endswith(".py") and entry.is_file():
+                if entry.name.endswith(".py"):
                     stem = entry.name[:-3]
-                    name = prefix if stem == "__init__" else (*prefix, stem)
-                    found[".".join(name)] = Path(entry.path)
-    return dict(sorted(found.items()))
+                    found[prefix if stem == "__init__" else f"{prefix}.{stem}"] = entry.path
+                elif entry.is_dir() and os.path.isfile(os.path.join(entry.path, "__init__.py")):
+                    todo.append((entry.path, f"{prefix}.{entry.name}"))
+    return {name: Path(found[name]) for name in sorted(found)}
 
 
 def _with_parents(name: str) -> list[str]:
@@ -124,10 +123,11 @@ def _package_imports(files: dict, nodes, current: str | None = None,
             for name in _with_parents(target) if name in files}
 
 
-def module_closure(modules, package_dir=PACKAGE_DIR) -> set[str]:
+def module_closure(modules, package_dir=PACKAGE_DIR, files=None) -> set[str]:
     """``modules`` (dotted names of ``package_dir``'s package) and every package module they import,
-    at module level or inside functions, transitively; with the packages' ``__init__`` modules."""
-    files = module_files(package_dir)
+    at module level or inside functions, transitively; with the packages' ``__init__`` modules.
+    ``files``: :func:`module_files` of ``package_dir``, if the caller has it already."""
+    files = module_files(package_dir) if files is None else files
     todo = {parent for name in modules for parent in _with_parents(name)}
     seen = set()
     while todo:
@@ -136,15 +136,30 @@ def module_closure(modules, package_dir=PACKAGE_DIR) -> set[str]:
             continue
         seen.add(name)
         path = files[name]
-        todo |= _package_imports(files, import_statements(path), name, path.name == "__init__.py")
+        stat = os.stat(path)
+        todo |= _module_imports(name, str(path), stat.st_mtime_ns, stat.st_size, tuple(files))
     return seen
 
 
-def _helper_imports(path: Path, names) -> list:
+@lru_cache(maxsize=None)
+def _module_imports(name: str, path: str, mtime_ns: int, size: int, names: tuple) -> frozenset:
+    """The package modules (among ``names``) that module ``name`` in ``path`` imports."""
+    return frozenset(_package_imports(dict.fromkeys(names), _statements(path, mtime_ns, size),
+                                      name, path.endswith("__init__.py")))
+
+
+def _helper_imports(path: Path, names) -> tuple:
     """Import statements of script helper ``path`` that ``from helper import names`` may run:
     the module-level ones and those in the functions and classes named (``None``: all), and in
     what those refer to by name in the same file."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
+    stat = os.stat(path)
+    return _helper_statements(str(path), stat.st_mtime_ns, stat.st_size,
+                              None if names is None else tuple(sorted(names)))
+
+
+@lru_cache(maxsize=None)
+def _helper_statements(path: str, mtime_ns: int, size: int, names) -> tuple:
+    tree = ast.parse(Path(path).read_text(encoding="utf-8"))
     defs = {node.name: node for node in tree.body
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))}
     module_level = [node for node in tree.body if node not in defs.values()]
@@ -166,14 +181,15 @@ def _helper_imports(path: Path, names) -> list:
                 nodes.append(node)
             elif isinstance(node, ast.Name):
                 todo.add(node.id)
-    return nodes
+    return tuple(nodes)
 
 
-def script_closure(script, package_dir=PACKAGE_DIR) -> tuple[set[Path], set[str]]:
+def script_closure(script, package_dir=PACKAGE_DIR, files=None) -> tuple[set[Path], set[str]]:
     """``(files, modules)`` a rule script depends on: the script and the helpers beside it that it
     imports from (``files``), and the package modules reached from them (``modules``,
     :func:`module_closure`)."""
-    script, package = Path(script).resolve(), module_files(package_dir)
+    script = Path(script).resolve()
+    package = module_files(package_dir) if files is None else files
     files, modules = {script}, set()
     todo = [(script, None)]  # (file, names imported from it; None: the whole file runs)
     seen = set()
@@ -197,17 +213,17 @@ def script_closure(script, package_dir=PACKAGE_DIR) -> tuple[set[Path], set[str]
                     if helper.is_file():
                         files.add(helper)
                         todo.append((helper, None))
-    return files, module_closure(modules, package_dir)
+    return files, module_closure(modules, package_dir, package)
 
 
 def dependency_files(entry, package_dir=PACKAGE_DIR) -> list[Path]:
     """Every source file ``entry`` depends on, sorted: ``entry`` is a rule script (a path ending
     in ``.py``) or a package module (dotted name, e.g. ``safeinit.figures``)."""
-    if str(entry).endswith(".py"):
-        files, modules = script_closure(entry, package_dir)
-    else:
-        files, modules = set(), module_closure([entry], package_dir)
     package = module_files(package_dir)
+    if str(entry).endswith(".py"):
+        files, modules = script_closure(entry, package_dir, package)
+    else:
+        files, modules = set(), module_closure([entry], package_dir, package)
     return sorted(files | {package[name] for name in modules})
 
 
@@ -221,11 +237,11 @@ def _label(path: Path, package_dir: Path) -> str:
 
 
 def files_digest(files, package_dir=PACKAGE_DIR) -> str:
-    """SHA-256 (hex) of ``files``' names and contents, in sorted order."""
-    package_dir = Path(package_dir).resolve()
+    """SHA-256 (hex) of ``files``' names (:func:`_label`) and contents, in the names' order."""
+    package_dir = Path(package_dir)
     digest = hashlib.sha256()
-    for path in sorted(Path(p).resolve() for p in files):
-        digest.update(_label(path, package_dir).encode() + b"\0")
+    for label, path in sorted((_label(Path(p), package_dir), Path(p)) for p in files):
+        digest.update(label.encode() + b"\0")
         digest.update(path.read_bytes() + b"\0")
     return digest.hexdigest()
 
@@ -239,14 +255,14 @@ def kernel_modules(package_dir=PACKAGE_DIR) -> list[str]:
     """The modules compiled numba code may come from: every package module that imports numba,
     and transitively what those import (constants and functions a kernel takes from another
     module are compiled into it)."""
-    roots = []
-    for name, path in module_files(package_dir).items():
+    roots, files = [], module_files(package_dir)
+    for name, path in files.items():
         if b"numba" not in path.read_bytes():
             continue  # (a quick look first: parsing every module's imports costs more)
         if any(target.split(".")[0] == "numba" for node in import_statements(path)
                if not getattr(node, "level", 0) for target in _targets(node, name, False)):
             roots.append(name)
-    return sorted(module_closure(roots, package_dir))
+    return sorted(module_closure(roots, package_dir, files))
 
 
 def numba_cache_key(package_dir=PACKAGE_DIR) -> str:
