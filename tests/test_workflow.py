@@ -190,32 +190,44 @@ def _rule_scripts(root):
     return found
 
 
-def _params_changed(workdir, snakefile):
-    """Rules with an output whose params (the code hash among them) differ from the run's
-    (`snakemake --list-changes params`: every job, also those an upstream rerun would rerun)."""
-    by_file = {file: rule for rule, file in summary(workdir, snakefile=snakefile)}
-    out = snakemake(workdir, "--list-changes", "params", snakefile=snakefile).stdout
-    return {by_file[line.strip()] for line in out.splitlines() if line.strip() in by_file}
+def _statuses(workdir, snakefile):
+    """``{rule: set of statuses}`` from `snakemake --summary` ("params changed", "updated input
+    files", "ok", ...). Snakemake 9.27.1 reports a job whose input an upstream rerun updates as
+    "updated input files" whatever else changed (and its `--list-changes params` lists every
+    output, changed or not), so a code change is seen at the top of what reruns."""
+    out = snakemake(workdir, "--summary", snakefile=snakefile).stdout
+    lines = [line.split("\t") for line in out.splitlines() if "\t" in line]
+    header = lines[0]
+    rule_col, status_col = header.index("rule"), header.index("status")
+    found = {}
+    for row in lines[1:]:
+        found.setdefault(row[rule_col], set()).add(row[status_col])
+    return found
+
+
+def _code_changed(workdir, snakefile):
+    return {rule for rule, statuses in _statuses(workdir, snakefile).items()
+            if "params changed" in statuses}
 
 
 def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_run, tmp_path):
-    """Edit one package module in a scratch copy (keeping its date): exactly the rules whose
-    scripts reach it by imports (safeinit.codedeps) plan to rerun for their code; the copy itself,
+    """Edit one package module in a scratch copy (keeping its date): the rules whose scripts reach
+    it by imports (safeinit.codedeps) plan to rerun for their code, no other; the copy itself,
     elsewhere on disk, plans nothing."""
     from safeinit.codedeps import script_closure
 
     root = _copy_repository(tmp_path / "repo")
     snakefile = root / "Snakefile"
-    assert _params_changed(tiny_run, snakefile) == set()
+    assert planned(tiny_run, snakefile=snakefile) == set()
     scripts = _rule_scripts(root)
-    all_rules = {rule for rule, _ in summary(tiny_run, snakefile=snakefile)}
+    all_rules = set(_statuses(tiny_run, snakefile))
 
     def edit(module):
         path = root / "src" / "safeinit" / f"{module}.py"
-        stat = path.stat()
-        path.write_text(path.read_text() + "\n# an edit\n")
+        stat, text = path.stat(), path.read_text()
+        path.write_text(text + "\n# an edit\n")
         os.utime(path, (stat.st_atime, stat.st_mtime))  # same date: only the content changed
-        return path
+        return lambda: (path.write_text(text), os.utime(path, (stat.st_atime, stat.st_mtime)))
 
     def reaching(module):
         expected = set()
@@ -225,16 +237,24 @@ def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_
                 expected |= {r for r in all_rules if r == pattern or not exact and r.startswith(pattern)}
         return expected
 
-    # the solver: only the value grid rule's script imports it (by hand: value_grid.py)
-    edit("hj_solver")
-    assert _params_changed(tiny_run, snakefile) == {"value_grid"}
-    # the simulator, on top: everything that simulates, not the tables or the report
+    # by hand: only the report table's script imports report_tables, only the value grid's the solver
+    undo = edit("report_tables")
+    assert {rule for rule, _ in planned(tiny_run, snakefile=snakefile)} == {"report_table"}
+    assert _code_changed(tiny_run, snakefile) == {"report_table"} == reaching("report_tables")
+    undo()
+    undo = edit("hj_solver")
+    assert _code_changed(tiny_run, snakefile) == {"value_grid"} == reaching("hj_solver")
+    undo()
+    # the simulator: what simulates from the grid reruns for its code, what follows for its input
     edit("simulator")
-    changed = _params_changed(tiny_run, snakefile)
-    assert changed == reaching("simulator") | {"value_grid"}
-    assert {"data_shard", "evaluate_cell", "protocol_study_part", "three_vehicle_check",
-            "l_sweep_cells", "score_selectors", "fig_snapshots"} <= changed
-    assert not changed & {"tables", "report_table", "mlflow_store"}
+    statuses = _statuses(tiny_run, snakefile)
+    changed = _code_changed(tiny_run, snakefile)
+    assert {"data_shard", "protocol_study_part", "three_vehicle_check"} <= changed
+    assert changed <= reaching("simulator")
+    assert "value_grid" not in reaching("simulator") and statuses["value_grid"] == {"ok"}
+    assert not reaching("simulator") & {"tables", "report_table"}
+    assert "mlflow_store" not in changed  # no code param: an existing store is never made again
+    assert {"evaluate_cell", "score_selectors", "fig_snapshots"} <= reaching("simulator")
 
 
 STUDY_RULES = {"protocol_study_part", "protocol_study", "fig_protocol_study",
