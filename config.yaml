@@ -18,7 +18,7 @@ vehicle:
 simulation:
   dt: 0.1                       # s, zero-order hold, exact Dubins arcs
   t_max: 40.0                   # s; a vehicle still flying then is a timeout
-  threads: 2                    # numba threads of the batch simulator (results never depend on it)
+  threads: 1                    # numba threads of the batch simulator (results never depend on it); 1: two jobs at once on --cores 2 keep both cores busier than one job on two threads
 
 value_grid:
   x_range: [-25.0, 25.0]        # relative position domain (m); [-20, 20] is too tight head-on
@@ -30,7 +30,7 @@ value_grid:
   tolerance: 1.0e-3             # converged when max |V(t) - V(t - residual_window)| < tolerance
   residual_window: 1.0          # s of simulated time
   time_limit: 40.0              # s of simulated time; fail loudly if not converged by then
-  threads: 2                    # numba threads of the solver
+  threads: 1                    # numba threads of the solver (two grids solve at once on --cores 2)
 
 safety:
   controller: assignment        # assignment | lowest_value | goal_only

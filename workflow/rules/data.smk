@@ -19,6 +19,7 @@ rule data_shard:
         grid=lambda w: grid_params(w.setting),
         code=script_code("data_shard.py"),
     threads: config["simulation"]["threads"]
+    priority: 20  # all simulated data early, so training and evaluation interleave at the end
     conda:
         CONDA_ENV
     script:

@@ -37,8 +37,7 @@ if LEARNING_CURVE:
             seed=config["seed"],
             runs=lambda w: list(_lc.shard_ranges(_LC_TOTAL[int(w.n)], _LC_PER)[int(w.shard)]),
             simulation=lambda w: simulation_params(w.setting),
-            scenario=canonical({**{k: v for k, v in config["scenario"].items() if k != "protocol"},
-                                **config["candidates"]}),
+            scenario=training_scenario_params(),  # data_shard's: nested prefixes of its shards
             grid=lambda w: grid_params(w.setting),
             code=script_code("data_shard.py"),
         threads: config["simulation"]["threads"]

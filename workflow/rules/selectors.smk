@@ -24,6 +24,7 @@ rule scene_shard:
         grid=lambda w: grid_params(w.setting),
         code=script_code("scene_shard.py"),
     threads: config["simulation"]["threads"]
+    priority: 20  # (as data_shard)
     conda:
         CONDA_ENV
     script:
@@ -56,6 +57,7 @@ for _name in TRAINED_SELECTORS:
             conflict_level=max(config["safety"]["threshold"]),
             code=script_code("train_selector.py"),
         threads: config["training"]["mlp"]["torch_threads"]
+        priority: 15 if _name == "set_net" else 10  # the longest training first
         conda:
             CONDA_ENV
         script:

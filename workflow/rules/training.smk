@@ -40,6 +40,7 @@ for _kind in MODEL_SUFFIX:
             training=lambda w, kind=_kind: training_params(kind, w.n),
             code=script_code("train.py"),
         threads: config["training"]["mlp"]["torch_threads"]
+        priority: 15 if _kind == "gbm" else 10  # the longest training first
         conda:
             CONDA_ENV
         script:

@@ -12,6 +12,7 @@ rule value_grid:
         grid=lambda w: grid_params(w.setting),
         code=script_code("value_grid.py"),
     threads: config["value_grid"]["threads"]
+    priority: 30  # the grids gate everything: first (scheduling only, no result depends on it)
     conda:
         CONDA_ENV
     script:

@@ -90,8 +90,8 @@ properties:
       threads:
         type: integer
         minimum: 1
-        description: numba threads of the simulator (results never depend on it)
-        default: 2
+        description: numba threads of the simulator (results never depend on it); 1 by default, so that Snakemake runs one single-threaded job per core (job-level parallelism keeps the cores busier than threads within a job)
+        default: 1
   value_grid:
     type: object
     additionalProperties: false
@@ -143,8 +143,8 @@ properties:
       threads:
         type: integer
         minimum: 1
-        description: numba threads of the solver
-        default: 2
+        description: numba threads of the solver (the grid never depends on it); 1 by default, so that the settings' grids solve at once on --cores 2
+        default: 1
   safety:
     type: object
     additionalProperties: false
