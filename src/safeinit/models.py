@@ -414,7 +414,15 @@ def read_model_file(path) -> SavedModel:
 
 
 def load_model(path):
-    """The fitted model of a file written by :func:`save_model` (see :func:`read_model_file`)."""
+    """The fitted model of a file written by :func:`save_model` (see :func:`read_model_file`), or
+    the set network of a file written by :func:`safeinit.set_network.save_set_network` (the
+    selector ``set_net``; the MLflow pyfunc of its registered version loads it through here)."""
+    path = Path(path)
+    if path.suffix == ".pt" and path.is_file():
+        from .set_network import is_set_network_file, load_set_network
+
+        if is_set_network_file(path):
+            return load_set_network(path)
     return read_model_file(path).model
 
 

@@ -348,7 +348,19 @@ def selector_feature_names(feature_map: Mapping[str, Any], n: int) -> list[str]:
         from .interaction import interaction_feature_names
 
         return interaction_feature_names(n)
+    if feature_map.get("map") == "set":
+        from .set_network import set_feature_names
+
+        return set_feature_names(n)
     raise ValueError(f"unknown feature map {feature_map.get('map')!r}")
+
+
+def _training_size(dataset: Mapping[str, Any]) -> str:
+    """"<train> of <all> simulated runs" (or scenes, for a selector trained on the scene data)."""
+    if "scenes" in dataset:
+        return (f"{dataset.get('train_scenes', '?')} of {dataset['scenes']} simulated scenes of "
+                f"{dataset.get('candidates_per_scene', '?')} candidates")
+    return f"{dataset.get('train_size', '?')} of {dataset.get('size', '?')} simulated runs"
 
 
 def selector_model_description(name: str, feature_map: Mapping[str, Any], setting: str,
@@ -359,12 +371,14 @@ def selector_model_description(name: str, feature_map: Mapping[str, Any], settin
     if feature_map.get("map") == "ccw":
         inputs = (f"the paper's feature map (reference {feature_map['reference']}, heading "
                   f"encoding {feature_map['heading_encoding']}, vehicles in counter-clockwise order)")
+    elif feature_map.get("map") == "set":
+        inputs = ("the set features of safeinit.set_network (per vehicle and per ordered pair; "
+                  "a permutation-invariant network over vehicles, trained on scene-grouped data)")
     else:
         inputs = ("the interaction features of safeinit.interaction (pair values, closest "
                   "approaches, predicted meetings; invariant to relabelling and rotation)")
     return (f"safeinit selector {name} for setting {setting} (speed {setting_values['speed']} m/s, "
             f"danger radius {setting_values['danger_radius']} m), N = {n} vehicles: predicted "
             f"success probability of a candidate start set from {n_features} features, {inputs}. "
-            f"Trained on {dataset.get('train_size', '?')} of {dataset.get('size', '?')} simulated "
-            f"runs. Choose starts online with `python -m safeinit.choose --model <this name>` "
+            f"Trained on {_training_size(dataset)}. Choose starts online with `python -m safeinit.choose --model <this name>` "
             "(safeinit.online_api.choose_starts); stored as its safe weights file, no pickle.")

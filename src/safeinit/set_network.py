@@ -150,6 +150,24 @@ def set_feature_matrix(states, goals, grid, params: SetFeatureParams) -> np.ndar
     return np.concatenate([vehicle.reshape(m, -1), pair.reshape(m, -1)], axis=1)
 
 
+def set_feature_names(n: int) -> list[str]:
+    """Column names of :func:`set_feature_matrix` for ``n`` vehicles (the registered model's
+    signature): ``v<i>.<vehicle feature>``, then ``p<i>_<j>.<pair feature>`` for every ordered
+    pair, the diagonal included (zero)."""
+    names = [f"v{i}.{f}" for i in range(n) for f in VEHICLE_FEATURES]
+    return names + [f"p{i}_{j}.{f}" for i in range(n) for j in range(n) for f in PAIR_FEATURES]
+
+
+def is_set_network_file(path) -> bool:
+    """Whether ``path`` (a ``.pt`` file) holds a set network (format ``safeinit-setnet/1``), read
+    with ``weights_only=True``; False for any other or unreadable file."""
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001 - not ours to judge here: the loader names the problem
+        return False
+    return isinstance(payload, dict) and payload.get("format") == SET_NETWORK_FORMAT
+
+
 def n_vehicles_of_width(width: int) -> int:
     """The N whose flat feature width ``N Fv + N^2 Fe`` is ``width``."""
     n = int(round((-_FV + math.sqrt(_FV ** 2 + 4 * _FE * width)) / (2 * _FE)))

@@ -127,7 +127,8 @@ def track_selectors(logger, setting, p, provenance, chosen):
                                                        p.setting_values, n, len(names), dataset),
                 model_tags={"setting": setting, "n_vehicles": n, "selector": name,
                             "feature_map": report["feature_map"]["map"],
-                            "n_features": len(names), "data.size": dataset["size"]},
+                            "n_features": len(names),
+                            "data.size": dataset.get("size", dataset.get("scenes"))},
                 artifacts={"metrics": [report_file]},
                 tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
                       "safeinit.model_kind": name, "safeinit.selector": name})

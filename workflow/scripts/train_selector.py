@@ -33,13 +33,11 @@ def main_set_net(logger):
 
     w, p = snakemake.wildcards, snakemake.params
     n = int(w.n)
-    grid = load_value_grid(snakemake.input.grid, expected={
-        "speed": p.setting["speed"], "danger_radius": p.setting["danger_radius"]})
+    grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))
     selectors = p.config["selectors"]
     features = SetFeatureParams.from_config(selectors["interaction"], p.setting["speed"],
                                             p.setting["danger_radius"])
-    seed = integer_seed(p.seed, STAGE_TRAINING, w.setting, n,
-                        100 + LEARNED_SELECTORS.index(p.selector))
+    seed = selector_seed(p.seed, w.setting, n, p.selector)
     selector = make_set_selector(selectors["set_net"], features, grid, seed,
                                  torch_threads=snakemake.threads)
     train, val = held_out_scenes(w, p, n)
