@@ -149,6 +149,22 @@ def test_retrain_is_bit_identical_and_file_round_trips(small_value_grid, tmp_pat
         load_set_network(tmp_path / "edited.pt")
 
 
+def test_registry_view_feature_names_and_the_generic_loader(small_value_grid, tmp_path):
+    """What MLflow registration needs: a name per input column, and models.load_model (the
+    pyfunc's loader) reading a set network as it reads the other model files."""
+    from safeinit.models import load_model
+    from safeinit.selectors import selector_feature_names
+    from safeinit.set_network import is_set_network_file, set_feature_names
+
+    model, _, _, X, _, _ = _fitted(small_value_grid)
+    names = set_feature_names(4)
+    assert len(names) == X.shape[1] == model.n_features_in_ and len(set(names)) == len(names)
+    assert selector_feature_names({"map": "set"}, 4) == names
+    path = save_set_network(model, tmp_path / "set_net.pt")
+    assert is_set_network_file(path) and not is_set_network_file(tmp_path / "missing.pt")
+    assert np.array_equal(load_model(path).decision_function(X), model.decision_function(X))
+
+
 @pytest.mark.parametrize("loss", ["listwise", "pairwise"])
 def test_training_with_the_ranking_loss_learns_a_planted_rule(small_value_grid, loss):
     """Candidates whose closest pair is farther apart succeed: the trained network ranks the
