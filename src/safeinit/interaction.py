@@ -311,15 +311,8 @@ def _features_kernel(s, g, trig, table, axes_spec, kernel_params, out):
 
 def interaction_features_numpy(states, goals, grid, params: InteractionParams) -> np.ndarray:
     """The numpy formulation of :func:`interaction_features` (the reference of its kernel)."""
-    states = np.asarray(states, dtype=float)
-    goals = np.asarray(goals, dtype=float)
-    if states.ndim < 2 or states.shape[-1] != 3:
-        raise ValueError(f"states must have shape [..., N, 3], got {states.shape}")
-    if goals.shape != states.shape[:-1] + (2,):
-        raise ValueError(f"goals must have shape {states.shape[:-1] + (2,)}, got {goals.shape}")
+    states, goals = _check_scene(states, goals)
     n = states.shape[-2]
-    if n < 2:
-        raise ValueError(f"interaction features need N >= 2 vehicles, got {n}")
     lead = states.shape[:-2]
     s = states.reshape((-1, n, 3))
     g = goals.reshape((-1, n, 2))

@@ -88,21 +88,11 @@ class SetFeatureParams:
                    float(section["heading_horizon"]))
 
 
-def _closest_approach(p_i, u_i, p_j, u_j, horizon):
-    """Closest distance (m) and its time (s) in ``[0, horizon]`` of ``p + u t`` for two points."""
-    r0 = p_j - p_i
-    w = u_j - u_i
-    ww = np.einsum("...k,...k->...", w, w)
-    t = np.where(ww > 1e-12, -np.einsum("...k,...k->...", r0, w) / np.maximum(ww, 1e-12), 0.0)
-    t = np.clip(t, 0.0, horizon)
-    closest = r0 + w * t[..., None]
-    return np.sqrt(np.einsum("...k,...k->...", closest, closest)), t
-
-
 def set_features(states, goals, grid, params: SetFeatureParams):
     """``(vehicle[M, N, Fv], pair[M, N, N, Fe])`` of scenes ``states[M, N, 3]``,
     ``goals[M, N, 2]`` (module docstring; ``pair[:, i, i]`` is zero)."""
     from .dynamics import relative_states, wrap_angle
+    from .interaction import _closest_approach  # the straight paths of the interaction features
 
     s = np.asarray(states, dtype=float)
     g = np.asarray(goals, dtype=float)
