@@ -2,14 +2,9 @@
 # trained on M = multiple x data.runs[N] runs (nested prefixes: run seeds are per run index),
 # scored on the default experiment's stored evaluation cells (results/evaluation: this variant
 # changes no scenario, candidate, simulation, safety or evaluation key).
-# Budget: one N (4: data.runs 5000, the cheapest) and M up to 10x; interaction_gbm up to 3x. The
-# committed tables were made on the shared 2-core machine at a load of 12-24, where the CPU time
-# was small (a shard of 2500 runs about 2.2 CPU-s, an mlp fit 5-20 CPU-s, an interaction_gbm fit
-# 20-45 CPU-s at 1x-3x) but each job got about a tenth of a core, so the wall time (about an hour)
-# was the limit. The issue's 30x is `multiples: [1, 3, 10, 30]` (40 more shards per setting, about
-# 3 CPU-minutes of simulation, and two fits on 120 000 runs per setting); lift max_multiple for
-# interaction_gbm when a cheaper estimator lands (sklearn GradientBoostingClassifier grows about
-# linearly with the rows).
+# Budget: one N (4: data.runs 5000, the cheapest), M = 1x, 3x, 10x, 30x for all three (with the
+# histogram-boosting interaction_gbm a fit on 120 000 runs takes seconds). The set_net selector
+# trains on the scene data, not on these shards: it has no curve here.
 #   mkdir -p results/learning_curve/value_grids && cp results/value_grids/*.npz results/learning_curve/value_grids/
 #   snakemake learning_curve --cores 2 --configfile config/learning_curve.yaml
 base: ../config.yaml
@@ -18,10 +13,9 @@ protocol_study: null
 three_vehicle_check: null
 l_sweep: null
 learning_curve:
-  selectors: [paper_mlp, mlp, interaction_gbm]   # the coordinator may add the Deep Sets selector
-  multiples: [1, 3, 10]
+  selectors: [paper_mlp, mlp, interaction_gbm]
+  multiples: [1, 3, 10, 30]
   n_vehicles: [4]
-  max_multiple: {interaction_gbm: 3}
   cells: results                # the default experiment's evaluation cells
 mlflow:
   tracking_uri: sqlite:///results/learning_curve/mlflow/mlflow.db
