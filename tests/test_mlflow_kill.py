@@ -144,8 +144,10 @@ def test_kill_and_resume_at_every_stage_leaves_one_run_per_key(tmp_path):
     assert len(keys) == len(set(keys)), "two finished runs of one key"
     names = sorted(r.data.tags["mlflow.runName"] for r in finished)
     # the last complete pass logged (or reused) exactly one run per (N, model) and per N
+    # (the models' and the evaluations' run files; the selectors' runs are counted by key above)
     current = [r for r in finished if r.info.run_id in
-               {yaml.safe_load(p.read_text())["run_id"] for p in results.rglob("*mlflow.json")}]
+               {yaml.safe_load(p.read_text())["run_id"] for p in results.rglob("*mlflow.json")
+                if "selectors" not in p.relative_to(results).parts}]
     assert len(current) == 2 * 3 + 2, names
     for model in client.search_registered_models():
         versions = client.search_model_versions(f"name = '{model.name}'")

@@ -106,18 +106,25 @@ def ui(store):
 
 def render(browser, url, tmp_path, screenshot=None):
     """The page's DOM after its scripts ran; with ``screenshot``, also a PNG of it."""
-    common = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
-              f"--user-data-dir={tmp_path / 'chromium-profile'}", "--window-size=1600,900",
-              f"--virtual-time-budget={BUDGET_MS}"]
+    import tempfile
+
+    def common():
+        # a fresh profile per browser: a second Chromium on the profile of one that has not quite
+        # exited hands its work to that one (the profile's singleton lock) and can hang there
+        profile = tempfile.mkdtemp(prefix="chromium-profile-", dir=tmp_path)
+        return [browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+                f"--user-data-dir={profile}", "--window-size=1600,900",
+                f"--virtual-time-budget={BUDGET_MS}"]
+
     if screenshot is not None:
-        done = subprocess.run(common + [f"--screenshot={screenshot}", url],
+        done = subprocess.run(common() + [f"--screenshot={screenshot}", url],
                               capture_output=True, text=True, timeout=180)
         assert done.returncode == 0 and screenshot.is_file(), done.stderr[-2000:]
         keep = os.environ.get("SAFEINIT_UI_SCREENSHOTS")
         if keep:
             Path(keep).mkdir(parents=True, exist_ok=True)
             shutil.copy(screenshot, Path(keep) / screenshot.name)
-    done = subprocess.run(common + ["--dump-dom", url], capture_output=True, text=True,
+    done = subprocess.run(common() + ["--dump-dom", url], capture_output=True, text=True,
                           timeout=180)
     assert done.returncode == 0, done.stderr[-2000:]
     return done.stdout

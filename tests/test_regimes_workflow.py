@@ -88,6 +88,7 @@ def test_tiny_large_n_reaches_ten_vehicles(tmp_path):
     config["training"]["mlp"]["hidden_units"] = {
         str(n): keys["training"]["mlp"]["hidden_units"][str(n)] for n in ns}
     config["evaluation"]["n_runs"] = 8
+    config["selectors"] = keys["selectors"]  # off, as in the variant (no scene data for N = 10)
     write_config(tmp_path, config)
     snakemake(tmp_path)
     cells = pd.read_csv(tmp_path / "results" / "tables" / "v6_r4_cells.csv")

@@ -98,7 +98,7 @@ def test_end_to_end_builds_tables_models_and_mlflow_runs(tiny_run):
 
 def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
     figures = sorted((tiny_run / "results" / "figures").rglob("*.png"))
-    assert len(figures) == 2 + 3 * 2 + 1 + 1  # + the protocol study, the L sweep
+    assert len(figures) == 2 + 3 * 2 + 1 + 1 + 1  # + the protocol study, the L sweep, the selectors
     for path in figures:
         data = path.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, path
