@@ -17,7 +17,8 @@ from safeinit.dynamics import dubins_step, relative_dynamics, relative_states
 from safeinit.hj_solver import ConvergenceError, grid_axes, solve_value_grid
 from safeinit.io import DataFileError
 from safeinit.pair_system import optimal_control, pair_system
-from safeinit.value_grid import ValueGrid, interpolate, load_value_grid, save_value_grid
+from safeinit.value_grid import (ValueGrid, interpolate, interpolate_value, load_value_grid,
+                                 save_value_grid)
 
 SPEED = 6.0
 DANGER_RADIUS = 4.0
@@ -261,6 +262,21 @@ def test_numba_interpolate_matches_lookup(grid):
     for k in range(rel.shape[0]):
         out = interpolate(table, spec, rel[k, 0], rel[k, 1], rel[k, 2])
         np.testing.assert_allclose(out, (V[k], *G[k]), rtol=0, atol=1e-12)
+
+
+def test_value_only_interpolation_gives_the_same_bits(grid):
+    """``interpolate_value`` (V alone, from ``values``) equals ``interpolate(...)[0]`` bit for
+    bit, on and off the grid, at the edges and for headings far outside [-pi, pi)."""
+    rng = np.random.default_rng(18)
+    rel = np.column_stack([rng.uniform(-27, 27, 400), rng.uniform(-27, 27, 400),
+                           rng.uniform(-12, 12, 400)])
+    rel[:4, :2] = [[grid.x[-1], grid.y[-1]], [grid.x[0], grid.y[0]], [grid.x[-1], 0.0],
+                   [0.0, grid.y[0]]]
+    values = np.ascontiguousarray(grid.values)
+    got = np.array([interpolate_value(values, grid.axes_spec, *r) for r in rel])
+    want = np.array([interpolate(grid.table, grid.axes_spec, *r)[0] for r in rel])
+    assert np.array_equal(got, want)
+    assert np.isinf(got).any() and np.isfinite(got).sum() > 200   # both kinds were tried
 
 
 def test_interpolation_continuous_across_heading_seam(grid):

@@ -29,15 +29,10 @@ compares like ``(x0, y0, psi0, dx, dy, dpsi, nx, ny, npsi)``."""
 
 
 @njit(cache=True)
-def interpolate(table, axes_spec, x, y, psi):
-    """Trilinear interpolation of ``(V, p1, p2, p3)`` at one relative state.
-
-    ``table`` is ``float64[nx, ny, npsi, 4]``; ``axes_spec`` an :class:`AxesSpec`
-    ``(x0, y0, psi0, dx, dy, dpsi, nx, ny, npsi)``. Periodic in ``psi``. Off the ``x``/``y``
-    extent the pair is far apart: returns ``(+inf, 0, 0, 0)``. A NaN coordinate also returns
-    ``+inf`` (it fails the extent test): callers check their inputs once, outside the hot loop
-    (``ValueGrid.lookup``, ``controller.team_controls``, the simulator's input checks).
-    """
+def _locate(axes_spec, x, y, psi):
+    """The trilinear cell of one relative state: ``(inside, ix, iy, ip, ip1, tx, ty, tp)``, the
+    lower node indices, the next ``psi`` node (periodic) and the fractions within the cell;
+    ``inside`` False off the ``x``/``y`` extent (and for a NaN coordinate)."""
     x0, y0, psi0, dx, dy, dpsi, nxf, nyf, npsif = axes_spec
     nx = int(nxf)
     ny = int(nyf)
@@ -49,7 +44,7 @@ def interpolate(table, axes_spec, x, y, psi):
     # on the grid.
     if not (fx >= -EDGE_TOLERANCE and fx <= nx - 1 + EDGE_TOLERANCE
             and fy >= -EDGE_TOLERANCE and fy <= ny - 1 + EDGE_TOLERANCE):
-        return np.inf, 0.0, 0.0, 0.0
+        return False, 0, 0, 0, 0, 0.0, 0.0, 0.0
     fx = min(max(fx, 0.0), nx - 1.0)
     fy = min(max(fy, 0.0), ny - 1.0)
     fp = (psi - psi0) / dpsi
@@ -59,12 +54,25 @@ def interpolate(table, axes_spec, x, y, psi):
     ip = int(fp)
     if ip >= npsi:
         ip = npsi - 1
-    tx = fx - ix
-    ty = fy - iy
-    tp = fp - ip
     ip1 = ip + 1
     if ip1 == npsi:
         ip1 = 0
+    return True, ix, iy, ip, ip1, fx - ix, fy - iy, fp - ip
+
+
+@njit(cache=True)
+def interpolate(table, axes_spec, x, y, psi):
+    """Trilinear interpolation of ``(V, p1, p2, p3)`` at one relative state.
+
+    ``table`` is ``float64[nx, ny, npsi, 4]``; ``axes_spec`` an :class:`AxesSpec`
+    ``(x0, y0, psi0, dx, dy, dpsi, nx, ny, npsi)``. Periodic in ``psi``. Off the ``x``/``y``
+    extent the pair is far apart: returns ``(+inf, 0, 0, 0)``. A NaN coordinate also returns
+    ``+inf`` (it fails the extent test): callers check their inputs once, outside the hot loop
+    (``ValueGrid.lookup``, ``controller.team_controls``, the simulator's input checks).
+    """
+    inside, ix, iy, ip, ip1, tx, ty, tp = _locate(axes_spec, x, y, psi)
+    if not inside:
+        return np.inf, 0.0, 0.0, 0.0
     out0 = 0.0
     out1 = 0.0
     out2 = 0.0
@@ -83,6 +91,26 @@ def interpolate(table, axes_spec, x, y, psi):
                 out2 += w * row[2]
                 out3 += w * row[3]
     return out0, out1, out2, out3
+
+
+@njit(cache=True)
+def interpolate_value(values, axes_spec, x, y, psi):
+    """``V`` alone at one relative state, from ``values[nx, ny, npsi]`` (the grid's
+    ``values``): the same bits as ``interpolate(table, ...)[0]`` with a quarter of the memory
+    traffic (+inf off the grid)."""
+    inside, ix, iy, ip, ip1, tx, ty, tp = _locate(axes_spec, x, y, psi)
+    if not inside:
+        return np.inf
+    out = 0.0
+    for cx in range(2):
+        wx = tx if cx == 1 else 1.0 - tx
+        for cy in range(2):
+            wy = ty if cy == 1 else 1.0 - ty
+            wxy = wx * wy
+            for cp in range(2):
+                w = wxy * (tp if cp == 1 else 1.0 - tp)
+                out += w * values[ix + cx, iy + cy, ip1 if cp == 1 else ip]
+    return out
 
 
 @njit(cache=True)
