@@ -103,7 +103,9 @@ selectors:                      # other choices among the stored candidates (doc
     runs: {"4": 2000, "5": 2000, "6": 2000}   # scenes per N (x evaluation.n_candidates simulations)
     runs_per_shard: 1000
   set_net:                      # permutation-invariant network with a ranking loss (safeinit.set_network)
-    hidden_units: 32
+    hidden_units: 24            # 24 hidden, 16-wide edge messages: the closure of 32/32 at 70% of its online time
+    edge_units: 16              # width of the edge messages (null: hidden_units)
+    edge_layers: 2              # layers of the edge MLP (1 or 2)
     loss: pointwise             # listwise | pairwise | pointwise (best on held-out training scenes)
     bce_weight: 1.0             # + this x binary cross-entropy
     learning_rate: 0.003

@@ -46,10 +46,25 @@ VARIANTS = {  # name -> overrides of selectors.set_net
     "pointwise": {"loss": "pointwise", "bce_weight": 1.0},
     "listwise_h64": {"loss": "listwise", "hidden_units": 64},
     "listwise_nobce": {"loss": "listwise", "bce_weight": 0.0},
+    "pointwise_h16": {"loss": "pointwise", "bce_weight": 1.0, "hidden_units": 16},
+    "pointwise_h24": {"loss": "pointwise", "bce_weight": 1.0, "hidden_units": 24},
+    "pointwise_e1": {"loss": "pointwise", "bce_weight": 1.0, "edge_layers": 1},
+    "pointwise_e1_h16": {"loss": "pointwise", "bce_weight": 1.0, "edge_layers": 1,
+                         "hidden_units": 16},
+    "pointwise_eu16": {"loss": "pointwise", "bce_weight": 1.0, "edge_units": 16},
+    "pointwise_e1_eu16": {"loss": "pointwise", "bce_weight": 1.0, "edge_layers": 1,
+                          "edge_units": 16},
+    "pointwise_h24_eu16": {"loss": "pointwise", "bce_weight": 1.0, "hidden_units": 24,
+                           "edge_units": 16},
 }
 
 
-def scenes_for(out, config, setting, n, count, grid, sim, scenario):
+def scenes_for(out, config, setting, n, count, grid, sim, scenario, scenes_from=None):
+    if scenes_from is not None:  # the scene shards of a finished run (its set_net's own data)
+        from safeinit.scene_data import read_scenes
+
+        return read_scenes(sorted((Path(scenes_from) / "scenes" / setting / f"N{n}")
+                                  .glob("scenes*.npz")), n)
     path = out / f"scenes_{setting}_N{n}_{count}.npz"
     if path.exists():
         return read_scene_shard(path)[0]
@@ -74,6 +89,10 @@ def main() -> None:
     parser.add_argument("--settings", nargs="+", default=["v6_r4", "v5_r5"])
     parser.add_argument("--ns", nargs="+", type=int, default=[4, 5, 6])
     parser.add_argument("--validate-only", action="store_true")
+    parser.add_argument("--scenes-from", default=None,
+                        help="a finished run's results folder: train on its scene shards "
+                             "(the data of its set_net) instead of drawing --scenes new ones")
+    parser.add_argument("--random-state", type=int, default=12345)
     args = parser.parse_args()
     config = load_config(args.config)
     sel = selector_config(config)
@@ -89,7 +108,8 @@ def main() -> None:
         fparams = SetFeatureParams.from_config(sel["interaction"], s["speed"], s["danger_radius"])
         for n in args.ns:
             started = time.perf_counter()
-            scenes = scenes_for(out, config, setting, n, args.scenes, grid, sim, scenario)
+            scenes = scenes_for(out, config, setting, n, args.scenes, grid, sim, scenario,
+                                args.scenes_from)
             sim_s = time.perf_counter() - started
             tr, va = split_scenes(len(scenes["scene_index"]),
                                   config["training"]["validation_fraction"], config["seed"],
@@ -105,7 +125,7 @@ def main() -> None:
                 section = {**DEFAULTS["set_net"], **sel.get("set_net", {}), **VARIANTS[variant]}
                 if args.epochs:
                     section["epochs"] = args.epochs
-                selector = make_set_selector(section, fparams, grid, random_state=12345)
+                selector = make_set_selector(section, fparams, grid, random_state=args.random_state)
                 rep = fit_set_selector(selector, train, val)
                 name = f"set_net_{variant}"
                 selectors[name] = selector

@@ -234,3 +234,14 @@ def test_scene_shard_round_trip_and_damage(small_value_grid, tmp_path):
         read_scenes([tmp_path / "a.npz", tmp_path / "a.npz"], 3)
     with pytest.raises(DataFileError, match="n_vehicles"):
         read_scenes([tmp_path / "a.npz"], 4)
+
+
+def test_architecture_options_round_trip_and_bad_values_are_refused(small_value_grid, tmp_path):
+    model, _, _, X, y, groups = _fitted(small_value_grid, edge_units=5, edge_layers=1)
+    assert model.network_.edge1.out_features == 5 and not hasattr(model.network_, "edge2")
+    loaded = load_set_network(save_set_network(model, tmp_path / "set_net.pt"))
+    assert loaded.get_params() == model.get_params()
+    assert np.array_equal(loaded.decision_function(X), model.decision_function(X))
+    for bad in ({"edge_layers": 3}, {"edge_units": 0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            SetNetworkRanker(**bad).fit(X, y, groups)

@@ -50,7 +50,9 @@ def make_set_selector(section: Mapping[str, Any], feature_params, grid, random_s
                              weight_decay=float(section["weight_decay"]),
                              epochs=int(section["epochs"]),
                              batch_groups=int(section["batch_scenes"]),
-                             torch_threads=int(torch_threads), random_state=int(random_state))
+                             torch_threads=int(torch_threads), random_state=int(random_state),
+                             edge_units=section["edge_units"],
+                             edge_layers=int(section["edge_layers"]))
     return FeatureModelSelector("set_net", model, set_feature_map(feature_params), grid=grid)
 
 

@@ -56,7 +56,8 @@ DEFAULTS = {
     "interaction_gbm": {"max_iter": 200, "learning_rate": 0.05, "max_leaf_nodes": 15,
                         "l2_regularization": 0.0, "augment": []},
     "scenes": {"runs": {"4": 2000, "5": 2000, "6": 2000}, "runs_per_shard": 1000},
-    "set_net": {"hidden_units": 32, "loss": "pointwise", "bce_weight": 1.0,
+    "set_net": {"hidden_units": 24, "edge_units": 16, "edge_layers": 2, "loss": "pointwise",
+                "bce_weight": 1.0,
                 "learning_rate": 0.003, "weight_decay": 0.0, "epochs": 15, "batch_scenes": 32},
     "hybrid_base": "set_net",
     "hybrid_k": [2, 3],
@@ -113,6 +114,7 @@ class FeatureModelSelector:
             fields = {k: v for k, v in self.feature_map.items() if k != "map"}
             self._interaction = InteractionParams(**fields)
         self.grid = grid
+        self.threads = 1     # threads of the set network's online scorer (the same bits for any)
         self.history = None  # per-epoch loss records of fit_selector (models.loss_history)
         self.compile()
 
@@ -156,8 +158,13 @@ class FeatureModelSelector:
         runs, n_cand, n = candidates.shape[:3]
         rep_goals = np.broadcast_to(np.asarray(goals, dtype=float)[:, None],
                                     (runs, n_cand, n, 2))
-        X = self.features(candidates.reshape(-1, n, 3), rep_goals.reshape(-1, n, 2))
-        return self.predict_p1(X).reshape(runs, n_cand)
+        states, goals = candidates.reshape(-1, n, 3), rep_goals.reshape(-1, n, 2)
+        if self.feature_map["map"] == "set":  # features and network in one numba pass
+            from .set_network import success_probability
+
+            return success_probability(self.model, states, goals, self.grid, self._set,
+                                       threads=self.threads).reshape(runs, n_cand)
+        return self.predict_p1(self.features(states, goals)).reshape(runs, n_cand)
 
 
 class ConstantSelector:

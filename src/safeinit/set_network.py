@@ -88,46 +88,90 @@ class SetFeatureParams:
                    float(section["heading_horizon"]))
 
 
-def set_features(states, goals, grid, params: SetFeatureParams):
-    """``(vehicle[M, N, Fv], pair[M, N, N, Fe])`` of scenes ``states[M, N, 3]``,
-    ``goals[M, N, 2]`` (module docstring; ``pair[:, i, i]`` is zero)."""
-    from .dynamics import relative_states, wrap_angle
-    from .interaction import _closest_approach  # the straight paths of the interaction features
-
-    s = np.asarray(states, dtype=float)
-    g = np.asarray(goals, dtype=float)
+def check_scenes(states, goals):
+    """``(states, goals)`` as contiguous float64 ``[M, N, 3]``, ``[M, N, 2]``; ``ValueError``
+    for other shapes, N < 2 or NaN (a NaN position would read as V = +inf, no conflict)."""
+    s = np.ascontiguousarray(states, dtype=float)
+    g = np.ascontiguousarray(goals, dtype=float)
     if s.ndim != 3 or s.shape[-1] != 3 or g.shape != s.shape[:-1] + (2,):
         raise ValueError(f"states must be [M, N, 3] and goals [M, N, 2], got {s.shape}, {g.shape}")
+    if s.shape[1] < 2:
+        raise ValueError(f"the set network needs N >= 2 vehicles, got {s.shape[1]}")
+    if np.isnan(s).any() or np.isnan(g).any():
+        raise ValueError("states or goals hold NaN: a NaN position would read as V = +inf "
+                         "(no conflict)")
+    return s, g
+
+
+def vehicle_features(s, g):
+    """``(vehicle[M, N, Fv], (cos th, sin th))`` of checked scenes in numpy (the reference of
+    the kernel's ``_scene_vehicles``). The bearing errors' cos/sin are those of the angle
+    between the heading and the direction to the goal (to the centre), from dot and cross
+    products: no ``arctan2``."""
+    pos, th = s[..., :2], s[..., 2]
+    c, sn = np.cos(th), np.sin(th)
+    tx, ty = g[..., 0] - pos[..., 0], g[..., 1] - pos[..., 1]
+    goal_range = np.sqrt(tx * tx + ty * ty)
+    d = np.maximum(goal_range, 1e-12)
+    cx, cy = -pos[..., 0], -pos[..., 1]
+    centre_range = np.sqrt(cx * cx + cy * cy)
+    e = np.maximum(centre_range, 1e-12)
+    vehicle = np.stack([goal_range, (tx * c + ty * sn) / d, (ty * c - tx * sn) / d,
+                        centre_range, (cx * c + cy * sn) / e, (cy * c - cx * sn) / e], axis=-1)
+    return vehicle, (c, sn)
+
+
+def set_features(states, goals, grid, params: SetFeatureParams):
+    """``(vehicle[M, N, Fv], pair[M, N, N, Fe])`` of scenes ``states[M, N, 3]``,
+    ``goals[M, N, 2]`` (module docstring; ``pair[:, i, i]`` is zero), one numba pass per scene
+    (:func:`safeinit.set_scoring.features_into`): the same bits as :func:`set_features_numpy`."""
+    from .set_scoring import features_into
+
+    s, g = check_scenes(states, goals)
     m, n = s.shape[:2]
-    if n < 2:
-        raise ValueError(f"the set network needs N >= 2 vehicles, got {n}")
+    vehicle, pair = np.empty((m, n, _FV)), np.empty((m, n, n, _FE))
+    features_into(s, g, grid, params, vehicle, pair)
+    return vehicle, pair
+
+
+def set_features_numpy(states, goals, grid, params: SetFeatureParams):
+    """:func:`set_features` in numpy (the reference the tests compare the kernel with). The
+    relative heading's cos/sin come from the angle-difference identities and the value grid
+    is read at ``th_j - th_i`` unwrapped (it is periodic in it)."""
+    from .interaction import _closest_approach  # the straight paths of the interaction features
+
+    s, g = check_scenes(states, goals)
+    vehicle, (cos_th, sin_th) = vehicle_features(s, g)
+    m, n = s.shape[:2]
     pos, th = s[..., :2], s[..., 2]
     to_goal = g - pos
-    goal_range = np.linalg.norm(to_goal, axis=-1)
-    goal_err = wrap_angle(np.arctan2(to_goal[..., 1], to_goal[..., 0]) - th)
-    centre_range = np.linalg.norm(pos, axis=-1)
-    centre_err = wrap_angle(np.arctan2(-pos[..., 1], -pos[..., 0]) - th)
-    vehicle = np.stack([goal_range, np.cos(goal_err), np.sin(goal_err), centre_range,
-                        np.cos(centre_err), np.sin(centre_err)], axis=-1)
-    # ordered pairs: i first car, j second
-    rel = relative_states(s[:, :, None, :], s[:, None, :, :])
+    goal_range = np.sqrt(to_goal[..., 0] * to_goal[..., 0] + to_goal[..., 1] * to_goal[..., 1])
+    c, sn = cos_th[:, :, None], sin_th[:, :, None]
+    cj, sj = cos_th[:, None, :], sin_th[:, None, :]
+    d = pos[:, None, :, :] - pos[:, :, None, :]          # j's position from i, world frame
+    rx = c * d[..., 0] + sn * d[..., 1]
+    ry = -sn * d[..., 0] + c * d[..., 1]
+    rel = np.stack([rx, ry, th[:, None, :] - th[:, :, None]], axis=-1)
     values, _ = grid.lookup(rel)
     values = np.minimum(np.where(np.isfinite(values), values, params.value_clip), params.value_clip)
-    c, sn = np.cos(th)[:, :, None], np.sin(th)[:, :, None]
     dg = g[:, None, :, :] - pos[:, :, None, :]          # j's goal from i, world frame
     goal_x = c * dg[..., 0] + sn * dg[..., 1]
     goal_y = -sn * dg[..., 0] + c * dg[..., 1]
     v = params.speed
-    goal_vel = v * to_goal / np.maximum(goal_range, 1e-12)[..., None]
+    d_goal = np.maximum(goal_range, 1e-12)[..., None]
+    goal_vel = v * to_goal / d_goal
     arrival = goal_range / v
-    head_vel = v * np.stack([np.cos(th), np.sin(th)], axis=-1)
+    head_vel = np.stack([v * cos_th, v * sin_th], axis=-1)
     pi_, pj_ = pos[:, :, None, :], pos[:, None, :, :]
     gd, gt = _closest_approach(pi_, goal_vel[:, :, None, :], pj_, goal_vel[:, None, :, :],
                                np.minimum(arrival[:, :, None], arrival[:, None, :]))
     hd, ht = _closest_approach(pi_, head_vel[:, :, None, :], pj_, head_vel[:, None, :, :],
                                params.heading_horizon)
-    pair = np.stack([values, np.swapaxes(values, 1, 2), rel[..., 0], rel[..., 1],
-                     np.cos(rel[..., 2]), np.sin(rel[..., 2]), np.hypot(rel[..., 0], rel[..., 1]),
+    # each unordered pair's approach as the kernel computes it, from the lower index's side
+    upper = np.triu(np.ones((n, n), dtype=bool), 1)[None]
+    gd, gt, hd, ht = (np.where(upper, x, np.swapaxes(x, 1, 2)) for x in (gd, gt, hd, ht))
+    pair = np.stack([values, np.swapaxes(values, 1, 2), rx, ry, cj * c + sj * sn,
+                     sj * c - cj * sn, np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]),
                      goal_x, goal_y, gd, gt, hd, ht], axis=-1)
     pair[:, np.arange(n), np.arange(n)] = 0.0
     return vehicle, pair
@@ -180,17 +224,27 @@ class SetScorer(nn.Module):
     standardisation statistics are buffers; layers are created uninitialised (``skip_init``) and
     filled from the estimator's seeded generator or by ``load_state_dict``."""
 
-    def __init__(self, hidden_units: int):
+    def __init__(self, hidden_units: int, edge_units: int | None = None, edge_layers: int = 2):
         super().__init__()
         h = int(hidden_units)
+        m = h if edge_units is None else int(edge_units)
+        self.edge_layers = int(edge_layers)
         self.register_buffer("vehicle_mean", torch.zeros(_FV))
         self.register_buffer("vehicle_std", torch.ones(_FV))
         self.register_buffer("pair_mean", torch.zeros(_FE))
         self.register_buffer("pair_std", torch.ones(_FE))
         lin = lambda a, b: nn.utils.skip_init(nn.Linear, a, b)  # noqa: E731
-        self.edge1, self.edge2 = lin(_FE + 2 * _FV, h), lin(h, h)
-        self.node1, self.node2 = lin(_FV + 2 * h, h), lin(h, h)
+        if self.edge_layers == 2:
+            self.edge1, self.edge2 = lin(_FE + 2 * _FV, h), lin(h, m)
+        else:  # one layer: the message is relu(W [e_ij, v_i, v_j] + b)
+            self.edge1 = lin(_FE + 2 * _FV, m)
+        self.node1, self.node2 = lin(_FV + 2 * m, h), lin(h, h)
         self.out1, self.out2 = lin(2 * h, h), lin(h, 1)
+
+    def layers(self):
+        """The linear layers in order (edge, node, readout)."""
+        edge = (self.edge1, self.edge2) if self.edge_layers == 2 else (self.edge1,)
+        return edge + (self.node1, self.node2, self.out1, self.out2)
 
     def forward(self, vehicle, pair):
         b, n = vehicle.shape[:2]
@@ -198,7 +252,9 @@ class SetScorer(nn.Module):
         p = (pair - self.pair_mean) / self.pair_std
         vi = v[:, :, None, :].expand(b, n, n, _FV)
         vj = v[:, None, :, :].expand(b, n, n, _FV)
-        e = torch.relu(self.edge2(torch.relu(self.edge1(torch.cat([p, vi, vj], dim=-1)))))
+        e = torch.relu(self.edge1(torch.cat([p, vi, vj], dim=-1)))
+        if self.edge_layers == 2:
+            e = torch.relu(self.edge2(e))
         off = (1.0 - torch.eye(n, dtype=e.dtype))[None, :, :, None]
         e = e * off                    # e >= 0 (ReLU): zeroed self-pairs never raise the max
         mean_e = e.sum(dim=2) / (n - 1)
@@ -265,8 +321,11 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
     mean training loss and, with a validation set, its loss and within-scene metrics."""
 
     def __init__(self, hidden_units=32, loss="listwise", bce_weight=0.5, learning_rate=3e-3,
-                 weight_decay=0.0, epochs=30, batch_groups=64, torch_threads=1, random_state=0):
+                 weight_decay=0.0, epochs=30, batch_groups=64, torch_threads=1, random_state=0,
+                 edge_units=None, edge_layers=2):
         self.hidden_units = hidden_units
+        self.edge_units = edge_units
+        self.edge_layers = edge_layers
         self.loss = loss
         self.bce_weight = bce_weight
         self.learning_rate = learning_rate
@@ -284,12 +343,17 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
         for name in ("hidden_units", "epochs", "batch_groups", "torch_threads"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if self.edge_units is not None and int(self.edge_units) < 1:
+            raise ValueError(f"edge_units must be >= 1 or None, got {self.edge_units!r}")
+        if self.edge_layers not in (1, 2):
+            raise ValueError(f"edge_layers must be 1 or 2, got {self.edge_layers!r}")
         if self.loss == "pointwise" and float(self.bce_weight) <= 0:
             raise ValueError("loss 'pointwise' needs bce_weight > 0")
         if isinstance(self.random_state, bool) or int(self.random_state) < 0:
             raise ValueError(f"random_state must be a non-negative int, got {self.random_state!r}")
 
-    def _tensors(self, X):
+    def _checked_rows(self, X):
+        """``(X, N)``: finite float64 rows of set features, of the fitted N if fitted."""
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or not np.all(np.isfinite(X)):
             raise ValueError("X must be a finite [n, d] array of set features")
@@ -297,6 +361,10 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
         if hasattr(self, "n_vehicles_") and n != self.n_vehicles_:
             raise ValueError(f"X holds the features of N = {n}, the model was fitted on "
                              f"N = {self.n_vehicles_}")
+        return X, n
+
+    def _tensors(self, X):
+        X, n = self._checked_rows(X)
         vehicle, pair = _split(X, n)
         return (torch.as_tensor(vehicle, dtype=torch.float32),
                 torch.as_tensor(pair, dtype=torch.float32), n)
@@ -345,7 +413,7 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
         return self
 
     def _initial_network(self, vehicle, pair, generator):
-        net = SetScorer(int(self.hidden_units))
+        net = self._network()
         n = vehicle.shape[1]
         off = ~torch.eye(n, dtype=torch.bool)
         pairs = pair[:, off]                               # [M, N(N-1), Fe]
@@ -354,7 +422,7 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
                 std = data.double().std(dim=0, unbiased=False)
                 getattr(net, f"{name}_mean").copy_(data.double().mean(dim=0).float())
                 getattr(net, f"{name}_std").copy_(torch.where(std > 0, std, torch.ones_like(std)).float())
-        for layer in (net.edge1, net.edge2, net.node1, net.node2, net.out1, net.out2):
+        for layer in net.layers():
             torch.nn.init.kaiming_uniform_(layer.weight, a=math.sqrt(5), generator=generator)
             bound = 1.0 / math.sqrt(layer.in_features)
             torch.nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
@@ -398,7 +466,31 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
             raise RuntimeError("SetNetworkRanker is not fitted: call fit first")
 
     def decision_function(self, X) -> np.ndarray:
-        """Scores ``[n]`` (float64 of the float32 logits)."""
+        """Scores ``[n]`` (float64 of the float32 logits) of flat set-feature rows ``X``, by the
+        numba forward pass :func:`safeinit.set_scoring.row_scores` (torch only trains)."""
+        from .set_scoring import compile_set_network, row_scores
+
+        self._check_fitted()
+        X, n = self._checked_rows(X)
+        return row_scores(compile_set_network(self), X, n)
+
+    def scene_decision_function(self, states, goals, grid, params: SetFeatureParams,
+                                threads: int = 1) -> np.ndarray:
+        """Scores ``[M]`` of scenes ``states[M, N, 3]``, ``goals[M, N, 2]``, features and network
+        in one numba pass on ``threads`` threads (:func:`safeinit.set_scoring.scene_scores`):
+        the same bits as ``decision_function(set_feature_matrix(states, goals, grid, params))``."""
+        from .set_scoring import compile_set_network, scene_scores
+
+        self._check_fitted()
+        n = np.shape(states)[-2] if np.ndim(states) == 3 else None
+        if n != self.n_vehicles_:
+            raise ValueError(f"scenes of N = {n} vehicles ([M, N, 3] expected), the model was "
+                             f"fitted on N = {self.n_vehicles_}")
+        return scene_scores(compile_set_network(self), states, goals, grid, params, threads)
+
+    def torch_decision_function(self, X) -> np.ndarray:
+        """The scores of torch's forward pass (the training graph; within ~1e-5 of
+        :meth:`decision_function`)."""
         from .models import torch_determinism
 
         self._check_fitted()
@@ -408,9 +500,7 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
 
     def predict_proba(self, X) -> np.ndarray:
         """``[n, 2]``: ``(1 - p, p)`` with ``p = sigmoid(score)``."""
-        s = self.decision_function(X)
-        p = 1.0 / (1.0 + np.exp(-s))
-        return np.stack([1.0 - p, p], axis=1)
+        return _probabilities(self.decision_function(X))
 
     def predict(self, X) -> np.ndarray:
         return (self.decision_function(X) > 0).astype(np.int64)
@@ -421,7 +511,26 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
                 "bce_weight": float(self.bce_weight), "learning_rate": float(self.learning_rate),
                 "weight_decay": float(self.weight_decay), "epochs": int(self.epochs),
                 "batch_groups": int(self.batch_groups), "torch_threads": int(self.torch_threads),
-                "random_state": int(self.random_state)}
+                "random_state": int(self.random_state),
+                "edge_units": None if self.edge_units is None else int(self.edge_units),
+                "edge_layers": int(self.edge_layers)}
+
+    def _network(self) -> SetScorer:
+        return SetScorer(int(self.hidden_units), self.edge_units, int(self.edge_layers))
+
+
+def _probabilities(scores) -> np.ndarray:
+    """``[n, 2]`` ``(1 - p, p)``, ``p = sigmoid(scores)``."""
+    p = 1.0 / (1.0 + np.exp(-np.asarray(scores, dtype=float)))
+    return np.stack([1.0 - p, p], axis=1)
+
+
+def success_probability(model: "SetNetworkRanker", states, goals, grid, params,
+                        threads: int = 1) -> np.ndarray:
+    """``p[M]``, the predicted success probability of scenes (the selector's score):
+    ``predict_proba(set_feature_matrix(...))[:, 1]`` without the feature matrix."""
+    scores = model.scene_decision_function(states, goals, grid, params, threads)
+    return _probabilities(scores)[:, 1]
 
 
 # --------------------------------------------------------------------------------------------
@@ -481,7 +590,7 @@ def load_set_network(path) -> SetNetworkRanker:
         n = int(config.pop("n_vehicles"))
         config.pop("kind")
         model = SetNetworkRanker(**config)
-        net = SetScorer(int(model.hidden_units))
+        net = model._network()
         net.load_state_dict(payload["state_dict"])
         if not all(bool(torch.isfinite(t).all()) for t in net.state_dict().values()):
             raise ValueError("weights hold NaN or infinite values")

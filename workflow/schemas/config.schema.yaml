@@ -506,8 +506,17 @@ properties:
           hidden_units:
             type: integer
             minimum: 1
-            default: 32
+            default: 24
             description: width of every hidden layer of set_net (edge, vehicle and readout MLPs)
+          edge_units:
+            type: [integer, "null"]
+            minimum: 1
+            default: 16
+            description: width of the edge messages (the edge MLP's output); null is hidden_units
+          edge_layers:
+            enum: [1, 2]
+            default: 2
+            description: layers of the edge MLP (1 is one ReLU layer on [e_ij, v_i, v_j])
           loss:
             enum: [listwise, pairwise, pointwise]
             default: pointwise
