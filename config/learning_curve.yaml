@@ -1,10 +1,12 @@
 # Learning curves (README "Learning curves and ablation"): paper_mlp, mlp and interaction_gbm
 # trained on M = multiple x data.runs[N] runs (nested prefixes: run seeds are per run index),
-# scored on the default experiment's stored evaluation cells (results/evaluation: this variant
-# changes no scenario, candidate, simulation, safety or evaluation key).
-# Budget: one N (4: data.runs 5000, the cheapest), M = 1x, 3x, 10x, 30x for all three (with the
-# histogram-boosting interaction_gbm a fit on 120 000 runs takes seconds). The set_net selector
-# trains on the scene data, not on these shards: it has no curve here.
+# set_net on the first multiple x selectors.scenes.runs[N] scenes (all L candidates of a scene
+# simulated; the default's held-out scenes kept out), all scored on the default experiment's
+# stored evaluation cells (results/evaluation: this variant changes no scenario, candidate,
+# simulation, safety or evaluation key) and on the default's held-out scenes (within-scene top-1).
+# Budget: one N (4: data.runs 5000, the cheapest), M = 1x, 3x, 10x, 30x for the three run-trained
+# selectors (with the histogram-boosting interaction_gbm a fit on 120 000 runs takes seconds),
+# 1x, 3x, 10x for set_net (10x: 20 000 scenes, 200 000 simulations).
 #   mkdir -p results/learning_curve/value_grids && cp results/value_grids/*.npz results/learning_curve/value_grids/
 #   snakemake learning_curve --cores 2 --configfile config/learning_curve.yaml
 base: ../config.yaml
@@ -13,9 +15,10 @@ protocol_study: null
 three_vehicle_check: null
 l_sweep: null
 learning_curve:
-  selectors: [paper_mlp, mlp, interaction_gbm]
+  selectors: [paper_mlp, mlp, interaction_gbm, set_net]
   multiples: [1, 3, 10, 30]
   n_vehicles: [4]
+  max_multiple: {set_net: 10}
   cells: results                # the default experiment's evaluation cells
 mlflow:
   tracking_uri: sqlite:///results/learning_curve/mlflow/mlflow.db

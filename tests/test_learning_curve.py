@@ -118,8 +118,9 @@ def test_the_learning_curve_rules_plan_nested_shards_and_capped_points(tmp_path)
 
     config = read_config_file(ROOT / "config" / "ci.yaml")
     config.pop("base", None)
-    config["learning_curve"] = {"selectors": ["paper_mlp", "logistic"], "multiples": [1, 3],
-                                "n_vehicles": [4], "max_multiple": {"logistic": 1}}
+    config["learning_curve"] = {"selectors": ["paper_mlp", "logistic", "set_net"],
+                                "multiples": [1, 3], "n_vehicles": [4],
+                                "max_multiple": {"logistic": 1}}
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
     snakemake = Path(sys.executable).parent / "snakemake"
     proc = subprocess.run([str(snakemake), "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path),
@@ -127,10 +128,17 @@ def test_the_learning_curve_rules_plan_nested_shards_and_capped_points(tmp_path)
                            "--cores", "1"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     counts = dict(re.findall(r"^(learning_curve\w*)\s+(\d+)$", proc.stdout, re.M))
-    assert counts == {"learning_curve_shard": "6", "learning_curve_point": "3",
-                      "learning_curve_table": "1", "learning_curve": "1"}, proc.stdout[-2000:]
+    # set_net's 3x point needs 3 x 50 scenes in shards of 50; every point the first (held out)
+    assert counts == {"learning_curve_shard": "6", "learning_curve_scene_shard": "3",
+                      "learning_curve_point": "5", "learning_curve_table": "1",
+                      "learning_curve": "1"}, proc.stdout[-2000:]
     point_1x = proc.stdout.split("output: results/ci/learning_curve/v6_r4/N4/paper_mlp_x1.json")[0]
-    assert "shard001.parquet" in point_1x.rsplit("rule learning_curve_point", 1)[-1]
+    point_1x = point_1x.rsplit("rule learning_curve_point", 1)[-1]
+    assert "shard001.parquet" in point_1x and "scenes000.npz" in point_1x
+    assert "scenes001.npz" not in point_1x
+    set_3x = proc.stdout.split("output: results/ci/learning_curve/v6_r4/N4/set_net_x3.json")[0]
+    set_3x = set_3x.rsplit("rule learning_curve_point", 1)[-1]
+    assert "scenes002.npz" in set_3x and ".parquet" not in set_3x
     config["learning_curve"] = None
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
     proc = subprocess.run([str(snakemake), "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path),
@@ -146,5 +154,62 @@ def test_readme_table_has_a_column_per_size_and_dashes_for_capped_points():
                           "selector": ["a", "a", "b"], "multiple": [1, 3, 1],
                           "validation_auc": [0.7, 0.75, 0.8], "mean_gap_closed": [0.3, 0.4, 0.5]})
     text = readme_table(table)
-    assert "| s | 4 | a | 0.700 / 0.30 | 0.750 / 0.40 |" in text
-    assert "| s | 4 | b | 0.800 / 0.50 | - |" in text
+    assert "| s | 4 | a | 0.700 / - / 0.30 | 0.750 / - / 0.40 |" in text
+    assert "| s | 4 | b | 0.800 / - / 0.50 | - |" in text
+    table["held_out_top1_success"] = [0.9, 0.91, 0.95]
+    assert "| s | 4 | a | 0.700 / 0.900 / 0.30 | 0.750 / 0.910 / 0.40 |" in readme_table(table)
+
+
+def _fake_scenes(count, n=3, candidates=4, seed=0):
+    """Scenes with the arrays of safeinit.scene_data (drawn, not simulated), in scene order."""
+    from safeinit.scenarios import ScenarioParams, training_runs
+
+    rng = np.random.default_rng(seed)
+    states, goals = training_runs(rng, n, count * candidates, ScenarioParams())
+    return {"scene_index": np.arange(count), "n_fixed": np.zeros(count, dtype=int),
+            "goals": goals.reshape(count, candidates, n, 2)[:, 0],
+            "fixed_mask": np.zeros((count, n), dtype=bool),
+            "candidates": states.reshape(count, candidates, n, 3),
+            "success": rng.random((count, candidates)) < 0.5,
+            "violations": rng.integers(0, 3, (count, candidates)).astype(float)}
+
+
+def test_scene_points_hold_out_the_default_scenes_and_nest():
+    from safeinit.learning_curve import curve_scene_split
+    from safeinit.scene_training import split_scenes
+
+    scenes = _fake_scenes(150)
+    default_train, default_val = split_scenes(50, 0.2, 7, "v6_r4", 3)
+    train, held = curve_scene_split(scenes, 50, 1, 0.2, 7, "v6_r4", 3)
+    assert np.array_equal(train["scene_index"], default_train)     # 1x: the default's training
+    assert np.array_equal(held["scene_index"], default_val)
+    train3, held3 = curve_scene_split(scenes, 50, 3, 0.2, 7, "v6_r4", 3)
+    assert np.array_equal(held3["scene_index"], default_val)       # the same scenes held out
+    assert set(train3["scene_index"]) == set(range(150)) - set(default_val)
+    assert np.array_equal(train3["candidates"][:len(default_train)], train["candidates"])
+    with pytest.raises(ValueError, match="scenes 0..199"):
+        curve_scene_split(scenes, 50, 4, 0.2, 7, "v6_r4", 3)
+
+
+@pytest.mark.slow  # a small set-network fit: about 10 s
+def test_a_scene_curve_point_reports_held_out_top1_and_cells(small_value_grid):
+    from safeinit.learning_curve import curve_scene_split, curve_table, scene_curve_point
+
+    config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
+    config["selectors"] = {**config.get("selectors", {}),
+                           "set_net": {**config["selectors"]["set_net"], "epochs": 2,
+                                       "hidden_units": 8, "edge_units": 4}}
+    selector = make_curve_selector("set_net", 3, config, random_state=1, grid=small_value_grid,
+                                   setting={"speed": 6.0, "danger_radius": 4.0})
+    train, held = curve_scene_split(_fake_scenes(60), 30, 2, 0.2, 7, "v6_r4", 3)
+    cells = {0: _cell(np.random.default_rng(3), n=3)}
+    point = scene_curve_point(selector, train, held, cells)
+    assert point["simulations"] == point["dataset"]["train_size"] == 54 * 4
+    assert point["within_scene"]["scenes"] == 6 and 0 <= point["within_scene"]["top1_success"] <= 1
+    assert len(point["cells"]) == 1
+    point.update(setting="s", n_vehicles=3, multiple=2, runs=60)
+    row = curve_table([point]).iloc[0]
+    assert row["simulations"] == 216 and row["held_out_top1_success"] == pytest.approx(
+        point["within_scene"]["top1_success"])
+    with pytest.raises(ValueError, match="value grid"):
+        make_curve_selector("set_net", 3, config, 1)

@@ -15,6 +15,14 @@ Selectors are built by the selector registry (:func:`make_curve_selector`): thos
 from the config's ``selectors`` section (so a change of their estimator carries over), the models
 of ``training.models`` (``mlp``, ``logistic``, ``gbm``) by :func:`safeinit.models.make_model` on
 the configured feature map (``features``), as the rules ``train_<model>`` build them.
+
+``set_net`` trains on scene data (:mod:`safeinit.scene_data`), not on runs: its point of size
+``multiple`` uses the first ``multiple x selectors.scenes.runs[N]`` scenes (scene seeds are per
+scene index, so these nest too), held out the same scenes as the default run (the split of its
+first ``selectors.scenes.runs[N]`` scenes, :func:`curve_scene_split`), so its 1x point is the
+default's ``set_net``. Every point, of every selector, also reports the within-scene metrics
+(top-1 success, its share of the random -> oracle gap, within-scene AUC) on those held-out
+scenes.
 """
 
 from __future__ import annotations
@@ -27,9 +35,13 @@ import pandas as pd
 
 from .evaluation import gap_closed, oracle_choice
 
-TABLE_COLUMNS = ("setting", "n_vehicles", "selector", "multiple", "runs", "train_size",
-                 "validation_auc", "mean_gap_closed", "mean_chosen_p_s", "mean_random_p_s",
-                 "mean_oracle_p_s", "n_cells", "train_time_s")
+TABLE_COLUMNS = ("setting", "n_vehicles", "selector", "multiple", "runs", "simulations",
+                 "train_size", "validation_auc", "held_out_top1_success",
+                 "held_out_top1_gap_closed", "held_out_within_scene_auc", "mean_gap_closed",
+                 "mean_chosen_p_s", "mean_random_p_s", "mean_oracle_p_s", "n_cells",
+                 "train_time_s")
+#: selectors whose curve points train on scene data (the others on the runs of data shards)
+SCENE_CURVE_SELECTORS = ("set_net",)
 
 
 #: keys of the config section ``learning_curve`` and their defaults
@@ -105,13 +117,43 @@ def prefix_rows(df: pd.DataFrame, runs: int) -> pd.DataFrame:
     return out.reset_index(drop=True)
 
 
+def curve_scene_split(scenes: Mapping[str, np.ndarray], base: int, multiple: int,
+                      validation_fraction: float, seed, setting: str, n: int):
+    """``(train, held_out)`` scenes of a scene-data point of size ``multiple``: held out, the
+    default run's held-out scenes (:func:`safeinit.scene_training.split_scenes` of the first
+    ``base`` scenes); training, the rest of those and the scenes ``base .. multiple x base - 1``.
+    ``scenes`` holds (at least) the first ``multiple x base`` scenes in scene order."""
+    from .scene_training import split_scenes, take_scenes
+
+    total = int(multiple) * int(base)
+    index = np.asarray(scenes["scene_index"])
+    if len(index) < total or (index[:total] != np.arange(total)).any():
+        raise ValueError(f"the scene shards hold {len(index)} scenes, not the scenes 0..{total - 1}")
+    train_idx, val_idx = split_scenes(int(base), validation_fraction, seed, setting, n)
+    train_idx = np.concatenate([train_idx, np.arange(int(base), total)])
+    return take_scenes(scenes, train_idx), take_scenes(scenes, val_idx)
+
+
 def make_curve_selector(name: str, n: int, config: Mapping[str, Any], random_state: int,
-                        interaction_params=None, grid=None):
-    """An unfitted selector ``name`` of N vehicles from the registry (module docstring)."""
+                        interaction_params=None, grid=None, setting=None):
+    """An unfitted selector ``name`` of N vehicles from the registry (module docstring); a
+    scene-data selector needs ``grid`` and the ``setting`` (``{speed, danger_radius}``)."""
     from .models import MODEL_KINDS, make_model
     from .selectors import (MODEL_SELECTORS, TRAINED_SELECTORS, FeatureModelSelector,
                             make_trained_selector, selector_config)
 
+    if name in SCENE_CURVE_SELECTORS:
+        from .scene_training import make_set_selector
+        from .set_network import SetFeatureParams
+
+        if grid is None or setting is None:
+            raise ValueError(f"learning_curve.selectors: {name} needs the value grid and the "
+                             f"setting")
+        section = selector_config(config)
+        features = SetFeatureParams.from_config(section["interaction"], setting["speed"],
+                                                setting["danger_radius"])
+        return make_set_selector(section[name], features, grid, random_state,
+                                 torch_threads=config["training"]["mlp"]["torch_threads"])
     if name in TRAINED_SELECTORS:
         return make_trained_selector(name, n, config["training"], selector_config(config),
                                      random_state, interaction_params=interaction_params,
@@ -145,14 +187,35 @@ def cell_metrics(selector, cells: Mapping[int, Mapping[str, np.ndarray]]) -> lis
 
 
 def curve_point(selector, states, goals, labels, cells, validation_fraction: float,
-                random_state: int, augment: Sequence[str] = ()) -> dict:
+                random_state: int, augment: Sequence[str] = (), held_out=None) -> dict:
     """Fit ``selector`` on the runs given and score it on ``cells``: the fit report of
-    :func:`safeinit.selectors.fit_selector` plus ``cells`` (:func:`cell_metrics`) and the means
-    over the cells (NaN cells left out of the closure)."""
+    :func:`safeinit.selectors.fit_selector` plus ``cells`` (:func:`cell_metrics`), the means
+    over the cells (NaN cells left out of the closure) and, with ``held_out`` scenes,
+    ``within_scene`` (:func:`safeinit.scene_training.within_scene_report`)."""
     from .selectors import fit_selector
 
     report = fit_selector(selector, states, goals, labels, validation_fraction, random_state,
                           augment=augment)
+    report["simulations"] = int(len(labels))
+    return _scored(report, selector, cells, held_out)
+
+
+def scene_curve_point(selector, train_scenes, held_out, cells) -> dict:
+    """Fit a scene-data selector (``set_net``) on ``train_scenes``, its validation set the
+    ``held_out`` scenes (:func:`safeinit.scene_training.fit_set_selector`), and score it as
+    :func:`curve_point` does; ``simulations`` counts every simulated training candidate."""
+    from .scene_training import fit_set_selector
+
+    report = fit_set_selector(selector, train_scenes, held_out)
+    success = np.asarray(train_scenes["success"])
+    report["dataset"]["train_size"] = int(success.size)
+    report["simulations"] = int(success.size)
+    return _scored(report, selector, cells, held_out)
+
+
+def _scored(report: dict, selector, cells, held_out) -> dict:
+    from .scene_training import within_scene_report
+
     rows = cell_metrics(selector, cells)
     closure = np.array([r["gap_closed"] for r in rows], dtype=float)
     report.update(cells=rows,
@@ -161,16 +224,25 @@ def curve_point(selector, states, goals, labels, cells, validation_fraction: flo
                   mean_chosen_p_s=float(np.mean([r["chosen_p_s"] for r in rows])),
                   mean_random_p_s=float(np.mean([r["random_p_s"] for r in rows])),
                   mean_oracle_p_s=float(np.mean([r["oracle_p_s"] for r in rows])))
+    if held_out is not None:
+        report["within_scene"] = within_scene_report(selector, held_out)
     return report
 
 
 def curve_table(points: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
     """One row per point (its report with ``setting``, ``n_vehicles``, ``multiple``, ``runs``
     added), sorted by setting, N, selector and size, rounded to 6 decimals."""
+    nan = float("nan")
     rows = [{"setting": p["setting"], "n_vehicles": int(p["n_vehicles"]),
              "selector": p["selector"], "multiple": int(p["multiple"]), "runs": int(p["runs"]),
+             "simulations": int(p.get("simulations", p["runs"])),
              "train_size": int(p["dataset"]["train_size"]),
              "validation_auc": float(p["validation"]["auc"]),
+             "held_out_top1_success": float(p.get("within_scene", {}).get("top1_success", nan)),
+             "held_out_top1_gap_closed": float(p.get("within_scene", {})
+                                               .get("top1_gap_closed", nan)),
+             "held_out_within_scene_auc": float(p.get("within_scene", {})
+                                                .get("within_scene_auc", nan)),
              "mean_gap_closed": float(p["mean_gap_closed"]),
              "mean_chosen_p_s": float(p["mean_chosen_p_s"]),
              "mean_random_p_s": float(p["mean_random_p_s"]),
@@ -182,7 +254,8 @@ def curve_table(points: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
 
 
 def plot_curves(table: pd.DataFrame, path, title: str = "") -> None:
-    """Validation AUC and mean gap closed against the training-set size (log x), one line per
+    """Validation AUC, held-out within-scene top-1 success and mean gap closed against the
+    simulations spent on training data (log x; a run is one, a scene ``L``), one line per
     (selector, N); written atomically (PNG)."""
     import matplotlib
 
@@ -191,14 +264,16 @@ def plot_curves(table: pd.DataFrame, path, title: str = "") -> None:
 
     from .io import atomic_path
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    columns = ("validation_auc", "held_out_top1_success", "mean_gap_closed")
+    labels = ("validation AUC", "held-out scenes: top-1 success",
+              "mean share of the random -> oracle gap closed")
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     for (name, n), group in table.groupby(["selector", "n_vehicles"], sort=True):
-        label = f"{name} (N={n})"
-        axes[0].plot(group["runs"], group["validation_auc"], marker="o", label=label)
-        axes[1].plot(group["runs"], group["mean_gap_closed"], marker="o", label=label)
-    for ax, ylabel in zip(axes, ("validation AUC", "mean share of the random -> oracle gap closed")):
+        for ax, column in zip(axes, columns):
+            ax.plot(group["simulations"], group[column], marker="o", label=f"{name} (N={n})")
+    for ax, ylabel in zip(axes, labels):
         ax.set_xscale("log")
-        ax.set_xlabel("training runs M")
+        ax.set_xlabel("simulations in the training data")
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
     axes[1].legend(fontsize=8)
@@ -211,15 +286,21 @@ def plot_curves(table: pd.DataFrame, path, title: str = "") -> None:
 
 
 def readme_table(table: pd.DataFrame) -> str:
-    """Markdown: one row per (setting, N, selector), one column per size with ``AUC / closure``."""
+    """Markdown: one row per (setting, N, selector), one column per size with ``AUC / top-1 /
+    closure`` (validation AUC, held-out within-scene top-1 success, mean gap closed; ``-`` for a
+    missing number)."""
     sizes = sorted(table["multiple"].unique())
     lines = ["| setting | N | selector | " + " | ".join(f"{m}x" for m in sizes) + " |",
              "|---|---|---|" + "---|" * len(sizes)]
     for (setting, n, name), group in table.groupby(["setting", "n_vehicles", "selector"],
                                                    sort=True):
         by = {int(r["multiple"]): r for _, r in group.iterrows()}
-        cells = [f"{by[m]['validation_auc']:.3f} / {by[m]['mean_gap_closed']:.2f}" if m in by
-                 else "-" for m in sizes]
+        def entry(r):
+            top1 = r.get("held_out_top1_success", float("nan"))
+            top1 = "-" if pd.isna(top1) else f"{top1:.3f}"
+            return f"{r['validation_auc']:.3f} / {top1} / {r['mean_gap_closed']:.2f}"
+
+        cells = [entry(by[m]) if m in by else "-" for m in sizes]
         lines.append(f"| {setting} | {n} | {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

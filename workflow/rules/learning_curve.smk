@@ -18,6 +18,13 @@ if LEARNING_CURVE:
                   if m <= _LC_CAP.get(name, m)]
     _LC_TOTAL = {n: max(m for n2, _, m in _LC_POINTS if n2 == n) * config["data"]["runs"][str(n)]
                  for n in LEARNING_CURVE["n_vehicles"]}
+    # scene data: the held-out scenes of every point (the default's first scenes.runs[N]) and the
+    # training scenes of the scene-data selectors (set_net), nested prefixes as the runs are
+    _LC_SCENES = SELECTORS["scenes"]
+    _LC_SCENE_BASE = {n: _LC_SCENES["runs"][str(n)] for n in LEARNING_CURVE["n_vehicles"]}
+    _LC_SCENE_TOTAL = {n: max([1] + [m for n2, name, m in _LC_POINTS if n2 == n
+                                     and name in _lc.SCENE_CURVE_SELECTORS]) * _LC_SCENE_BASE[n]
+                       for n in LEARNING_CURVE["n_vehicles"]}
 
     rule learning_curve:
         input:
@@ -46,11 +53,34 @@ if LEARNING_CURVE:
         script:
             "../scripts/data_shard.py"
 
+    rule learning_curve_scene_shard:
+        input:
+            grid=f"{OUT}/value_grids/{{setting}}.npz",
+        output:
+            shard=f"{OUT}/curve_scenes/{{setting}}/N{{n}}/scenes{{shard}}.npz",
+        log:
+            f"{OUT}/logs/curve_scenes/{{setting}}/N{{n}}/scenes{{shard}}.log",
+        benchmark:
+            f"{OUT}/benchmarks/curve_scenes/{{setting}}/N{{n}}/scenes{{shard}}.tsv"
+        params:
+            seed=config["seed"],
+            scenes=lambda w: list(_lc.shard_ranges(_LC_SCENE_TOTAL[int(w.n)],
+                                                   _LC_SCENES["runs_per_shard"])[int(w.shard)]),
+            n_candidates=config["evaluation"]["n_candidates"],
+            simulation=lambda w: simulation_params(w.setting),
+            scenario=scenario_params(),  # scene_shard's: the default's scenes are the first ones
+            grid=lambda w: grid_params(w.setting),
+            code=script_code("scene_shard.py"),
+        threads: config["simulation"]["threads"]
+        conda:
+            CONDA_ENV
+        script:
+            "../scripts/scene_shard.py"
+
     rule learning_curve_point:
         input:
-            shards=lambda w: [f"{OUT}/curve_data/{w.setting}/N{w.n}/shard{k:03d}.parquet"
-                              for k in range(_lc.shards_for(
-                                  int(w.multiple) * config["data"]["runs"][w.n], _LC_PER))],
+            shards=curve_run_shards,
+            scenes=curve_scene_files,
             grid=f"{OUT}/value_grids/{{setting}}.npz",
             cells=lambda w: [f"{_LC_CELLS}/evaluation/{w.setting}/N{w.n}/fixed{f}.npz"
                              for f in range(int(w.n))],
@@ -66,7 +96,10 @@ if LEARNING_CURVE:
         params:
             seed=config["seed"],
             setting=lambda w: setting_params(w.setting),
-            runs=lambda w: int(w.multiple) * config["data"]["runs"][w.n],
+            runs=lambda w: int(w.multiple) * (_LC_SCENE_BASE[int(w.n)]
+                                              if w.selector in _lc.SCENE_CURVE_SELECTORS
+                                              else config["data"]["runs"][w.n]),
+            scene_base=lambda w: _LC_SCENE_BASE[int(w.n)],
             config=canonical({k: config[k] for k in ("training", "features", "selectors", "safety")}),
             code=script_code("learning_curve_point.py"),
         threads: config["training"]["mlp"]["torch_threads"]

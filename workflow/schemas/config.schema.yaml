@@ -670,7 +670,9 @@ properties:
       learning_curve: tables/<setting>_learning_curve.csv, figures/<setting>/learning_curve.png).
       Null (the default experiment): not run. Keys, checked by safeinit.learning_curve.curve_settings:
       selectors (default [paper_mlp, mlp, interaction_gbm]: trained by train_selector or models
-      of training.models, built by the selector registry), multiples (default [1, 3, 10, 30]:
+      of training.models, built by the selector registry; set_net trains on scene data,
+      multiples of selectors.scenes.runs[N] scenes, the default's held-out scenes kept out; every
+      point is also judged on those held-out scenes), multiples (default [1, 3, 10, 30]:
       training-set sizes as multiples of data.runs[N], nested prefixes of one data set),
       n_vehicles (default [5], each in n_vehicles), max_multiple (default {}: per selector the
       largest multiple trained, a budget cap), cells (default null: this run's own evaluation

@@ -9,17 +9,45 @@ from _common import run_logged  # noqa: E402
 from safeinit.datasets import read_dataset, states_and_goals  # noqa: E402
 from safeinit.interaction import InteractionParams  # noqa: E402
 from safeinit.io import write_json_atomic  # noqa: E402
-from safeinit.learning_curve import curve_point, make_curve_selector, prefix_rows  # noqa: E402
+from safeinit.learning_curve import (SCENE_CURVE_SELECTORS, curve_point,  # noqa: E402
+                                     make_curve_selector, prefix_rows)
 from safeinit.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
 from safeinit.selector_tables import read_cell  # noqa: E402
 from safeinit.selectors import LEARNED_SELECTORS, selector_config  # noqa: E402
 from safeinit.value_grid import load_value_grid  # noqa: E402
 
 
+def held_out_scenes(w, p, n):
+    """The scenes of this point's scene shards and the default's held-out scenes among them."""
+    from safeinit.scene_data import read_scenes
+    from safeinit.scene_training import split_scenes, take_scenes
+
+    scenes = read_scenes(snakemake.input.scenes, n)
+    _, val_idx = split_scenes(p.scene_base, p.config["training"]["validation_fraction"], p.seed,
+                              w.setting, n)
+    return scenes, take_scenes(scenes, val_idx)
+
+
+def main_scene_selector(logger, grid, cells, seed):
+    """A scene-data selector (set_net): trained on the first ``multiple x scenes.runs[N]``
+    scenes but the default's held-out ones (its validation set)."""
+    from safeinit.learning_curve import curve_scene_split, scene_curve_point
+
+    w, p = snakemake.wildcards, snakemake.params
+    n = int(w.n)
+    scenes, _ = held_out_scenes(w, p, n)
+    train, held_out = curve_scene_split(scenes, p.scene_base, int(w.multiple),
+                                        p.config["training"]["validation_fraction"], p.seed,
+                                        w.setting, n)
+    selector = make_curve_selector(w.selector, n, p.config, seed, grid=grid, setting=p.setting)
+    logger.info("%s %s N=%d: %d training scenes, %d held out (x%s)", w.selector, w.setting, n,
+                len(train["scene_index"]), len(held_out["scene_index"]), w.multiple)
+    return scene_curve_point(selector, train, held_out, cells)
+
+
 def main(logger):
     w, p = snakemake.wildcards, snakemake.params
     n, name = int(w.n), w.selector
-    df = prefix_rows(read_dataset(snakemake.input.shards, n), p.runs)
     grid = load_value_grid(snakemake.input.grid, expected={
         "speed": p.setting["speed"], "danger_radius": p.setting["danger_radius"]})
     selectors = selector_config(p.config)
@@ -29,19 +57,25 @@ def main(logger):
     # the seed of train_selector's selectors, so the 1x point is the default's training
     key = 100 + (LEARNED_SELECTORS.index(name) if name in LEARNED_SELECTORS else 50)
     seed = integer_seed(p.seed, STAGE_TRAINING, w.setting, n, key)
-    selector = make_curve_selector(name, n, p.config, seed, interaction_params=interaction,
-                                   grid=grid)
     cells = {f: read_cell(path) for f, path in enumerate(snakemake.input.cells)}
-    states, goals = states_and_goals(df, n)
-    section = selectors.get(name)  # selectors.<name>.augment, where the selector has a section
-    augment = section.get("augment", []) if isinstance(section, dict) else []
-    logger.info("%s %s N=%d: %d runs (x%s)", name, w.setting, n, len(df), w.multiple)
-    point = curve_point(selector, states, goals, df["label"].to_numpy(), cells,
-                        p.config["training"]["validation_fraction"], seed, augment=augment)
+    if name in SCENE_CURVE_SELECTORS:
+        point = main_scene_selector(logger, grid, cells, seed)
+    else:
+        df = prefix_rows(read_dataset(snakemake.input.shards, n), p.runs)
+        selector = make_curve_selector(name, n, p.config, seed, interaction_params=interaction,
+                                       grid=grid)
+        states, goals = states_and_goals(df, n)
+        section = selectors.get(name)  # selectors.<name>.augment, where it has a section
+        augment = section.get("augment", []) if isinstance(section, dict) else []
+        logger.info("%s %s N=%d: %d runs (x%s)", name, w.setting, n, len(df), w.multiple)
+        point = curve_point(selector, states, goals, df["label"].to_numpy(), cells,
+                            p.config["training"]["validation_fraction"], seed, augment=augment,
+                            held_out=held_out_scenes(w, p, n)[1])
     point.update(setting=w.setting, n_vehicles=n, multiple=int(w.multiple), runs=int(p.runs))
     write_json_atomic(snakemake.output.point, point)
-    logger.info("validation AUC %.3f, mean gap closed %.3f, trained in %.1f s",
-                point["validation"]["auc"], point["mean_gap_closed"], point["train_time_s"])
+    logger.info("validation AUC %.3f, held-out top-1 success %.3f, mean gap closed %.3f, trained "
+                "in %.1f s", point["validation"]["auc"], point["within_scene"]["top1_success"],
+                point["mean_gap_closed"], point["train_time_s"])
 
 
 run_logged(snakemake, "learning_curve_point", main)
