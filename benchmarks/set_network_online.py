@@ -71,12 +71,12 @@ def time_architectures(base: Path, args) -> None:
 
     from safeinit.set_network import SetFeatureParams, SetNetworkRanker
 
-    speeds = {"v6_r4": (6.0, 4.0), "v5_r5": (5.0, 5.0)}
     for spec in args.untrained:
         hidden, edge_units, edge_layers = (int(x) for x in spec.split(":"))
         for setting in args.settings:
             grid = load_value_grid(base / "value_grids" / f"{setting}.npz")
-            params = SetFeatureParams(*speeds[setting])
+            params = SetFeatureParams(float(grid.metadata["speed"]),
+                                      float(grid.metadata["danger_radius"]))
             for n in args.ns:
                 cell = read_cell(base / "evaluation" / setting / f"N{n}" / "fixed0.npz")
                 states, goals = cell_scenes(cell)

@@ -59,7 +59,7 @@ def compile_set_network(model) -> CompiledSetNetwork:
     net = model.network_
     sd = {k: v.detach().cpu().numpy() for k, v in net.state_dict().items()}
     f32 = lambda name: np.ascontiguousarray(sd[name], dtype=np.float32)  # noqa: E731
-    two = int(getattr(net, "edge_layers", 2)) == 2
+    two = net.edge_layers == 2
     return CompiledSetNetwork(
         f32("vehicle_mean"), f32("vehicle_std"), f32("pair_mean"), f32("pair_std"),
         f32("edge1.weight"), f32("edge1.bias"),

@@ -28,11 +28,13 @@ AxesSpec.__doc__ = """The grid's axes as nine floats for :func:`interpolate`: fi
 compares like ``(x0, y0, psi0, dx, dy, dpsi, nx, ny, npsi)``."""
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _locate(axes_spec, x, y, psi):
     """The trilinear cell of one relative state: ``(inside, ix, iy, ip, ip1, tx, ty, tp)``, the
     lower node indices, the next ``psi`` node (periodic) and the fractions within the cell;
-    ``inside`` False off the ``x``/``y`` extent (and for a NaN coordinate)."""
+    ``inside`` False off the ``x``/``y`` extent (and for a NaN coordinate). Inlined into its
+    callers by numba (``inline="always"``): called as a function, it made the simulator 17%
+    slower at N = 6 (``benchmarks/simulate.py``) and set_net's online phase 25% slower."""
     x0, y0, psi0, dx, dy, dpsi, nxf, nyf, npsif = axes_spec
     nx = int(nxf)
     ny = int(nyf)

@@ -17,28 +17,26 @@ from safeinit.selectors import LEARNED_SELECTORS, selector_config  # noqa: E402
 from safeinit.value_grid import load_value_grid  # noqa: E402
 
 
-def held_out_scenes(w, p, n):
-    """The scenes of this point's scene shards and the default's held-out scenes among them."""
+def curve_scenes(multiple):
+    """``(train, held_out)`` scenes of this point's scene shards
+    (:func:`safeinit.learning_curve.curve_scene_split`: held out, the default's held-out scenes)."""
+    from safeinit.learning_curve import curve_scene_split
     from safeinit.scene_data import read_scenes
-    from safeinit.scene_training import split_scenes, take_scenes
 
-    scenes = read_scenes(snakemake.input.scenes, n)
-    _, val_idx = split_scenes(p.scene_base, p.config["training"]["validation_fraction"], p.seed,
-                              w.setting, n)
-    return scenes, take_scenes(scenes, val_idx)
+    w, p = snakemake.wildcards, snakemake.params
+    return curve_scene_split(read_scenes(snakemake.input.scenes, int(w.n)), p.scene_base,
+                             multiple, p.config["training"]["validation_fraction"], p.seed,
+                             w.setting, int(w.n))
 
 
 def main_scene_selector(logger, grid, cells, seed):
     """A scene-data selector (set_net): trained on the first ``multiple x scenes.runs[N]``
     scenes but the default's held-out ones (its validation set)."""
-    from safeinit.learning_curve import curve_scene_split, scene_curve_point
+    from safeinit.learning_curve import scene_curve_point
 
     w, p = snakemake.wildcards, snakemake.params
     n = int(w.n)
-    scenes, _ = held_out_scenes(w, p, n)
-    train, held_out = curve_scene_split(scenes, p.scene_base, int(w.multiple),
-                                        p.config["training"]["validation_fraction"], p.seed,
-                                        w.setting, n)
+    train, held_out = curve_scenes(int(w.multiple))
     selector = make_curve_selector(w.selector, n, p.config, seed, grid=grid, setting=p.setting)
     logger.info("%s %s N=%d: %d training scenes, %d held out (x%s)", w.selector, w.setting, n,
                 len(train["scene_index"]), len(held_out["scene_index"]), w.multiple)
@@ -70,7 +68,7 @@ def main(logger):
         logger.info("%s %s N=%d: %d runs (x%s)", name, w.setting, n, len(df), w.multiple)
         point = curve_point(selector, states, goals, df["label"].to_numpy(), cells,
                             p.config["training"]["validation_fraction"], seed, augment=augment,
-                            held_out=held_out_scenes(w, p, n)[1])
+                            held_out=curve_scenes(1)[1])
     point.update(setting=w.setting, n_vehicles=n, multiple=int(w.multiple), runs=int(p.runs))
     write_json_atomic(snakemake.output.point, point)
     logger.info("validation AUC %.3f, held-out top-1 success %.3f, mean gap closed %.3f, trained "
