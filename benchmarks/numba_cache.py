@@ -49,14 +49,8 @@ states = np.repeat(starts[None], 4, axis=0)
 goals = -states[..., :2]
 simulate(states, goals, grid, SimulationParams(6.0, 4.0))
 t2 = time.perf_counter()
-hits = misses = 0
-for name, module in list(sys.modules.items()):
-    if name.startswith("safeinit."):
-        for value in vars(module).values():
-            stats = getattr(value, "stats", None)
-            if stats is not None and hasattr(stats, "cache_hits") and value.__module__ == name:
-                hits += sum(stats.cache_hits.values())
-                misses += sum(stats.cache_misses.values())
+from safeinit.compile_kernels import dispatcher_cache_counts
+hits, misses = dispatcher_cache_counts()
 import os
 print(json.dumps({"import_s": t1 - t0, "first_call_s": t2 - t1, "hits": hits, "misses": misses,
                   "folder": os.environ["NUMBA_CACHE_DIR"]}))
@@ -79,7 +73,9 @@ def main() -> None:
     parser.add_argument("--warm", type=int, default=2, help="warm processes after the cold one")
     parser.add_argument("--edit", default="assignment",
                         help="package module edited for the last process ('' for none)")
-    parser.add_argument("--src", type=Path, default=SRC, help="the src folder of the tree to time")
+    parser.add_argument("--src", type=Path, default=SRC,
+                        help="the src folder of the tree to time (one with "
+                             "safeinit.compile_kernels, which counts the cache hits)")
     args = parser.parse_args()
     src = args.src.resolve()
     with tempfile.TemporaryDirectory(prefix="safeinit-numba-cache-") as tmp:

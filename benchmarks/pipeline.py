@@ -12,9 +12,13 @@ Reads what a finished run left under its ``output_dir``:
 The start-up share of a rule is ``sum(A) / sum(s)``: the part of its job-seconds spent before any
 work; ``after s`` is what is left, ``sum(s - A - B)``: the process's exit (interpreter shutdown,
 ``atexit`` handlers, threads joined) and the benchmark's sampling slack.  With ``--snakemake-log`` (``.snakemake/log/<date>.snakemake.log`` of the run) the run's
-wall time from its first to its last timestamp is printed too.
+wall time from its first to its last timestamp is printed too; with ``--compile-marker`` (the
+``compiled.json`` that ``safeinit.compile_kernels`` wrote into the numba cache folder before the
+jobs started) the seconds of that compile. The first line names the machine (CPU model, cores,
+library versions).
 
     python benchmarks/pipeline.py results/ci [--snakemake-log .snakemake/log/....snakemake.log]
+        [--compile-marker src/safeinit/__pycache__/numba-<key>/compiled.json]
 """
 
 import argparse
@@ -24,6 +28,9 @@ import sys
 from collections import defaultdict
 from datetime import datetime
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import machine_line  # noqa: E402  (benchmarks/_machine.py)
 
 TIMING = re.compile(r"timing: start-up ([0-9.]+) s, body ([0-9.]+) s")
 # (rule, job) of a benchmark file (``b:``) or job log (``l:``) from its path under benchmarks/ or
@@ -124,7 +131,10 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("output_dir", type=Path, help="the run's output_dir (e.g. results/ci)")
     parser.add_argument("--snakemake-log", type=Path, help="the run's .snakemake/log/*.snakemake.log")
+    parser.add_argument("--compile-marker", type=Path,
+                        help="compiled.json of the kernel compile before the run's jobs")
     args = parser.parse_args(argv)
+    print(machine_line())
     rows = summarise(args.output_dir)
     if not rows:
         print(f"no benchmark files under {args.output_dir / 'benchmarks'}", file=sys.stderr)
@@ -142,6 +152,14 @@ def main(argv=None):
         wall = snakemake_wall_time(args.snakemake_log)
         if wall is not None:
             print(f"wall time of the run: {wall:.0f} s ({total[1] / wall:.2f} jobs running on average)")
+    if args.compile_marker:
+        import json
+
+        record = json.loads(args.compile_marker.read_text())
+        groups = record.get("seconds", {})
+        cpu = sum(sum(parts.values()) for parts in groups.values())
+        print(f"kernel compile before the jobs: {record.get('wall_seconds', float('nan')):.1f} s "
+              f"wall, {cpu:.1f} s in its {len(groups)} processes' kernels")
     return 0
 
 

@@ -54,3 +54,18 @@ def test_benchmarks_and_logs_of_a_job_pair_up(pipeline, tmp_path):
         _, jobs, seconds, _, startup, body, share = rows[rule]
         assert (jobs, seconds, startup, body) == (1, 10.0 + k, 1.0 + k, 2.0)
         assert share == pytest.approx((1.0 + k) / (10.0 + k))
+
+
+def test_the_report_names_the_machine_and_the_kernel_compile(pipeline, tmp_path, capsys):
+    bench = tmp_path / "benchmarks" / "mlflow_store.tsv"
+    bench.parent.mkdir(parents=True)
+    bench.write_text("s\th:m:s\n3.5\t0:00:03\n")
+    marker = tmp_path / "compiled.json"
+    marker.write_text('{"seconds": {"a": {"x": 10.0}, "b": {"y": 20.0, "z": 5.0}}, '
+                      '"wall_seconds": 26.0}')
+    assert pipeline.main([str(tmp_path), "--compile-marker", str(marker)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("machine: ") and " cores, " in lines[0]
+    assert "Python " in lines[0] and "numpy " in lines[0]
+    assert lines[-1] == ("kernel compile before the jobs: 26.0 s wall, 35.0 s in its 2 "
+                         "processes' kernels")

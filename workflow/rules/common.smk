@@ -21,6 +21,15 @@ except ConfigError as _error:
 config.clear()
 config.update(_validated)
 
+# Before the first job: every numba kernel compiled once into the shared cache (a fresh clone's
+# jobs would otherwise compile the same kernels at once); a warm cache costs nothing, and
+# SAFEINIT_COMPILE_FIRST=0 skips it (safeinit.compile_kernels). Dry runs do not run onstart.
+onstart:
+    from safeinit.compile_kernels import compile_before_jobs
+
+    compile_before_jobs()
+
+
 OUT = config["output_dir"]
 SETTINGS = sorted(config["settings"])
 NS = sorted(config["n_vehicles"])

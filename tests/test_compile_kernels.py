@@ -1,0 +1,66 @@
+"""safeinit.compile_kernels: every kernel compiled once, before the jobs; a warm cache is skipped."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from safeinit import compile_kernels
+
+# a job's work after the compile: simulate, score with the set network and the trees; it must
+# load every kernel from the cache (numba's dispatcher stats: misses are compilations)
+JOB = r"""
+import json
+from safeinit.compile_kernels import compile_kernels, dispatcher_cache_counts
+compile_kernels("grid_and_simulation")
+compile_kernels("features_and_networks")
+hits, misses = dispatcher_cache_counts()
+print(json.dumps({"hits": hits, "misses": misses}))
+"""
+
+
+def _env(base):
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NUMBA_CACHE_DIR", "SAFEINIT_NUMBA_CACHE_BASE")}
+    env["SAFEINIT_NUMBA_CACHE_BASE"] = str(base)
+    return env
+
+
+@pytest.mark.slow
+def test_compiled_once_then_every_kernel_loads_from_the_cache(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "safeinit.compile_kernels"], env=_env(tmp_path),
+                         capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    [folder] = list(tmp_path.glob("numba-*"))
+    record = json.loads((folder / compile_kernels.MARKER).read_text())
+    assert set(record["seconds"]) == set(compile_kernels.GROUPS)
+    assert record["seconds"]["grid_and_simulation"]["simulation"] > 0
+    job = subprocess.run([sys.executable, "-c", JOB], env=_env(tmp_path), capture_output=True,
+                         text=True, timeout=600, check=True)
+    counts = json.loads(job.stdout.strip().splitlines()[-1])
+    assert counts["misses"] == 0 and counts["hits"] >= 10, counts
+    again = subprocess.run([sys.executable, "-m", "safeinit.compile_kernels"], env=_env(tmp_path),
+                           capture_output=True, text=True, timeout=120, check=True)
+    assert "compiling" not in again.stdout + again.stderr  # a warm cache is not compiled again
+
+
+def test_marker_or_switch_skips_the_compile(tmp_path, monkeypatch):
+    monkeypatch.setenv("SAFEINIT_NUMBA_CACHE_BASE", str(tmp_path))
+    monkeypatch.setattr(compile_kernels.subprocess, "Popen",
+                        lambda *a, **k: pytest.fail("compiled although it should not"))
+    monkeypatch.setattr(compile_kernels.subprocess, "run",
+                        lambda *a, **k: pytest.fail("started although it should not"))
+    monkeypatch.setenv(compile_kernels.SKIP_VARIABLE, "0")
+    assert compile_kernels.compile_kernels_once() is None
+    compile_kernels.compile_before_jobs()
+    monkeypatch.delenv(compile_kernels.SKIP_VARIABLE)
+    from safeinit.codedeps import numba_cache_dir
+
+    marker = numba_cache_dir() / compile_kernels.MARKER
+    marker.parent.mkdir(parents=True)
+    marker.write_text("{}")
+    assert compile_kernels.compile_kernels_once() == marker
+    with pytest.raises(ValueError, match="group must be one of"):
+        compile_kernels.compile_kernels("everything")
