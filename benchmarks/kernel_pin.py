@@ -1,9 +1,10 @@
-"""Training time of the MLP with the pinned CPU kernels (safeinit._torch_env) and without.
+"""Training time of the MLP with the pinned CPU kernels (safeinit._portable) and without.
 
 Trains the paper-size network of N = 6 (30 features, 20 hidden units, 8000 training rows, 60
 epochs, batch 128, one thread) on synthetic data, ``--repeat`` times in a fresh interpreter per
-mode: pinned (``ATEN_CPU_CAPABILITY=default``, ``MKL_CBWR=COMPATIBLE``) and native
-(``SAFEINIT_NATIVE_KERNELS=1``: this CPU's fastest kernels). Prints min and median seconds.
+mode: pinned (``safeinit._portable.portable_environment()``) and native
+(``SAFEINIT_NATIVE_KERNELS=1``: this CPU's fastest ATen kernels). Prints the machine, then min
+and median seconds.
 
     python benchmarks/kernel_pin.py [--repeat 3]
 """
@@ -12,6 +13,11 @@ import argparse
 import os
 import subprocess
 import sys
+
+from _machine import machine_line  # benchmarks/_machine.py
+
+PINNED = ("ATEN_CPU_CAPABILITY", "NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE",
+          "NUMBA_DISABLE_INTEL_SVML", "SAFEINIT_NATIVE_KERNELS")
 
 TRAIN = """
 import sys, time, numpy as np, torch
@@ -33,9 +39,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
+    print(machine_line())
     for mode, extra in (("pinned", {}), ("native", {"SAFEINIT_NATIVE_KERNELS": "1"})):
-        env = {k: v for k, v in os.environ.items()
-               if k not in ("ATEN_CPU_CAPABILITY", "MKL_CBWR", "SAFEINIT_NATIVE_KERNELS")}
+        env = {k: v for k, v in os.environ.items() if k not in PINNED}
         env.update(extra)
         out = subprocess.run([sys.executable, "-c", TRAIN, str(args.repeat)], env=env,
                              check=True, capture_output=True, text=True).stdout.split()

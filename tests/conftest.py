@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+import safeinit  # noqa: F401  first: it pins the CPU kernels before numpy and torch load
+
 SMALL_GRID = dict(speed=6.0, danger_radius=4.0, max_turn_rate=1.0, n_points=(41, 41, 41))
 
 

@@ -10,9 +10,10 @@ scikit-learn's estimator checks (``parametrize_with_checks``, scikit-learn 1.9):
   about 10 s): all checks, with the failures scikit-learn's own test suite expects of these classes
   (``sklearn/utils/_test_common/instance_generator.py``) marked xfail (strict): the ``Pipeline``
   fits its ``steps`` in place (``check_dont_overwrite_parameters``,
-  ``check_estimators_overwrite_params``); gradient boosting's ``sample_weight`` is not equivalent
-  to repeating rows (``check_sample_weight_equivalence_on_dense_data`` / ``_on_sparse_data``; the
-  pipeline never passes sample weights).
+  ``check_estimators_overwrite_params``); gradient boosting's ``sample_weight`` is not exactly
+  equivalent to repeating rows (``check_sample_weight_equivalence_on_dense_data`` /
+  ``_on_sparse_data``: non-strict, met within tolerance on some CPUs; the pipeline never passes
+  sample weights).
 """
 
 from pathlib import Path
@@ -59,19 +60,25 @@ BASELINE_EXPECTED_FAILURES = {
                                            "this for Pipeline)",
         "check_estimators_overwrite_params": "Pipeline fits its steps in place (scikit-learn "
                                              "xfails this for Pipeline)"},
-    "GradientBoostingClassifier": {
-        "check_sample_weight_equivalence_on_dense_data": "sample_weight is not equivalent to "
-                                                         "repeating rows (scikit-learn xfails it)",
-        "check_sample_weight_equivalence_on_sparse_data": "sample_weight is not equivalent to "
-                                                          "repeating rows (scikit-learn xfails it)"},
 }
+# scikit-learn xfails these for gradient boosting: sample_weight is not exactly equivalent to
+# repeating rows. Whether the check's tolerance is met comes down to rounding: it failed on the
+# AVX-512 machine the committed tables were made on and passes on an AMD EPYC (AVX2), so it is
+# an expected failure that may pass (the pipeline never passes sample weights)
+MAY_PASS = {("GradientBoostingClassifier", "check_sample_weight_equivalence_on_dense_data"),
+            ("GradientBoostingClassifier", "check_sample_weight_equivalence_on_sparse_data")}
 
 
 @pytest.mark.slow  # about 10 s: scikit-learn's own classes in our configuration
 @parametrize_with_checks([all_kinds()["logistic"], all_kinds()["gbm"]],
                          expected_failed_checks=lambda est: BASELINE_EXPECTED_FAILURES.get(
                              type(est).__name__, {}), xfail_strict=True)
-def test_baselines_pass_the_estimator_checks(estimator, check):
+def test_baselines_pass_the_estimator_checks(estimator, check, request):
+    name = getattr(check, "func", check).__name__
+    if (type(estimator).__name__, name) in MAY_PASS:
+        request.node.add_marker(pytest.mark.xfail(
+            reason="sample_weight is not exactly equivalent to repeating rows (scikit-learn "
+                   "xfails it); met on some CPUs", strict=False))
     check(estimator)
 
 
@@ -192,9 +199,12 @@ def test_files_of_the_old_api_load_and_predict_as_before():
         assert [record["epoch"] for record in saved.history] == (
             list(range(1, 7)) if kind == "mlp" else [1])
         assert all("val_loss" in record for record in saved.history)
-        if kind == "logistic":  # numpy's BLAS (not pinned) computes X @ coef
+        if kind == "logistic":  # numpy's BLAS computes X @ coef
             np.testing.assert_allclose(saved.model.predict_proba(probe), expected[kind],
                                        rtol=1e-12)
+        elif kind == "mlp":  # MKL's sums then, safeinit.fixed_order's now: float32 rounding
+            np.testing.assert_allclose(saved.model.predict_proba(probe), expected[kind],
+                                       rtol=1e-6)
         else:
             np.testing.assert_array_equal(saved.model.predict_proba(probe), expected[kind])
 
@@ -202,7 +212,10 @@ def test_files_of_the_old_api_load_and_predict_as_before():
 def test_retraining_with_the_new_api_rewrites_the_old_files(tmp_path):
     """The old files were trained by the old API (explicit split passed to fit); the new one
     (split inside fit / fit_on_split, history from loss_history) gives the same bytes: same
-    rows, same weights, same history, same file layout."""
+    rows, same weights, same history, same file layout. The MLP was trained with MKL's sums
+    then (safeinit.fixed_order's now): its file keeps the layout and the configuration, its
+    weights agree to float32 rounding after six epochs (tests/test_portable.py holds the
+    MLP file of the current training path)."""
     X, y, _ = _old_model_data()
     train, val = models.validation_split(len(y), 0.2, OLD_SEED)
     new = {"mlp": models.TorchMLPClassifier(hidden_units=5, epochs=6, batch_size=32,
@@ -219,6 +232,14 @@ def test_retraining_with_the_new_api_rewrites_the_old_files(tmp_path):
             np.testing.assert_allclose(model.predict_proba(X), old.model.predict_proba(X),
                                        rtol=1e-10)
             assert models.read_model_file(path).config == old.config
+        elif kind == "mlp":
+            retrained = models.read_model_file(path)
+            assert retrained.config == old.config
+            assert [r["epoch"] for r in retrained.history] == [r["epoch"] for r in old.history]
+            for name, tensor in model.torch_module().state_dict().items():
+                np.testing.assert_allclose(tensor.numpy(),
+                                           old.model.torch_module().state_dict()[name].numpy(),
+                                           rtol=1e-4, atol=1e-5, err_msg=name)
         else:
             assert path.read_bytes() == (OLD_MODELS / f"{kind}{suffix}").read_bytes(), kind
 

@@ -152,7 +152,6 @@ def test_cell_files_round_trip_and_refuse_foreign_arrays(tmp_path):
 
 LIGHT_SCRIPT = """
 import os, sys
-os.environ["ATEN_CPU_CAPABILITY"] = "avx2"  # what a user's shell might hold
 import safeinit.specs, safeinit.cell_files, safeinit.showcase, safeinit.evaluation, safeinit.checks
 import safeinit.io, safeinit.report_tables
 tables = sorted(m for m in ("torch", "scipy", "numba") if m in sys.modules)
@@ -170,7 +169,7 @@ print(tables, no_model, baselines, os.environ["ATEN_CPU_CAPABILITY"], "torch" in
 def test_rules_without_a_torch_model_import_no_torch():
     """Start-up: the table modules import neither torch, scipy nor numba, the simulation and
     figure modules no torch, the models and training modules no torch either (the baselines need
-    none); the network's module loads torch, after the kernel pin (_torch_env)."""
+    none); the network's module loads torch, after the kernel pin (_portable)."""
     import subprocess
     import sys
 

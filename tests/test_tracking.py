@@ -92,6 +92,15 @@ def mlp_file(store):
             "X_val": X_val}
 
 
+@pytest.mark.slow  # an MLflow store
+def test_a_run_on_native_kernels_says_so(store, mlp_file, monkeypatch):
+    """SAFEINIT_NATIVE_KERNELS=1 (results may depend on the CPU): the run is tagged native."""
+    monkeypatch.setenv("SAFEINIT_NATIVE_KERNELS", "1")
+    key = tracking.run_key(EXPERIMENT, "track_setting", {"n": 2, "native": 1}, [mlp_file["path"]])
+    result = log_mlp(store, "safeinit-test-N2-mlp-native", mlp_file["path"], key)
+    assert client_of(store).get_run(result["run_id"]).data.tags[tracking.KERNELS_TAG] == "native"
+
+
 @pytest.fixture(scope="module")
 def training_run(store, mlp_file):
     figure = store["root"] / "roc.png"
@@ -122,6 +131,7 @@ def test_training_run_is_recorded_and_registered_without_pickle(store, training_
     assert tags["mlflow.source.name"] == "workflow/scripts/track_setting.py"
     assert tags["safeinit.config_sha256"] == "d" * 64
     assert tags[tracking.RUN_KEY_TAG] == training_run["key"]
+    assert tags[tracking.KERNELS_TAG] == "portable"
     assert tags["safeinit.model_uri"] == "models:/safeinit-test-N2-mlp/1"
     assert {"val.auc", "dataset.size", "dataset.success_rate"} <= set(run.data.metrics)
     losses = client.get_metric_history(result["run_id"], "train_loss")
@@ -222,6 +232,7 @@ def test_evaluation_run_links_the_model_and_is_idempotent(store, training_run, t
     assert run.data.params["model_uri"] == "models:/safeinit-test-N2-mlp/1"
     assert run.data.params["setting"] == "v6_r4" and run.data.params["n_vehicles"] == "2"
     assert run.data.tags["safeinit.model_version"] == "1"
+    assert run.data.tags[tracking.KERNELS_TAG] == "portable"  # SAFEINIT_NATIVE_KERNELS unset
     assert [a.path for a in client_of(store).list_artifacts(result["run_id"], "tables")] == \
         ["tables/table.csv"]
     again = log()

@@ -6,7 +6,7 @@ Snakemake workflow in ``workflow/`` only wires files together.
 
 __version__ = "0.1.0"
 
-from ._torch_env import pin_kernels as _pin_kernels
+from ._portable import pin_kernels as _pin_kernels
 
 _pin_kernels()  # before any module imports torch: same kernels, same bits on every machine
 

@@ -303,7 +303,12 @@ def fit_on_split(model, X, y, train_idx, val_idx) -> list[dict]:
 
     An estimator with ``splits_in_fit = True`` gets all rows and draws the split itself: it must
     be exactly this one (``validation_split(len(y), validation_fraction, random_state)``), else
-    ``ValueError``. Any other estimator is fitted on the training rows."""
+    ``ValueError``. Any other estimator is fitted on the training rows. Raises
+    ``safeinit._portable.PortableKernelsError`` first if numpy or OpenBLAS runs other kernels
+    than the pinned ones (the baselines' solvers use them)."""
+    from ._portable import check_portable_kernels
+
+    check_portable_kernels()
     X, y = np.asarray(X), np.asarray(y)
     train_idx, val_idx = np.asarray(train_idx), np.asarray(val_idx)
     if getattr(model, "splits_in_fit", False) is True:

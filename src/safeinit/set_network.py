@@ -56,6 +56,7 @@ import torch
 from sklearn.base import BaseEstimator, ClassifierMixin
 from torch import nn
 
+from .fixed_order import FixedOrderLinear
 from .io import atomic_path, sha256_arrays, sha256_bytes
 
 VEHICLE_FEATURES = ("goal_range", "cos_goal_bearing_error", "sin_goal_bearing_error",
@@ -221,8 +222,8 @@ def _split(X: np.ndarray, n: int):
 # --------------------------------------------------------------------------------------------
 class SetScorer(nn.Module):
     """``(vehicle[B, N, Fv], pair[B, N, N, Fe])`` -> score ``[B]`` (module docstring). The
-    standardisation statistics are buffers; layers are created uninitialised (``skip_init``) and
-    filled from the estimator's seeded generator or by ``load_state_dict``."""
+    standardisation statistics are buffers; the layers (:class:`FixedOrderLinear`) are created
+    uninitialised and filled from the estimator's seeded generator or by ``load_state_dict``."""
 
     def __init__(self, hidden_units: int, edge_units: int | None = None, edge_layers: int = 2):
         super().__init__()
@@ -233,7 +234,7 @@ class SetScorer(nn.Module):
         self.register_buffer("vehicle_std", torch.ones(_FV))
         self.register_buffer("pair_mean", torch.zeros(_FE))
         self.register_buffer("pair_std", torch.ones(_FE))
-        lin = lambda a, b: nn.utils.skip_init(nn.Linear, a, b)  # noqa: E731
+        lin = FixedOrderLinear  # sums in one order on every CPU (safeinit.fixed_order)
         if self.edge_layers == 2:
             self.edge1, self.edge2 = lin(_FE + 2 * _FV, h), lin(h, m)
         else:  # one layer: the message is relu(W [e_ij, v_i, v_j] + b)
@@ -419,9 +420,11 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
         pairs = pair[:, off]                               # [M, N(N-1), Fe]
         with torch.no_grad():
             for name, data in (("vehicle", vehicle.reshape(-1, _FV)), ("pair", pairs.reshape(-1, _FE))):
-                std = data.double().std(dim=0, unbiased=False)
-                getattr(net, f"{name}_mean").copy_(data.double().mean(dim=0).float())
-                getattr(net, f"{name}_std").copy_(torch.where(std > 0, std, torch.ones_like(std)).float())
+                # numpy sums row after row (no thread splits the rows, unlike torch's reduction)
+                rows = data.numpy().astype(np.float64)
+                mean, std = rows.mean(axis=0), rows.std(axis=0)
+                getattr(net, f"{name}_mean").copy_(torch.from_numpy(mean).float())
+                getattr(net, f"{name}_std").copy_(torch.from_numpy(np.where(std > 0, std, 1.0)).float())
         for layer in net.layers():
             torch.nn.init.kaiming_uniform_(layer.weight, a=math.sqrt(5), generator=generator)
             bound = 1.0 / math.sqrt(layer.in_features)

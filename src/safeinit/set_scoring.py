@@ -5,7 +5,7 @@ network in torch; this module scores candidates with the trained weights without
 two reasons:
 
 - **speed**: a cell of 200 runs x 10 candidates at N = 6 is 2000 scenes, 60000 ordered pairs;
-  torch's small-matrix kernels (pinned to the portable ones, :mod:`safeinit._torch_env`) spent
+  torch's small-matrix kernels (pinned to the portable ones, :mod:`safeinit._portable`) spent
   about 70 ms on it. Here every layer is a loop whose innermost index runs over the pairs (or
   vehicles, or scenes) of a chunk of scenes, stored feature-major, so it vectorises across
   pairs without reordering any sum;

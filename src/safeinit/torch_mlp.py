@@ -4,7 +4,7 @@ torch execution, and the ``.pt`` file format (written and read through
 :func:`safeinit.models.save_model` / :func:`safeinit.models.read_model_file`).
 
 A module of its own so that importing :mod:`safeinit.models` does not import torch (about a CPU
-second per process); :mod:`safeinit._torch_env`, imported first by ``safeinit/__init__.py``, has
+second per process); :mod:`safeinit._portable`, imported first by ``safeinit/__init__.py``, has
 pinned torch's CPU kernels before this module imports it.
 """
 
@@ -22,7 +22,8 @@ from sklearn.utils.multiclass import check_classification_targets, type_of_targe
 from sklearn.utils.validation import check_is_fitted, validate_data
 from torch import nn
 
-from ._torch_env import check_torch_kernels
+from ._portable import check_portable_kernels
+from .fixed_order import FixedOrderLinear
 from .io import sha256_arrays, sha256_bytes
 from .models import (MLP_FILE_FORMAT, MLP_FILE_PARAMS, ModelFileError, SavedModel,
                      _check_random_state, model_file_config, validation_split)
@@ -35,8 +36,10 @@ from .models import (MLP_FILE_FORMAT, MLP_FILE_PARAMS, ModelFileError, SavedMode
 @contextlib.contextmanager
 def torch_determinism(threads: int):
     """Run torch with ``threads`` intra-op threads and deterministic algorithms, restoring the
-    previous settings afterwards (both are process-wide in torch)."""
-    check_torch_kernels(torch)
+    previous settings afterwards (both are process-wide in torch). Raises
+    ``safeinit._portable.PortableKernelsError`` first if a library runs other CPU kernels than
+    the pinned ones."""
+    check_portable_kernels(torch)
     previous_threads = torch.get_num_threads()
     previous_deterministic = torch.are_deterministic_algorithms_enabled()
     torch.set_num_threads(int(threads))
@@ -54,8 +57,9 @@ class StandardizedNetwork(nn.Module):
     ``forward`` returns the success probability ``[n, 1]``; ``logits`` takes already standardised
     features and returns ``[n]``. ``mean`` and ``std`` are buffers (training-split statistics).
     An older safeinit logged this module to MLflow, so it stays importable as
-    ``safeinit.models.StandardizedNetwork``. The layers are created uninitialised
-    (``skip_init``: torch's global random generator is not touched); ``TorchMLPClassifier``
+    ``safeinit.models.StandardizedNetwork``. The layers are :class:`FixedOrderLinear` (sums in
+    one order on every CPU), created uninitialised (torch's global random generator is not
+    touched); ``TorchMLPClassifier``
     initialises them from its own seeded generator, or ``load_state_dict`` fills them.
     """
 
@@ -63,8 +67,8 @@ class StandardizedNetwork(nn.Module):
         super().__init__()
         self.register_buffer("mean", torch.zeros(n_features))
         self.register_buffer("std", torch.ones(n_features))
-        self.hidden = nn.utils.skip_init(nn.Linear, n_features, hidden_units)
-        self.output = nn.utils.skip_init(nn.Linear, hidden_units, 1)
+        self.hidden = FixedOrderLinear(n_features, hidden_units)
+        self.output = FixedOrderLinear(hidden_units, 1)
 
     def standardize(self, x):
         return (x - self.mean) / self.std

@@ -71,6 +71,7 @@ MODEL_FILE_ARTIFACT_DIR = "model_file"
 LOADER_MODULE = "safeinit.tracking"
 RUN_KEY_TAG = "safeinit.run_key"
 MODEL_SHA_TAG = "safeinit.model_sha256"
+KERNELS_TAG = "safeinit.kernels"  # portable | native (SAFEINIT_NATIVE_KERNELS=1)
 # The UI opens a "model training" experiment on its runs table (not the GenAI traces page).
 EXPERIMENT_TAGS = {
     "mlflow.experimentKind": "custom_model_development",
@@ -284,6 +285,15 @@ def _keep_one_finished(client, experiment_id: str, key: str, run_id: str) -> str
     return keeper
 
 
+def kernel_tags() -> dict[str, str]:
+    """``safeinit.kernels``: ``portable`` (the pinned kernels of :mod:`safeinit._portable`, the
+    same bits on every machine) or ``native`` (``SAFEINIT_NATIVE_KERNELS=1``: this CPU's own
+    kernels, results may differ from another machine's), so the two are never mistaken."""
+    from ._portable import kernels_pinned
+
+    return {KERNELS_TAG: "portable" if kernels_pinned() else "native"}
+
+
 def provenance_tags(commit: str, digest: str, source: str) -> dict[str, str]:
     return {"safeinit.git_commit": commit, "safeinit.config_sha256": digest,
             "mlflow.source.git.commit": commit, "mlflow.source.name": source,
@@ -480,7 +490,8 @@ def log_training_run(tracking_uri: str, experiment: str, run_name: str, key: str
                     "model_uri": f"models:/{registered_name}/{version[0].version}"}
         client.delete_run(previous.info.run_id)  # its version was deleted: log it again
     dataset = flatten(dataset_info, "dataset")
-    all_tags = {"safeinit.stage": "training", RUN_KEY_TAG: key, **dict(tags or {})}
+    all_tags = {"safeinit.stage": "training", RUN_KEY_TAG: key, **kernel_tags(),
+                **dict(tags or {})}
     with mlflow.start_run(experiment_id=experiment_id, run_name=run_name,
                           tags={k: str(v) for k, v in all_tags.items()}) as run:
         run_id = run.info.run_id
@@ -636,7 +647,8 @@ def log_evaluation_run(tracking_uri: str, experiment: str, run_name: str, key: s
     if previous is not None:
         return {"run_id": previous.info.run_id, "experiment_id": experiment_id, "reused": True}
     all_params = flatten(params or {})
-    all_tags = {"safeinit.stage": "evaluation", RUN_KEY_TAG: key, **dict(tags or {})}
+    all_tags = {"safeinit.stage": "evaluation", RUN_KEY_TAG: key, **kernel_tags(),
+                **dict(tags or {})}
     if model_name is not None:
         all_tags["safeinit.model_name"] = model_name
         if model_version is not None:

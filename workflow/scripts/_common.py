@@ -29,9 +29,12 @@ def run_logged(snakemake, name, body):
     (interpreter start, imports, Snakemake's script preamble) and how long ``body`` ran (s); the
     start-up share of ``benchmarks/pipeline.py`` comes from it.
     """
+    from safeinit._portable import check_portable_kernels
+
     reached = time.time()
     logger = rule_logger(snakemake, name)
     try:
+        check_portable_kernels()  # before any work: a job on other kernels gives other bits
         body(logger)
     except Exception as exc:
         logger.error("%s: %s", type(exc).__name__, exc)
