@@ -98,11 +98,11 @@ selectors:                      # other choices among the stored candidates (doc
     learning_rate: 0.05
     max_leaf_nodes: 15
     l2_regularization: 0.0
-    augment: []                 # symmetry augmentation: [rotate | rotate_exact | mirror] (safeinit.augmentation)
+    augment: []                 # symmetry augmentation: [rotate | rotate_exact | mirror] (safeinit.datasets.augmentation)
   scenes:                       # scene data: runs drawn as in evaluation, every candidate simulated
     runs: {"4": 2000, "5": 2000, "6": 2000}   # scenes per N (x evaluation.n_candidates simulations)
     runs_per_shard: 1000
-  set_net:                      # permutation-invariant network with a ranking loss (safeinit.set_network)
+  set_net:                      # permutation-invariant network with a ranking loss (safeinit.models.set_network)
     hidden_units: 24            # 24 hidden, 16-wide edge messages: the closure of 32/32 at 70% of its online time
     edge_units: 16              # width of the edge messages (null: hidden_units)
     edge_layers: 2              # layers of the edge MLP (1 or 2)

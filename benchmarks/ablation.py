@@ -3,11 +3,11 @@
 Trains on the default experiment's training shards (``<results>/data/<setting>/N<n>/*.parquet``,
 read only) and scores on its stored evaluation cells (``<results>/evaluation/<setting>/N<n>/
 fixed<f>.npz``): per variant, the validation AUC and the mean share of the expected-random ->
-oracle gap closed over the N cells (``safeinit.learning_curve.curve_point``), per (setting, N)
+oracle gap closed over the N cells (``safeinit.studies.learning_curve.curve_point``), per (setting, N)
 and pooled (mean over all cells of the settings and N run). Variants:
 
 - ``interaction_gbm`` (the registry's estimator, ``selectors.interaction_gbm``) on subsets of
-  the interaction feature groups (``safeinit.interaction``): ``V`` (pair min/max value, each
+  the interaction feature groups (``safeinit.features.interaction``): ``V`` (pair min/max value, each
   vehicle's lowest value as first and as second car, the conflict-pair count), ``approach``
   (closest-approach distance and time on the goal and heading paths), ``meets`` (meeting counts
   per vehicle and in total), ``geometry`` (distance to goal, bearing error), and ``plain`` (the
@@ -35,17 +35,17 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.config import run_config, validate_config  # noqa: E402
-from safeinit.datasets import read_dataset, states_and_goals  # noqa: E402
-from safeinit.evaluation import write_csv_atomic  # noqa: E402
-from safeinit.features import feature_vector  # noqa: E402
-from safeinit.interaction import (InteractionParams, interaction_feature_names,  # noqa: E402
+from safeinit.pipeline.config import run_config, validate_config  # noqa: E402
+from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
+from safeinit.evaluation.paper_tables import write_csv_atomic  # noqa: E402
+from safeinit.features.paper_map import feature_vector  # noqa: E402
+from safeinit.features.interaction import (InteractionParams, interaction_feature_names,  # noqa: E402
                                   interaction_features)
-from safeinit.learning_curve import curve_point, make_curve_selector, prefix_rows  # noqa: E402
-from safeinit.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
-from safeinit.selector_tables import read_cell  # noqa: E402
-from safeinit.selectors import LEARNED_SELECTORS, selector_config  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.studies.learning_curve import curve_point, make_curve_selector, prefix_rows  # noqa: E402
+from safeinit.core.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
+from safeinit.evaluation.selector_tables import read_cell  # noqa: E402
+from safeinit.selection.selectors import LEARNED_SELECTORS, selector_config  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 GROUP_COLUMNS = {

@@ -1,6 +1,6 @@
 """The exact assignment solver's time per call against N: worst cases and recorded conflict graphs.
 
-Two families of instances of :func:`safeinit.assignment.assign_avoiders_nb` (the compiled exact
+Two families of instances of :func:`safeinit.sim.assignment.assign_avoiders_nb` (the compiled exact
 branch-and-bound that the simulator calls every step):
 
 * **worst case** -- every pair in conflict (a complete conflict graph, one component of N), with
@@ -32,11 +32,11 @@ from numba import njit
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.assignment import NONE, assign_avoiders_nb, conflict_matrix  # noqa: E402
-from safeinit.controller import conflict_radius, controller_params, pair_values  # noqa: E402
-from safeinit.scenarios import ScenarioParams, training_runs  # noqa: E402
-from safeinit.simulator import SimulationParams, simulate  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.sim.assignment import NONE, assign_avoiders_nb, conflict_matrix  # noqa: E402
+from safeinit.sim.controller import conflict_radius, controller_params, pair_values  # noqa: E402
+from safeinit.sim.scenarios import ScenarioParams, training_runs  # noqa: E402
+from safeinit.sim.simulator import SimulationParams, simulate  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 
 @njit(cache=True)

@@ -1,8 +1,8 @@
-"""Training time of the MLP with the pinned CPU kernels (safeinit._portable) and without.
+"""Training time of the MLP with the pinned CPU kernels (safeinit.core.portable) and without.
 
 Trains the paper-size network of N = 6 (30 features, 20 hidden units, 8000 training rows, 60
 epochs, batch 128, one thread) on synthetic data, ``--repeat`` times in a fresh interpreter per
-mode: pinned (``safeinit._portable.portable_environment()``) and native
+mode: pinned (``safeinit.core.portable.portable_environment()``) and native
 (``SAFEINIT_NATIVE_KERNELS=1``: this CPU's fastest ATen kernels). Prints the machine, then min
 and median seconds.
 

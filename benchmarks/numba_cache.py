@@ -1,12 +1,12 @@
 """Start-up of a process that simulates, with the numba cache cold (compiles) and warm (loads).
 
-Each figure is one fresh ``python`` process that imports ``safeinit.simulator`` and simulates one
+Each figure is one fresh ``python`` process that imports ``safeinit.sim.simulator`` and simulates one
 tiny batch (4 runs of 3 vehicles, assignment controller, a synthetic 21^3 value grid): its wall
 time (interpreter start included) and CPU time, the time of the import and of the first
 ``simulate`` call, and the cache hits and misses of the package's compiled functions (numba's
 dispatcher ``stats``).
 The cache lives in a fresh temporary base folder (``SAFEINIT_NUMBA_CACHE_BASE``, see
-``safeinit.codedeps``; ``NUMBA_CACHE_DIR`` too, for a tree from before it, given with ``--src``):
+``safeinit.core.codedeps``; ``NUMBA_CACHE_DIR`` too, for a tree from before it, given with ``--src``):
 the first process finds it empty (cold), the next ones find the kernels it compiled (warm). The
 processes run a scratch copy of the package; with ``--edit MODULE`` a last process runs after a comment was appended to that copy's ``MODULE`` (e.g. ``assignment``,
 which only compiled callers use): it must compile again (misses, a new cache folder), as a
@@ -34,8 +34,8 @@ CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
 import numpy as np
-from safeinit.simulator import SimulationParams, simulate
-from safeinit.value_grid import ValueGrid
+from safeinit.sim.simulator import SimulationParams, simulate
+from safeinit.reach.value_grid import ValueGrid
 t1 = time.perf_counter()
 axis = np.linspace(-25.0, 25.0, 21)
 psi = np.linspace(-np.pi, np.pi, 21, endpoint=False)
@@ -49,7 +49,7 @@ states = np.repeat(starts[None], 4, axis=0)
 goals = -states[..., :2]
 simulate(states, goals, grid, SimulationParams(6.0, 4.0))
 t2 = time.perf_counter()
-from safeinit.compile_kernels import dispatcher_cache_counts
+from safeinit.pipeline.compile_kernels import dispatcher_cache_counts
 hits, misses = dispatcher_cache_counts()
 import os
 print(json.dumps({"import_s": t1 - t0, "first_call_s": t2 - t1, "hits": hits, "misses": misses,
@@ -75,7 +75,7 @@ def main() -> None:
                         help="package module edited for the last process ('' for none)")
     parser.add_argument("--src", type=Path, default=SRC,
                         help="the src folder of the tree to time (one with "
-                             "safeinit.compile_kernels, which counts the cache hits)")
+                             "safeinit.pipeline.compile_kernels, which counts the cache hits)")
     args = parser.parse_args()
     src = args.src.resolve()
     with tempfile.TemporaryDirectory(prefix="safeinit-numba-cache-") as tmp:

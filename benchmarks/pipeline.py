@@ -13,7 +13,7 @@ The start-up share of a rule is ``sum(A) / sum(s)``: the part of its job-seconds
 work; ``after s`` is what is left, ``sum(s - A - B)``: the process's exit (interpreter shutdown,
 ``atexit`` handlers, threads joined) and the benchmark's sampling slack.  With ``--snakemake-log`` (``.snakemake/log/<date>.snakemake.log`` of the run) the run's
 wall time from its first to its last timestamp is printed too; with ``--compile-marker`` (the
-``compiled.json`` that ``safeinit.compile_kernels`` wrote into the numba cache folder before the
+``compiled.json`` that ``safeinit.pipeline.compile_kernels`` wrote into the numba cache folder before the
 jobs started) the seconds of that compile. The first line names the machine (CPU model, cores,
 library versions).
 

@@ -20,9 +20,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.scenarios import ScenarioParams, training_runs  # noqa: E402
-from safeinit.simulator import SimulationParams, simulate  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.sim.scenarios import ScenarioParams, training_runs  # noqa: E402
+from safeinit.sim.simulator import SimulationParams, simulate  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 SETTINGS = {"v6_r4": (6.0, 4.0), "v5_r5": (5.0, 5.0)}
 

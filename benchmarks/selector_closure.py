@@ -27,15 +27,15 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.datasets import read_dataset, states_and_goals  # noqa: E402
-from safeinit.evaluation import mcnemar_exact  # noqa: E402
-from safeinit.interaction import InteractionParams  # noqa: E402
+from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
+from safeinit.evaluation.statistics import mcnemar_exact  # noqa: E402
+from safeinit.features.interaction import InteractionParams  # noqa: E402
 from safeinit.models import train_val_split  # noqa: E402
-from safeinit.selector_tables import cell_choices, read_cell, selector_rows  # noqa: E402
-from safeinit.selectors import FeatureModelSelector, load_selector, timed_choice  # noqa: E402
-from safeinit.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
-from safeinit.selectors import LEARNED_SELECTORS  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.evaluation.selector_tables import cell_choices, read_cell, selector_rows  # noqa: E402
+from safeinit.selection.selectors import FeatureModelSelector, load_selector, timed_choice  # noqa: E402
+from safeinit.core.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
+from safeinit.selection.selectors import LEARNED_SELECTORS  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 
 def parse_variant(text):

@@ -3,7 +3,7 @@
 Loads the fitted selectors of one (setting, N) from a finished run (``results/selectors/``,
 ``results/models/``) and one stored cell (``results/evaluation/<setting>/N<n>/fixed<f>.npz``),
 then times scoring and choosing among all candidates of the cell
-(``safeinit.selectors.timed_choice``: one untimed warm-up, then wall time), ``--repeats`` times,
+(``safeinit.selection.selectors.timed_choice``: one untimed warm-up, then wall time), ``--repeats`` times,
 and prints the median and the fastest time per cell (ms). Also the measured simulation time per
 candidate with one thread, and what a rollout of the cell costs at that rate.
 
@@ -27,11 +27,11 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from safeinit.models import load_model  # noqa: E402
-from safeinit.selector_tables import read_cell, simulation_seconds_per_candidate  # noqa: E402
-from safeinit.selectors import FeatureModelSelector, load_selector, timed_choice  # noqa: E402
-from safeinit.simulator import SimulationParams  # noqa: E402
-from safeinit.specs import SimulationSpec  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.evaluation.selector_tables import read_cell, simulation_seconds_per_candidate  # noqa: E402
+from safeinit.selection.selectors import FeatureModelSelector, load_selector, timed_choice  # noqa: E402
+from safeinit.sim.simulator import SimulationParams  # noqa: E402
+from safeinit.core.specs import SimulationSpec  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 
 def split_time(selector, cell, repeats) -> str:

@@ -1,14 +1,14 @@
 """Closure of the expected-random -> oracle gap by the set network, beside the stored selectors.
 
 Trains ``set_net`` (and, for comparison, variants of loss and data) per (setting, N) on fresh
-scene-grouped data (``safeinit.scene_data``, drawn with the config's seed and protocol), picks
+scene-grouped data (``safeinit.datasets.scene_shards``, drawn with the config's seed and protocol), picks
 nothing from the evaluation cells (hyper-parameters come from ``--variants``; compare them with
 ``--validate-only``, which reports the held-out *training* scenes only), then scores every stored
 evaluation cell of a finished run (``<results>/evaluation/<setting>/N<n>/fixed<f>.npz``) with
 the new selectors and with the stored ``paper_mlp`` and ``interaction_gbm``
 (``<results>/selectors/``), and prints the mean share of the gap closed per setting and over all
 cells, the within-scene metrics of the held-out scenes and the online time per cell (ms,
-``safeinit.selectors.timed_choice``).
+``safeinit.selection.selectors.timed_choice``).
 
     python benchmarks/set_network_closure.py --results /work/main/results --out /tmp/bench \\
         [--scenes 3000] [--variants listwise pairwise pointwise] [--settings v6_r4 v5_r5] [--ns 4 5 6]
@@ -27,18 +27,18 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.config import load_config  # noqa: E402
-from safeinit.scenarios import ScenarioParams  # noqa: E402
-from safeinit.scene_data import (generate_scene_shard, read_scene_shard, scene_rows,  # noqa: E402
+from safeinit.pipeline.config import load_config  # noqa: E402
+from safeinit.sim.scenarios import ScenarioParams  # noqa: E402
+from safeinit.datasets.scene_shards import (generate_scene_shard, read_scene_shard, scene_rows,  # noqa: E402
                                  write_scene_shard)
-from safeinit.scene_training import (fit_set_selector, make_set_selector, split_scenes,  # noqa: E402
+from safeinit.selection.scene_training import (fit_set_selector, make_set_selector, split_scenes,  # noqa: E402
                                      take_scenes, within_scene_report)
-from safeinit.selector_tables import cell_choices, read_cell, selector_rows  # noqa: E402
-from safeinit.selectors import (DEFAULTS, FeatureModelSelector, load_selector,  # noqa: E402
+from safeinit.evaluation.selector_tables import cell_choices, read_cell, selector_rows  # noqa: E402
+from safeinit.selection.selectors import (DEFAULTS, FeatureModelSelector, load_selector,  # noqa: E402
                                 selector_config, timed_choice)
-from safeinit.set_network import SetFeatureParams  # noqa: E402
-from safeinit.simulator import SimulationParams  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.models.set_network import SetFeatureParams  # noqa: E402
+from safeinit.sim.simulator import SimulationParams  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 VARIANTS = {  # name -> overrides of selectors.set_net
     "listwise": {"loss": "listwise"},
@@ -61,7 +61,7 @@ VARIANTS = {  # name -> overrides of selectors.set_net
 
 def scenes_for(out, config, setting, n, count, grid, sim, scenario, scenes_from=None):
     if scenes_from is not None:  # the scene shards of a finished run (its set_net's own data)
-        from safeinit.scene_data import read_scenes
+        from safeinit.datasets.scene_shards import read_scenes
 
         return read_scenes(sorted((Path(scenes_from) / "scenes" / setting / f"N{n}")
                                   .glob("scenes*.npz")), n)
@@ -135,8 +135,8 @@ def main() -> None:
                       f"top-1 {rep['within_scene']['top1_success']:.3f} "
                       f"(gap {rep['within_scene']['top1_gap_closed']:.3f})", flush=True)
             if args.gbm_scenes:
-                from safeinit.interaction import InteractionParams
-                from safeinit.selectors import make_trained_selector
+                from safeinit.features.interaction import InteractionParams
+                from safeinit.selection.selectors import make_trained_selector
 
                 ip = InteractionParams.from_config(sel["interaction"], s["speed"],
                                                    s["danger_radius"],

@@ -4,8 +4,8 @@ Loads the trained ``set_net`` of each (setting, N) of a finished run
 (``<results>/selectors/<setting>/N<n>/set_net.pt``) and every stored cell
 (``<results>/evaluation/<setting>/N<n>/fixed<f>.npz``), and times what the evaluation and the
 online API run: scoring every candidate of the cell and choosing
-(``safeinit.selectors.timed_choice``, whose scorer for ``set_net`` is the fused numba pass of
-``safeinit.set_scoring``: features and network, no feature matrix). Wall time, median of
+(``safeinit.selection.selectors.timed_choice``, whose scorer for ``set_net`` is the fused numba pass of
+``safeinit.models.set_scoring``: features and network, no feature matrix). Wall time, median of
 ``--repeats`` after one warm-up, on ``--threads`` threads (the bits do not depend on it). Prints
 every cell, then the mean and the largest median per N and over all cells.
 
@@ -36,10 +36,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.selector_tables import read_cell  # noqa: E402
-from safeinit.selectors import choose, load_selector  # noqa: E402
-from safeinit.set_network import set_feature_matrix, set_features  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.evaluation.selector_tables import read_cell  # noqa: E402
+from safeinit.selection.selectors import choose, load_selector  # noqa: E402
+from safeinit.models.set_network import set_feature_matrix, set_features  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 
 def timings_ms(fn, repeats: int) -> tuple[float, float]:
@@ -69,7 +69,7 @@ def time_architectures(base: Path, args) -> None:
     """The online time of initial networks of ``args.untrained`` on each N's first cell."""
     import torch
 
-    from safeinit.set_network import SetFeatureParams, SetNetworkRanker
+    from safeinit.models.set_network import SetFeatureParams, SetNetworkRanker
 
     for spec in args.untrained:
         hidden, edge_units, edge_layers = (int(x) for x in spec.split(":"))

@@ -10,8 +10,8 @@ A vehicle-step is one vehicle flying during one step (the sum over runs of the f
 per step): the unit of work of the controller.  For each N it prints, per thread count, the
 best of ``--repeat`` timings, and the share of single-thread time spent in the two parts of the
 controller, measured by replaying every recorded step of the same runs through the compiled
-functions alone: pairwise value lookups (:func:`~safeinit.controller.pair_values`) and the
-assignment integer program (:func:`~safeinit.assignment.assign_avoiders_nb`).
+functions alone: pairwise value lookups (:func:`~safeinit.sim.controller.pair_values`) and the
+assignment integer program (:func:`~safeinit.sim.assignment.assign_avoiders_nb`).
 
     python benchmarks/simulate.py [--sizes 3 4 5 6 8 10] [--threads 1 2] [--runs 2000]
                                   [--repeat 3] [--grid-cache /tmp/safeinit_bench]
@@ -29,12 +29,12 @@ from numba import njit
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.assignment import assign_avoiders_nb  # noqa: E402
-from safeinit.controller import conflict_radius, controller_params, pair_values  # noqa: E402
-from safeinit.hj_solver import solve_value_grid  # noqa: E402
-from safeinit.scenarios import ScenarioParams, draw_scenarios  # noqa: E402
-from safeinit.simulator import SimulationParams, simulate  # noqa: E402
-from safeinit.value_grid import load_value_grid, save_value_grid  # noqa: E402
+from safeinit.sim.assignment import assign_avoiders_nb  # noqa: E402
+from safeinit.sim.controller import conflict_radius, controller_params, pair_values  # noqa: E402
+from safeinit.reach.hj_solver import solve_value_grid  # noqa: E402
+from safeinit.sim.scenarios import ScenarioParams, draw_scenarios  # noqa: E402
+from safeinit.sim.simulator import SimulationParams, simulate  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid, save_value_grid  # noqa: E402
 
 SPEED, DANGER_RADIUS, GRID_POINTS = 6.0, 4.0, 101
 
@@ -61,7 +61,7 @@ def circle_scenario(rng: np.random.Generator, n: int, runs: int):
 @njit(cache=True)
 def _replay_pair_values(states, flying, control, values_out):
     """Pair values of every recorded step (``states[K, N, 3]``) into ``values_out[K, N, N]``;
-    ``control`` a :class:`~safeinit.controller.ControllerParams`."""
+    ``control`` a :class:`~safeinit.sim.controller.ControllerParams`."""
     n = states.shape[1]
     turns = np.empty((n, n))
     for k in range(states.shape[0]):

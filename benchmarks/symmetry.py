@@ -2,9 +2,9 @@
 
 Draws ``--runs`` training scenes (the data-generation draw, protocol region) per (setting, N)
 from the config seed, simulates them and their images under the rotation by one slot, the
-rotation by ``N // 2`` slots and the mirror about the x axis (``safeinit.augmentation``), and
+rotation by ``N // 2`` slots and the mirror about the x axis (``safeinit.datasets.augmentation``), and
 prints per map the fraction of runs whose success, violation count and arrival times agree
-(``safeinit.symmetry_check``), and the grid's mirror asymmetry ``max |V(x, y, psi) - V(x, -y,
+(``safeinit.studies.symmetry``), and the grid's mirror asymmetry ``max |V(x, y, psi) - V(x, -y,
 -psi)|`` (m) on the finite part of the grid.
 
     python benchmarks/symmetry.py [--grids /work/main/results/value_grids] [--runs 2000]
@@ -21,12 +21,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.config import run_config, validate_config  # noqa: E402
-from safeinit.scenarios import ScenarioParams, training_runs  # noqa: E402
-from safeinit.seeding import seed_sequence  # noqa: E402
-from safeinit.simulator import SimulationParams  # noqa: E402
-from safeinit.symmetry_check import outcome_agreement  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.pipeline.config import run_config, validate_config  # noqa: E402
+from safeinit.sim.scenarios import ScenarioParams, training_runs  # noqa: E402
+from safeinit.core.seeding import seed_sequence  # noqa: E402
+from safeinit.sim.simulator import SimulationParams  # noqa: E402
+from safeinit.studies.symmetry import outcome_agreement  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: seed stage of this check's scenes (apart from the pipeline's stages)

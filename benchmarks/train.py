@@ -25,7 +25,9 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit import features, models, scenarios  # noqa: E402
+from safeinit import models
+from safeinit.features import paper_map as features
+from safeinit.sim import scenarios  # noqa: E402
 from _machine import machine_line  # noqa: E402  (benchmarks/_machine.py)
 
 
@@ -53,7 +55,7 @@ def synthetic_set_rows(n: int, scenes: int, candidates: int, seed: int = 0):
 
 
 def time_set_net(n: int, config: dict) -> None:
-    from safeinit.set_network import SetNetworkRanker
+    from safeinit.models.set_network import SetNetworkRanker
 
     section = config["selectors"]["set_net"]
     scenes = int(config["selectors"]["scenes"]["runs"][str(n)])

@@ -30,8 +30,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.hj_solver import solve_value_grid  # noqa: E402
-from safeinit.value_grid import save_value_grid  # noqa: E402
+from safeinit.reach.hj_solver import solve_value_grid  # noqa: E402
+from safeinit.reach.value_grid import save_value_grid  # noqa: E402
 
 SETTINGS = {"v6_r4": (6.0, 4.0), "v5_r5": (5.0, 5.0)}
 DOMAIN = (-25.0, 25.0)

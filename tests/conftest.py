@@ -20,8 +20,9 @@ SMALL_GRID = dict(speed=6.0, danger_radius=4.0, max_turn_rate=1.0, n_points=(41,
 
 @pytest.fixture(scope="session")
 def small_value_grid(request):
-    from safeinit import hj_solver, pair_system
-    from safeinit.value_grid import load_value_grid, save_value_grid
+    from safeinit.reach import hj_solver
+    from safeinit.reach import pair_system
+    from safeinit.reach.value_grid import load_value_grid, save_value_grid
 
     source = Path(hj_solver.__file__).read_bytes() + Path(pair_system.__file__).read_bytes()
     key = hashlib.sha256(source + json.dumps(SMALL_GRID, sort_keys=True).encode()).hexdigest()[:16]

@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from safeinit import features, models  # safeinit first: it pins the kernels before torch loads
-from safeinit.scenarios import ScenarioParams, training_runs
-from safeinit.set_network import SetNetworkRanker, save_set_network
+from safeinit import models
+from safeinit.features import paper_map as features  # safeinit first: it pins the kernels before torch loads
+from safeinit.sim.scenarios import ScenarioParams, training_runs
+from safeinit.models.set_network import SetNetworkRanker, save_set_network
 
 N_VEHICLES = 4
 

@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from safeinit.assignment import (
+from safeinit.sim.assignment import (
     NONE,
     assign_avoiders,
     assign_avoiders_milp,

@@ -4,12 +4,12 @@ features, and the simulator's symmetry on the shared 41^3 test grid."""
 import numpy as np
 import pytest
 
-from safeinit.augmentation import (augment, exact_rotations, group_elements, mirror, rotate)
-from safeinit.features import feature_vector
-from safeinit.interaction import InteractionParams, interaction_features
-from safeinit.scenarios import ScenarioParams, nominal_goals, nominal_starts, training_runs
-from safeinit.simulator import SimulationParams
-from safeinit.symmetry_check import outcome_agreement
+from safeinit.datasets.augmentation import (augment, exact_rotations, group_elements, mirror, rotate)
+from safeinit.features.paper_map import feature_vector
+from safeinit.features.interaction import InteractionParams, interaction_features
+from safeinit.sim.scenarios import ScenarioParams, nominal_goals, nominal_starts, training_runs
+from safeinit.sim.simulator import SimulationParams
+from safeinit.studies.symmetry import outcome_agreement
 
 PARAMS = InteractionParams(speed=6.0, danger_radius=4.0)
 

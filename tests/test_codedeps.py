@@ -1,4 +1,4 @@
-"""Code dependencies from the import graph (safeinit.codedeps): closures, hashes, numba cache folder.
+"""Code dependencies from the import graph (safeinit.core.codedeps): closures, hashes, numba cache folder.
 
 Fake packages in temporary folders check the graph walk (relative, absolute and function-level
 imports, subpackages, script helpers); the real package and scripts check what the rules get.
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from safeinit import codedeps
+from safeinit.core import codedeps
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = REPO / "src" / "safeinit"
@@ -191,11 +191,11 @@ def test_rules_get_their_own_scripts_closure():
     def modules(script):
         return {m.removeprefix("safeinit.") for m in codedeps.script_closure(SCRIPTS / script)[1]}
 
-    assert {"hj_solver", "value_grid"} <= modules("value_grid.py")
-    assert not modules("value_grid.py") & {"simulator", "controller", "models", "datasets"}
-    assert not modules("tables.py") & {"simulator", "models", "hj_solver"}
-    assert {"simulator", "controller", "assignment", "dynamics", "scenarios", "datasets"} <= \
+    assert {"reach.hj_solver", "reach.value_grid"} <= modules("value_grid.py")
+    assert not modules("value_grid.py") & {"sim.simulator", "sim.controller", "models", "datasets.run_shards"}
+    assert not modules("tables.py") & {"sim.simulator", "models", "reach.hj_solver"}
+    assert {"sim.simulator", "sim.controller", "sim.assignment", "reach.dynamics", "sim.scenarios", "datasets.run_shards"} <= \
         modules("data_shard.py")
-    assert {"online", "models", "simulator", "features"} <= modules("evaluate_cells.py")
-    assert {"interaction", "selectors", "selector_tables"} <= modules("score_selectors.py")
-    assert "hj_solver" not in modules("evaluate_cells.py")
+    assert {"evaluation.cells", "models", "sim.simulator", "features.paper_map"} <= modules("evaluate_cells.py")
+    assert {"features.interaction", "selection.selectors", "evaluation.selector_tables"} <= modules("score_selectors.py")
+    assert "reach.hj_solver" not in modules("evaluate_cells.py")

@@ -1,4 +1,4 @@
-"""safeinit.compile_kernels: every kernel compiled once, before the jobs; a warm cache is skipped."""
+"""safeinit.pipeline.compile_kernels: every kernel compiled once, before the jobs; a warm cache is skipped."""
 
 import json
 import os
@@ -7,13 +7,13 @@ import sys
 
 import pytest
 
-from safeinit import compile_kernels
+from safeinit.pipeline import compile_kernels
 
 # a job's work after the compile: simulate, score with the set network and the trees; it must
 # load every kernel from the cache (numba's dispatcher stats: misses are compilations)
 JOB = r"""
 import json
-from safeinit.compile_kernels import compile_kernels, dispatcher_cache_counts
+from safeinit.pipeline.compile_kernels import compile_kernels, dispatcher_cache_counts
 compile_kernels("grid_and_simulation")
 compile_kernels("features_and_networks")
 hits, misses = dispatcher_cache_counts()
@@ -30,7 +30,7 @@ def _env(base):
 
 @pytest.mark.slow
 def test_compiled_once_then_every_kernel_loads_from_the_cache(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "safeinit.compile_kernels"], env=_env(tmp_path),
+    out = subprocess.run([sys.executable, "-m", "safeinit.pipeline.compile_kernels"], env=_env(tmp_path),
                          capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr[-2000:]
     [folder] = list(tmp_path.glob("numba-*"))
@@ -41,7 +41,7 @@ def test_compiled_once_then_every_kernel_loads_from_the_cache(tmp_path):
                          text=True, timeout=600, check=True)
     counts = json.loads(job.stdout.strip().splitlines()[-1])
     assert counts["misses"] == 0 and counts["hits"] >= 10, counts
-    again = subprocess.run([sys.executable, "-m", "safeinit.compile_kernels"], env=_env(tmp_path),
+    again = subprocess.run([sys.executable, "-m", "safeinit.pipeline.compile_kernels"], env=_env(tmp_path),
                            capture_output=True, text=True, timeout=120, check=True)
     assert "compiling" not in again.stdout + again.stderr  # a warm cache is not compiled again
 
@@ -56,7 +56,7 @@ def test_marker_or_switch_skips_the_compile(tmp_path, monkeypatch):
     assert compile_kernels.compile_kernels_once() is None
     compile_kernels.compile_before_jobs()
     monkeypatch.delenv(compile_kernels.SKIP_VARIABLE)
-    from safeinit.codedeps import numba_cache_dir
+    from safeinit.core.codedeps import numba_cache_dir
 
     marker = numba_cache_dir() / compile_kernels.MARKER
     marker.parent.mkdir(parents=True)

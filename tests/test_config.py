@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from safeinit.config import ConfigError, canonical, load_config, validate_config
+from safeinit.pipeline.config import ConfigError, canonical, load_config, validate_config
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -141,7 +141,7 @@ def test_a_variant_file_starts_from_its_base(tmp_path):
 # Which configuration a run uses: --configfile replaces config.yaml, --config overrides last
 # --------------------------------------------------------------------------------------------
 def test_configfile_replaces_the_default_and_config_overrides_last(tmp_path):
-    from safeinit.config import run_config
+    from safeinit.pipeline.config import run_config
 
     default = REPO / "config.yaml"
     assert run_config([], {}, default) == yaml.safe_load(default.read_text())
@@ -174,7 +174,7 @@ def test_ci_yaml_variant_gives_the_configuration_it_used_to_write_out():
     """config/ci.yaml became `base: ../config.yaml` plus what differs; tests/data keeps the file
     as it was (every key written out): every key it wrote out has the same validated value in the
     variant, and a key added to the schema since then takes config.yaml's value."""
-    from safeinit.config import _merge
+    from safeinit.pipeline.config import _merge
 
     snapshot = yaml.safe_load((REPO / "tests/data/ci_written_out.yaml").read_text())
     variant = load_config(REPO / "config" / "ci.yaml")
@@ -194,7 +194,7 @@ def _schema():
 
 
 def test_every_schema_key_has_a_description_and_config_yaml_is_the_schemas_defaults():
-    from safeinit.config_doc import is_group, schema_keys
+    from safeinit.pipeline.config_doc import is_group, schema_keys
 
     schema = _schema()
     keys = list(schema_keys(schema))
@@ -227,19 +227,19 @@ def test_every_schema_key_has_a_description_and_config_yaml_is_the_schemas_defau
 
 
 def test_readme_key_table_is_the_one_printed_from_the_schema():
-    from safeinit.config_doc import key_table
+    from safeinit.pipeline.config_doc import key_table
 
     table = key_table()
     readme = (REPO / "README.md").read_text()
-    assert table in readme, "README's configuration table is stale: paste `python -m safeinit.config_doc`"
+    assert table in readme, "README's configuration table is stale: paste `python -m safeinit.pipeline.config_doc`"
     assert readme.count("| key | default | meaning |") == 1
 
 
 def test_schema_enums_are_the_codes_constants():
-    from safeinit.assignment import OBJECTIVE_ORDERS
-    from safeinit.controller import CONTROLLERS
-    from safeinit.features import HEADING_ENCODINGS
-    from safeinit.hj_solver import SPATIAL_SCHEMES, TIME_SCHEMES
+    from safeinit.sim.assignment import OBJECTIVE_ORDERS
+    from safeinit.sim.controller import CONTROLLERS
+    from safeinit.features.paper_map import HEADING_ENCODINGS
+    from safeinit.reach.hj_solver import SPATIAL_SCHEMES, TIME_SCHEMES
     from safeinit.models import MODEL_KINDS
 
     props = _schema()["properties"]

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from safeinit.assignment import NONE, assign_avoiders
-from safeinit.controller import (
+from safeinit.sim.assignment import NONE, assign_avoiders
+from safeinit.sim.controller import (
     CONTROLLERS,
     compute_controls,
     conflict_radius,
@@ -15,8 +15,8 @@ from safeinit.controller import (
     pair_values,
     team_controls,
 )
-from safeinit.dynamics import relative_states
-from safeinit.simulator import SimulationParams, simulate
+from safeinit.reach.dynamics import relative_states
+from safeinit.sim.simulator import SimulationParams, simulate
 
 V, W_MAX, K_H = 6.0, 1.0, 5.0
 

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from safeinit.datasets import (draw_training_states, generate_shard, read_dataset, read_shard,
+from safeinit.datasets.run_shards import (draw_training_states, generate_shard, read_dataset, read_shard,
                                states_and_goals, write_shard)
-from safeinit.io import DataFileError
-from safeinit.scenarios import ScenarioParams
-from safeinit.simulator import SimulationParams
+from safeinit.core.io import DataFileError
+from safeinit.sim.scenarios import ScenarioParams
+from safeinit.sim.simulator import SimulationParams
 
 N = 4
 SEED = 11

@@ -202,7 +202,7 @@ def test_files_of_the_old_api_load_and_predict_as_before():
         if kind == "logistic":  # numpy's BLAS computes X @ coef
             np.testing.assert_allclose(saved.model.predict_proba(probe), expected[kind],
                                        rtol=1e-12)
-        elif kind == "mlp":  # MKL's sums then, safeinit.fixed_order's now: float32 rounding
+        elif kind == "mlp":  # MKL's sums then, safeinit.models.fixed_order's now: float32 rounding
             np.testing.assert_allclose(saved.model.predict_proba(probe), expected[kind],
                                        rtol=1e-6)
         else:
@@ -213,7 +213,7 @@ def test_retraining_with_the_new_api_rewrites_the_old_files(tmp_path):
     """The old files were trained by the old API (explicit split passed to fit); the new one
     (split inside fit / fit_on_split, history from loss_history) gives the same bytes: same
     rows, same weights, same history, same file layout. The MLP was trained with MKL's sums
-    then (safeinit.fixed_order's now): its file keeps the layout and the configuration, its
+    then (safeinit.models.fixed_order's now): its file keeps the layout and the configuration, its
     weights agree to float32 rounding after six epochs (tests/test_portable.py holds the
     MLP file of the current training path)."""
     X, y, _ = _old_model_data()
@@ -247,7 +247,7 @@ def test_retraining_with_the_new_api_rewrites_the_old_files(tmp_path):
 def test_paper_selector_network_holds_out_the_selector_split():
     """make_trained_selector's paper_mlp is make_model's network: fit_selector's split is the one
     its fit draws, and the history it records is the network's loss curves."""
-    from safeinit.selectors import DEFAULTS, fit_selector, make_trained_selector
+    from safeinit.selection.selectors import DEFAULTS, fit_selector, make_trained_selector
 
     rng = np.random.default_rng(3)
     states = np.concatenate([rng.uniform(-30, 30, size=(120, 3, 2)),

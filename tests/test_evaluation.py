@@ -1,4 +1,4 @@
-"""Tests of safeinit.evaluation: metrics, intervals, McNemar, choices, tables, paper transcription."""
+"""Tests of safeinit.evaluation.statistics: metrics, intervals, McNemar, choices, tables, paper transcription."""
 
 import math
 
@@ -7,8 +7,10 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from safeinit import evaluation as ev
+from safeinit.evaluation import statistics as ev
 
+from safeinit.selection import choice
+from safeinit.evaluation import paper_tables
 # ----------------------------------------------------------------------------------------------
 # a hand-made cell: R = 4 runs, L = 3 candidates, N = 2 vehicles
 # ----------------------------------------------------------------------------------------------
@@ -91,7 +93,7 @@ def test_oracle_choice_rules():
     violations = np.array([[3, 1, 1],
                            [0, 0, 0],
                            [0, 2, 0]])
-    assert ev.oracle_choice(success, violations).tolist() == [1, 1, 2]
+    assert choice.oracle_choice(success, violations).tolist() == [1, 1, 2]
 
 
 def test_bootstrap_interval_matches_cell_metrics_and_is_deterministic(metrics):
@@ -141,10 +143,10 @@ def test_choose_learned_argmax_lowest_index_ties():
     p = np.array([[0.1, 0.9, 0.9],
                   [0.5, 0.5, 0.5],
                   [0.2, 0.1, 0.3]])
-    assert ev.choose_learned(p).tolist() == [1, 0, 2]
+    assert choice.choose_learned(p).tolist() == [1, 0, 2]
     with pytest.raises(ValueError):
-        ev.choose_learned(np.array([[0.1, np.nan]]))
-    r = ev.choose_random(1000, 10, np.random.default_rng(3))
+        choice.choose_learned(np.array([[0.1, np.nan]]))
+    r = choice.choose_random(1000, 10, np.random.default_rng(3))
     assert r.shape == (1000,) and r.min() >= 0 and r.max() <= 9
 
 
@@ -177,20 +179,20 @@ def _fake_cells(setting, skip=()):
 
 def test_long_table_sorted_and_unique():
     cells = _fake_cells("v6_r4") + _fake_cells("v5_r5")
-    df = ev.long_table(cells[::-1])
+    df = paper_tables.long_table(cells[::-1])
     assert list(df.columns[:3]) == ["setting", "n_vehicles", "n_fixed"]
     assert len(df) == 30
     keys = list(zip(df["setting"], df["n_vehicles"], df["n_fixed"]))
     assert keys == sorted(keys)
     with pytest.raises(ValueError):
-        ev.long_table(cells + cells[:1])
+        paper_tables.long_table(cells + cells[:1])
 
 
 def test_paper_layout_table_rows_columns_dashes(tmp_path):
-    df = ev.long_table(_fake_cells("v6_r4", skip={(6, 2)}) + _fake_cells("v5_r5"))
-    t = ev.paper_layout_table(df, "v6_r4")
+    df = paper_tables.long_table(_fake_cells("v6_r4", skip={(6, 2)}) + _fake_cells("v5_r5"))
+    t = paper_tables.paper_layout_table(df, "v6_r4")
     assert t.shape == (6, 14)
-    assert list(t.columns) == ev.paper_layout_columns(5)
+    assert list(t.columns) == paper_tables.paper_layout_columns(5)
     assert list(t.columns[:4]) == ["N", "strategy", "N_fixed=0 p_s", "N_fixed=0 N_col_per_run"]
     assert t["N"].tolist() == ["4", "4", "5", "5", "6", "6"]
     assert t["strategy"].tolist() == ["Learned", "Random"] * 3
@@ -206,8 +208,8 @@ def test_paper_layout_table_rows_columns_dashes(tmp_path):
     assert t.loc[0, "N_fixed=0 N_col_per_run"] == "1.602"
     assert t.loc[1, "N_fixed=0 N_col_per_run"] == "1.333"
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
-    ev.write_csv_atomic(t, a)
-    ev.write_csv_atomic(ev.paper_layout_table(df, "v6_r4"), b)
+    paper_tables.write_csv_atomic(t, a)
+    paper_tables.write_csv_atomic(paper_tables.paper_layout_table(df, "v6_r4"), b)
     assert a.read_bytes() == b.read_bytes()
     assert a.read_text().splitlines()[0].startswith(
         "N,strategy,N_fixed=0 p_s,N_fixed=0 N_col_per_run")
@@ -215,11 +217,11 @@ def test_paper_layout_table_rows_columns_dashes(tmp_path):
 
 
 def test_paper_layout_round_trips_the_paper():
-    paper = ev.load_paper_tables()
+    paper = paper_tables.load_paper_tables()
     wide = paper.pivot(index=["setting", "n_vehicles", "n_fixed"], columns="strategy",
                        values=["p_s", "N_col"])
     wide.columns = [f"{s}_{'violations_per_run' if m == 'N_col' else m}" for m, s in wide.columns]
-    t = ev.paper_layout_table(wide.reset_index(), "v6_r4")
+    t = paper_tables.paper_layout_table(wide.reset_index(), "v6_r4")
     assert t.loc[0, "N_fixed=0 p_s"] == "92.0" and t.loc[0, "N_fixed=0 N_col_per_run"] == "0.425"
     assert t.loc[5, "N_fixed=5 N_col_per_run"] == "4.425"
 
@@ -228,15 +230,15 @@ def test_paper_layout_covers_every_n_fixed_of_seven_vehicles():
     cells = [{"setting": "v6_r4", "n_vehicles": n, "n_fixed": f, "learned_p_s": 50.0 + f,
               "random_p_s": 40.0 + f, "learned_violations_per_run": 0.5 * f,
               "random_violations_per_run": 1.0 + f} for n in (4, 7) for f in range(n)]
-    t = ev.paper_layout_table(ev.long_table(cells), "v6_r4", [4, 7])
-    assert list(t.columns) == ev.paper_layout_columns(6)
+    t = paper_tables.paper_layout_table(paper_tables.long_table(cells), "v6_r4", [4, 7])
+    assert list(t.columns) == paper_tables.paper_layout_columns(6)
     seven = t[t["N"] == "7"].set_index("strategy")
     for f in range(7):  # N_fixed = 0..6, none dropped
         assert seven.loc["Learned", f"N_fixed={f} p_s"] == f"{50.0 + f:.1f}"
         assert seven.loc["Random", f"N_fixed={f} N_col_per_run"] == f"{1.0 + f:.3f}"
     assert t[t["N"] == "4"].iloc[0]["N_fixed=6 p_s"] == "-"
     with pytest.raises(ValueError, match="max_fixed"):
-        ev.paper_layout_table(ev.long_table(cells), "v6_r4", [4, 7], max_fixed=5)
+        paper_tables.paper_layout_table(paper_tables.long_table(cells), "v6_r4", [4, 7], max_fixed=5)
 
 
 def test_timeouts_per_strategy_and_gap_closed():
@@ -271,11 +273,11 @@ def test_gap_closed_is_nan_safe():
 
 
 def test_write_csv_atomic_byte_stable(tmp_path):
-    df = ev.long_table(_fake_cells("v5_r5"))
+    df = paper_tables.long_table(_fake_cells("v5_r5"))
     p = tmp_path / "sub" / "long.csv"
-    ev.write_csv_atomic(df, p)
+    paper_tables.write_csv_atomic(df, p)
     first = p.read_bytes()
-    ev.write_csv_atomic(ev.long_table(_fake_cells("v5_r5")), p)
+    paper_tables.write_csv_atomic(paper_tables.long_table(_fake_cells("v5_r5")), p)
     assert p.read_bytes() == first
     assert b"\r\n" not in first
     back = pd.read_csv(p)
@@ -293,7 +295,7 @@ def _paper_value(df, setting, n, f, strategy, col):
 
 
 def test_paper_tables_shape():
-    df = ev.load_paper_tables()
+    df = paper_tables.load_paper_tables()
     assert list(df.columns) == ["setting", "n_vehicles", "n_fixed", "strategy", "p_s", "N_col"]
     assert len(df) == 60
     assert sorted(df.setting.unique()) == ["v5_r5", "v6_r4"]
@@ -307,7 +309,7 @@ def test_paper_tables_shape():
 
 
 def test_paper_tables_spot_values():
-    df = ev.load_paper_tables()
+    df = paper_tables.load_paper_tables()
     assert _paper_value(df, "v5_r5", 4, 1, "learned", "p_s") == 90.0
     assert _paper_value(df, "v5_r5", 4, 1, "random", "p_s") == 66.5
     assert _paper_value(df, "v6_r4", 6, 5, "random", "N_col") == 4.425
@@ -322,7 +324,7 @@ def test_paper_tables_spot_values():
 
 
 def test_paper_claim_learned_at_least_random():
-    df = ev.load_paper_tables()
+    df = paper_tables.load_paper_tables()
     w = df.pivot(index=["setting", "n_vehicles", "n_fixed"], columns="strategy",
                  values=["p_s", "N_col"])
     assert (w[("p_s", "learned")] >= w[("p_s", "random")]).all()
@@ -330,7 +332,7 @@ def test_paper_claim_learned_at_least_random():
 
 
 def test_comparison_table_direction_flags():
-    paper = ev.load_paper_tables()
+    paper = paper_tables.load_paper_tables()
     base = {"setting": "v5_r5", "mcnemar_p": 0.5}
     cells = [
         # agrees on both: learned better on p_s and N_col
@@ -350,7 +352,7 @@ def test_comparison_table_direction_flags():
          "learned_N_col": 0.3, "random_N_col": 0.3,
          "learned_violations_per_run": 1.2, "random_violations_per_run": 1.2},
     ]
-    c = ev.comparison_table(ev.long_table(cells), paper)
+    c = paper_tables.comparison_table(paper_tables.long_table(cells), paper)
     assert len(c) == 3
     assert c["direction_agrees_p_s"].tolist() == [True, False, False]
     assert c["direction_agrees_N_col_per_run"].tolist() == [True, True, False]

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from safeinit import features as ft
-from safeinit import scenarios as sc
+from safeinit.features import paper_map as ft
+from safeinit.sim import scenarios as sc
 
 
 CONFIG = Path(__file__).resolve().parents[1] / "config.yaml"

@@ -4,9 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from safeinit import figures
-from safeinit.report_tables import paper_layout_markdown, side_by_side
-from safeinit.value_grid import ValueGrid
+from safeinit.report import figures
+from safeinit.report.tables import paper_layout_markdown, side_by_side
+from safeinit.reach.value_grid import ValueGrid
 
 
 def _runs(outcomes):

@@ -1,5 +1,5 @@
 """Every artefact is checked on read (issue 14.2): checksums of JSON, .npz and model files, the
-range check of evaluation cells, and ``python -m safeinit.verify``."""
+range check of evaluation cells, and ``python -m safeinit.pipeline.verify``."""
 
 import json
 import sqlite3
@@ -8,8 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from safeinit import checks, io, models, verify
-from safeinit.value_grid import ValueGrid, save_value_grid
+from safeinit import models
+from safeinit.evaluation import checks
+from safeinit.core import io
+from safeinit.pipeline import verify
+from safeinit.reach.value_grid import ValueGrid, save_value_grid
 
 CELL = {"setting": "v6_r4", "n_vehicles": 4, "n_fixed": 0, "n_runs": 20, "n_candidates": 4,
         "confidence": 0.95, "n_bootstrap": 200,
@@ -35,7 +38,7 @@ def test_json_checksum_round_trip_and_edit_is_caught(tmp_path):
     edited = json.loads(path.read_text())
     edited["b"] = 970
     path.write_text(json.dumps(edited))
-    with pytest.raises(io.DataFileError, match=r"fixed0\.json.*checksum.*safeinit\.verify"):
+    with pytest.raises(io.DataFileError, match=r"fixed0\.json.*checksum.*safeinit\.pipeline\.verify"):
         io.read_json(path)
     path.write_text('{"b": 1.5}')
     with pytest.raises(io.DataFileError, match=r"fixed0\.json.*no checksum"):
@@ -101,7 +104,7 @@ def test_torch_advice_to_unpickle_never_reaches_the_user(tmp_path):
         models.load_model(path)
     message = str(caught.value)
     assert "hostile.pt" in message and "damaged or not a safeinit model" in message
-    assert "weights_only" not in message and "safeinit.verify" in message
+    assert "weights_only" not in message and "safeinit.pipeline.verify" in message
 
 
 def test_check_cells_accepts_a_real_cell_and_names_the_file_of_a_bad_one():

@@ -1,10 +1,10 @@
-"""The L sweep (safeinit.l_sweep): prefixes, per-run random choice, metrics, figure."""
+"""The L sweep (safeinit.studies.candidate_sweep): prefixes, per-run random choice, metrics, figure."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from safeinit.l_sweep import check_sizes, plot_sweep, random_choices, sweep_metrics
+from safeinit.studies.candidate_sweep import check_sizes, plot_sweep, random_choices, sweep_metrics
 
 SIZES = [1, 2, 5, 10]
 

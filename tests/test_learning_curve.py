@@ -1,4 +1,4 @@
-"""Learning curves (safeinit.learning_curve): sizes, nested shards, cell metrics, the table."""
+"""Learning curves (safeinit.studies.learning_curve): sizes, nested shards, cell metrics, the table."""
 
 import sys
 from pathlib import Path
@@ -7,13 +7,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from safeinit.config import run_config, validate_config
-from safeinit.learning_curve import (cell_metrics, curve_point, curve_runs, curve_settings,
+from safeinit.pipeline.config import run_config, validate_config
+from safeinit.studies.learning_curve import (cell_metrics, curve_point, curve_runs, curve_settings,
                                      curve_table,
                                      make_curve_selector, plot_curves, prefix_rows, shard_ranges,
                                      shards_for)
-from safeinit.scenarios import ScenarioParams, training_runs
-from safeinit.selectors import ConstantSelector, OutcomeSelector
+from safeinit.sim.scenarios import ScenarioParams, training_runs
+from safeinit.selection.selectors import ConstantSelector, OutcomeSelector
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -83,7 +83,7 @@ def test_augmented_fit_adds_the_images_of_the_training_split_only():
     selector = make_curve_selector("logistic", 4, config, random_state=1)
     states, goals = training_runs(np.random.default_rng(5), 4, 200, ScenarioParams())
     labels = np.arange(200) % 2
-    from safeinit.selectors import fit_selector
+    from safeinit.selection.selectors import fit_selector
 
     report = fit_selector(selector, states, goals, labels, 0.2, 1, augment=["mirror"])
     assert report["augment"] == ["mirror"]
@@ -114,7 +114,7 @@ def test_the_learning_curve_rules_plan_nested_shards_and_capped_points(tmp_path)
 
     import yaml
 
-    from safeinit.config import read_config_file
+    from safeinit.pipeline.config import read_config_file
 
     config = read_config_file(ROOT / "config" / "ci.yaml")
     config.pop("base", None)
@@ -148,7 +148,7 @@ def test_the_learning_curve_rules_plan_nested_shards_and_capped_points(tmp_path)
 
 
 def test_readme_table_has_a_column_per_size_and_dashes_for_capped_points():
-    from safeinit.learning_curve import readme_table
+    from safeinit.studies.learning_curve import readme_table
 
     table = pd.DataFrame({"setting": ["s"] * 3, "n_vehicles": [4] * 3,
                           "selector": ["a", "a", "b"], "multiple": [1, 3, 1],
@@ -161,8 +161,8 @@ def test_readme_table_has_a_column_per_size_and_dashes_for_capped_points():
 
 
 def _fake_scenes(count, n=3, candidates=4, seed=0):
-    """Scenes with the arrays of safeinit.scene_data (drawn, not simulated), in scene order."""
-    from safeinit.scenarios import ScenarioParams, training_runs
+    """Scenes with the arrays of safeinit.datasets.scene_shards (drawn, not simulated), in scene order."""
+    from safeinit.sim.scenarios import ScenarioParams, training_runs
 
     rng = np.random.default_rng(seed)
     states, goals = training_runs(rng, n, count * candidates, ScenarioParams())
@@ -175,8 +175,8 @@ def _fake_scenes(count, n=3, candidates=4, seed=0):
 
 
 def test_scene_points_hold_out_the_default_scenes_and_nest():
-    from safeinit.learning_curve import curve_scene_split
-    from safeinit.scene_training import split_scenes
+    from safeinit.studies.learning_curve import curve_scene_split
+    from safeinit.selection.scene_training import split_scenes
 
     scenes = _fake_scenes(150)
     default_train, default_val = split_scenes(50, 0.2, 7, "v6_r4", 3)
@@ -193,7 +193,7 @@ def test_scene_points_hold_out_the_default_scenes_and_nest():
 
 @pytest.mark.slow  # a small set-network fit: about 10 s
 def test_a_scene_curve_point_reports_held_out_top1_and_cells(small_value_grid):
-    from safeinit.learning_curve import curve_scene_split, curve_table, scene_curve_point
+    from safeinit.studies.learning_curve import curve_scene_split, curve_table, scene_curve_point
 
     config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
     config["selectors"] = {**config.get("selectors", {}),

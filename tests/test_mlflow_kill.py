@@ -24,7 +24,7 @@ pytestmark = pytest.mark.slow
 
 
 def tiny_config(workdir):
-    from safeinit.config import read_config_file
+    from safeinit.pipeline.config import read_config_file
 
     config = read_config_file(REPO / "config" / "ci.yaml")  # resolves its `base:`
     config["output_dir"] = "results"

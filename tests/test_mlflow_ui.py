@@ -21,7 +21,7 @@ import pytest
 
 from _procs import stop_process_group
 from safeinit import models, tracking
-from safeinit.features import feature_names
+from safeinit.features.paper_map import feature_names
 
 pytestmark = pytest.mark.slow
 EXPERIMENT = "ui-test"

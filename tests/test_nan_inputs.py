@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from safeinit import evaluation
-from safeinit.controller import team_controls
-from safeinit.simulator import SimulationParams
+from safeinit.evaluation import statistics as evaluation
+from safeinit.sim.controller import team_controls
+from safeinit.sim.simulator import SimulationParams
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -46,7 +46,7 @@ def test_metric_inputs_refuse_a_success_with_violations_and_negative_counts():
 @pytest.mark.parametrize("folder", ["results/tables", "results/prefer_positive/tables",
                                     "tests/expected/ci_tables"])
 def test_gitignore_covers_the_temp_files_of_atomic_writes(folder, tmp_path):
-    from safeinit.io import atomic_path
+    from safeinit.core.io import atomic_path
 
     with atomic_path(tmp_path / "v6_r4_cells.csv") as tmp:
         name = tmp.name  # the pattern atomic_path really uses, e.g. .v6_r4_cells.csv.ab12.tmp.csv

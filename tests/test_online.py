@@ -5,12 +5,12 @@ import time
 import numpy as np
 import pytest
 
-from safeinit import features as ft
+from safeinit.features import paper_map as ft
 from safeinit.models import make_model
-from safeinit.online import draw_cell, evaluate_cell, score_candidates
-from safeinit.scenarios import PROTOCOLS, ScenarioParams, nominal_goals, nominal_starts
-from safeinit.seeding import STAGE_EVALUATION, run_generator
-from safeinit.simulator import SimulationParams
+from safeinit.evaluation.cells import draw_cell, evaluate_cell, score_candidates
+from safeinit.sim.scenarios import PROTOCOLS, ScenarioParams, nominal_goals, nominal_starts
+from safeinit.core.seeding import STAGE_EVALUATION, run_generator
+from safeinit.sim.simulator import SimulationParams
 
 EVAL = {"n_runs": 12, "n_candidates": 5, "n_bootstrap": 100, "confidence": 0.95, "model": "mlp"}
 

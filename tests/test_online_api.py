@@ -1,16 +1,16 @@
-"""The online phase as a call (safeinit.online_api, python -m safeinit.choose) and the compiled
-histogram-boosting ensemble that scores interaction_gbm online (safeinit.tree_scoring)."""
+"""The online phase as a call (safeinit.selection.online_api, python -m safeinit.cli.choose) and the compiled
+histogram-boosting ensemble that scores interaction_gbm online (safeinit.models.tree_scoring)."""
 
 import json
 
 import numpy as np
 import pytest
 
-from safeinit.interaction import InteractionParams
-from safeinit.online_api import (SceneError, check_scene, choose_starts, draw_scene_candidates,
+from safeinit.features.interaction import InteractionParams
+from safeinit.selection.online_api import (SceneError, check_scene, choose_starts, draw_scene_candidates,
                                  load_file_selector)
-from safeinit.scenarios import ScenarioParams, draw_scenarios
-from safeinit.selectors import FeatureModelSelector, fit_selector, interaction_feature_map, save_selector
+from safeinit.sim.scenarios import ScenarioParams, draw_scenarios
+from safeinit.selection.selectors import FeatureModelSelector, fit_selector, interaction_feature_map, save_selector
 
 PARAMS = InteractionParams(speed=6.0, danger_radius=4.0)
 
@@ -18,7 +18,7 @@ PARAMS = InteractionParams(speed=6.0, danger_radius=4.0)
 def test_compiled_ensemble_is_bit_identical_to_scikit_learn():
     from sklearn.ensemble import HistGradientBoostingClassifier
 
-    from safeinit.tree_scoring import compile_ensemble, predict_p1
+    from safeinit.models.tree_scoring import compile_ensemble, predict_p1
 
     rng = np.random.default_rng(3)
     X = rng.normal(size=(600, 7))
@@ -86,7 +86,7 @@ def test_bad_scenes_are_refused_with_a_clear_error():
 def interaction_files(small_value_grid, tmp_path_factory):
     """A small interaction_gbm (histogram boosting) of N = 4 with its report and value grid."""
     from safeinit.models import hist_gradient_boosting_baseline
-    from safeinit.value_grid import save_value_grid
+    from safeinit.reach.value_grid import save_value_grid
 
     root = tmp_path_factory.mktemp("selector")
     scen = draw_scenarios(np.random.default_rng(9), 4, 200, ScenarioParams())
@@ -118,7 +118,7 @@ def test_a_file_selector_chooses_the_highest_scoring_candidate(interaction_files
 
 
 def test_the_command_prints_json_and_names_bad_input(interaction_files, tmp_path, capsys):
-    from safeinit.choose import main
+    from safeinit.cli.choose import main
 
     root = interaction_files["root"]
     starts, goals = _scene(seed=4)

@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from safeinit import pair_system as ps
-from safeinit.dynamics import relative_dynamics
+from safeinit.reach import pair_system as ps
+from safeinit.reach.dynamics import relative_dynamics
 
 SYSTEM = ps.pair_system(6.0, 1.0)
 

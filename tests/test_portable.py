@@ -1,4 +1,4 @@
-"""The same bits on every machine (safeinit._portable, safeinit.fixed_order).
+"""The same bits on every machine (safeinit.core.portable, safeinit.models.fixed_order).
 
 A second machine is simulated by fresh interpreters whose environment makes the libraries choose
 other CPU kernels, as another processor would: MKL's instruction sets and reproducibility modes,
@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 import torch
 
-from safeinit import _portable
-from safeinit.fixed_order import FixedOrderLinear, fixed_order_linear
+from safeinit.core import portable as _portable
+from safeinit.models.fixed_order import FixedOrderLinear, fixed_order_linear
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBE = ROOT / "tests" / "portable_probe.py"

@@ -6,12 +6,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from safeinit import protocol_study as ps
-from safeinit.evaluation import load_paper_tables
+from safeinit.studies import protocol as ps
+from safeinit.evaluation.paper_tables import load_paper_tables
 from safeinit.models import make_model
-from safeinit.online import evaluate_cell
-from safeinit.scenarios import PROTOCOLS, ScenarioParams
-from safeinit.simulator import SimulationParams
+from safeinit.evaluation.cells import evaluate_cell
+from safeinit.sim.scenarios import PROTOCOLS, ScenarioParams
+from safeinit.sim.simulator import SimulationParams
 
 SIM = SimulationParams(speed=6.0, danger_radius=4.0)
 

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from safeinit.config import read_config_file, validate_config
+from safeinit.pipeline.config import read_config_file, validate_config
 from test_workflow import REPO, snakemake, tiny_config, write_config
 
 pytestmark = pytest.mark.slow

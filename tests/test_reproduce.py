@@ -2,7 +2,7 @@
 
 import pandas as pd
 
-from safeinit.reproduce import compare_tables, main
+from safeinit.pipeline.reproduce import compare_tables, main
 
 
 def test_equal_tables_pass_and_a_changed_cell_is_reported(tmp_path, capsys):

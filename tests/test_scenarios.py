@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from safeinit import scenarios as sc
+from safeinit.sim import scenarios as sc
 
 PARAMS = sc.ScenarioParams()
 

@@ -4,13 +4,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from safeinit.evaluation import gap_closed, mcnemar_exact, oracle_choice
-from safeinit.interaction import (InteractionParams, interaction_feature_names,
+from safeinit.evaluation.statistics import gap_closed, mcnemar_exact, oracle_choice
+from safeinit.features.interaction import (InteractionParams, interaction_feature_names,
                                   interaction_features, n_interaction_features)
-from safeinit.scenarios import ScenarioParams, draw_scenarios
-from safeinit.selector_tables import (cell_choices, hybrid_choice, pooled_rows, readme_table,
+from safeinit.sim.scenarios import ScenarioParams, draw_scenarios
+from safeinit.evaluation.selector_tables import (cell_choices, hybrid_choice, pooled_rows, readme_table,
                                       selector_rows, selectors_table)
-from safeinit.selectors import (ConstantSelector, FeatureModelSelector, OutcomeSelector, choose,
+from safeinit.selection.selectors import (ConstantSelector, FeatureModelSelector, OutcomeSelector, choose,
                                 fit_selector, interaction_feature_map, load_selector,
                                 save_selector, timed_choice)
 
@@ -108,7 +108,7 @@ def test_interaction_features_invariant_to_rotation_by_the_slot_spacing(small_va
 
 @pytest.mark.parametrize("n", [2, 4, 6])
 def test_interaction_kernel_gives_the_bits_of_the_numpy_formulation(small_value_grid, n):
-    from safeinit.interaction import interaction_features_numpy
+    from safeinit.features.interaction import interaction_features_numpy
 
     states, goals = _scenes(n, 200, seed=11 + n)
     states[:5, 0, :2] += 40.0  # some pairs off the grid (V = +inf, clipped)
@@ -147,11 +147,11 @@ def test_interaction_selector_fits_saves_and_loads(small_value_grid, tmp_path):
 
 def test_ccw_selector_scores_like_the_evaluation():
     from safeinit.models import logistic_baseline
-    from safeinit.online import score_candidates
+    from safeinit.evaluation.cells import score_candidates
 
     rng = np.random.default_rng(4)
     states, goals = _scenes(5, 200, seed=6)
-    from safeinit.features import feature_vector
+    from safeinit.features.paper_map import feature_vector
     model = logistic_baseline().fit(feature_vector(states, goals), rng.integers(0, 2, 200))
     selector = FeatureModelSelector("logistic", model, {"map": "ccw", "reference": "midway",
                                                         "heading_encoding": "cos_sin"})
@@ -194,8 +194,8 @@ def test_rows_gap_and_mcnemar_against_paper_mlp_per_cell_and_pooled():
 
 
 def test_cell_file_problems_name_the_file(tmp_path):
-    from safeinit.io import DataFileError, write_npz_atomic
-    from safeinit.selector_tables import read_cell
+    from safeinit.core.io import DataFileError, write_npz_atomic
+    from safeinit.evaluation.selector_tables import read_cell
 
     with pytest.raises(DataFileError, match="fixed0.npz: file not found"):
         read_cell(tmp_path / "fixed0.npz")
@@ -214,7 +214,7 @@ def test_cell_file_problems_name_the_file(tmp_path):
 
 
 def test_selector_config_fills_defaults_key_by_key():
-    from safeinit.selectors import DEFAULTS, selector_config
+    from safeinit.selection.selectors import DEFAULTS, selector_config
 
     out = selector_config({"selectors": {"interaction_gbm": {"max_iter": 5}, "hybrid_k": [4]}})
     assert out["interaction_gbm"] == {**DEFAULTS["interaction_gbm"], "max_iter": 5}
@@ -227,7 +227,7 @@ def test_code_defaults_are_the_schemas_and_config_yaml():
 
     import yaml
 
-    from safeinit.selectors import DEFAULTS
+    from safeinit.selection.selectors import DEFAULTS
 
     root = Path(__file__).resolve().parents[1]
     schema = yaml.safe_load((root / "workflow/schemas/config.schema.yaml").read_text())

@@ -1,4 +1,4 @@
-"""The set network (safeinit.set_network), its ranking losses and the scene data (scene_data)."""
+"""The set network (safeinit.models.set_network), its ranking losses and the scene data (scene_data)."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from safeinit.set_network import (SetFeatureParams, SetNetworkRanker, listwise_loss,
+from safeinit.models.set_network import (SetFeatureParams, SetNetworkRanker, listwise_loss,
                                   load_set_network, pairwise_loss, save_set_network,
                                   set_feature_matrix, set_features)
 
@@ -14,7 +14,7 @@ PARAMS = SetFeatureParams(speed=6.0, danger_radius=4.0)
 
 
 def _scenes(n, count, seed=0):
-    from safeinit.scenarios import ScenarioParams, training_runs
+    from safeinit.sim.scenarios import ScenarioParams, training_runs
 
     return training_runs(np.random.default_rng(seed), n, count, ScenarioParams())
 
@@ -153,8 +153,8 @@ def test_registry_view_feature_names_and_the_generic_loader(small_value_grid, tm
     """What MLflow registration needs: a name per input column, and models.load_model (the
     pyfunc's loader) reading a set network as it reads the other model files."""
     from safeinit.models import load_model
-    from safeinit.selectors import selector_feature_names
-    from safeinit.set_network import is_set_network_file, set_feature_names
+    from safeinit.selection.selectors import selector_feature_names
+    from safeinit.models.set_network import is_set_network_file, set_feature_names
 
     model, _, _, X, _, _ = _fitted(small_value_grid)
     names = set_feature_names(4)
@@ -189,8 +189,8 @@ def test_training_with_the_ranking_loss_learns_a_planted_rule(small_value_grid, 
 # scene data
 # --------------------------------------------------------------------------------------------
 def test_scenes_do_not_depend_on_the_shard_boundaries():
-    from safeinit.scenarios import ScenarioParams
-    from safeinit.scene_data import draw_scenes
+    from safeinit.sim.scenarios import ScenarioParams
+    from safeinit.datasets.scene_shards import draw_scenes
 
     params = ScenarioParams()
     whole = draw_scenes(7, "v6_r4", 4, 0, 6, 5, params)
@@ -204,7 +204,7 @@ def test_scenes_do_not_depend_on_the_shard_boundaries():
 
 
 def test_within_scene_metrics_by_hand():
-    from safeinit.scene_data import within_scene_metrics
+    from safeinit.datasets.scene_shards import within_scene_metrics
 
     scores = np.array([[0.9, 0.1, 0.5], [0.2, 0.3, 0.1], [1.0, 1.0, 0.0]])
     success = np.array([[True, False, False], [True, False, True], [False, False, False]])
@@ -218,11 +218,11 @@ def test_within_scene_metrics_by_hand():
 
 
 def test_scene_shard_round_trip_and_damage(small_value_grid, tmp_path):
-    from safeinit.io import DataFileError
-    from safeinit.scenarios import ScenarioParams
-    from safeinit.scene_data import (generate_scene_shard, read_scene_shard, read_scenes,
+    from safeinit.core.io import DataFileError
+    from safeinit.sim.scenarios import ScenarioParams
+    from safeinit.datasets.scene_shards import (generate_scene_shard, read_scene_shard, read_scenes,
                                      write_scene_shard)
-    from safeinit.simulator import SimulationParams
+    from safeinit.sim.simulator import SimulationParams
 
     sim = SimulationParams(speed=6.0, danger_radius=4.0)
     arrays = generate_scene_shard("v6_r4", 3, 0, 4, 7, 3, ScenarioParams(), sim, small_value_grid)

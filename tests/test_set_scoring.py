@@ -1,4 +1,4 @@
-"""The set network's numba online phase (safeinit.set_scoring) against its references.
+"""The set network's numba online phase (safeinit.models.set_scoring) against its references.
 
 The pair-feature kernel against the numpy formulation (bit for bit), the fused scene scorer
 against the row scorer (bit for bit) and against torch's forward pass (float32 rounding), for
@@ -12,15 +12,15 @@ import numpy as np
 import pytest
 import torch
 
-from safeinit.set_network import (SetFeatureParams, SetNetworkRanker, set_feature_matrix,
+from safeinit.models.set_network import (SetFeatureParams, SetNetworkRanker, set_feature_matrix,
                                   set_features, set_features_numpy)
-from safeinit.set_scoring import CHUNK_SCENES, compile_set_network, row_scores, scene_scores
+from safeinit.models.set_scoring import CHUNK_SCENES, compile_set_network, row_scores, scene_scores
 
 PARAMS = SetFeatureParams(speed=6.0, danger_radius=4.0)
 
 
 def _scenes(n, count, seed=0, spread=1.0):
-    from safeinit.scenarios import ScenarioParams, training_runs
+    from safeinit.sim.scenarios import ScenarioParams, training_runs
 
     states, goals = training_runs(np.random.default_rng(seed), n, count, ScenarioParams())
     return states * np.array([spread, spread, 1.0]), goals * spread

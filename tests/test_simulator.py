@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import yaml
 
-from safeinit.dynamics import dubins_step, relative_states
-from safeinit.simulator import SimulationParams, SimulationResult, simulate, simulate_reference
+from safeinit.reach.dynamics import dubins_step, relative_states
+from safeinit.sim.simulator import SimulationParams, SimulationResult, simulate, simulate_reference
 
 V, R_C = 6.0, 4.0
 CONFIG = Path(__file__).resolve().parents[1] / "config.yaml"
@@ -311,7 +311,7 @@ def test_invalid_inputs_are_rejected(small_value_grid):
 
 def test_compiled_caches_live_in_the_folder_named_by_the_sources_they_call_into():
     """numba's own cache check sees only the function's file; the cache folder's name adds the
-    sources of every kernel module (safeinit.codedeps.numba_cache_dir).
+    sources of every kernel module (safeinit.core.codedeps.numba_cache_dir).
 
     The callees are found from the compiled functions themselves (the numba functions each one
     names, transitively), not from the import graph the folder's key is taken from: every file a
@@ -323,7 +323,7 @@ def test_compiled_caches_live_in_the_folder_named_by_the_sources_they_call_into(
 
     from numba.core.registry import CPUDispatcher
 
-    from safeinit import codedeps
+    from safeinit.core import codedeps
 
     def named_globals(function):
         code_objects, names = [function.__code__], set()

@@ -32,7 +32,7 @@ from pathlib import Path
 import pytest
 
 from _procs import stop_process_group
-from safeinit.reproduce import compare_tables
+from safeinit.pipeline.reproduce import compare_tables
 
 REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = Path(sys.executable).with_name("snakemake")

@@ -1,4 +1,4 @@
-"""The typed stage specs (safeinit.specs): built from the config, round trip through a rule's
+"""The typed stage specs (safeinit.core.specs): built from the config, round trip through a rule's
 params, refuse bad params by name; a value grid is checked against its GridSpec."""
 
 import dataclasses
@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from safeinit import specs
-from safeinit.config import load_config
-from safeinit.io import DataFileError
-from safeinit.specs import (EvaluationSpec, GridSpec, ScenarioSpec, SimulationSpec, SpecError,
+from safeinit.core import specs
+from safeinit.pipeline.config import load_config
+from safeinit.core.io import DataFileError
+from safeinit.core.specs import (EvaluationSpec, GridSpec, ScenarioSpec, SimulationSpec, SpecError,
                             TrainingSpec)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,8 +62,8 @@ def test_missing_unknown_and_bad_keys_are_named(config):
 
 
 def test_specs_mirror_the_kernel_parameter_objects(config):
-    from safeinit.scenarios import ScenarioParams
-    from safeinit.simulator import SimulationParams
+    from safeinit.sim.scenarios import ScenarioParams
+    from safeinit.sim.simulator import SimulationParams
 
     for spec, cls in ((SimulationSpec.from_config(config, "v6_r4"), SimulationParams),
                       (ScenarioSpec.from_config(config), ScenarioParams)):
@@ -90,8 +90,8 @@ def test_stage_configs_are_what_the_package_functions_take(config):
 
 def test_training_seeds_and_registered_names():
     from safeinit.models import MODEL_KINDS
-    from safeinit.seeding import STAGE_TRAINING, integer_seed
-    from safeinit.selectors import LEARNED_SELECTORS, selector_seed
+    from safeinit.core.seeding import STAGE_TRAINING, integer_seed
+    from safeinit.selection.selectors import LEARNED_SELECTORS, selector_seed
 
     # the frozen seed keys are the model kinds' positions (the models' bytes depend on them)
     assert list(specs.MODEL_SEED_KEYS) == list(MODEL_KINDS)
@@ -107,7 +107,7 @@ def test_training_seeds_and_registered_names():
 
 
 def test_load_value_grid_checks_the_spec(tmp_path, small_value_grid):
-    from safeinit.value_grid import load_value_grid, save_value_grid
+    from safeinit.reach.value_grid import load_value_grid, save_value_grid
 
     m = small_value_grid.metadata
     spec = GridSpec(**{f.name: m[f.name] for f in dataclasses.fields(GridSpec)
@@ -126,8 +126,8 @@ def test_load_value_grid_checks_the_spec(tmp_path, small_value_grid):
 
 
 def test_cell_files_round_trip_and_refuse_foreign_arrays(tmp_path):
-    from safeinit.cell_files import RUN_ARRAYS, read_cell_runs, write_cell
-    from safeinit.io import read_json
+    from safeinit.evaluation.cell_files import RUN_ARRAYS, read_cell_runs, write_cell
+    from safeinit.core.io import read_json
 
     rng = np.random.default_rng(0)
     runs = {"original_states": rng.random((4, 3, 3)), "goals": rng.random((4, 3, 2)),
@@ -152,16 +152,16 @@ def test_cell_files_round_trip_and_refuse_foreign_arrays(tmp_path):
 
 LIGHT_SCRIPT = """
 import os, sys
-import safeinit.specs, safeinit.cell_files, safeinit.showcase, safeinit.evaluation, safeinit.checks
-import safeinit.io, safeinit.report_tables
+import safeinit.core.specs, safeinit.evaluation.cell_files, safeinit.report.showcase, safeinit.evaluation.statistics, safeinit.evaluation.checks
+import safeinit.core.io, safeinit.report.tables
 tables = sorted(m for m in ("torch", "scipy", "numba") if m in sys.modules)
-import safeinit.datasets, safeinit.simulator, safeinit.online, safeinit.figures, safeinit.l_sweep
-import safeinit.protocol_study, safeinit.three_vehicle, safeinit.selectors, safeinit.tracking
-import safeinit.value_grid, safeinit.hj_solver
+import safeinit.datasets.run_shards, safeinit.sim.simulator, safeinit.evaluation.cells, safeinit.report.figures, safeinit.studies.candidate_sweep
+import safeinit.studies.protocol, safeinit.studies.three_vehicle, safeinit.selection.selectors, safeinit.tracking
+import safeinit.reach.value_grid, safeinit.reach.hj_solver
 no_model = "torch" in sys.modules
-import safeinit.models, safeinit.training
+import safeinit.models, safeinit.models.training
 baselines = "torch" in sys.modules
-import safeinit.torch_mlp
+import safeinit.models.mlp
 print(tables, no_model, baselines, os.environ["ATEN_CPU_CAPABILITY"], "torch" in sys.modules)
 """
 

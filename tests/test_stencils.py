@@ -1,7 +1,7 @@
 """The solver's upwind stencils and one solve with a known solution (after hj_reachability's
 ``finite_differences/upwind_first_test.py``).
 
-* ENO2 and WENO5 left/right derivatives of :mod:`safeinit.hj_solver` against plain numpy
+* ENO2 and WENO5 left/right derivatives of :mod:`safeinit.reach.hj_solver` against plain numpy
   implementations of the textbook formulas (Newton divided-difference ENO2; Jiang-Shu WENO5 with
   Osher & Fedkiw's epsilon) on random periodic data;
 * their order of accuracy on a smooth periodic function at three resolutions;
@@ -13,7 +13,7 @@
 import numpy as np
 import pytest
 
-from safeinit.hj_solver import _eno2_pair, _weno5_pair, solve_value_grid
+from safeinit.reach.hj_solver import _eno2_pair, _weno5_pair, solve_value_grid
 
 
 # ----------------------------------------------------------------------------------------------

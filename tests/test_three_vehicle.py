@@ -1,14 +1,14 @@
-"""The three-vehicle check (safeinit.three_vehicle): draws, eligibility, exact bound, table rows."""
+"""The three-vehicle check (safeinit.studies.three_vehicle): draws, eligibility, exact bound, table rows."""
 
 import numpy as np
 import pandas as pd
 import pytest
 from scipy.stats import binom
 
-from safeinit.scenarios import ScenarioParams, nominal_starts
-from safeinit.simulator import SimulationParams
-from safeinit.specs import SimulationSpec
-from safeinit.three_vehicle import (COLUMNS, check_setting, clopper_pearson_upper, draw_hard_runs,
+from safeinit.sim.scenarios import ScenarioParams, nominal_starts
+from safeinit.sim.simulator import SimulationParams
+from safeinit.core.specs import SimulationSpec
+from safeinit.studies.three_vehicle import (COLUMNS, check_setting, clopper_pearson_upper, draw_hard_runs,
                                     initial_min_value, passing_variants)
 
 BASE = {

@@ -17,7 +17,7 @@ import pytest
 import torch
 
 from safeinit import models, tracking
-from safeinit.features import feature_names
+from safeinit.features.paper_map import feature_names
 
 SRC = Path(__file__).parents[1] / "src"
 EXPERIMENT = "training-test"
@@ -316,7 +316,7 @@ def test_payloads_in_pt_and_skops_files_never_run(tmp_path):
         models.load_model(tmp_path / "gbm.skops")  # no checksum: refused before skops reads it
     # the checksum is no signature: with a valid one forged, skops' type allow-list refuses it
     forged = tmp_path / "forged.skops"
-    forged.write_bytes(models._with_skops_checksum((tmp_path / "gbm.skops").read_bytes()))
+    forged.write_bytes(models.base._with_skops_checksum((tmp_path / "gbm.skops").read_bytes()))
     with pytest.raises(models.ModelFileError, match="allow-list"):
         models.load_model(forged)
     assert not pt_marker.exists() and not skops_marker.exists()

@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from safeinit.datasets import state_columns
-from safeinit.training import train_classifier
+from safeinit.datasets.run_shards import state_columns
+from safeinit.models.training import train_classifier
 
 TRAINING = yaml.safe_load((Path(__file__).parents[1] / "config.yaml").read_text())["training"]
 

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from numba import njit
 
-from safeinit.dynamics import dubins_step, relative_dynamics, relative_states
-from safeinit.hj_solver import ConvergenceError, grid_axes, solve_value_grid
-from safeinit.io import DataFileError
-from safeinit.pair_system import optimal_control, pair_system
-from safeinit.value_grid import (ValueGrid, interpolate, interpolate_value, load_value_grid,
+from safeinit.reach.dynamics import dubins_step, relative_dynamics, relative_states
+from safeinit.reach.hj_solver import ConvergenceError, grid_axes, solve_value_grid
+from safeinit.core.io import DataFileError
+from safeinit.reach.pair_system import optimal_control, pair_system
+from safeinit.reach.value_grid import (ValueGrid, interpolate, interpolate_value, load_value_grid,
                                  save_value_grid)
 
 SPEED = 6.0

@@ -26,7 +26,7 @@ pytestmark = pytest.mark.slow
 
 
 def tiny_config():
-    from safeinit.config import read_config_file
+    from safeinit.pipeline.config import read_config_file
 
     config = read_config_file(REPO / "config" / "ci.yaml")  # resolves its `base:`
     config["output_dir"] = "results"
@@ -219,9 +219,9 @@ def _code_changed(workdir, snakefile):
 
 def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_run, tmp_path):
     """Edit one package module in a scratch copy (keeping its date): the rules whose scripts reach
-    it by imports (safeinit.codedeps) plan to rerun for their code, no other; the copy itself,
+    it by imports (safeinit.core.codedeps) plan to rerun for their code, no other; the copy itself,
     elsewhere on disk, plans nothing."""
-    from safeinit.codedeps import script_closure
+    from safeinit.core.codedeps import script_closure
 
     root = _copy_repository(tmp_path / "repo")
     snakefile = root / "Snakefile"
@@ -320,7 +320,7 @@ def test_killed_run_resumes_to_the_same_tables(tiny_run, tmp_path):
     # killed before the evaluation tables (the grid-only checks may already have written theirs)
     assert not list((tmp_path / "results" / "tables").glob("*_cells.csv"))
     # no output may pass for complete: every Parquet shard present must be readable
-    from safeinit.datasets import read_shard
+    from safeinit.datasets.run_shards import read_shard
 
     for shard in (tmp_path / "results" / "data").rglob("*.parquet"):
         read_shard(shard)
@@ -359,7 +359,7 @@ def test_corrupted_grid_fails_the_consuming_rule_naming_the_file(tiny_run, tmp_p
     assert proc.returncode != 0
     output = proc.stdout + proc.stderr
     assert "DataFileError: results/value_grids/v6_r4.npz: not a readable value grid" in output
-    assert "python -m safeinit.verify OUTPUT_DIR --delete" in output  # and says how to recover
+    assert "python -m safeinit.pipeline.verify OUTPUT_DIR --delete" in output  # and says how to recover
 
 
 def test_selectors_are_tracked_and_the_choose_command_uses_the_registry(tiny_run):
@@ -381,7 +381,7 @@ def test_selectors_are_tracked_and_the_choose_command_uses_the_registry(tiny_run
     starts = [[12.5, -1.3, -2.9], [-2.0, -9.5, 1.4], [-11.2, 3.0, -0.3], [-1.7, 14.3, -1.8]]
     scene.write_text(json.dumps({"starts": starts, "goals": [[-12, 0], [0, 12], [12, 0], [0, -12]],
                                  "fixed": [False, False, True, False]}))
-    command = [sys.executable, "-m", "safeinit.choose", "--scene", str(scene), "--model",
+    command = [sys.executable, "-m", "safeinit.cli.choose", "--scene", str(scene), "--model",
                trained["registered_name"], "--alias", "newest", "--tracking-uri", uri,
                "--candidates", "4"]
     env = dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true")

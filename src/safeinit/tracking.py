@@ -52,6 +52,7 @@ import json
 import math
 import os
 import re
+import sqlite3
 import subprocess
 import time
 import uuid
@@ -61,6 +62,10 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import numpy as np
+
+from safeinit.core.io import DataFileError
+from safeinit.core.portable import kernels_pinned
+from safeinit.models import load_model, model_kind
 
 os.environ["MLFLOW_DISABLE_TELEMETRY"] = "true"
 
@@ -97,6 +102,39 @@ class UnsafeModelError(TrackingStoreError):
 # --------------------------------------------------------------------------------------------
 # Provenance: git commit, config digest, run keys
 # --------------------------------------------------------------------------------------------
+
+def store_remedy(path):
+    """What to do with a damaged MLflow store ``path`` (its marker is ``store.json`` beside it)."""
+    path = Path(path)
+    return (f"delete {path} and its marker {path.parent / 'store.json'} (or run `python -m "
+            f"safeinit.pipeline.verify OUTPUT_DIR --delete`), then run the pipeline again: it creates a new "
+            f"store and logs every run again (the history in the damaged store is lost)")
+
+
+def check_sqlite_store(path):
+    """Raise :class:`DataFileError` naming ``path`` and the remedy when the SQLite file ``path``
+    is damaged (e.g. truncated: SQLite says "database disk image is malformed"). A store that is
+    busy (locked by a writer) is not reported. Cost: one read of the file (``quick_check``)."""
+    path = Path(path)
+    try:
+        uri = f"{path.resolve().as_uri()}?mode=ro"
+        connection = sqlite3.connect(uri, uri=True, timeout=5.0)
+        try:
+            result = connection.execute("PRAGMA quick_check").fetchone()
+        finally:
+            connection.close()
+    except sqlite3.OperationalError as exc:
+        if "locked" in str(exc) or "busy" in str(exc):
+            return
+        raise DataFileError(f"MLflow store {path}: damaged SQLite database ({exc})",
+                            remedy=store_remedy(path)) from None
+    except sqlite3.DatabaseError as exc:
+        raise DataFileError(f"MLflow store {path}: damaged SQLite database ({exc})",
+                            remedy=store_remedy(path)) from None
+    if result is None or result[0] != "ok":
+        raise DataFileError(f"MLflow store {path}: damaged SQLite database ({result})",
+                            remedy=store_remedy(path))
+
 
 def git_commit(directory) -> str:
     """``git rev-parse HEAD`` of the checkout holding ``directory``; ``"unknown"`` outside one."""
@@ -237,7 +275,6 @@ def _client(tracking_uri: str):
     if not database.is_file():
         raise TrackingStoreError(f"tracking store {database} does not exist: run init_store "
                                  "first (never let logging jobs create it concurrently)")
-    from .verify import check_sqlite_store
     check_sqlite_store(database)  # a truncated store: name it and say how to recover
     mlflow.set_tracking_uri(tracking_uri)
     mlflow.set_registry_uri(tracking_uri)
@@ -286,11 +323,9 @@ def _keep_one_finished(client, experiment_id: str, key: str, run_id: str) -> str
 
 
 def kernel_tags() -> dict[str, str]:
-    """``safeinit.kernels``: ``portable`` (the pinned kernels of :mod:`safeinit._portable`, the
+    """``safeinit.kernels``: ``portable`` (the pinned kernels of :mod:`safeinit.core.portable`, the
     same bits on every machine) or ``native`` (``SAFEINIT_NATIVE_KERNELS=1``: this CPU's own
     kernels, results may differ from another machine's), so the two are never mistaken."""
-    from ._portable import kernels_pinned
-
     return {KERNELS_TAG: "portable" if kernels_pinned() else "native"}
 
 
@@ -387,8 +422,6 @@ class SafeinitPyfunc:
 def _load_pyfunc(data_path: str) -> SafeinitPyfunc:
     """pyfunc loader (``loader_module: safeinit.tracking``): the weights file through
     ``models.load_model`` (``torch.load(weights_only=True)`` / skops allow-list)."""
-    from safeinit.models import load_model
-
     return SafeinitPyfunc(load_model(data_path))
 
 
@@ -402,8 +435,6 @@ def _signature(feature_names: list[str]):
 
 def _check_model_file(model_file: Path, feature_names: list[str]) -> None:
     """The file must load with the safe loader and expect exactly these features."""
-    from safeinit.models import load_model
-
     model = load_model(model_file)
     if int(model.n_features_in_) != len(feature_names):
         raise ValueError(f"model file {model_file} expects {model.n_features_in_} features, the "
@@ -555,7 +586,6 @@ def load_registered_model(tracking_uri: str, name: str, alias: str = DEFAULT_ALI
     import mlflow
     from mlflow.models import Model
 
-    from safeinit.models import load_model, model_kind
 
     client = _client(tracking_uri)
     if version is None:

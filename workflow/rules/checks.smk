@@ -1,5 +1,5 @@
 # Checks beyond the paper's experiment: the controller's three-vehicle guarantee
-# (safeinit.three_vehicle) and the L sweep (safeinit.l_sweep).
+# (safeinit.studies.three_vehicle) and the L sweep (safeinit.studies.candidate_sweep).
 
 
 

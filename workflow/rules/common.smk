@@ -5,12 +5,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
-from safeinit.codedeps import code_hash
-from safeinit.config import ConfigError, canonical, run_config, validate_config
-from safeinit.specs import EvaluationSpec, GridSpec, ScenarioSpec, SimulationSpec, TrainingSpec
+from safeinit.core.codedeps import code_hash
+from safeinit.pipeline.config import ConfigError, canonical, run_config, validate_config
+from safeinit.core.specs import EvaluationSpec, GridSpec, ScenarioSpec, SimulationSpec, TrainingSpec
 
 # --configfile replaces config.yaml (it is not merged into it), a file may start from another with
-# `base: <path>`, and --config key=value overrides last: safeinit.config.run_config says why this
+# `base: <path>`, and --config key=value overrides last: safeinit.pipeline.config.run_config says why this
 # is done here and not by Snakemake's --replace-workflow-config.
 try:
     _validated = validate_config(run_config(workflow.overwrite_configfiles,
@@ -23,9 +23,9 @@ config.update(_validated)
 
 # Before the first job: every numba kernel compiled once into the shared cache (a fresh clone's
 # jobs would otherwise compile the same kernels at once); a warm cache costs nothing, and
-# SAFEINIT_COMPILE_FIRST=0 skips it (safeinit.compile_kernels). Dry runs do not run onstart.
+# SAFEINIT_COMPILE_FIRST=0 skips it (safeinit.pipeline.compile_kernels). Dry runs do not run onstart.
 onstart:
-    from safeinit.compile_kernels import compile_before_jobs
+    from safeinit.pipeline.compile_kernels import compile_before_jobs
 
     compile_before_jobs()
 
@@ -57,7 +57,7 @@ wildcard_constraints:
 def script_code(script):
     """The ``code=`` param of a rule: the content hash of its script ``workflow/scripts/<script>``,
     the helpers it imports from and every package module it reaches by imports
-    (safeinit.codedeps.code_hash). An edit reruns exactly the rules that reach the edited file, a
+    (safeinit.core.codedeps.code_hash). An edit reruns exactly the rules that reach the edited file, a
     touch reruns nothing (a hash in params, not an mtime input)."""
     return code_hash(SCRIPTS / script, PKG)
 
@@ -67,7 +67,7 @@ def setting_params(setting):
     return canonical({"speed": s["speed"], "danger_radius": s["danger_radius"]})
 
 
-# The stage specs (safeinit.specs), built here from the validated config; a rule's params are
+# The stage specs (safeinit.core.specs), built here from the validated config; a rule's params are
 # their to_params() and its script rebuilds them with from_params().
 def grid_params(setting):
     return GridSpec.from_config(config, setting).to_params()
@@ -174,13 +174,13 @@ def check_targets():
 
 
 # selectors.smk
-from safeinit.selectors import (LEARNED_SELECTORS, MODEL_SELECTORS, SCENE_SELECTORS,
+from safeinit.selection.selectors import (LEARNED_SELECTORS, MODEL_SELECTORS, SCENE_SELECTORS,
                                 SELECTOR_SUFFIX, TRAINED_SELECTORS,
                                 selector_config)
 
 # (null in a variant: not part of `all`)
 SELECTORS_ON = config.get("selectors", {}) is not None
-SELECTORS = selector_config(config)  # checked against training.models by safeinit.config
+SELECTORS = selector_config(config)  # checked against training.models by safeinit.pipeline.config
 
 
 def selector_files(setting, n, name):
@@ -240,7 +240,7 @@ def selector_params(name, n):
                       "selectors": {k: SELECTORS[k] for k in ("interaction", "interaction_gbm")}})
 
 
-# scene-grouped selector data (rule scene_shard, safeinit.scene_data)
+# scene-grouped selector data (rule scene_shard, safeinit.datasets.scene_shards)
 
 
 def n_scene_shards(n):

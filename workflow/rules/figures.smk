@@ -1,5 +1,5 @@
 # Figures and report tables, gathered by `snakemake --report report.html`.
-from safeinit.showcase import CHOSEN_STARTS_RUNS
+from safeinit.report.showcase import CHOSEN_STARTS_RUNS
 
 
 report: "../report/workflow.rst"

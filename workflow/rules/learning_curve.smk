@@ -1,8 +1,8 @@
-# Learning curves (safeinit.learning_curve; README "Learning curves and ablation"): selectors
+# Learning curves (safeinit.studies.learning_curve; README "Learning curves and ablation"): selectors
 # trained on the first M = multiple x data.runs[N] runs of one larger data set (run seeds are per
 # run index, so the shards and subsets nest), scored on stored evaluation cells. Active only when
 # the config has a learning_curve section (config/learning_curve.yaml); target: learning_curve.
-from safeinit import learning_curve as _lc
+from safeinit.studies import learning_curve as _lc
 
 try:
     LEARNING_CURVE = _lc.curve_settings(config)

@@ -3,7 +3,7 @@ description: safeinit pipeline configuration (see README, "Configuration")
 # Every key has a `description` (units in brackets); every key with a value of its own also has a
 # `default`, its value in config.yaml (a group of keys such as `vehicle` has only a description: its
 # default is that of its keys). tests/test_config.py checks both. The README's key table is printed
-# from this file: python -m safeinit.config_doc
+# from this file: python -m safeinit.pipeline.config_doc
 type: object
 additionalProperties: false
 required: [output_dir, seed, settings, n_vehicles, vehicle, simulation, value_grid, safety, scenario,
@@ -423,7 +423,7 @@ properties:
             items: {enum: [rotate, rotate_exact, mirror]}
             default: []
             description: >-
-              symmetry augmentation of the training runs (safeinit.augmentation): rotate (all N
+              symmetry augmentation of the training runs (safeinit.datasets.augmentation): rotate (all N
               slot rotations), rotate_exact (those that keep the axis-aligned region box), mirror
               (about the axis through slot 0); the images of the training split are added, the
               validation split stays as drawn; [] off
@@ -431,7 +431,7 @@ properties:
         type: object
         additionalProperties: false
         required: [meet_radius_factor, meet_window, heading_horizon, value_clip]
-        description: the interaction features (safeinit.interaction)
+        description: the interaction features (safeinit.features.interaction)
         properties:
           meet_radius_factor:
             $ref: "#/$defs/positive"
@@ -482,7 +482,7 @@ properties:
         additionalProperties: false
         required: [runs, runs_per_shard]
         description: >-
-          scene-grouped selector data (rule scene_shard, safeinit.scene_data): runs drawn as the
+          scene-grouped selector data (rule scene_shard, safeinit.datasets.scene_shards): runs drawn as the
           evaluation draws them (N_fixed uniform on 0..N-1), every one of the evaluation.n_candidates
           candidates simulated; set_net trains on them, every trained selector is judged on the
           held-out share (training.validation_fraction)
@@ -501,7 +501,7 @@ properties:
         type: object
         additionalProperties: false
         required: [hidden_units, loss, bce_weight, learning_rate, weight_decay, epochs, batch_scenes]
-        description: the set network of the selector set_net (safeinit.set_network); threads from training.mlp.torch_threads
+        description: the set network of the selector set_net (safeinit.models.set_network); threads from training.mlp.torch_threads
         properties:
           hidden_units:
             type: integer
@@ -581,7 +581,7 @@ properties:
         default: safeinit
   three_vehicle_check:
     description: >-
-      The three-vehicle check of the controller (safeinit.three_vehicle): hard three-vehicle runs
+      The three-vehicle check of the controller (safeinit.studies.three_vehicle): hard three-vehicle runs
       per setting, simulated under every variant; writes tables/three_vehicle_check.csv. A study
       beyond the paper's experiment: null or left out (config.yaml), not run;
       config/studies.yaml turns it on with its keys' defaults below.
@@ -642,7 +642,7 @@ properties:
                 dt: {$ref: "#/$defs/positive", description: "overrides simulation.dt (s)"}
   l_sweep:
     description: >-
-      The L sweep (safeinit.l_sweep): p_s of random, learned and oracle choice against the number
+      The L sweep (safeinit.studies.candidate_sweep): p_s of random, learned and oracle choice against the number
       of candidates L on every evaluation cell, from one simulation of the largest L per cell;
       writes tables/<setting>_l_sweep.csv and figures/<setting>/l_sweep.png. A study beyond the
       paper's experiment: null or left out (config.yaml), not run; config/studies.yaml turns it
@@ -666,9 +666,9 @@ properties:
         default: 200
   learning_curve:
     description: >-
-      Learning curves (safeinit.learning_curve, config/learning_curve.yaml; target rule
+      Learning curves (safeinit.studies.learning_curve, config/learning_curve.yaml; target rule
       learning_curve: tables/<setting>_learning_curve.csv, figures/<setting>/learning_curve.png).
-      Null (the default experiment): not run. Keys, checked by safeinit.learning_curve.curve_settings:
+      Null (the default experiment): not run. Keys, checked by safeinit.studies.learning_curve.curve_settings:
       selectors (default [paper_mlp, mlp, interaction_gbm]: trained by train_selector or models
       of training.models, built by the selector registry; set_net trains on scene data,
       multiples of selectors.scenes.runs[N] scenes, the default's held-out scenes kept out; every

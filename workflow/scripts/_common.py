@@ -29,7 +29,7 @@ def run_logged(snakemake, name, body):
     (interpreter start, imports, Snakemake's script preamble) and how long ``body`` ran (s); the
     start-up share of ``benchmarks/pipeline.py`` comes from it.
     """
-    from safeinit._portable import check_portable_kernels
+    from safeinit.core.portable import check_portable_kernels
 
     reached = time.time()
     logger = rule_logger(snakemake, name)
@@ -45,12 +45,12 @@ def run_logged(snakemake, name, body):
 
 def simulation_setup(snakemake):
     """``(grid, sim, scenario)`` of a rule whose params hold the specs ``grid``, ``simulation``
-    (and ``scenario``, safeinit.specs): the setting's value grid checked against its GridSpec,
+    (and ``scenario``, safeinit.core.specs): the setting's value grid checked against its GridSpec,
     the SimulationParams, and the ScenarioParams (None when the rule has no ``scenario``)."""
-    from safeinit.scenarios import ScenarioParams
-    from safeinit.simulator import SimulationParams
-    from safeinit.specs import GridSpec, ScenarioSpec, SimulationSpec
-    from safeinit.value_grid import load_value_grid
+    from safeinit.sim.scenarios import ScenarioParams
+    from safeinit.sim.simulator import SimulationParams
+    from safeinit.core.specs import GridSpec, ScenarioSpec, SimulationSpec
+    from safeinit.reach.value_grid import load_value_grid
 
     p = snakemake.params
     grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))

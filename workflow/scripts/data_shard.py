@@ -6,7 +6,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged, simulation_setup  # noqa: E402
 
-from safeinit.datasets import generate_shard, write_shard  # noqa: E402
+from safeinit.datasets.run_shards import generate_shard, write_shard  # noqa: E402
 
 
 def main(logger):

@@ -1,5 +1,5 @@
 """Rules evaluate_cells_N<n>: learned against random choice on every N_fixed cell of one
-(setting, N), each cell's files written as soon as it is done (safeinit.cell_files)."""
+(setting, N), each cell's files written as soon as it is done (safeinit.evaluation.cell_files)."""
 
 import sys
 from pathlib import Path
@@ -7,10 +7,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged, simulation_setup  # noqa: E402
 
-from safeinit.cell_files import write_cell  # noqa: E402
+from safeinit.evaluation.cell_files import write_cell  # noqa: E402
 from safeinit.models import load_model  # noqa: E402
-from safeinit.online import evaluate_cell  # noqa: E402
-from safeinit.specs import EvaluationSpec  # noqa: E402
+from safeinit.evaluation.cells import evaluate_cell  # noqa: E402
+from safeinit.core.specs import EvaluationSpec  # noqa: E402
 
 
 def main(logger):

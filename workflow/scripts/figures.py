@@ -9,9 +9,9 @@ import pandas as pd
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit import figures  # noqa: E402
-from safeinit.cell_files import read_cell_runs  # noqa: E402
-from safeinit.io import read_json  # noqa: E402
+from safeinit.report import figures  # noqa: E402
+from safeinit.evaluation.cell_files import read_cell_runs  # noqa: E402
+from safeinit.core.io import read_json  # noqa: E402
 
 
 def setting_label(setting, params):
@@ -19,17 +19,17 @@ def setting_label(setting, params):
 
 
 def chosen_starts(w, p, runs, out):
-    from safeinit.showcase import chosen_start_runs
+    from safeinit.report.showcase import chosen_start_runs
 
     figures.chosen_starts(runs, chosen_start_runs(runs, p.n_runs), out,
                           setting_label(w.setting, p.simulation))
 
 
 def snapshots(w, p, runs, out):
-    from safeinit.showcase import snapshot_showcase
-    from safeinit.simulator import SimulationParams
-    from safeinit.specs import GridSpec, SimulationSpec
-    from safeinit.value_grid import load_value_grid
+    from safeinit.report.showcase import snapshot_showcase
+    from safeinit.sim.simulator import SimulationParams
+    from safeinit.core.specs import GridSpec, SimulationSpec
+    from safeinit.reach.value_grid import load_value_grid
 
     grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))
     sim = SimulationParams.from_spec(SimulationSpec.from_params(p.simulation))
@@ -43,7 +43,7 @@ def snapshots(w, p, runs, out):
 def main(logger):
     rule, w, p = snakemake.rule, snakemake.wildcards, snakemake.params
     if rule == "fig_value_grid":
-        from safeinit.value_grid import load_value_grid
+        from safeinit.reach.value_grid import load_value_grid
 
         figures.value_grid_slices(load_value_grid(snakemake.input.grid), snakemake.output[0],
                                   p.threshold)

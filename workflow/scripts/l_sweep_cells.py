@@ -6,8 +6,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged, simulation_setup  # noqa: E402
 
-from safeinit.io import write_json_atomic  # noqa: E402
-from safeinit.l_sweep import sweep_cell  # noqa: E402
+from safeinit.core.io import write_json_atomic  # noqa: E402
+from safeinit.studies.candidate_sweep import sweep_cell  # noqa: E402
 from safeinit.models import load_model  # noqa: E402
 
 

@@ -8,9 +8,9 @@ import pandas as pd
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.evaluation import write_csv_atomic  # noqa: E402
-from safeinit.io import read_json  # noqa: E402
-from safeinit.l_sweep import COLUMNS, plot_sweep  # noqa: E402
+from safeinit.evaluation.paper_tables import write_csv_atomic  # noqa: E402
+from safeinit.core.io import read_json  # noqa: E402
+from safeinit.studies.candidate_sweep import COLUMNS, plot_sweep  # noqa: E402
 
 
 def main(logger):

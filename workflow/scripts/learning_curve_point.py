@@ -6,22 +6,22 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.datasets import read_dataset, states_and_goals  # noqa: E402
-from safeinit.interaction import InteractionParams  # noqa: E402
-from safeinit.io import write_json_atomic  # noqa: E402
-from safeinit.learning_curve import (SCENE_CURVE_SELECTORS, curve_point,  # noqa: E402
+from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
+from safeinit.features.interaction import InteractionParams  # noqa: E402
+from safeinit.core.io import write_json_atomic  # noqa: E402
+from safeinit.studies.learning_curve import (SCENE_CURVE_SELECTORS, curve_point,  # noqa: E402
                                      make_curve_selector, prefix_rows)
-from safeinit.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
-from safeinit.selector_tables import read_cell  # noqa: E402
-from safeinit.selectors import LEARNED_SELECTORS, selector_config  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.core.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
+from safeinit.evaluation.selector_tables import read_cell  # noqa: E402
+from safeinit.selection.selectors import LEARNED_SELECTORS, selector_config  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 
 def curve_scenes(multiple):
     """``(train, held_out)`` scenes of this point's scene shards
-    (:func:`safeinit.learning_curve.curve_scene_split`: held out, the default's held-out scenes)."""
-    from safeinit.learning_curve import curve_scene_split
-    from safeinit.scene_data import read_scenes
+    (:func:`safeinit.studies.learning_curve.curve_scene_split`: held out, the default's held-out scenes)."""
+    from safeinit.studies.learning_curve import curve_scene_split
+    from safeinit.datasets.scene_shards import read_scenes
 
     w, p = snakemake.wildcards, snakemake.params
     return curve_scene_split(read_scenes(snakemake.input.scenes, int(w.n)), p.scene_base,
@@ -32,7 +32,7 @@ def curve_scenes(multiple):
 def main_scene_selector(logger, grid, cells, seed):
     """A scene-data selector (set_net): trained on the first ``multiple x scenes.runs[N]``
     scenes but the default's held-out ones (its validation set)."""
-    from safeinit.learning_curve import scene_curve_point
+    from safeinit.studies.learning_curve import scene_curve_point
 
     w, p = snakemake.wildcards, snakemake.params
     n = int(w.n)

@@ -6,9 +6,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.evaluation import write_csv_atomic  # noqa: E402
-from safeinit.io import read_json  # noqa: E402
-from safeinit.learning_curve import curve_table, plot_curves  # noqa: E402
+from safeinit.evaluation.paper_tables import write_csv_atomic  # noqa: E402
+from safeinit.core.io import read_json  # noqa: E402
+from safeinit.studies.learning_curve import curve_table, plot_curves  # noqa: E402
 
 
 def main(logger):

@@ -6,7 +6,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.io import write_json_atomic  # noqa: E402
+from safeinit.core.io import write_json_atomic  # noqa: E402
 from safeinit.tracking import init_store  # noqa: E402
 
 

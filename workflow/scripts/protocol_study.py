@@ -9,8 +9,8 @@ import pandas as pd
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged, simulation_setup  # noqa: E402
 
-from safeinit.evaluation import load_paper_tables, write_csv_atomic  # noqa: E402
-from safeinit.protocol_study import plot_study, study_cell, study_summary, study_table  # noqa: E402
+from safeinit.evaluation.paper_tables import load_paper_tables, write_csv_atomic  # noqa: E402
+from safeinit.studies.protocol import plot_study, study_cell, study_summary, study_table  # noqa: E402
 
 
 def part(logger):

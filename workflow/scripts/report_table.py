@@ -6,8 +6,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.evaluation import load_paper_tables  # noqa: E402
-from safeinit.report_tables import paper_layout_html, read_layout  # noqa: E402
+from safeinit.evaluation.paper_tables import load_paper_tables  # noqa: E402
+from safeinit.report.tables import paper_layout_html, read_layout  # noqa: E402
 
 
 def main(logger):

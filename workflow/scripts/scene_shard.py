@@ -6,7 +6,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged, simulation_setup  # noqa: E402
 
-from safeinit.scene_data import generate_scene_shard, write_scene_shard  # noqa: E402
+from safeinit.datasets.scene_shards import generate_scene_shard, write_scene_shard  # noqa: E402
 
 
 def main(logger):

@@ -6,10 +6,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged, simulation_setup  # noqa: E402
 
-from safeinit.evaluation import write_csv_atomic  # noqa: E402
+from safeinit.evaluation.paper_tables import write_csv_atomic  # noqa: E402
 from safeinit.models import load_model  # noqa: E402
-from safeinit.selector_tables import score_setting  # noqa: E402
-from safeinit.selectors import FeatureModelSelector, load_selector  # noqa: E402
+from safeinit.evaluation.selector_tables import score_setting  # noqa: E402
+from safeinit.selection.selectors import FeatureModelSelector, load_selector  # noqa: E402
 
 
 def main(logger):

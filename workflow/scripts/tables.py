@@ -8,10 +8,9 @@ import pandas as pd
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.evaluation import (comparison_table, load_paper_tables, long_table,  # noqa: E402
-                                 paper_layout_table, write_csv_atomic)
-from safeinit.checks import check_cells  # noqa: E402
-from safeinit.io import read_json  # noqa: E402
+from safeinit.evaluation.paper_tables import comparison_table, load_paper_tables, long_table, paper_layout_table, write_csv_atomic
+from safeinit.evaluation.checks import check_cells  # noqa: E402
+from safeinit.core.io import read_json  # noqa: E402
 
 
 def main(logger):

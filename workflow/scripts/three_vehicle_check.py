@@ -8,11 +8,11 @@ import pandas as pd
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.evaluation import write_csv_atomic  # noqa: E402
-from safeinit.scenarios import ScenarioParams  # noqa: E402
-from safeinit.specs import GridSpec, ScenarioSpec, SimulationSpec  # noqa: E402
-from safeinit.three_vehicle import COLUMNS, check_setting  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.evaluation.paper_tables import write_csv_atomic  # noqa: E402
+from safeinit.sim.scenarios import ScenarioParams  # noqa: E402
+from safeinit.core.specs import GridSpec, ScenarioSpec, SimulationSpec  # noqa: E402
+from safeinit.studies.three_vehicle import COLUMNS, check_setting  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 
 def main(logger):

@@ -8,10 +8,10 @@ sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
 from safeinit import tracking  # noqa: E402
-from safeinit.features import feature_names  # noqa: E402
-from safeinit.io import read_json, write_json_atomic  # noqa: E402
-from safeinit.selectors import selector_feature_names, selector_model_description  # noqa: E402
-from safeinit.specs import registered_model_name  # noqa: E402
+from safeinit.features.paper_map import feature_names  # noqa: E402
+from safeinit.core.io import read_json, write_json_atomic  # noqa: E402
+from safeinit.selection.selectors import selector_feature_names, selector_model_description  # noqa: E402
+from safeinit.core.specs import registered_model_name  # noqa: E402
 
 RULE = "track_setting"
 SOURCE = "workflow/scripts/track_setting.py"

@@ -6,11 +6,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.datasets import read_dataset  # noqa: E402
-from safeinit.io import write_json_atomic  # noqa: E402
+from safeinit.datasets.run_shards import read_dataset  # noqa: E402
+from safeinit.core.io import write_json_atomic  # noqa: E402
 from safeinit.models import save_model  # noqa: E402
-from safeinit.specs import TrainingSpec  # noqa: E402
-from safeinit.training import train_classifier  # noqa: E402
+from safeinit.core.specs import TrainingSpec  # noqa: E402
+from safeinit.models.training import train_classifier  # noqa: E402
 
 
 def main(logger):

@@ -6,18 +6,18 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.datasets import read_dataset, states_and_goals  # noqa: E402
-from safeinit.interaction import InteractionParams  # noqa: E402
-from safeinit.selectors import fit_selector, make_trained_selector, save_selector  # noqa: E402
-from safeinit.selectors import selector_seed  # noqa: E402
-from safeinit.specs import GridSpec  # noqa: E402
-from safeinit.value_grid import load_value_grid  # noqa: E402
+from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
+from safeinit.features.interaction import InteractionParams  # noqa: E402
+from safeinit.selection.selectors import fit_selector, make_trained_selector, save_selector  # noqa: E402
+from safeinit.selection.selectors import selector_seed  # noqa: E402
+from safeinit.core.specs import GridSpec  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 
 def held_out_scenes(w, p, n):
     """``(train, val)`` scenes of this (setting, N): the split every trained selector shares."""
-    from safeinit.scene_data import read_scenes
-    from safeinit.scene_training import split_scenes, take_scenes
+    from safeinit.datasets.scene_shards import read_scenes
+    from safeinit.selection.scene_training import split_scenes, take_scenes
 
     scenes = read_scenes(snakemake.input.scenes, n)
     train_idx, val_idx = split_scenes(len(scenes["scene_index"]),
@@ -28,8 +28,8 @@ def held_out_scenes(w, p, n):
 
 def main_set_net(logger):
     """set_net: the permutation-invariant network trained with its ranking loss on the scenes."""
-    from safeinit.scene_training import fit_set_selector, make_set_selector
-    from safeinit.set_network import SetFeatureParams
+    from safeinit.selection.scene_training import fit_set_selector, make_set_selector
+    from safeinit.models.set_network import SetFeatureParams
 
     w, p = snakemake.wildcards, snakemake.params
     n = int(w.n)
@@ -74,7 +74,7 @@ def main(logger):
                           augment=selectors.get(p.selector, {}).get("augment", []))
     report.update(setting=w.setting, n_vehicles=n)
     if snakemake.input.scenes:  # judged on the held-out scenes that set_net leaves out
-        from safeinit.scene_training import within_scene_report
+        from safeinit.selection.scene_training import within_scene_report
 
         report["within_scene"] = within_scene_report(selector, held_out_scenes(w, p, n)[1])
     save_selector(selector, snakemake.output.model, report, snakemake.output.report)

@@ -6,9 +6,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.hj_solver import solve_value_grid  # noqa: E402
-from safeinit.specs import GridSpec  # noqa: E402
-from safeinit.value_grid import save_value_grid  # noqa: E402
+from safeinit.reach.hj_solver import solve_value_grid  # noqa: E402
+from safeinit.core.specs import GridSpec  # noqa: E402
+from safeinit.reach.value_grid import save_value_grid  # noqa: E402
 
 
 def main(logger):

@@ -1,0 +1,584 @@
+"""A permutation-invariant network over vehicles that ranks the candidates of a scene.
+
+``docs/method.md`` ("Selectors", "Set network"). Units: metres, seconds, radians.
+
+**Input.** A scene (one candidate start set) is ``states[N, 3]`` and ``goals[N, 2]``. Every
+vehicle ``i`` gets :data:`VEHICLE_FEATURES` (relative to its goal and to the scene centre), every
+ordered pair ``(i, j)`` gets :data:`PAIR_FEATURES`: the values ``V_ij``, ``V_ji`` at the start
+(clipped to ``value_clip``), ``j``'s state and goal in ``i``'s body frame, their distance, and the
+closest approach (distance, time) of the pair's goal-directed and heading-directed straight
+paths (those of :mod:`safeinit.features.interaction`). Only relative quantities enter, so the features do
+not change when the whole scene is rotated about the origin (goals with it).
+:func:`set_features` returns both blocks, :func:`set_feature_matrix` their flat concatenation
+``[M, N Fv + N^2 Fe]`` (the ``X`` of the estimator; the diagonal pair entries are zero and
+unused).
+
+**Network** (:class:`SetScorer`, one round of message passing, a Deep Sets model with pairwise
+edge features): standardised inputs; an edge MLP ``phi_e([e_ij, v_i, v_j]) -> H``; a vehicle MLP
+``phi_v([v_i, mean_j m_ij, max_j m_ij]) -> H``; a readout ``rho([mean_i h_i, max_i h_i]) -> 1``,
+the candidate's score (a logit). Means and maxima over vehicles make the score invariant under
+every relabelling of the vehicles (up to float summation order).
+
+**Losses** (``loss``), on rows grouped by scene (``groups``; a scene is the ``L`` candidates of
+one run, a row of the independent training shards is a group of one):
+
+- ``listwise``: per scene with both outcomes, the cross-entropy between the softmax of its
+  candidates' scores and the uniform distribution over its successful candidates
+  (:func:`listwise_loss`);
+- ``pairwise``: per scene, the mean logistic loss ``log(1 + exp(-(s_a - s_b)))`` over its
+  (successful a, failed b) pairs (:func:`pairwise_loss`);
+- ``pointwise``: binary cross-entropy of ``sigmoid(s)`` against success, row by row.
+
+The ranking losses are averaged over the batch's scenes that have both outcomes; ``bce_weight``
+adds ``bce_weight x`` the pointwise loss of every row (it anchors the scale of the scores and
+uses the scenes whose candidates all succeed or all fail).
+
+:class:`SetNetworkRanker` follows the scikit-learn estimator convention (``__init__`` only
+stores its arguments). It trains with :func:`safeinit.models.torch_determinism` (fixed threads,
+deterministic algorithms) and a ``torch.Generator`` seeded with ``random_state`` (from
+``SeedSequence``, :func:`safeinit.core.seeding.integer_seed`) for the initial weights and the batch
+order, so a retrain is bit-identical. Files (:func:`save_set_network` / :func:`load_set_network`):
+``torch.save`` of tensors and plain values, read back with ``weights_only=True``, with a SHA-256
+over every tensor and value verified on load.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+from sklearn.base import BaseEstimator, ClassifierMixin
+from torch import nn
+
+from safeinit.models.fixed_order import FixedOrderLinear
+from safeinit.core.io import atomic_path, sha256_arrays, sha256_bytes
+from safeinit.datasets.scene_shards import within_scene_metrics
+from safeinit.features.interaction import _closest_approach
+from safeinit.models.base import ModelFileError
+from safeinit.models.set_scoring import (check_scenes, compile_set_network, features_into, row_scores,
+                                         scene_scores)
+
+VEHICLE_FEATURES = ("goal_range", "cos_goal_bearing_error", "sin_goal_bearing_error",
+                    "centre_range", "cos_centre_bearing_error", "sin_centre_bearing_error")
+PAIR_FEATURES = ("value_ij", "value_ji", "rel_x", "rel_y", "rel_cos_psi", "rel_sin_psi",
+                 "distance", "goal_x", "goal_y", "goal_path_distance", "goal_path_time",
+                 "heading_path_distance", "heading_path_time")
+LOSSES = ("listwise", "pairwise", "pointwise")
+SET_NETWORK_FORMAT = "safeinit-setnet/1"
+_FV, _FE = len(VEHICLE_FEATURES), len(PAIR_FEATURES)
+
+
+# --------------------------------------------------------------------------------------------
+# features
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SetFeatureParams:
+    """speed v (m/s), danger_radius R_c (m), value_clip (m; off-grid values become this),
+    heading_horizon (s; length of the heading-directed path)."""
+
+    speed: float
+    danger_radius: float
+    value_clip: float = 30.0
+    heading_horizon: float = 3.0
+
+    @classmethod
+    def from_config(cls, section: Mapping[str, Any], speed, danger_radius) -> "SetFeatureParams":
+        """From the ``selectors.interaction`` section and the setting."""
+        return cls(float(speed), float(danger_radius), float(section["value_clip"]),
+                   float(section["heading_horizon"]))
+
+
+def vehicle_features(s, g):
+    """``(vehicle[M, N, Fv], (cos th, sin th))`` of checked scenes in numpy (the reference of
+    the kernel's ``_scene_vehicles``). The bearing errors' cos/sin are those of the angle
+    between the heading and the direction to the goal (to the centre), from dot and cross
+    products: no ``arctan2``."""
+    pos, th = s[..., :2], s[..., 2]
+    c, sn = np.cos(th), np.sin(th)
+    tx, ty = g[..., 0] - pos[..., 0], g[..., 1] - pos[..., 1]
+    goal_range = np.sqrt(tx * tx + ty * ty)
+    d = np.maximum(goal_range, 1e-12)
+    cx, cy = -pos[..., 0], -pos[..., 1]
+    centre_range = np.sqrt(cx * cx + cy * cy)
+    e = np.maximum(centre_range, 1e-12)
+    vehicle = np.stack([goal_range, (tx * c + ty * sn) / d, (ty * c - tx * sn) / d,
+                        centre_range, (cx * c + cy * sn) / e, (cy * c - cx * sn) / e], axis=-1)
+    return vehicle, (c, sn)
+
+
+def set_features(states, goals, grid, params: SetFeatureParams):
+    """``(vehicle[M, N, Fv], pair[M, N, N, Fe])`` of scenes ``states[M, N, 3]``,
+    ``goals[M, N, 2]`` (module docstring; ``pair[:, i, i]`` is zero), one numba pass per scene
+    (:func:`safeinit.models.set_scoring.features_into`): the same bits as :func:`set_features_numpy`."""
+    s, g = check_scenes(states, goals)
+    m, n = s.shape[:2]
+    vehicle, pair = np.empty((m, n, _FV)), np.empty((m, n, n, _FE))
+    features_into(s, g, grid, params, vehicle, pair)
+    return vehicle, pair
+
+
+def set_features_numpy(states, goals, grid, params: SetFeatureParams):
+    """:func:`set_features` in numpy (the reference the tests compare the kernel with). The
+    relative heading's cos/sin come from the angle-difference identities and the value grid
+    is read at ``th_j - th_i`` unwrapped (it is periodic in it)."""
+    s, g = check_scenes(states, goals)
+    vehicle, (cos_th, sin_th) = vehicle_features(s, g)
+    m, n = s.shape[:2]
+    pos, th = s[..., :2], s[..., 2]
+    to_goal = g - pos
+    goal_range = np.sqrt(to_goal[..., 0] * to_goal[..., 0] + to_goal[..., 1] * to_goal[..., 1])
+    c, sn = cos_th[:, :, None], sin_th[:, :, None]
+    cj, sj = cos_th[:, None, :], sin_th[:, None, :]
+    d = pos[:, None, :, :] - pos[:, :, None, :]          # j's position from i, world frame
+    rx = c * d[..., 0] + sn * d[..., 1]
+    ry = -sn * d[..., 0] + c * d[..., 1]
+    rel = np.stack([rx, ry, th[:, None, :] - th[:, :, None]], axis=-1)
+    values, _ = grid.lookup(rel)
+    values = np.minimum(np.where(np.isfinite(values), values, params.value_clip), params.value_clip)
+    dg = g[:, None, :, :] - pos[:, :, None, :]          # j's goal from i, world frame
+    goal_x = c * dg[..., 0] + sn * dg[..., 1]
+    goal_y = -sn * dg[..., 0] + c * dg[..., 1]
+    v = params.speed
+    d_goal = np.maximum(goal_range, 1e-12)[..., None]
+    goal_vel = v * to_goal / d_goal
+    arrival = goal_range / v
+    head_vel = np.stack([v * cos_th, v * sin_th], axis=-1)
+    pi_, pj_ = pos[:, :, None, :], pos[:, None, :, :]
+    gd, gt = _closest_approach(pi_, goal_vel[:, :, None, :], pj_, goal_vel[:, None, :, :],
+                               np.minimum(arrival[:, :, None], arrival[:, None, :]))
+    hd, ht = _closest_approach(pi_, head_vel[:, :, None, :], pj_, head_vel[:, None, :, :],
+                               params.heading_horizon)
+    # each unordered pair's approach as the kernel computes it, from the lower index's side
+    upper = np.triu(np.ones((n, n), dtype=bool), 1)[None]
+    gd, gt, hd, ht = (np.where(upper, x, np.swapaxes(x, 1, 2)) for x in (gd, gt, hd, ht))
+    pair = np.stack([values, np.swapaxes(values, 1, 2), rx, ry, cj * c + sj * sn,
+                     sj * c - cj * sn, np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]),
+                     goal_x, goal_y, gd, gt, hd, ht], axis=-1)
+    pair[:, np.arange(n), np.arange(n)] = 0.0
+    return vehicle, pair
+
+
+def set_feature_matrix(states, goals, grid, params: SetFeatureParams) -> np.ndarray:
+    """The flat features ``[M, N Fv + N^2 Fe]`` of :func:`set_features` (the estimator's X)."""
+    vehicle, pair = set_features(states, goals, grid, params)
+    m = vehicle.shape[0]
+    return np.concatenate([vehicle.reshape(m, -1), pair.reshape(m, -1)], axis=1)
+
+
+def set_feature_names(n: int) -> list[str]:
+    """Column names of :func:`set_feature_matrix` for ``n`` vehicles (the registered model's
+    signature): ``v<i>.<vehicle feature>``, then ``p<i>_<j>.<pair feature>`` for every ordered
+    pair, the diagonal included (zero)."""
+    names = [f"v{i}.{f}" for i in range(n) for f in VEHICLE_FEATURES]
+    return names + [f"p{i}_{j}.{f}" for i in range(n) for j in range(n) for f in PAIR_FEATURES]
+
+
+def is_set_network_file(path) -> bool:
+    """Whether ``path`` (a ``.pt`` file) holds a set network (format ``safeinit-setnet/1``), read
+    with ``weights_only=True``; False for any other or unreadable file."""
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001 - not ours to judge here: the loader names the problem
+        return False
+    return isinstance(payload, dict) and payload.get("format") == SET_NETWORK_FORMAT
+
+
+def n_vehicles_of_width(width: int) -> int:
+    """The N whose flat feature width ``N Fv + N^2 Fe`` is ``width``."""
+    n = int(round((-_FV + math.sqrt(_FV ** 2 + 4 * _FE * width)) / (2 * _FE)))
+    if n < 2 or n * _FV + n * n * _FE != width:
+        raise ValueError(f"{width} columns are not the set features of any N >= 2 "
+                         f"(N Fv + N^2 Fe with Fv = {_FV}, Fe = {_FE})")
+    return n
+
+
+def _split(X: np.ndarray, n: int):
+    m = X.shape[0]
+    return X[:, :n * _FV].reshape(m, n, _FV), X[:, n * _FV:].reshape(m, n, n, _FE)
+
+
+# --------------------------------------------------------------------------------------------
+# the network and the losses
+# --------------------------------------------------------------------------------------------
+class SetScorer(nn.Module):
+    """``(vehicle[B, N, Fv], pair[B, N, N, Fe])`` -> score ``[B]`` (module docstring). The
+    standardisation statistics are buffers; the layers (:class:`FixedOrderLinear`) are created
+    uninitialised and filled from the estimator's seeded generator or by ``load_state_dict``."""
+
+    def __init__(self, hidden_units: int, edge_units: int | None = None, edge_layers: int = 2):
+        super().__init__()
+        h = int(hidden_units)
+        m = h if edge_units is None else int(edge_units)
+        self.edge_layers = int(edge_layers)
+        self.register_buffer("vehicle_mean", torch.zeros(_FV))
+        self.register_buffer("vehicle_std", torch.ones(_FV))
+        self.register_buffer("pair_mean", torch.zeros(_FE))
+        self.register_buffer("pair_std", torch.ones(_FE))
+        lin = FixedOrderLinear  # sums in one order on every CPU (safeinit.models.fixed_order)
+        if self.edge_layers == 2:
+            self.edge1, self.edge2 = lin(_FE + 2 * _FV, h), lin(h, m)
+        else:  # one layer: the message is relu(W [e_ij, v_i, v_j] + b)
+            self.edge1 = lin(_FE + 2 * _FV, m)
+        self.node1, self.node2 = lin(_FV + 2 * m, h), lin(h, h)
+        self.out1, self.out2 = lin(2 * h, h), lin(h, 1)
+
+    def layers(self):
+        """The linear layers in order (edge, node, readout)."""
+        edge = (self.edge1, self.edge2) if self.edge_layers == 2 else (self.edge1,)
+        return edge + (self.node1, self.node2, self.out1, self.out2)
+
+    def forward(self, vehicle, pair):
+        b, n = vehicle.shape[:2]
+        v = (vehicle - self.vehicle_mean) / self.vehicle_std
+        p = (pair - self.pair_mean) / self.pair_std
+        vi = v[:, :, None, :].expand(b, n, n, _FV)
+        vj = v[:, None, :, :].expand(b, n, n, _FV)
+        e = torch.relu(self.edge1(torch.cat([p, vi, vj], dim=-1)))
+        if self.edge_layers == 2:
+            e = torch.relu(self.edge2(e))
+        off = (1.0 - torch.eye(n, dtype=e.dtype))[None, :, :, None]
+        e = e * off                    # e >= 0 (ReLU): zeroed self-pairs never raise the max
+        mean_e = e.sum(dim=2) / (n - 1)
+        max_e = e.amax(dim=2)
+        h = torch.relu(self.node2(torch.relu(self.node1(torch.cat([v, mean_e, max_e], dim=-1)))))
+        g = torch.cat([h.mean(dim=1), h.amax(dim=1)], dim=-1)
+        return self.out2(torch.relu(self.out1(g))).squeeze(-1)
+
+
+def listwise_loss(scores, labels, valid):
+    """Mean over scenes with both outcomes of ``-sum_{a successful} log softmax(s)_a / #success``.
+
+    ``scores``, ``labels`` (0/1), ``valid`` (bool): ``[G, L]`` padded per scene; a padded entry
+    has ``valid`` False. Returns a 0-d tensor (0 when no scene has both outcomes)."""
+    pos = labels.bool() & valid
+    informative = pos.any(dim=1) & (valid & ~pos).any(dim=1)
+    if not bool(informative.any()):
+        return scores.sum() * 0.0
+    s = scores.masked_fill(~valid, float("-inf"))[informative]
+    logp = torch.log_softmax(s, dim=1)
+    p = pos[informative]
+    per_scene = -(logp.masked_fill(~p, 0.0)).sum(dim=1) / p.sum(dim=1)
+    return per_scene.mean()
+
+
+def pairwise_loss(scores, labels, valid):
+    """Mean over scenes with both outcomes of the mean of ``softplus(-(s_a - s_b))`` over its
+    (successful a, failed b) pairs. Arguments as :func:`listwise_loss`."""
+    pos = labels.bool() & valid
+    neg = ~labels.bool() & valid
+    pairs = pos[:, :, None] & neg[:, None, :]
+    count = pairs.sum(dim=(1, 2))
+    informative = count > 0
+    if not bool(informative.any()):
+        return scores.sum() * 0.0
+    s = scores.masked_fill(~valid, 0.0)
+    loss = torch.nn.functional.softplus(-(s[:, :, None] - s[:, None, :])).masked_fill(~pairs, 0.0)
+    per_scene = loss.sum(dim=(1, 2))[informative] / count[informative]
+    return per_scene.mean()
+
+
+def _padded_groups(groups: np.ndarray) -> np.ndarray:
+    """``[G, Lmax]`` row indices per group (in order of first appearance of the sorted ids),
+    -1 padded."""
+    ids, inverse, counts = np.unique(groups, return_inverse=True, return_counts=True)
+    order = np.argsort(inverse, kind="stable")
+    out = np.full((len(ids), int(counts.max())), -1, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    for k, (st, c) in enumerate(zip(starts, counts)):
+        out[k, :c] = order[st:st + c]
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# the estimator
+# --------------------------------------------------------------------------------------------
+class SetNetworkRanker(ClassifierMixin, BaseEstimator):
+    """The set network trained to rank the candidates of a scene (module docstring).
+
+    ``fit(X, y, groups=None, X_val=None, y_val=None, groups_val=None)`` with ``X`` the flat set
+    features (:func:`set_feature_matrix`), ``y`` 0/1 success and ``groups`` the scene of each row
+    (None: every row its own scene, so only the pointwise term acts). ``decision_function`` is
+    the score (a logit), ``predict_proba`` its sigmoid. ``history_``: one record per epoch with the
+    mean training loss and, with a validation set, its loss and within-scene metrics."""
+
+    def __init__(self, hidden_units=32, loss="listwise", bce_weight=0.5, learning_rate=3e-3,
+                 weight_decay=0.0, epochs=30, batch_groups=64, torch_threads=1, random_state=0,
+                 edge_units=None, edge_layers=2):
+        self.hidden_units = hidden_units
+        self.edge_units = edge_units
+        self.edge_layers = edge_layers
+        self.loss = loss
+        self.bce_weight = bce_weight
+        self.learning_rate = learning_rate
+        self.weight_decay = weight_decay
+        self.epochs = epochs
+        self.batch_groups = batch_groups
+        self.torch_threads = torch_threads
+        self.random_state = random_state
+
+    kind = "set_net"
+
+    def _check_params(self):
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
+        for name in ("hidden_units", "epochs", "batch_groups", "torch_threads"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if self.edge_units is not None and int(self.edge_units) < 1:
+            raise ValueError(f"edge_units must be >= 1 or None, got {self.edge_units!r}")
+        if self.edge_layers not in (1, 2):
+            raise ValueError(f"edge_layers must be 1 or 2, got {self.edge_layers!r}")
+        if self.loss == "pointwise" and float(self.bce_weight) <= 0:
+            raise ValueError("loss 'pointwise' needs bce_weight > 0")
+        if isinstance(self.random_state, bool) or int(self.random_state) < 0:
+            raise ValueError(f"random_state must be a non-negative int, got {self.random_state!r}")
+
+    def _checked_rows(self, X):
+        """``(X, N)``: finite float64 rows of set features, of the fitted N if fitted."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or not np.all(np.isfinite(X)):
+            raise ValueError("X must be a finite [n, d] array of set features")
+        n = n_vehicles_of_width(X.shape[1])
+        if hasattr(self, "n_vehicles_") and n != self.n_vehicles_:
+            raise ValueError(f"X holds the features of N = {n}, the model was fitted on "
+                             f"N = {self.n_vehicles_}")
+        return X, n
+
+    def _tensors(self, X):
+        X, n = self._checked_rows(X)
+        vehicle, pair = _split(X, n)
+        return (torch.as_tensor(vehicle, dtype=torch.float32),
+                torch.as_tensor(pair, dtype=torch.float32), n)
+
+    def fit(self, X, y, groups=None, X_val=None, y_val=None, groups_val=None):
+        from safeinit.models.mlp import torch_determinism  # lazy: torch
+
+        self._check_params()
+        y = np.asarray(y)
+        if y.ndim != 1 or y.shape[0] != np.asarray(X).shape[0] or not np.all((y == 0) | (y == 1)):
+            raise ValueError("y must be [n] of 0/1 matching X")
+        groups = np.arange(len(y)) if groups is None else np.asarray(groups)
+        if groups.shape != y.shape:
+            raise ValueError("groups must be [n] matching y")
+        vehicle, pair, n = self._tensors(X)
+        self.n_vehicles_ = n
+        self.classes_ = np.array([0, 1])
+        self.n_features_in_ = int(np.asarray(X).shape[1])
+        padded = torch.as_tensor(_padded_groups(groups))
+        targets = torch.as_tensor(y, dtype=torch.float32)
+        with torch_determinism(int(self.torch_threads)):
+            generator = torch.Generator().manual_seed(int(self.random_state))
+            net = self._initial_network(vehicle, pair, generator)
+            optimizer = torch.optim.Adam(net.parameters(), lr=float(self.learning_rate),
+                                         weight_decay=float(self.weight_decay))
+            history = []
+            for epoch in range(1, int(self.epochs) + 1):
+                net.train()
+                order = torch.randperm(padded.shape[0], generator=generator)
+                total, batches = 0.0, 0
+                for start in range(0, len(order), int(self.batch_groups)):
+                    idx = padded[order[start:start + int(self.batch_groups)]]
+                    optimizer.zero_grad()
+                    loss = self._batch_loss(net, vehicle, pair, targets, idx)
+                    loss.backward()
+                    optimizer.step()
+                    total += loss.item()
+                    batches += 1
+                record = {"epoch": epoch, "train_loss": total / batches}
+                self.network_ = net.eval()
+                if X_val is not None:
+                    record.update(self._validation(X_val, y_val, groups_val))
+                history.append(record)
+        self.network_ = net.eval()
+        self.history_ = history
+        return self
+
+    def _initial_network(self, vehicle, pair, generator):
+        net = self._network()
+        n = vehicle.shape[1]
+        off = ~torch.eye(n, dtype=torch.bool)
+        pairs = pair[:, off]                               # [M, N(N-1), Fe]
+        with torch.no_grad():
+            for name, data in (("vehicle", vehicle.reshape(-1, _FV)), ("pair", pairs.reshape(-1, _FE))):
+                # numpy sums row after row (no thread splits the rows, unlike torch's reduction)
+                rows = data.numpy().astype(np.float64)
+                mean, std = rows.mean(axis=0), rows.std(axis=0)
+                getattr(net, f"{name}_mean").copy_(torch.from_numpy(mean).float())
+                getattr(net, f"{name}_std").copy_(torch.from_numpy(np.where(std > 0, std, 1.0)).float())
+        for layer in net.layers():
+            torch.nn.init.kaiming_uniform_(layer.weight, a=math.sqrt(5), generator=generator)
+            bound = 1.0 / math.sqrt(layer.in_features)
+            torch.nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
+        return net
+
+    def _batch_loss(self, net, vehicle, pair, targets, idx):
+        valid = idx >= 0
+        rows = idx[valid]
+        scores = net(vehicle[rows], pair[rows])
+        padded = torch.zeros(idx.shape, dtype=scores.dtype).masked_scatter(valid, scores)
+        labels = torch.zeros(idx.shape, dtype=scores.dtype).masked_scatter(valid, targets[rows])
+        loss = scores.sum() * 0.0
+        if self.loss == "listwise":
+            loss = loss + listwise_loss(padded, labels, valid)
+        elif self.loss == "pairwise":
+            loss = loss + pairwise_loss(padded, labels, valid)
+        if float(self.bce_weight) > 0:
+            loss = loss + float(self.bce_weight) * torch.nn.functional \
+                .binary_cross_entropy_with_logits(scores, targets[rows])
+        return loss
+
+    def _validation(self, X_val, y_val, groups_val) -> dict:
+        scores = self.decision_function(X_val)
+        y_val = np.asarray(y_val)
+        out = {}
+        if groups_val is not None:
+            padded = _padded_groups(np.asarray(groups_val))
+            if (padded >= 0).all():        # equal-size scenes: the within-scene metrics
+                m = within_scene_metrics(scores[padded], y_val[padded].astype(bool))
+                out.update(val_within_scene_auc=m["within_scene_auc"],
+                           val_top1_success=m["top1_success"])
+        p = 1.0 / (1.0 + np.exp(-scores))
+        p = np.clip(p, 1e-15, 1 - 1e-15)
+        out["val_loss"] = float(-np.mean(y_val * np.log(p) + (1 - y_val) * np.log1p(-p)))
+        return out
+
+    def _check_fitted(self):
+        if getattr(self, "network_", None) is None:
+            raise RuntimeError("SetNetworkRanker is not fitted: call fit first")
+
+    def decision_function(self, X) -> np.ndarray:
+        """Scores ``[n]`` (float64 of the float32 logits) of flat set-feature rows ``X``, by the
+        numba forward pass :func:`safeinit.models.set_scoring.row_scores` (torch only trains)."""
+        self._check_fitted()
+        X, n = self._checked_rows(X)
+        return row_scores(compile_set_network(self), X, n)
+
+    def scene_decision_function(self, states, goals, grid, params: SetFeatureParams,
+                                threads: int = 1) -> np.ndarray:
+        """Scores ``[M]`` of scenes ``states[M, N, 3]``, ``goals[M, N, 2]``, features and network
+        in one numba pass on ``threads`` threads (:func:`safeinit.models.set_scoring.scene_scores`):
+        the same bits as ``decision_function(set_feature_matrix(states, goals, grid, params))``."""
+        self._check_fitted()
+        n = np.shape(states)[-2] if np.ndim(states) == 3 else None
+        if n != self.n_vehicles_:
+            raise ValueError(f"scenes of N = {n} vehicles ([M, N, 3] expected), the model was "
+                             f"fitted on N = {self.n_vehicles_}")
+        return scene_scores(compile_set_network(self), states, goals, grid, params, threads)
+
+    def torch_decision_function(self, X) -> np.ndarray:
+        """The scores of torch's forward pass (the training graph; within ~1e-5 of
+        :meth:`decision_function`)."""
+        from safeinit.models.mlp import torch_determinism  # lazy: torch
+
+        self._check_fitted()
+        vehicle, pair, _ = self._tensors(X)
+        with torch_determinism(int(self.torch_threads)), torch.no_grad():
+            return self.network_(vehicle, pair).double().numpy()
+
+    def predict_proba(self, X) -> np.ndarray:
+        """``[n, 2]``: ``(1 - p, p)`` with ``p = sigmoid(score)``."""
+        return _probabilities(self.decision_function(X))
+
+    def predict(self, X) -> np.ndarray:
+        return (self.decision_function(X) > 0).astype(np.int64)
+
+    def params(self) -> dict:
+        """Hyper-parameters as plain values (what the file and MLflow record)."""
+        return {"kind": self.kind, "hidden_units": int(self.hidden_units), "loss": str(self.loss),
+                "bce_weight": float(self.bce_weight), "learning_rate": float(self.learning_rate),
+                "weight_decay": float(self.weight_decay), "epochs": int(self.epochs),
+                "batch_groups": int(self.batch_groups), "torch_threads": int(self.torch_threads),
+                "random_state": int(self.random_state),
+                "edge_units": None if self.edge_units is None else int(self.edge_units),
+                "edge_layers": int(self.edge_layers)}
+
+    def _network(self) -> SetScorer:
+        return SetScorer(int(self.hidden_units), self.edge_units, int(self.edge_layers))
+
+
+def _probabilities(scores) -> np.ndarray:
+    """``[n, 2]`` ``(1 - p, p)``, ``p = sigmoid(scores)``."""
+    p = 1.0 / (1.0 + np.exp(-np.asarray(scores, dtype=float)))
+    return np.stack([1.0 - p, p], axis=1)
+
+
+def success_probability(model: "SetNetworkRanker", states, goals, grid, params,
+                        threads: int = 1) -> np.ndarray:
+    """``p[M]``, the predicted success probability of scenes (the selector's score):
+    ``predict_proba(set_feature_matrix(...))[:, 1]`` without the feature matrix."""
+    scores = model.scene_decision_function(states, goals, grid, params, threads)
+    return _probabilities(scores)[:, 1]
+
+
+# --------------------------------------------------------------------------------------------
+# files
+# --------------------------------------------------------------------------------------------
+def _payload_checksum(payload: Mapping[str, Any]) -> str:
+    arrays = {name: t.detach().cpu().numpy() for name, t in payload["state_dict"].items()}
+    values = json.dumps({k: payload[k] for k in ("format", "config", "history")}, sort_keys=True)
+    return sha256_bytes(values.encode() + sha256_arrays(arrays).encode())
+
+
+def save_set_network(model: SetNetworkRanker, path) -> Path:
+    """Write a fitted :class:`SetNetworkRanker` to ``path`` (``.pt``) atomically; equal models
+    give equal bytes (saved through a buffer, so the archive name is fixed)."""
+    path = Path(path)
+    model._check_fitted()
+    if path.suffix != ".pt":
+        raise ModelFileError(path, "a set network is saved to a '.pt' file")
+    payload = {"format": SET_NETWORK_FORMAT,
+               "config": dict(model.params(), n_vehicles=int(model.n_vehicles_)),
+               "state_dict": {k: v.detach().clone() for k, v in model.network_.state_dict().items()},
+               "history": [dict(r) for r in model.history_]}
+    payload["checksum_sha256"] = _payload_checksum(payload)
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    with atomic_path(path) as tmp:
+        Path(tmp).write_bytes(buffer.getvalue())
+    return path
+
+
+def load_set_network(path) -> SetNetworkRanker:
+    """Read a file of :func:`save_set_network`; ``ModelFileError`` naming the file when it is
+    missing, unsafe, damaged, edited or inconsistent."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(path, "no such file")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # noqa: BLE001 - any failure to read is a bad file
+        raise ModelFileError(path, "is damaged or not a safeinit set-network file (it cannot be "
+                                   f"read as a safe torch file: {type(error).__name__})") from None
+    if not isinstance(payload, dict) or payload.get("format") != SET_NETWORK_FORMAT:
+        raise ModelFileError(path, f"is not a {SET_NETWORK_FORMAT} file")
+    try:
+        ok = payload.get("checksum_sha256") == _payload_checksum(payload)
+    except (KeyError, TypeError, ValueError, AttributeError) as error:
+        raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
+            from None
+    if not ok:
+        raise ModelFileError(path, "content does not match its checksum (damaged or edited)")
+    try:
+        config = dict(payload["config"])
+        n = int(config.pop("n_vehicles"))
+        config.pop("kind")
+        model = SetNetworkRanker(**config)
+        net = model._network()
+        net.load_state_dict(payload["state_dict"])
+        if not all(bool(torch.isfinite(t).all()) for t in net.state_dict().values()):
+            raise ValueError("weights hold NaN or infinite values")
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:
+        raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
+            from None
+    model.network_ = net.eval()
+    model.n_vehicles_ = n
+    model.classes_ = np.array([0, 1])
+    model.n_features_in_ = n * _FV + n * n * _FE
+    model.history_ = [dict(r) for r in payload.get("history", [])]
+    return model

@@ -1,0 +1,514 @@
+"""The set network's online phase in numba: its pair features and its forward pass, fused.
+
+``docs/method.md`` ("Set network", "Online cost"). :mod:`safeinit.models.set_network` trains the
+network in torch; this module scores candidates with the trained weights without torch, for
+two reasons:
+
+- **speed**: a cell of 200 runs x 10 candidates at N = 6 is 2000 scenes, 60000 ordered pairs;
+  torch's small-matrix kernels (pinned to the portable ones, :mod:`safeinit.core.portable`) spent
+  about 70 ms on it. Here every layer is a loop whose innermost index runs over the pairs (or
+  vehicles, or scenes) of a chunk of scenes, stored feature-major, so it vectorises across
+  pairs without reordering any sum;
+- **the same bits everywhere**: every dot product is summed in a fixed order (input feature by
+  input feature, in float32 as the network was trained) and numba compiles without fast-math, so
+  no compiler or CPU reorders it, and no BLAS is involved.
+
+:func:`features_into` fills the blocks of :func:`safeinit.models.set_network.set_features` (one
+numba pass per scene, the same float operations as the numpy reference
+``set_network.set_features_numpy``); :func:`compile_set_network` turns a fitted
+:class:`~safeinit.models.set_network.SetNetworkRanker` into a :data:`CompiledSetNetwork` record;
+:func:`scene_scores` scores scenes from their states and goals (features and network fused, no
+feature matrix in memory), :func:`row_scores` the rows of a flat feature matrix ``X``; both give
+the same bits for the same scenes, within ~1e-5 of the torch forward pass (float32 rounding in
+another order).
+
+Chunk layout (``S`` scenes, ``N`` vehicles, ``Q = N - 1`` partners): vehicle ``i`` of scene
+``s`` is column ``v = i S + s``, its pair with its ``q``-th partner (``j = q`` if ``q < i``,
+else ``q + 1``) is column ``q (N S) + v``; so the mean and maximum over partners, and then over
+vehicles, are sums of contiguous slabs.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from safeinit.features.interaction import _approach
+from safeinit.reach.value_grid import interpolate_value
+
+CHUNK_SCENES = 64  # scenes per chunk: a chunk's work arrays stay in the CPU's L2 cache
+
+CompiledSetNetwork = namedtuple("CompiledSetNetwork", [
+    "vehicle_mean", "vehicle_std", "pair_mean", "pair_std",          # float32 [Fv], [Fe]
+    "edge1_w", "edge1_b", "edge2_w", "edge2_b",                      # float32 [out, in], [out]
+    "node1_w", "node1_b", "node2_w", "node2_b",
+    "out1_w", "out1_b", "out2_w", "out2_b"])
+CompiledSetNetwork.__doc__ = """A fitted set network for :func:`scene_scores` / :func:`row_scores`:
+the standardisation statistics and the weights of every linear layer (float32, torch's
+``[out, in]`` layout). One edge layer: ``edge2_w`` is ``[0, 0]``."""
+
+SetFeatureRecord = namedtuple("SetFeatureRecord", ["speed", "value_clip", "heading_horizon"])
+SetFeatureRecord.__doc__ = """The pair-feature parameters as one numba record: speed v (m/s),
+value_clip (m), heading_horizon (s)."""
+
+
+def check_scenes(states, goals):
+    """``(states, goals)`` as contiguous float64 ``[M, N, 3]``, ``[M, N, 2]``; ``ValueError``
+    for other shapes, N < 2 or NaN (a NaN position would read as V = +inf, no conflict)."""
+    s = np.ascontiguousarray(states, dtype=float)
+    g = np.ascontiguousarray(goals, dtype=float)
+    if s.ndim != 3 or s.shape[-1] != 3 or g.shape != s.shape[:-1] + (2,):
+        raise ValueError(f"states must be [M, N, 3] and goals [M, N, 2], got {s.shape}, {g.shape}")
+    if s.shape[1] < 2:
+        raise ValueError(f"the set network needs N >= 2 vehicles, got {s.shape[1]}")
+    if np.isnan(s).any() or np.isnan(g).any():
+        raise ValueError("states or goals hold NaN: a NaN position would read as V = +inf "
+                         "(no conflict)")
+    return s, g
+
+
+
+def compile_set_network(model) -> CompiledSetNetwork:
+    """The record of a fitted :class:`~safeinit.models.set_network.SetNetworkRanker`."""
+    net = model.network_
+    sd = {k: v.detach().cpu().numpy() for k, v in net.state_dict().items()}
+    f32 = lambda name: np.ascontiguousarray(sd[name], dtype=np.float32)  # noqa: E731
+    two = net.edge_layers == 2
+    return CompiledSetNetwork(
+        f32("vehicle_mean"), f32("vehicle_std"), f32("pair_mean"), f32("pair_std"),
+        f32("edge1.weight"), f32("edge1.bias"),
+        f32("edge2.weight") if two else np.zeros((0, 0), np.float32),
+        f32("edge2.bias") if two else np.zeros(0, np.float32),
+        f32("node1.weight"), f32("node1.bias"), f32("node2.weight"), f32("node2.bias"),
+        f32("out1.weight"), f32("out1.bias"), f32("out2.weight"), f32("out2.bias"))
+
+
+def _grid_record(grid):
+    """``(values, axes_spec)`` of a ``ValueGrid`` for :func:`_scene_pairs`."""
+    return np.ascontiguousarray(grid.values, dtype=np.float64), grid.axes_spec
+
+
+def feature_record(params) -> SetFeatureRecord:
+    """The :data:`SetFeatureRecord` of :class:`~safeinit.models.set_network.SetFeatureParams`."""
+    return SetFeatureRecord(float(params.speed), float(params.value_clip),
+                            float(params.heading_horizon))
+
+
+# --------------------------------------------------------------------------------------------
+# pair features (the numpy reference is safeinit.models.set_network.set_features_numpy)
+# --------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _scene_pairs(s, g, trig, k, grid, record, motion, out):
+    """Fill ``out[N, N, Fe]`` with the pair features of scene ``k`` of ``s[M, N, 3]``,
+    ``g[M, N, 2]``; ``trig`` is ``(cos th, sin th)`` ``[M, N]`` (from numpy), ``grid`` the value
+    grid's ``(values, axes_spec)``; ``motion[N, 5]`` is scratch for every vehicle's nominal
+    motions (goal-path velocity, arrival time, heading-path velocity). ``out[i, i]`` is zero."""
+    cos_th, sin_th = trig
+    values, axes_spec = grid
+    v, value_clip, heading_horizon = record
+    n = s.shape[1]
+    for i in range(n):  # goal-directed velocity (m/s) and arrival time (s)
+        tx = g[k, i, 0] - s[k, i, 0]
+        ty = g[k, i, 1] - s[k, i, 1]
+        goal_range = np.sqrt(tx * tx + ty * ty)
+        d = max(goal_range, 1e-12)
+        motion[i, 0] = v * tx / d
+        motion[i, 1] = v * ty / d
+        motion[i, 2] = goal_range / v
+        motion[i, 3] = v * cos_th[k, i]
+        motion[i, 4] = v * sin_th[k, i]
+    for i in range(n):
+        for f in range(out.shape[2]):
+            out[i, i, f] = 0.0
+        c = cos_th[k, i]
+        sn = sin_th[k, i]
+        for j in range(n):
+            if j == i:
+                continue
+            dx = s[k, j, 0] - s[k, i, 0]
+            dy = s[k, j, 1] - s[k, i, 1]
+            rx = c * dx + sn * dy
+            ry = -sn * dx + c * dy
+            # the relative heading th_j - th_i: the value grid is periodic in it, and its cos/sin
+            # come from the angle-difference identities (no trigonometric call per pair)
+            val = interpolate_value(values, axes_spec, rx, ry, s[k, j, 2] - s[k, i, 2])
+            if not np.isfinite(val):
+                val = value_clip
+            out[i, j, 0] = min(val, value_clip)
+            out[j, i, 1] = out[i, j, 0]
+            out[i, j, 2] = rx
+            out[i, j, 3] = ry
+            out[i, j, 4] = cos_th[k, j] * c + sin_th[k, j] * sn
+            out[i, j, 5] = sin_th[k, j] * c - cos_th[k, j] * sn
+            out[i, j, 6] = np.sqrt(dx * dx + dy * dy)
+            gx = g[k, j, 0] - s[k, i, 0]
+            gy = g[k, j, 1] - s[k, i, 1]
+            out[i, j, 7] = c * gx + sn * gy
+            out[i, j, 8] = -sn * gx + c * gy
+            if j < i:  # the closest approaches are symmetric: computed once per pair
+                for f in range(9, 13):
+                    out[i, j, f] = out[j, i, f]
+                continue
+            p_i, p_j = (s[k, i, 0], s[k, i, 1]), (s[k, j, 0], s[k, j, 1])
+            gd, gt = _approach(p_i, (motion[i, 0], motion[i, 1]), p_j, (motion[j, 0], motion[j, 1]),
+                               min(motion[i, 2], motion[j, 2]))
+            hd, ht = _approach(p_i, (motion[i, 3], motion[i, 4]), p_j, (motion[j, 3], motion[j, 4]),
+                               heading_horizon)
+            out[i, j, 9] = gd
+            out[i, j, 10] = gt
+            out[i, j, 11] = hd
+            out[i, j, 12] = ht
+
+
+@njit(cache=True)
+def _scene_vehicles(s, g, trig, k, out):
+    """Fill ``out[N, Fv]`` with the vehicle features of scene ``k``: goal range (m), cos/sin of
+    the angle from the heading to the goal's direction, centre range (m), the same for the
+    direction to the centre (dot and cross products over the range, no ``arctan2``)."""
+    cos_th, sin_th = trig
+    for i in range(s.shape[1]):
+        c = cos_th[k, i]
+        sn = sin_th[k, i]
+        tx = g[k, i, 0] - s[k, i, 0]
+        ty = g[k, i, 1] - s[k, i, 1]
+        goal_range = np.sqrt(tx * tx + ty * ty)
+        d = max(goal_range, 1e-12)
+        cx = -s[k, i, 0]
+        cy = -s[k, i, 1]
+        centre_range = np.sqrt(cx * cx + cy * cy)
+        e = max(centre_range, 1e-12)
+        out[i, 0] = goal_range
+        out[i, 1] = (tx * c + ty * sn) / d
+        out[i, 2] = (ty * c - tx * sn) / d
+        out[i, 3] = centre_range
+        out[i, 4] = (cx * c + cy * sn) / e
+        out[i, 5] = (cy * c - cx * sn) / e
+
+
+@njit(cache=True)
+def _features_kernel(s, g, trig, grid, record, vehicle, pair):
+    """``vehicle[M, N, Fv]``, ``pair[M, N, N, Fe]``: the features of every scene."""
+    motion = np.empty((s.shape[1], 5))
+    for k in range(s.shape[0]):
+        _scene_vehicles(s, g, trig, k, vehicle[k])
+        _scene_pairs(s, g, trig, k, grid, record, motion, pair[k])
+
+
+def features_into(states, goals, grid, params, vehicle, pair) -> None:
+    """Fill ``vehicle[M, N, Fv]`` and ``pair[M, N, N, Fe]`` (float64) with the features of
+    checked scenes ``states[M, N, 3]``, ``goals[M, N, 2]`` (contiguous float64)."""
+    _features_kernel(states, goals, _trig(states), _grid_record(grid), feature_record(params),
+                     vehicle, pair)
+
+
+def _trig(states):
+    """``(cos th, sin th)`` ``[M, N]`` in numpy (the numpy reference's bits)."""
+    return np.cos(states[..., 2]), np.sin(states[..., 2])
+
+
+# --------------------------------------------------------------------------------------------
+# the network on a chunk (feature-major columns)
+# --------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _accumulate(w, b, x, y, cols, relu):
+    """``y[o, :cols] = (b[o] or y[o, :cols]) + sum_f w[o, f] x[f, :cols]`` in float32, then
+    ``max(., 0)`` if ``relu``: the bias (when ``b`` has entries; else what ``y`` holds) and then
+    the inputs added one by one in the order ``f = 0, 1, ...`` for every output, whatever the
+    blocking. Blocks of four outputs x four inputs share their loads (register blocking); the
+    ReLU is applied in the last pass."""
+    n_out, n_in = w.shape
+    zero = np.float32(0.0)
+    o = 0
+    while o + 4 <= n_out:
+        r0, r1, r2, r3 = y[o], y[o + 1], y[o + 2], y[o + 3]
+        if b.shape[0] > 0:
+            e0, e1, e2, e3 = b[o], b[o + 1], b[o + 2], b[o + 3]
+            for c in range(cols):
+                r0[c] = e0
+                r1[c] = e1
+                r2[c] = e2
+                r3[c] = e3
+        f = 0
+        while f + 4 <= n_in:
+            a0, a1, a2, a3 = w[o, f], w[o, f + 1], w[o, f + 2], w[o, f + 3]
+            b0, b1, b2, b3 = w[o + 1, f], w[o + 1, f + 1], w[o + 1, f + 2], w[o + 1, f + 3]
+            c0, c1, c2, c3 = w[o + 2, f], w[o + 2, f + 1], w[o + 2, f + 2], w[o + 2, f + 3]
+            d0, d1, d2, d3 = w[o + 3, f], w[o + 3, f + 1], w[o + 3, f + 2], w[o + 3, f + 3]
+            x0, x1, x2, x3 = x[f], x[f + 1], x[f + 2], x[f + 3]
+            if relu and f + 4 == n_in:  # the last pass: ReLU on the way out
+                for c in range(cols):
+                    v0, v1, v2, v3 = x0[c], x1[c], x2[c], x3[c]
+                    t0 = r0[c] + a0 * v0 + a1 * v1 + a2 * v2 + a3 * v3
+                    t1 = r1[c] + b0 * v0 + b1 * v1 + b2 * v2 + b3 * v3
+                    t2 = r2[c] + c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3
+                    t3 = r3[c] + d0 * v0 + d1 * v1 + d2 * v2 + d3 * v3
+                    r0[c] = zero if t0 < zero else t0
+                    r1[c] = zero if t1 < zero else t1
+                    r2[c] = zero if t2 < zero else t2
+                    r3[c] = zero if t3 < zero else t3
+            else:
+                for c in range(cols):
+                    v0, v1, v2, v3 = x0[c], x1[c], x2[c], x3[c]
+                    r0[c] = r0[c] + a0 * v0 + a1 * v1 + a2 * v2 + a3 * v3
+                    r1[c] = r1[c] + b0 * v0 + b1 * v1 + b2 * v2 + b3 * v3
+                    r2[c] = r2[c] + c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3
+                    r3[c] = r3[c] + d0 * v0 + d1 * v1 + d2 * v2 + d3 * v3
+            f += 4
+        while f < n_in:  # the last inputs, one at a time
+            a, b_, c_, d = w[o, f], w[o + 1, f], w[o + 2, f], w[o + 3, f]
+            xf = x[f]
+            for c in range(cols):
+                v = xf[c]
+                r0[c] += a * v
+                r1[c] += b_ * v
+                r2[c] += c_ * v
+                r3[c] += d * v
+            f += 1
+        if relu and n_in % 4 != 0:
+            for c in range(cols):
+                r0[c] = zero if r0[c] < zero else r0[c]
+                r1[c] = zero if r1[c] < zero else r1[c]
+                r2[c] = zero if r2[c] < zero else r2[c]
+                r3[c] = zero if r3[c] < zero else r3[c]
+        o += 4
+    while o < n_out:
+        row = y[o]
+        if b.shape[0] > 0:
+            for c in range(cols):
+                row[c] = b[o]
+        for f in range(n_in):
+            wf = w[o, f]
+            xf = x[f]
+            for c in range(cols):
+                row[c] += wf * xf[c]
+        if relu:
+            for c in range(cols):
+                row[c] = zero if row[c] < zero else row[c]
+        o += 1
+
+
+@njit(cache=True)
+def _dense(w, b, x, y, cols):
+    """``y[:, :cols] = relu(w @ x[:, :cols] + b)`` (float32; :func:`_accumulate`'s order)."""
+    _accumulate(w, b, x, y, cols, True)
+
+
+@njit(cache=True)
+def _pool(x, y, offset, parts, cols):
+    """Mean and maximum of ``parts`` slabs: ``y[offset + o, c]`` the mean and
+    ``y[offset + F + o, c]`` the maximum over ``q`` of ``x[o, q cols + c]`` (``F`` rows of x)."""
+    rows = x.shape[0]
+    denominator = np.float32(parts)
+    for o in range(rows):
+        total = y[offset + o]
+        top = y[offset + rows + o]
+        src = x[o]
+        for c in range(cols):
+            total[c] = src[c]
+            top[c] = src[c]
+        for q in range(1, parts):
+            base = q * cols
+            for c in range(cols):
+                value = src[base + c]
+                total[c] += value
+                if value > top[c]:
+                    top[c] = value
+        for c in range(cols):
+            total[c] = total[c] / denominator
+
+
+@njit(cache=True)
+def _network_chunk(net, work, n, scenes, out, start):
+    """Scores of the chunk in ``work`` (``work[0]`` the pair features, ``work[1]`` the
+    vehicles', placed by :func:`_place_scene`; standardised here) into ``out[start:start + scenes]``: edge MLP, pooling over partners,
+    vehicle MLP, pooling over vehicles, readout.
+
+    The first edge layer acts on ``[e_ij, v_i, v_j]``; its vehicle parts are computed once per
+    vehicle (``a_i = W_own v_i + b``, ``b_j = W_other v_j``) and added to ``W_pair e_ij``."""
+    pair_in, vehicle_in, own, other, hidden, edges, node_hidden, node_out, pooled, readout, \
+        node_in = work
+    fe = pair_in.shape[0]
+    fv = vehicle_in.shape[0]
+    vehicles = n * scenes
+    pairs = (n - 1) * vehicles
+    _standardise(pair_in, net.pair_mean, net.pair_std, pairs)
+    _standardise(vehicle_in, net.vehicle_mean, net.vehicle_std, vehicles)
+    w1 = net.edge1_w
+    none = net.edge1_b[:0]  # no bias: accumulate onto what the rows hold
+    for o in range(w1.shape[0]):
+        for c in range(vehicles):
+            other[o, c] = 0.0
+    _accumulate(w1[:, fe:fe + fv], net.edge1_b, vehicle_in, own, vehicles, False)
+    _accumulate(w1[:, fe + fv:], none, vehicle_in, other, vehicles, False)
+    # a_i + b_j of every pair column, then the pair part added input by input
+    for o in range(w1.shape[0]):
+        row = hidden[o]
+        a = own[o]
+        b = other[o]
+        for q in range(n - 1):
+            for i in range(n):
+                j = q if q < i else q + 1
+                base = q * vehicles + i * scenes
+                ia = i * scenes
+                jb = j * scenes
+                for c in range(scenes):
+                    row[base + c] = a[ia + c] + b[jb + c]
+    _accumulate(w1[:, :fe], none, pair_in, hidden, pairs, True)
+    message = hidden
+    if net.edge2_w.shape[0] > 0:
+        _dense(net.edge2_w, net.edge2_b, hidden, edges, pairs)
+        message = edges
+    # node inputs [v_i, mean_j m_ij, max_j m_ij]: the vehicle rows, then the pooled messages
+    for f in range(fv):
+        for c in range(vehicles):
+            node_in[f, c] = vehicle_in[f, c]
+    _pool(message, node_in, fv, n - 1, vehicles)
+    _dense(net.node1_w, net.node1_b, node_in, node_hidden, vehicles)
+    _dense(net.node2_w, net.node2_b, node_hidden, node_out, vehicles)
+    _pool(node_out, pooled, 0, n, scenes)
+    _dense(net.out1_w, net.out1_b, pooled, readout, scenes)
+    w = net.out2_w
+    for c in range(scenes):
+        score = net.out2_b[0]
+        for f in range(w.shape[1]):
+            score += w[0, f] * readout[f, c]
+        out[start + c] = score
+
+
+@njit(cache=True)
+def _work(net, n, scenes):
+    """The work arrays of a chunk of ``scenes`` scenes of ``n`` vehicles (feature-major,
+    float32): pair inputs, vehicle inputs, the first edge layer's vehicle parts (own, other),
+    the edge layers, the vehicle MLP, the pooled vehicles, the readout's hidden layer and the
+    node inputs."""
+    fv = net.vehicle_mean.shape[0]
+    fe = net.pair_mean.shape[0]
+    vehicles = n * scenes
+    pairs = (n - 1) * vehicles
+    f4 = np.float32
+    h1 = net.edge1_w.shape[0]
+    message_units = (net.node1_w.shape[1] - fv) // 2
+    pad = 24  # spare columns: rows that are not a multiple of 4 KiB apart (no cache aliasing)
+    return (np.empty((fe, pairs + pad), f4), np.empty((fv, vehicles + pad), f4),
+            np.empty((h1, vehicles + pad), f4), np.empty((h1, vehicles + pad), f4),
+            np.empty((h1, pairs + pad), f4),
+            np.empty((max(net.edge2_w.shape[0], 1), pairs + pad), f4),
+            np.empty((net.node1_w.shape[0], vehicles + pad), f4),
+            np.empty((net.node2_w.shape[0], vehicles + pad), f4),
+            np.empty((net.out1_w.shape[1], scenes + pad), f4),
+            np.empty((net.out1_w.shape[0], scenes + pad), f4),
+            np.empty((fv + 2 * message_units, vehicles + pad), f4))
+
+
+@njit(cache=True)
+def _place_scene(vehicle, pair, work, column, scenes):
+    """Write one scene (``vehicle[N, Fv]``, ``pair[N, N, Fe]``, float64) into the chunk's input
+    columns (as float32) as scene ``column`` of ``scenes``."""
+    pair_in, vehicle_in = work[0], work[1]
+    n, fv = vehicle.shape
+    fe = pair.shape[2]
+    vehicles = n * scenes
+    for i in range(n):
+        for f in range(fv):
+            vehicle_in[f, i * scenes + column] = np.float32(vehicle[i, f])
+        for q in range(n - 1):
+            j = q if q < i else q + 1
+            c = q * vehicles + i * scenes + column
+            for f in range(fe):
+                pair_in[f, c] = np.float32(pair[i, j, f])
+
+
+@njit(cache=True)
+def _standardise(x, mean, std, cols):
+    """``x[f, :cols] = (x[f, :cols] - mean[f]) / std[f]`` in float32, as the torch network
+    standardises its inputs."""
+    for f in range(x.shape[0]):
+        row = x[f]
+        m = mean[f]
+        sd = std[f]
+        for c in range(cols):
+            row[c] = (row[c] - m) / sd
+
+
+@njit(cache=True, nogil=True)
+def _scene_scores_kernel(s, g, trig, grid, record, net, out):
+    """``out[M]``: the scores of scenes ``s``, ``g`` from the features of
+    :func:`_scene_vehicles` and :func:`_scene_pairs`, chunk by chunk. Every column of a chunk
+    is computed on its own, so a scene's bits do not depend on its chunk."""
+    m, n = s.shape[0], s.shape[1]
+    vehicle = np.empty((n, net.vehicle_mean.shape[0]))
+    pair = np.empty((n, n, net.pair_mean.shape[0]))
+    motion = np.empty((n, 5))
+    work = _work(net, n, min(CHUNK_SCENES, m))  # sized for a full chunk, reused by every chunk
+    for start in range(0, m, CHUNK_SCENES):
+        scenes = min(CHUNK_SCENES, m - start)
+        for column in range(scenes):
+            _scene_vehicles(s, g, trig, start + column, vehicle)
+            _scene_pairs(s, g, trig, start + column, grid, record, motion, pair)
+            _place_scene(vehicle, pair, work, column, scenes)
+        _network_chunk(net, work, n, scenes, out, start)
+
+
+@njit(cache=True, nogil=True)
+def _row_scores_kernel(X, n, net, out):
+    """``out[M]``: the scores of the flat feature rows ``X[M, N Fv + N^2 Fe]``."""
+    m = X.shape[0]
+    fv = net.vehicle_mean.shape[0]
+    fe = net.pair_mean.shape[0]
+    vehicle = np.empty((n, fv))
+    pair = np.empty((n, n, fe))
+    work = _work(net, n, min(CHUNK_SCENES, m))
+    for start in range(0, m, CHUNK_SCENES):
+        scenes = min(CHUNK_SCENES, m - start)
+        for column in range(scenes):
+            row = X[start + column]
+            for i in range(n):
+                for f in range(fv):
+                    vehicle[i, f] = row[i * fv + f]
+                for j in range(n):
+                    for f in range(fe):
+                        pair[i, j, f] = row[n * fv + (i * n + j) * fe + f]
+            _place_scene(vehicle, pair, work, column, scenes)
+        _network_chunk(net, work, n, scenes, out, start)
+
+
+def _in_parts(kernel, m: int, threads: int, part_args) -> None:
+    """Run ``kernel(*part_args(a, b))`` on ``threads`` contiguous parts ``[a, b)`` of ``m``
+    scenes, in threads (the kernels release the GIL); one part runs inline."""
+    threads = max(1, min(int(threads), -(-m // CHUNK_SCENES)))
+    bounds = np.linspace(0, m, threads + 1).astype(int)
+    parts = [part_args(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+    if threads == 1:
+        kernel(*parts[0])
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for future in [pool.submit(kernel, *args) for args in parts]:
+            future.result()
+
+
+def row_scores(compiled: CompiledSetNetwork, X, n: int, threads: int = 1) -> np.ndarray:
+    """Scores (float64 of the float32 logits) ``[M]`` of flat set-feature rows ``X``, on
+    ``threads`` threads (the same bits for any number)."""
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    out = np.empty(X.shape[0], dtype=np.float32)
+    _in_parts(_row_scores_kernel, X.shape[0], threads,
+              lambda a, b: (X[a:b], int(n), compiled, out[a:b]))
+    return out.astype(np.float64)
+
+
+def scene_scores(compiled: CompiledSetNetwork, states, goals, grid, params,
+                 threads: int = 1) -> np.ndarray:
+    """Scores ``[M]`` of scenes ``states[M, N, 3]``, ``goals[M, N, 2]``: the same bits as
+    :func:`row_scores` of their :func:`safeinit.models.set_network.set_feature_matrix`."""
+    s, g = check_scenes(states, goals)
+    trig = _trig(s)
+    out = np.empty(s.shape[0], dtype=np.float32)
+    grid_record, record = _grid_record(grid), feature_record(params)
+    _in_parts(_scene_scores_kernel, s.shape[0], threads,
+              lambda a, b: (s[a:b], g[a:b], (trig[0][a:b], trig[1][a:b]), grid_record, record,
+                            compiled, out[a:b]))
+    return out.astype(np.float64)

@@ -1,0 +1,4 @@
+"""Figures and report tables (``figures``, ``showcase``, ``tables``).
+
+Imports: ``core`` ... ``studies``.
+"""

@@ -1,0 +1,102 @@
+"""The paper-layout table of one setting as a small HTML page for `snakemake --report`.
+
+Each entry is ours beside the paper's (``ours / paper``) where the paper has that cell (its
+Tables I and II: N = 4, 5, 6), ours alone elsewhere; ``-`` where N_fixed >= N. The page is built
+from the ``*_paper_layout.csv`` table as written (its strings, nothing recomputed), so the report
+shows exactly the committed numbers.
+"""
+
+import html
+import re
+
+import pandas as pd
+
+from safeinit.core.io import write_text_atomic
+from safeinit.evaluation.paper_tables import load_paper_tables
+
+# N_col_per_run (violations per run) is compared with the paper's printed N_col, which is that unit
+COLUMN = re.compile(r"^N_fixed=(\d+) (p_s|N_col_per_run|N_col)$")
+PAPER_METRIC = {"p_s": "p_s", "N_col_per_run": "N_col", "N_col": "N_col"}
+STRATEGY = {"Learned": "learned", "Random": "random"}
+
+
+def paper_value(paper_df, setting, n, n_fixed, strategy, metric):
+    """The paper's entry (as printed, ``%g``) or ``None`` where the paper has no such cell."""
+    hit = paper_df[(paper_df["setting"] == setting) & (paper_df["n_vehicles"] == n)
+                   & (paper_df["n_fixed"] == n_fixed) & (paper_df["strategy"] == strategy)]
+    return None if hit.empty else f"{float(hit.iloc[0][metric]):g}"
+
+
+def side_by_side(layout, paper_df, setting):
+    """``layout`` (strings, a paper-layout table) with every ``N_fixed=f`` entry written
+    ``ours / paper`` where the paper has it; other columns unchanged."""
+    out = layout.astype(str).copy()
+    for col in layout.columns:
+        match = COLUMN.match(col)
+        if not match:
+            continue
+        n_fixed, metric = int(match.group(1)), PAPER_METRIC[match.group(2)]
+        for i, row in layout.iterrows():
+            ours = str(row[col])
+            strategy = STRATEGY.get(str(row["strategy"]))
+            paper = (paper_value(paper_df, setting, int(row["N"]), n_fixed, strategy, metric)
+                     if strategy and ours != "-" else None)
+            out.at[i, col] = ours if paper is None else f"{ours} / {paper}"
+    return out
+
+
+def paper_layout_html(layout, paper_df, setting, title, path):
+    """Write the side-by-side table (:func:`side_by_side`) as a standalone HTML page."""
+    table = side_by_side(layout, paper_df, setting)
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in table.columns)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in row) + "</tr>"
+                   for row in table.itertuples(index=False))
+    page = f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>
+body {{ font-family: sans-serif; font-size: 13px; }}
+table {{ border-collapse: collapse; }}
+th, td {{ border: 1px solid #bbb; padding: 3px 6px; text-align: right; white-space: nowrap; }}
+th {{ background: #eee; }}
+</style></head><body>
+<h3>{html.escape(title)}</h3>
+<p>Each entry: ours / the paper's (where the paper has the cell). p_s in %; N_col_per_run =
+violations per run, the unit of the paper's printed N_col; - where N_fixed &ge; N.</p>
+<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>
+</body></html>
+"""
+    write_text_atomic(path, page)
+
+
+def read_layout(path):
+    """A paper-layout CSV as strings (``-`` and numbers exactly as written)."""
+    return pd.read_csv(path, dtype=str, keep_default_na=False)
+
+
+def paper_layout_markdown(layout, paper_df, setting):
+    """The side-by-side table (:func:`side_by_side`) as a Markdown table, for the README."""
+    table = side_by_side(layout, paper_df, setting)
+    lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
+    lines += ["| " + " | ".join(row) + " |" for row in table.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    """``python -m safeinit.report.tables TABLES_DIR SETTING...``: print each setting's
+    paper-layout table beside the paper's as Markdown (the README's result tables)."""
+    import argparse
+    from pathlib import Path
+
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("tables_dir")
+    parser.add_argument("settings", nargs="+")
+    args = parser.parse_args(argv)
+    paper = load_paper_tables()
+    for setting in args.settings:
+        layout = read_layout(Path(args.tables_dir) / f"{setting}_paper_layout.csv")
+        print(paper_layout_markdown(layout, paper, setting))
+
+
+if __name__ == "__main__":
+    main()

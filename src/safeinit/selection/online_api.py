@@ -1,0 +1,239 @@
+"""The online phase as a call: a new scene in, the chosen start set out, in milliseconds.
+
+``docs/method.md`` ("Selectors"); the command is :mod:`safeinit.cli.choose`. A scene is the proposed
+starts ``starts[N, 3]`` (``qx, qy, th``; m, rad), the goals ``goals[N, 2]`` (m) and which
+vehicles are fixed (``fixed[N]``, bool: a fixed vehicle keeps its proposed start). Like the
+evaluation protocol, :func:`choose_starts` draws ``L`` candidate start sets, every movable
+vehicle uniformly in the box ``+-box_xy`` (m), ``+-box_heading`` (rad) about its proposed start
+(the ``jittered`` / ``box_jitter`` reading: a new scene has no slots) with the generator of
+``numpy.random.SeedSequence(seed)``, scores them with a selector and returns the best one (ties to
+the lowest index) with every candidate's score.
+
+A selector comes from the MLflow registry by name and alias or version
+(:func:`load_registered_selector`: the model file through
+:func:`safeinit.tracking.load_registered_model`, no pickle; its feature map from the training
+run's report artifact ``metrics/<name>.json``) or from a model file and its report
+(:func:`load_file_selector`). Selectors on the interaction features need the setting's value grid.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from safeinit import tracking
+from safeinit.core.io import read_json
+from safeinit.features.paper_map import DEFAULT_REFERENCE
+from safeinit.models import load_model
+from safeinit.reach.value_grid import load_value_grid
+from safeinit.selection.selectors import FeatureModelSelector
+from safeinit.sim.scenarios import draw_in_box
+
+DEFAULT_CANDIDATES = 10
+
+
+class SceneError(ValueError):
+    """The scene does not fit the call: wrong shapes, NaN, or another N than the selector's."""
+
+
+class SelectorNotFound(LookupError):
+    """No registered model of that name, alias or version (the message says which)."""
+
+
+@dataclass
+class LoadedSelector:
+    """A fitted selector with where it came from: ``source`` (``models:/name/version`` or a file
+    path), ``n_vehicles`` (None if unknown) and the time it took to load (ms)."""
+
+    selector: Any
+    source: str
+    n_vehicles: int | None
+    load_ms: float
+    name: str | None = None
+    version: int | None = None
+
+
+@dataclass
+class Choice:
+    """What :func:`choose_starts` returns. ``chosen_starts[N, 3]`` is ``candidates[chosen]``;
+    ``scores[L]`` the selector's scores (predicted success probability); ``online_ms`` the wall
+    time of drawing, scoring and choosing (ms)."""
+
+    chosen: int
+    chosen_starts: np.ndarray
+    scores: np.ndarray
+    candidates: np.ndarray
+    online_ms: float
+
+    def to_dict(self) -> dict:
+        return {"chosen": int(self.chosen), "chosen_starts": self.chosen_starts.tolist(),
+                "scores": [float(s) for s in self.scores],
+                "candidates": self.candidates.tolist(), "online_ms": float(self.online_ms)}
+
+
+def check_scene(starts, goals, fixed, n_vehicles: int | None = None):
+    """``(starts[N, 3], goals[N, 2], fixed[N] bool)`` as arrays, or :class:`SceneError`."""
+    try:
+        starts = np.asarray(starts, dtype=float)
+        goals = np.asarray(goals, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise SceneError(f"starts and goals must be numbers: {error}") from error
+    if starts.ndim != 2 or starts.shape[1] != 3:
+        raise SceneError(f"starts must have shape [N, 3] (qx, qy, th), got {starts.shape}")
+    n = starts.shape[0]
+    if goals.shape != (n, 2):
+        raise SceneError(f"goals must have shape [{n}, 2] (one per start), got {goals.shape}")
+    fixed = np.zeros(n, dtype=bool) if fixed is None else np.asarray(fixed)
+    if fixed.shape != (n,) or not (fixed.dtype == bool or np.isin(fixed, (0, 1)).all()):
+        raise SceneError(f"fixed must be {n} booleans (one per vehicle), got {fixed.tolist()}")
+    if not (np.isfinite(starts).all() and np.isfinite(goals).all()):
+        raise SceneError("starts and goals must be finite (no NaN or infinity)")
+    if n_vehicles is not None and n != n_vehicles:
+        raise SceneError(f"the scene has N = {n} vehicles, the selector was trained for "
+                         f"N = {n_vehicles}")
+    return starts, goals, fixed.astype(bool)
+
+
+def draw_scene_candidates(starts, fixed, n_candidates: int = DEFAULT_CANDIDATES, seed: int = 0,
+                          box_xy: float = 3.0, box_heading: float = np.pi / 5.0) -> np.ndarray:
+    """``candidates[L, N, 3]``: ``L`` draws in the box about the proposed starts, fixed vehicles
+    at their proposed start (:func:`safeinit.sim.scenarios.draw_in_box`)."""
+    if int(n_candidates) != n_candidates or n_candidates < 1:
+        raise SceneError(f"n_candidates must be a positive integer, got {n_candidates!r}")
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
+    repeated = np.broadcast_to(np.asarray(starts, dtype=float)[None],
+                               (int(n_candidates),) + np.shape(starts))
+    return draw_in_box(rng, repeated, box_xy, box_heading, movable_mask=~np.asarray(fixed))
+
+
+def choose_starts(starts, goals, fixed, selector, n_candidates: int = DEFAULT_CANDIDATES,
+                  seed: int = 0, box_xy: float = 3.0, box_heading: float = np.pi / 5.0) -> Choice:
+    """Draw ``n_candidates`` start sets for the scene, score them with ``selector`` (a
+    :class:`LoadedSelector` or anything with ``score(candidates[R, L, N, 3], goals[R, N, 2],
+    fixed[R, N])``) and return the :class:`Choice`."""
+    n_expected = getattr(selector, "n_vehicles", None)
+    scorer = getattr(selector, "selector", selector)
+    starts, goals, fixed = check_scene(starts, goals, fixed, n_expected)
+    started = time.perf_counter()
+    candidates = draw_scene_candidates(starts, fixed, n_candidates, seed, box_xy, box_heading)
+    scores = np.asarray(scorer.score(candidates[None], goals[None], fixed[None]))[0]
+    chosen = int(np.argmax(scores))  # ties to the lowest index
+    online_ms = 1000.0 * (time.perf_counter() - started)
+    return Choice(chosen=chosen, chosen_starts=candidates[chosen].copy(), scores=scores,
+                  candidates=candidates, online_ms=online_ms)
+
+
+# --------------------------------------------------------------------------------------------
+# loading
+# --------------------------------------------------------------------------------------------
+def _feature_map_of_report(report: dict, source: str) -> dict:
+    if "feature_map" in report:
+        return dict(report["feature_map"])
+    if "heading_encoding" in report:  # a model of training.models (rule train_<model>)
+
+        return {"map": "ccw", "reference": report.get("reference", DEFAULT_REFERENCE),
+                "heading_encoding": report["heading_encoding"]}
+    raise SelectorNotFound(f"{source}: its report names no feature map")
+
+
+def _grid_for(feature_map: dict, grid, default_path: Path | None, source: str):
+    if feature_map.get("map") != "interaction":
+        return None
+    if grid is not None and not isinstance(grid, (str, Path)):
+        return grid
+    path = Path(grid) if grid is not None else default_path
+    if path is None or not path.is_file():
+        raise FileNotFoundError(f"{source} scores interaction features and needs the setting's "
+                                f"value grid: pass --grid (looked for {path})")
+
+    meta = {k: feature_map[k] for k in ("speed", "danger_radius") if k in feature_map}
+    return load_value_grid(path, expected=meta)
+
+
+def _warm_up(selector, n) -> None:
+    """One untimed scoring of a made-up scene of ``n`` vehicles: loading the compiled kernels
+    (numba's cache) is a load cost, not an online one."""
+    if n is None:
+        return
+    angles = 2.0 * np.pi * np.arange(int(n)) / int(n)
+    starts = np.stack([10 * np.cos(angles), 10 * np.sin(angles), angles + np.pi], axis=-1)
+    selector.score(starts[None, None], -starts[None, :, :2], np.zeros((1, int(n)), dtype=bool))
+
+
+def load_file_selector(model_path, report_path, grid=None, name: str = "selector") -> LoadedSelector:
+    """A selector from its model file (``.pt`` / ``.skops``) and report JSON (the one
+    ``train_selector`` or ``train_<model>`` wrote beside it), warmed up (``load_ms`` includes
+    loading its compiled kernels)."""
+    started = time.perf_counter()
+    report = read_json(report_path)
+    feature_map = _feature_map_of_report(report, str(report_path))
+    setting = report.get("setting")
+    default_grid = (Path(model_path).resolve().parents[3] / "value_grids" / f"{setting}.npz"
+                    if setting else None)
+    loaded_grid = _grid_for(feature_map, grid, default_grid, str(model_path))
+    selector = FeatureModelSelector(name, load_model(Path(model_path)), feature_map,
+                                    grid=loaded_grid)
+    n = report.get("n_vehicles")
+    _warm_up(selector, n)
+    return LoadedSelector(selector=selector, source=str(model_path),
+                          n_vehicles=int(n) if n is not None else None,
+                          load_ms=1000.0 * (time.perf_counter() - started), name=name)
+
+
+def load_registered_selector(tracking_uri: str, name: str, alias: str | None = None,
+                             version: int | None = None, grid=None) -> LoadedSelector:
+    """A selector from the registry: version ``version`` of ``name``, else the one ``alias``
+    (default ``newest``) points at. The value grid (interaction features) defaults to
+    ``<folder above the store>/value_grids/<setting>.npz``."""
+    import mlflow
+    from mlflow.exceptions import MlflowException
+
+
+    started = time.perf_counter()
+    alias = alias or tracking.DEFAULT_ALIAS
+    label = f"registered model {name!r} " + (f"version {version}" if version is not None
+                                             else f"alias {alias!r}")
+    try:
+        registered = tracking.load_registered_model(tracking_uri, name, alias=alias,
+                                                    version=version)
+    except MlflowException as error:
+        known = _known_models(tracking_uri)
+        raise SelectorNotFound(f"{label} not found in {tracking_uri}"
+                               + (f" (registered: {', '.join(known)})" if known else "")
+                               + f": {error.message if hasattr(error, 'message') else error}") \
+            from error
+    client = mlflow.MlflowClient(tracking_uri=tracking_uri, registry_uri=tracking_uri)
+    reports = [a.path for a in client.list_artifacts(registered.run_id, "metrics")
+               if a.path.endswith(".json")]
+    if not reports:
+        raise SelectorNotFound(f"{label}: its training run {registered.run_id} has no report "
+                               "artifact (metrics/*.json) naming the feature map")
+    local = mlflow.artifacts.download_artifacts(run_id=registered.run_id,
+                                                artifact_path=reports[0])
+    report = read_json(local)
+    feature_map = _feature_map_of_report(report, label)
+    details = client.get_registered_model(name)
+    setting = details.tags.get("setting", report.get("setting"))
+    default_grid = (tracking.sqlite_database_path(tracking_uri).resolve().parents[1]
+                    / "value_grids" / f"{setting}.npz") if setting else None
+    loaded_grid = _grid_for(feature_map, grid, default_grid, label)
+    selector = FeatureModelSelector(name, registered.model, feature_map, grid=loaded_grid)
+    n = details.tags.get("n_vehicles", report.get("n_vehicles"))
+    _warm_up(selector, n)
+    return LoadedSelector(selector=selector, source=f"models:/{name}/{registered.version}",
+                          n_vehicles=int(n) if n is not None else None,
+                          load_ms=1000.0 * (time.perf_counter() - started), name=name,
+                          version=registered.version)
+
+
+def _known_models(tracking_uri: str) -> list[str]:
+    try:
+        import mlflow
+
+        client = mlflow.MlflowClient(tracking_uri=tracking_uri, registry_uri=tracking_uri)
+        return sorted(m.name for m in client.search_registered_models())
+    except Exception:  # noqa: BLE001 - only a hint in an error message
+        return []

@@ -1,0 +1,248 @@
+"""Turn-rate controllers of one simulation step (docs/method.md section 3).
+
+* :func:`goal_turn` -- the goal controller ``w = w_max sat(k_h wrap(bearing - th))``, flying
+  straight while the goal lies inside the minimum turning circle on the side it would turn to;
+* :func:`pair_values` -- ``V_ij`` and the avoidance turn ``w*_ij`` of every ordered pair of
+  flying vehicles, from the value grid;
+* :func:`compute_controls` -- one step of a whole team under one of the controllers
+  ``"assignment"`` (the safety-aware controller: conflicts, integer program, avoiders apply
+  ``w*_ij``, the others their goal controller), ``"lowest_value"`` (each vehicle avoids its
+  lowest-value neighbour when that value is at or below the threshold, no coordination) or
+  ``"goal_only"`` (no safety).
+
+All of them are numba functions: the simulator kernel calls them for every run and step, and the
+reference path of the simulator calls the very same functions (``.py_func`` of the step), so
+there is one implementation of the science.  Their parameters travel as one record,
+:class:`ControllerParams` (built by :func:`controller_params`), their work and output arrays as
+another, :class:`ControlWork`.  Units: m, s, rad, rad/s; values in metres.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from safeinit.reach import pair_system, value_grid
+from safeinit.sim.assignment import NONE, assign_avoiders_nb
+from safeinit.reach.dynamics import relative_state
+from safeinit.reach.pair_system import optimal_control
+from safeinit.reach.value_grid import interpolate
+
+CONTROLLERS = ("assignment", "lowest_value", "goal_only")
+ASSIGNMENT, LOWEST_VALUE, GOAL_ONLY = 0, 1, 2
+
+ControllerParams = namedtuple("ControllerParams", [
+    "controller", "speed", "max_turn_rate", "heading_gain", "levels", "keep_first",
+    "prefer_positive", "table", "axes", "lookup_radius"])
+ControllerParams.__doc__ = """Everything one controller step needs besides the team's state (a record
+for the numba functions; build it with :func:`controller_params`).
+
+``controller`` (int code of :data:`CONTROLLERS`), ``speed`` v (m/s) and ``max_turn_rate``
+w_max (rad/s) of the pair system (:func:`system_of`), ``heading_gain`` k_h (1/rad), ``levels``
+float64[L] the sorted safety levels (m; the conflict threshold is their maximum),
+``keep_first`` (objective order keep_first, else value_first), ``prefer_positive``
+(prefer_positive_avoider), ``table`` float64[nx, ny, npsi, 4] the value grid's
+:attr:`~safeinit.reach.value_grid.ValueGrid.table`, ``axes`` float64[9] its
+:class:`~safeinit.reach.value_grid.AxesSpec` as an array, ``lookup_radius`` (m): pairs farther apart
+are not looked up (:func:`conflict_radius`).
+
+Flat on purpose: numba's parallel loop (the simulator kernel) takes a record of scalars and
+arrays, but not one that holds another record."""
+
+ControlWork = namedtuple("ControlWork", ["values", "turns", "controls", "partners"])
+ControlWork.__doc__ = """Work and output arrays of one team's step: ``values[N, N]`` (filled with
+``V_ij``), ``turns[N, N]`` (``w*_ij``, rad/s), ``controls[N]`` (rad/s) and ``partners[N]``
+(int64, -1 none)."""
+
+
+def controller_code(name: str) -> int:
+    """Integer code of a controller name, as the numba functions take it."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
+    return CONTROLLERS.index(name)
+
+
+@njit(cache=True)
+def goal_turn(qx, qy, th, gx, gy, speed, max_turn_rate, heading_gain):
+    """Turn rate (rad/s) of the goal controller for a car at ``(qx, qy, th)`` heading to ``(gx, gy)``.
+
+    ``w = w_max * sat(k_h * wrap(bearing - th))``.  A Dubins car cannot reach a point inside its
+    minimum turning circle (radius ``v / w_max``) on the side it turns to: turning would circle
+    the goal for ever, so it flies straight until the goal is outside that circle.
+    """
+    bearing = np.arctan2(gy - qy, gx - qx)
+    error = (bearing - th + np.pi) % (2.0 * np.pi) - np.pi
+    command = heading_gain * error
+    if command > 1.0:
+        command = 1.0
+    elif command < -1.0:
+        command = -1.0
+    w = max_turn_rate * command
+    if w == 0.0:
+        return 0.0
+    radius = speed / max_turn_rate
+    side = 1.0 if w > 0.0 else -1.0  # +1: turning left (counter-clockwise)
+    cx = qx - side * radius * np.sin(th)
+    cy = qy + side * radius * np.cos(th)
+    if (gx - cx) ** 2 + (gy - cy) ** 2 < radius * radius:
+        return 0.0
+    return w
+
+
+def conflict_radius(grid, thresholds) -> float:
+    """Distance (m) beyond which no pair can be in conflict at any of the ``thresholds``.
+
+    The largest ``sqrt(x^2 + y^2)`` of a grid node with ``V <= max(thresholds)``, plus one cell
+    diagonal: a relative position farther away lies in a cell whose corners all have
+    ``V > max(thresholds)``, and trilinear interpolation (a convex combination of the corners)
+    is then above it too.  Pairs beyond it need no lookup; the controllers' decisions are the
+    same as with the lookup.  ``inf`` disables the shortcut.
+    """
+    level = float(np.max(thresholds))
+    near = (grid.values <= level).any(axis=2)
+    if not near.any():
+        return 0.0
+    gx, gy = np.meshgrid(grid.x, grid.y, indexing="ij")
+    cell_diagonal = float(np.hypot(grid.x[1] - grid.x[0], grid.y[1] - grid.y[0]))
+    return float(np.hypot(gx, gy)[near].max()) + cell_diagonal
+
+
+@njit(cache=True)
+def system_of(params):
+    """The :class:`~safeinit.reach.pair_system.PairSystem` of a :class:`ControllerParams`."""
+    return pair_system.PairSystem(params.speed, params.max_turn_rate)
+
+
+@njit(cache=True)
+def axes_spec_of(params):
+    """The value grid's :class:`~safeinit.reach.value_grid.AxesSpec` of a :class:`ControllerParams`."""
+    a = params.axes
+    return value_grid.AxesSpec(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8])
+
+
+@njit(cache=True)
+def pair_values(states, flying, params, values, turns):
+    """Fill ``values[i, j] = V_ij`` and ``turns[i, j] = w*_ij`` for every ordered flying pair.
+
+    ``states[N, 3]``, ``flying[N]`` bool, ``params`` a :class:`ControllerParams` (its grid,
+    pair system and lookup radius are used).  Pairs with a non-flying vehicle, the diagonal,
+    pairs farther apart than ``params.lookup_radius`` (m, see :func:`conflict_radius`; no
+    conflict possible) and pairs off the grid get ``V = +inf`` and turn 0.  ``w*_ij`` is the
+    pair system's :func:`~safeinit.reach.pair_system.optimal_control` at the interpolated gradient.
+    """
+    table, axes_spec, system = params.table, axes_spec_of(params), system_of(params)
+    n = states.shape[0]
+    radius_sq = params.lookup_radius * params.lookup_radius
+    for i in range(n):
+        for j in range(n):
+            values[i, j] = np.inf
+            turns[i, j] = 0.0
+            if i == j or not flying[i] or not flying[j]:
+                continue
+            dx = states[j, 0] - states[i, 0]
+            dy = states[j, 1] - states[i, 1]
+            if dx * dx + dy * dy > radius_sq:
+                continue
+            x, y, psi = relative_state(
+                states[i, 0], states[i, 1], states[i, 2], states[j, 0], states[j, 1], states[j, 2]
+            )
+            v, p1, p2, p3 = interpolate(table, axes_spec, x, y, psi)
+            values[i, j] = v
+            if v < np.inf:
+                turns[i, j] = optimal_control(system, x, y, p1, p2, p3)
+
+
+@njit(cache=True)
+def lowest_value_partners(values, threshold, partners):
+    """Baseline: each vehicle's lowest-value neighbour if ``V_ij <= threshold``, else ``-1``."""
+    n = values.shape[0]
+    for i in range(n):
+        best = NONE
+        best_value = np.inf
+        for j in range(n):
+            if j != i and values[i, j] < best_value:
+                best_value = values[i, j]
+                best = j
+        partners[i] = best if best_value <= threshold else NONE
+
+
+@njit(cache=True)
+def compute_controls(params, states, goals, flying, previous, work):
+    """Turn rates of one step for one team; writes ``work.controls[N]`` (rad/s) and ``work.partners[N]``.
+
+    ``params`` a :class:`ControllerParams` (``params.controller``: 0 assignment, 1
+    lowest_value, 2 goal_only).  ``states[N, 3]``, ``goals[N, 2]``, ``flying[N]`` bool,
+    ``previous[N]`` last step's partners (-1 none; the assignment's memory).  ``work`` a
+    :class:`ControlWork` whose ``values``, ``turns`` (``[N, N]``) are filled with ``V_ij`` and
+    ``w*_ij``.  Vehicles that are not flying get control 0 and partner -1.
+    """
+    values, turns, controls, partners = work.values, work.turns, work.controls, work.partners
+    controller, levels = params.controller, params.levels
+    n = states.shape[0]
+    if controller == GOAL_ONLY:
+        for i in range(n):
+            partners[i] = NONE
+    else:
+        pair_values(states, flying, params, values, turns)
+        if controller == ASSIGNMENT:
+            assigned = assign_avoiders_nb(values, levels, previous, params.keep_first,
+                                          params.prefer_positive)
+            partners[:] = assigned
+        else:
+            lowest_value_partners(values, levels.max(), partners)
+    speed, max_turn_rate = params.speed, params.max_turn_rate
+    for i in range(n):
+        if not flying[i]:
+            controls[i] = 0.0
+            partners[i] = NONE
+        elif partners[i] >= 0:
+            controls[i] = turns[i, partners[i]]
+        else:
+            controls[i] = goal_turn(
+                states[i, 0], states[i, 1], states[i, 2], goals[i, 0], goals[i, 1],
+                speed, max_turn_rate, params.heading_gain,
+            )
+
+
+def controller_params(params, table, axes_spec, lookup_radius) -> ControllerParams:
+    """The :class:`ControllerParams` of ``params`` (a :class:`~safeinit.sim.simulator.SimulationParams`)
+    with value-grid ``table`` and ``axes_spec`` and the lookup radius (m, :func:`conflict_radius`
+    or ``inf``)."""
+    return ControllerParams(
+        controller_code(params.controller), float(params.speed), float(params.max_turn_rate),
+        float(params.heading_gain), np.asarray(params.thresholds, dtype=np.float64),
+        params.objective_order == "keep_first", bool(params.prefer_positive_avoider), table,
+        np.array(value_grid.AxesSpec(*axes_spec), dtype=np.float64), float(lookup_radius))
+
+
+def control_work(n) -> ControlWork:
+    """Fresh :class:`ControlWork` arrays for a team of ``n`` vehicles."""
+    return ControlWork(np.empty((n, n)), np.empty((n, n)), np.empty(n),
+                       np.empty(n, dtype=np.int64))
+
+
+def team_controls(states, goals, grid, params, previous=None, flying=None, shortcut=False):
+    """One step of the controller for one team, from Python (for tests and inspection).
+
+    ``states[N, 3]``, ``goals[N, 2]``, ``grid`` a :class:`~safeinit.reach.value_grid.ValueGrid`,
+    ``params`` a :class:`~safeinit.sim.simulator.SimulationParams`.  Returns
+    ``(controls[N], partners[N], values[N, N])``; every pair is looked up unless ``shortcut``
+    (then pairs beyond :func:`conflict_radius` get ``+inf``, as in the simulator).
+    """
+    states = np.ascontiguousarray(states, dtype=np.float64)
+    goals = np.ascontiguousarray(goals, dtype=np.float64)
+    n = states.shape[0]
+    if states.shape != (n, 3) or goals.shape != (n, 2):
+        raise ValueError(f"states must be [N, 3] and goals [N, 2], got {states.shape}, {goals.shape}")
+    if not (np.isfinite(states).all() and np.isfinite(goals).all()):
+        # a NaN state would look up V = +inf, i.e. "no conflict", and get no avoider
+        raise ValueError("states and goals must be finite (a NaN would read as no conflict)")
+    flying = np.ones(n, dtype=np.bool_) if flying is None else np.asarray(flying, dtype=np.bool_)
+    previous = np.full(n, NONE, np.int64) if previous is None else np.asarray(previous, np.int64)
+    work = control_work(n)
+    record = controller_params(params, grid.table, grid.axes_spec,
+                               conflict_radius(grid, params.thresholds) if shortcut else np.inf)
+    compute_controls(record, states, goals, flying, previous, work)
+    return work.controls, work.partners, work.values

@@ -1,0 +1,476 @@
+"""Batch simulation of teams of Dubins cars under a controller (docs/method.md section 1).
+
+One run: ``N`` vehicles from ``initial_states[N, 3]`` to ``goals[N, 2]``.  Time advances in steps
+of ``dt`` with the turn rates held over the step (zero-order hold) and the exact Dubins arc.  Each
+step, for the vehicles still flying:
+
+1. compute the controls from the current states (:func:`safeinit.sim.controller.compute_controls`;
+   the assignment's memory, last step's partners, persists across steps of the run);
+2. advance every flying vehicle by one exact arc;
+3. mark the vehicles within ``goal_radius`` of their goal as arrived: they leave the airspace
+   (no conflicts, no violations from then on);
+4. count the violations among the vehicles still flying: every unordered pair at distance
+   ``<= danger_radius`` is one violation (several pairs at one step are several violations).
+
+Before the first step, step 3 and 4 are applied to the initial state (t = 0).  A run ends when
+every vehicle has arrived or after ``round(t_max / dt)`` steps; vehicles still flying then are
+timeouts.  A run is a success when every vehicle arrived and there was no violation; the run does
+not stop at a violation.
+
+:func:`simulate` runs the numba kernel, parallel over runs (``prange``); every run is independent
+of the others, so a run's result depends neither on the batch it is in nor on the thread count.
+The kernel's parameters travel as two records, :class:`~safeinit.sim.controller.ControllerParams`
+and :class:`RunParams` (:func:`kernel_params`), its outputs as :class:`RunOutputs` and
+:class:`Recording`.
+:func:`simulate_reference` is the plain-Python path over the same per-step functions, with its
+own bookkeeping, for tests.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+from dataclasses import dataclass, fields
+from typing import Mapping
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from safeinit.sim.assignment import NONE, OBJECTIVE_ORDERS
+from safeinit.sim.controller import (CONTROLLERS, ControlWork, compute_controls, conflict_radius,
+                         control_work, controller_params)
+from safeinit.reach.dynamics import dubins_step
+from safeinit.reach.value_grid import AxesSpec
+from safeinit.core.specs import SimulationSpec
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters and results
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SimulationParams:
+    """Everything a simulation needs besides the states, goals and value grid.
+
+    speed (m/s), danger_radius R_c (m), max_turn_rate w_max (rad/s), goal_radius (m),
+    heading_gain k_h (1/rad), dt (s), t_max (s), thresholds (safety levels of V, m),
+    controller (assignment | lowest_value | goal_only), objective_order (keep_first |
+    value_first), prefer_positive_avoider.
+    """
+
+    speed: float
+    danger_radius: float
+    max_turn_rate: float = 1.0
+    goal_radius: float = 1.0
+    heading_gain: float = 5.0
+    dt: float = 0.1
+    t_max: float = 40.0
+    thresholds: tuple = (1.5,)
+    controller: str = "assignment"
+    objective_order: str = "keep_first"
+    prefer_positive_avoider: bool = False
+
+    def __post_init__(self):
+        def fail(name, what):
+            raise ValueError(f"SimulationParams.{name} must be {what}, got {getattr(self, name)!r}")
+
+        for name in ("speed", "danger_radius", "max_turn_rate", "goal_radius", "heading_gain",
+                     "dt", "t_max"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
+                    or not (math.isfinite(value) and value > 0):
+                fail(name, "a positive finite number")
+            object.__setattr__(self, name, float(value))
+        levels = tuple(sorted(float(s) for s in np.atleast_1d(self.thresholds)))
+        if not levels or not all(math.isfinite(s) for s in levels):
+            fail("thresholds", "one or more finite numbers")
+        object.__setattr__(self, "thresholds", levels)
+        if self.controller not in CONTROLLERS:
+            fail("controller", f"one of {CONTROLLERS}")
+        if self.objective_order not in OBJECTIVE_ORDERS:
+            fail("objective_order", f"one of {OBJECTIVE_ORDERS}")
+        if self.n_steps < 1:
+            fail("t_max", f"at least one step of dt = {self.dt}")
+        object.__setattr__(self, "prefer_positive_avoider", bool(self.prefer_positive_avoider))
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps of a run that times out: ``round(t_max / dt)``."""
+        return int(round(self.t_max / self.dt))
+
+    def replace(self, **changes) -> "SimulationParams":
+        """A copy with some fields changed."""
+        current = {f.name: getattr(self, f.name) for f in fields(self)}
+        current.update(changes)
+        return SimulationParams(**current)
+
+    @classmethod
+    def from_config(cls, config: Mapping, setting_name: str, **overrides) -> "SimulationParams":
+        """Parameters of setting ``settings.<setting_name>`` from a loaded ``config.yaml`` dict.
+
+        Reads ``settings.<name>.speed/danger_radius``, ``vehicle.max_turn_rate/goal_radius/
+        heading_gain``, ``simulation.dt/t_max`` and ``safety.threshold/controller/
+        objective_order/prefer_positive_avoider``; ``overrides`` replace any field.
+        """
+        spec = SimulationSpec.from_config(config, setting_name)  # SpecError is a ValueError
+        return cls(**{**{f.name: getattr(spec, f.name) for f in fields(spec)}, **overrides})
+
+    @classmethod
+    def from_spec(cls, spec) -> "SimulationParams":
+        """The validated parameters of a :class:`safeinit.core.specs.SimulationSpec` (same fields)."""
+        return cls(**{f.name: getattr(spec, f.name) for f in fields(spec)})
+
+
+@dataclass
+class SimulationResult:
+    """Per-run outcomes of a batch of ``R`` runs of ``N`` vehicles (numpy arrays).
+
+    success[R] (all arrived, no violation), violations[R], arrived[R, N],
+    arrival_time[R, N] (s, nan if not arrived), timeout[R] (some vehicle still flying at t_max),
+    min_distance[R] (m, smallest distance between two flying vehicles over the run, inf if never
+    two flying), steps[R] (steps simulated), vehicle_steps[R] (sum over steps of the vehicles
+    flying at that step).  With ``record=True`` also states[R, T+1, N, 3], controls[R, T, N]
+    (rad/s), partners[R, T, N] (-1 none) and flying[R, T+1, N]; after a run ends the states stay
+    put, controls are 0 and partners -1.
+    """
+
+    success: np.ndarray
+    violations: np.ndarray
+    arrived: np.ndarray
+    arrival_time: np.ndarray
+    timeout: np.ndarray
+    min_distance: np.ndarray
+    steps: np.ndarray
+    vehicle_steps: np.ndarray
+    states: np.ndarray | None = None
+    controls: np.ndarray | None = None
+    partners: np.ndarray | None = None
+    flying: np.ndarray | None = None
+
+    def select(self, index) -> "SimulationResult":
+        """The result restricted to some runs (index or boolean mask over runs)."""
+        return SimulationResult(**{
+            f.name: None if getattr(self, f.name) is None else getattr(self, f.name)[index]
+            for f in fields(self)
+        })
+
+
+# --------------------------------------------------------------------------------------------
+# Kernel records
+# --------------------------------------------------------------------------------------------
+RunParams = namedtuple("RunParams", ["danger_radius", "goal_radius", "dt", "n_steps", "record"])
+RunParams.__doc__ = """The run loop's parameters besides the controller's (built by
+:func:`kernel_params`): ``danger_radius`` R_c (m), ``goal_radius`` (m), ``dt`` (s),
+``n_steps`` (int, steps of a run that times out) and ``record`` (fill the :class:`Recording`).
+The speed is the controller's (:class:`~safeinit.sim.controller.ControllerParams`)."""
+
+RunOutputs = namedtuple("RunOutputs", ["violations", "min_distance", "steps", "vehicle_steps",
+                                       "arrived", "arrival_time"])
+RunOutputs.__doc__ = """Per-run output arrays of a batch of R runs of N vehicles: ``violations[R]``,
+``min_distance[R]`` (m), ``steps[R]``, ``vehicle_steps[R]`` (int64), ``arrived[R, N]`` (bool),
+``arrival_time[R, N]`` (s)."""
+
+Recording = namedtuple("Recording", ["states", "controls", "partners", "flying"])
+Recording.__doc__ = """Recorded trajectories: ``states[.., T+1, N, 3]``, ``controls[.., T, N]``
+(rad/s), ``partners[.., T, N]`` (int64), ``flying[.., T+1, N]`` (bool); for the whole batch
+(leading axis R, or one dummy row without recording) or, inside the kernel, one run's rows."""
+
+
+# --------------------------------------------------------------------------------------------
+# The per-run kernel
+# --------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _mark_arrivals(state, goals, flying, arrived, arrival_time, goal_radius, t):
+    """Flying vehicles within ``goal_radius`` of their goal arrive at time ``t``; count flying."""
+    n_flying = 0
+    for i in range(state.shape[0]):
+        if flying[i]:
+            dx = state[i, 0] - goals[i, 0]
+            dy = state[i, 1] - goals[i, 1]
+            if dx * dx + dy * dy <= goal_radius * goal_radius:
+                flying[i] = False
+                arrived[i] = True
+                arrival_time[i] = t
+            else:
+                n_flying += 1
+    return n_flying
+
+
+@njit(cache=True)
+def _count_violations(state, flying, danger_radius):
+    """``(violations, min distance)`` over unordered pairs of flying vehicles at one instant."""
+    n = state.shape[0]
+    count = 0
+    closest = np.inf
+    for i in range(n):
+        if not flying[i]:
+            continue
+        for j in range(i + 1, n):
+            if not flying[j]:
+                continue
+            d = math.hypot(state[j, 0] - state[i, 0], state[j, 1] - state[i, 1])
+            closest = min(closest, d)
+            if d <= danger_radius:
+                count += 1
+    return count, closest
+
+
+@njit(cache=True)
+def _run_one(initial, goals, control, run, arrived, arrival_time, recording):
+    """Simulate one run; writes ``arrived[N]``, ``arrival_time[N]`` and, if ``run.record``, the
+    run's :class:`Recording` rows.  ``control`` a :class:`~safeinit.sim.controller.ControllerParams`,
+    ``run`` a :class:`RunParams`.
+
+    Returns ``(violations, min_distance, steps, vehicle_steps)``.
+    """
+    rec_states, rec_controls = recording.states, recording.controls
+    rec_partners, rec_flying = recording.partners, recording.flying
+    speed, danger_radius, goal_radius = control.speed, run.danger_radius, run.goal_radius
+    dt, n_steps, record = run.dt, run.n_steps, run.record
+    n = initial.shape[0]
+    state = initial.copy()
+    flying = np.ones(n, dtype=np.bool_)
+    previous = np.full(n, NONE, dtype=np.int64)
+    partners = np.full(n, NONE, dtype=np.int64)
+    controls = np.zeros(n)
+    work = ControlWork(np.empty((n, n)), np.empty((n, n)), controls, partners)
+    arrived[:] = False
+    arrival_time[:] = np.nan
+
+    n_flying = _mark_arrivals(state, goals, flying, arrived, arrival_time, goal_radius, 0.0)
+    violations, min_distance = _count_violations(state, flying, danger_radius)
+    if record:
+        rec_states[0] = state
+        rec_flying[0] = flying
+    steps = 0
+    vehicle_steps = 0
+    while steps < n_steps and n_flying > 0:
+        compute_controls(control, state, goals, flying, previous, work)
+        previous[:] = partners
+        for i in range(n):
+            if flying[i]:
+                state[i, 0], state[i, 1], state[i, 2] = dubins_step(
+                    state[i, 0], state[i, 1], state[i, 2], controls[i], speed, dt)
+        vehicle_steps += n_flying
+        steps += 1
+        if record:
+            rec_controls[steps - 1] = controls
+            rec_partners[steps - 1] = partners
+        n_flying = _mark_arrivals(state, goals, flying, arrived, arrival_time, goal_radius,
+                                  steps * dt)
+        count, closest = _count_violations(state, flying, danger_radius)
+        violations += count
+        min_distance = min(min_distance, closest)
+        if record:
+            rec_states[steps] = state
+            rec_flying[steps] = flying
+    if record:  # after the end: vehicles stay put, nobody flies
+        for k in range(steps + 1, n_steps + 1):
+            rec_states[k] = state
+            rec_flying[k] = False
+        for k in range(steps, n_steps):
+            rec_controls[k] = 0.0
+            rec_partners[k] = NONE
+    return violations, min_distance, steps, vehicle_steps
+
+
+@njit(parallel=True, cache=True)
+def _simulate_kernel(initial_states, goals, control, run, outputs, recording):
+    """All runs in parallel; every run only reads its inputs and writes its own output rows.
+
+    ``initial_states[R, N, 3]``, ``goals[R, N, 2]``, ``control`` a
+    :class:`~safeinit.sim.controller.ControllerParams`, ``run`` a :class:`RunParams`, ``outputs`` a
+    :class:`RunOutputs`, ``recording`` a :class:`Recording` (R rows if ``run.record``, else one
+    dummy row).
+    """
+    violations, min_distance = outputs.violations, outputs.min_distance
+    steps, vehicle_steps = outputs.steps, outputs.vehicle_steps
+    arrived, arrival_time = outputs.arrived, outputs.arrival_time
+    rec_states, rec_controls = recording.states, recording.controls
+    rec_partners, rec_flying = recording.partners, recording.flying
+    record = run.record
+    for r in prange(initial_states.shape[0]):
+        # without recording the record arrays are one dummy row (explicit int64: prange index
+        # and literal would otherwise unify to float)
+        k = np.int64(r) if record else np.int64(0)
+        v, d, s, vs = _run_one(
+            initial_states[r], goals[r], control, run, arrived[r], arrival_time[r],
+            Recording(rec_states[k], rec_controls[k], rec_partners[k], rec_flying[k]))
+        violations[r] = v
+        min_distance[r] = d
+        steps[r] = s
+        vehicle_steps[r] = vs
+
+
+# --------------------------------------------------------------------------------------------
+# Python interface
+# --------------------------------------------------------------------------------------------
+def _validate_inputs(initial_states, goals, grid, params):
+    if not isinstance(params, SimulationParams):
+        raise ValueError(f"params must be a SimulationParams, got {type(params).__name__}")
+    states = np.asarray(initial_states, dtype=np.float64)
+    goals = np.asarray(goals, dtype=np.float64)
+    if states.ndim != 3 or states.shape[2] != 3:
+        raise ValueError(f"initial_states must have shape [R, N, 3], got {states.shape}")
+    if goals.shape != states.shape[:2] + (2,):
+        raise ValueError(f"goals must have shape [R, N, 2] = {states.shape[:2] + (2,)}, got {goals.shape}")
+    if states.shape[0] == 0 or states.shape[1] == 0:
+        raise ValueError(f"need at least one run and one vehicle, got shape {states.shape}")
+    if not np.isfinite(states).all():
+        raise ValueError("initial_states must be finite (found NaN or inf)")
+    if not np.isfinite(goals).all():
+        raise ValueError("goals must be finite (found NaN or inf)")
+    if params.controller != "goal_only":
+        if grid is None or not hasattr(grid, "table") or not hasattr(grid, "axes_spec"):
+            raise ValueError(f"controller {params.controller!r} needs a ValueGrid, got {grid!r}")
+        for key, want in (("speed", params.speed), ("danger_radius", params.danger_radius),
+                          ("max_turn_rate", params.max_turn_rate)):
+            have = grid.metadata.get(key)
+            if have is not None and not math.isclose(float(have), want):
+                raise ValueError(f"value grid was solved for {key}={have}, params say {want}")
+    return np.ascontiguousarray(states), np.ascontiguousarray(goals)
+
+
+def _allocate(n_runs, n, n_steps, record):
+    """Output arrays; without ``record`` the record arrays are a single dummy row."""
+    rows = n_runs if record else 1
+    steps = n_steps if record else 0
+    return dict(
+        violations=np.zeros(n_runs, dtype=np.int64),
+        min_distance=np.full(n_runs, np.inf),
+        steps=np.zeros(n_runs, dtype=np.int64),
+        vehicle_steps=np.zeros(n_runs, dtype=np.int64),
+        arrived=np.zeros((n_runs, n), dtype=np.bool_),
+        arrival_time=np.full((n_runs, n), np.nan),
+        states=np.zeros((rows, steps + 1, n, 3)),
+        controls=np.zeros((rows, max(steps, 1), n)),
+        partners=np.full((rows, max(steps, 1), n), NONE, dtype=np.int64),
+        flying=np.zeros((rows, steps + 1, n), dtype=np.bool_),
+    )
+
+
+def _finish(out, record) -> SimulationResult:
+    arrived = out["arrived"]
+    timeout = ~arrived.all(axis=1)
+    return SimulationResult(
+        success=arrived.all(axis=1) & (out["violations"] == 0),
+        violations=out["violations"],
+        arrived=arrived,
+        arrival_time=out["arrival_time"],
+        timeout=timeout,
+        min_distance=out["min_distance"],
+        steps=out["steps"],
+        vehicle_steps=out["vehicle_steps"],
+        states=out["states"] if record else None,
+        controls=out["controls"] if record else None,
+        partners=out["partners"] if record else None,
+        flying=out["flying"] if record else None,
+    )
+
+
+# goal_only needs no value grid; the kernel still takes a table of the right type
+_NO_GRID_TABLE = np.zeros((2, 2, 2, 4))
+_NO_GRID_AXES = AxesSpec(0.0, 0.0, -np.pi, 1.0, 1.0, np.pi, 2.0, 2.0, 2.0)
+
+
+def kernel_params(grid, params, record=False):
+    """``(ControllerParams, RunParams)`` of ``params`` and ``grid``, shared by the kernel and the
+    reference path."""
+    if grid is None or params.controller == "goal_only":
+        table, axes_spec, lookup_radius = _NO_GRID_TABLE, _NO_GRID_AXES, 0.0
+    else:
+        # pairs farther apart cannot conflict: skipping their lookup changes no decision
+        table, axes_spec = grid.table, grid.axes_spec
+        lookup_radius = conflict_radius(grid, params.thresholds)
+    return (controller_params(params, table, axes_spec, lookup_radius),
+            RunParams(params.danger_radius, params.goal_radius, params.dt, params.n_steps,
+                      bool(record)))
+
+
+def simulate(initial_states, goals, grid, params: SimulationParams, record: bool = False,
+             threads: int | None = None) -> SimulationResult:
+    """Simulate ``R`` independent runs of ``N`` vehicles with the numba kernel.
+
+    ``initial_states[R, N, 3]`` (m, m, rad), ``goals[R, N, 2]`` (m), ``grid`` the pair's
+    :class:`~safeinit.reach.value_grid.ValueGrid` (may be None for ``goal_only``), ``params`` a
+    :class:`SimulationParams`.  ``threads`` sets numba's thread count for the call (restored
+    afterwards); results never depend on it.  See the module docstring for the step.
+    """
+    states, goals = _validate_inputs(initial_states, goals, grid, params)
+    n_runs, n = states.shape[:2]
+    out = _allocate(n_runs, n, params.n_steps, record)
+    previous_threads = numba.get_num_threads()
+    if threads is not None:
+        if int(threads) < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    try:
+        _simulate_kernel(
+            states, goals, *kernel_params(grid, params, record),
+            RunOutputs(*(out[name] for name in RunOutputs._fields)),
+            Recording(*(out[name] for name in Recording._fields)))
+    finally:
+        numba.set_num_threads(previous_threads)
+    return _finish(out, record)
+
+
+def simulate_reference(initial_states, goals, grid, params: SimulationParams,
+                       record: bool = False) -> SimulationResult:
+    """The same simulation as :func:`simulate` as a plain Python loop over runs and steps.
+
+    It calls the Python bodies (``.py_func``) of the step functions the kernel uses
+    (:func:`~safeinit.sim.controller.compute_controls`, :func:`~safeinit.reach.dynamics.dubins_step`) and
+    keeps its own numpy bookkeeping of arrivals, violations and records, so that tests can check
+    the kernel run by run.  Slow: for tests only.
+    """
+    states0, goals_all = _validate_inputs(initial_states, goals, grid, params)
+    n_runs, n = states0.shape[:2]
+    n_steps = params.n_steps
+    out = _allocate(n_runs, n, n_steps, record)
+    control, _ = kernel_params(grid, params)
+    step_controls = compute_controls.py_func
+    arc = dubins_step.py_func
+    upper = np.triu(np.ones((n, n), dtype=bool), k=1)
+
+    for r in range(n_runs):
+        state = states0[r].copy()
+        goal = goals_all[r]
+        flying = np.ones(n, dtype=bool)
+        previous = np.full(n, NONE, dtype=np.int64)
+        work = control_work(n)
+        work.partners[:] = NONE
+        work.controls[:] = 0.0
+        partners, controls = work.partners, work.controls
+
+        def arrive_and_check(t):
+            at_goal = flying & (np.hypot(*(state[:, :2] - goal).T) <= params.goal_radius)
+            out["arrived"][r, at_goal] = True
+            out["arrival_time"][r, at_goal] = t
+            flying[at_goal] = False
+            both = upper & flying[:, None] & flying[None, :]
+            dist = np.hypot(state[:, None, 0] - state[None, :, 0], state[:, None, 1] - state[None, :, 1])
+            out["violations"][r] += int(np.count_nonzero(both & (dist <= params.danger_radius)))
+            if both.any():
+                out["min_distance"][r] = min(out["min_distance"][r], float(dist[both].min()))
+
+        arrive_and_check(0.0)
+        if record:
+            out["states"][r, :] = state
+            out["flying"][r, 0] = flying
+        step = 0
+        while step < n_steps and flying.any():
+            step_controls(control, state, goal, flying, previous, work)
+            previous = partners.copy()
+            out["vehicle_steps"][r] += int(flying.sum())
+            for i in np.flatnonzero(flying):
+                state[i] = arc(state[i, 0], state[i, 1], state[i, 2], controls[i], params.speed, params.dt)
+            step += 1
+            if record:
+                out["controls"][r, step - 1] = controls
+                out["partners"][r, step - 1] = partners
+            arrive_and_check(step * params.dt)
+            if record:
+                out["states"][r, step:] = state
+                out["flying"][r, step] = flying
+        out["steps"][r] = step
+    return _finish(out, record)

@@ -1,0 +1,170 @@
+"""The package's house rules, read from its source: every module belongs to a layer, imports point
+down the layers only, the import graph has no cycle, an import inside a function defers a heavy
+dependency (torch, matplotlib, mlflow) and says so, and ``docs/ARCHITECTURE.md`` names every module.
+"""
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "safeinit"
+
+#: The layers, bottom first: a module may import from its own layer and the layers below it.
+LAYERS = ("core", "reach", "sim", "datasets", "features", "models", "tracking", "selection",
+          "evaluation", "studies", "report", "pipeline", "cli")
+#: Third-party packages heavy enough to import on first use only: torch, matplotlib and mlflow
+#: take seconds; numba (with scipy) is kept out of the light table and report jobs.
+HEAVY = ("torch", "matplotlib", "mlflow", "numba")
+#: Modules that import inside functions by design, with the reason.
+DEFERRED_BY_DESIGN = {
+    "safeinit.pipeline.compile_kernels": "each group of kernels compiles in its own process",
+}
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def modules() -> dict[str, Path]:
+    return {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def layer(name: str) -> str | None:
+    parts = name.split(".")
+    return parts[1] if len(parts) > 1 else None  # safeinit itself: no layer
+
+
+def imports(path: Path, known: dict) -> list[tuple[str, int, bool, str]]:
+    """``(imported module, line, inside a function, source line)`` of every safeinit import."""
+    text = path.read_text(encoding="utf-8")
+    lines = text.splitlines()
+    tree = ast.parse(text)
+    found = []
+
+    def visit(node, in_function):
+        for child in ast.iter_child_nodes(node):
+            inner = in_function or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef))
+            targets = []
+            if isinstance(child, ast.Import):
+                targets = [a.name for a in child.names]
+            elif isinstance(child, ast.ImportFrom) and child.module and child.level == 0:
+                base = child.module
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base
+                           for a in child.names]
+            elif isinstance(child, ast.ImportFrom) and child.level:
+                raise AssertionError(f"{path}:{child.lineno}: relative import (use safeinit....)")
+            for target in dict.fromkeys(targets):
+                if target.split(".")[0] == "safeinit" or target.split(".")[0] in HEAVY:
+                    found.append((target, child.lineno, in_function, lines[child.lineno - 1]))
+            visit(child, inner)
+
+    visit(tree, False)
+    return found
+
+
+def graph():
+    known = modules()
+    return known, {name: imports(path, known) for name, path in known.items()}
+
+
+def heavy_modules(known, edges) -> set[str]:
+    """Modules that import a heavy package at module level, directly or through modules they
+    import at module level."""
+    heavy = {name for name, found in edges.items()
+             if any(t.split(".")[0] in HEAVY and not f for t, _, f, _ in found)}
+    changed = True
+    while changed:
+        changed = False
+        for name, found in edges.items():
+            if name not in heavy and any(t in heavy and not f for t, _, f, _ in found):
+                heavy.add(name)
+                changed = True
+    return heavy
+
+
+def test_every_module_lies_in_a_layer():
+    stray = [n for n in modules() if n != "safeinit" and layer(n) not in LAYERS]
+    assert not stray, f"modules outside the layers {LAYERS}: {stray}"
+
+
+def test_imports_point_down_the_layers():
+    known, edges = graph()
+    wrong = []
+    for name, found in edges.items():
+        if layer(name) is None:
+            continue
+        rank = LAYERS.index(layer(name))
+        for target, line, _, _ in found:
+            if target.split(".")[0] != "safeinit" or target == "safeinit":
+                continue
+            other = layer(target)
+            if other in LAYERS and LAYERS.index(other) > rank:
+                wrong.append(f"{name}:{line} imports {target} (layer {other} above {layer(name)})")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_import_graph_has_no_cycle():
+    known, edges = graph()
+    succ = {n: sorted({t for t, *_ in found if t in known and t != n})
+            for n, found in edges.items()}
+    state, stack, cycles = {}, [], []
+
+    def walk(node):
+        state[node] = "open"
+        stack.append(node)
+        for nxt in succ[node]:
+            if state.get(nxt) == "open":
+                cycles.append(stack[stack.index(nxt):] + [nxt])
+            elif nxt not in state:
+                walk(nxt)
+        stack.pop()
+        state[node] = "done"
+
+    for node in succ:
+        if node not in state:
+            walk(node)
+    assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_an_import_inside_a_function_defers_a_heavy_dependency_and_says_so():
+    known, edges = graph()
+    heavy = heavy_modules(known, edges)
+    wrong = []
+    for name, found in edges.items():
+        if name in DEFERRED_BY_DESIGN:
+            continue
+        for target, line, in_function, source in found:
+            if not in_function or target.split(".")[0] in HEAVY:
+                continue
+            if target not in heavy:
+                wrong.append(f"{name}:{line} imports {target} inside a function, yet importing "
+                             "it costs no heavy dependency: import it at the top")
+            elif "# lazy:" not in source:
+                wrong.append(f"{name}:{line} defers {target} without a '# lazy: <reason>' comment")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_architecture_page_names_every_module_and_layer():
+    page = (ROOT / "docs" / "ARCHITECTURE.md").read_text(encoding="utf-8")
+    missing = [n for n in modules() if n != "safeinit" and f"`{n.split('.', 1)[1]}`" not in page]
+    assert not missing, f"docs/ARCHITECTURE.md does not name {missing}"
+    for name in LAYERS:
+        assert re.search(rf"\b{name}\b", page), f"docs/ARCHITECTURE.md does not show layer {name}"
+
+
+@pytest.mark.parametrize("bad, rule", [
+    ("from safeinit.cli.choose import main\n", "imports_point_down"),
+])
+def test_the_rules_catch_a_violation(tmp_path, monkeypatch, bad, rule):
+    """A planted import of a higher layer into ``core`` is caught (the checks can fail)."""
+    planted = PACKAGE / "core" / "_planted_for_test.py"
+    planted.write_text(bad)
+    try:
+        with pytest.raises(AssertionError, match="_planted_for_test"):
+            test_imports_point_down_the_layers()
+    finally:
+        planted.unlink()
