@@ -187,7 +187,7 @@ def test_ci_yaml_variant_gives_the_configuration_it_used_to_write_out():
 
 
 # --------------------------------------------------------------------------------------------
-# The schema describes itself; the README's table and the code agree with it
+# The schema describes itself; the configuration page's table and the code agree with it
 # --------------------------------------------------------------------------------------------
 def _schema():
     return yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text())
@@ -226,13 +226,13 @@ def test_every_schema_key_has_a_description_and_config_yaml_is_the_schemas_defau
                                                                                **sections_on})
 
 
-def test_readme_key_table_is_the_one_printed_from_the_schema():
+def test_configuration_page_key_table_is_the_one_printed_from_the_schema():
     from safeinit.config_doc import key_table
 
     table = key_table()
-    readme = (REPO / "README.md").read_text()
-    assert table in readme, "README's configuration table is stale: paste `python -m safeinit.config_doc`"
-    assert readme.count("| key | default | meaning |") == 1
+    page = (REPO / "docs" / "configuration.md").read_text()
+    assert table in page, "docs/configuration.md is stale: run `python -m safeinit.docs_pages`"
+    assert page.count("| key | default | meaning |") == 1
 
 
 def test_schema_enums_are_the_codes_constants():
