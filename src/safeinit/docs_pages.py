@@ -379,13 +379,24 @@ def l_sweep_section(results: Path) -> str:
             means = g.groupby("L")["p_s"].mean()
             rows.append([s, strategy] + [f"{means[L]:.1f}" for L in sizes])
     n_cells = len(df.drop_duplicates(["setting", "n_vehicles", "n_fixed"])) // df["setting"].nunique()
+    means = df.groupby(["setting", "strategy", "L"])["p_s"].mean()
+    settings = _settings([df])
+    top = max(sizes)
+    mid = 10 if 10 in sizes else sizes[len(sizes) // 2]
+    gains = ", ".join(f"{means[s, 'learned', top] - means[s, 'learned', mid]:+.1f} ({s})"
+                      for s in settings)
+    spread = max(means[s, "random"].max() - means[s, "random"].min() for s in settings)
+    oracle = ", ".join(f"{means[s, 'oracle', mid]:.1f}% ({s})" for s in settings)
     return "\n".join([
         "### Candidate count (`l_sweep`)", "",
         f"`p_s` (%) against the number of candidates L, averaged over the {n_cells} cells of "
         "each setting (`results/tables/<setting>_l_sweep.csv`, which also has the Wilson "
         "intervals and the violations per run; [studies](studies.md#candidate-count-l_sweep)). "
         "At L = 1 every strategy takes the one candidate:", "",
-        _table(["setting", "strategy"] + [f"L = {L}" for L in sizes], rows), ""])
+        _table(["setting", "strategy"] + [f"L = {L}" for L in sizes], rows), "",
+        f"From L = {mid} to L = {top} the learned choice changes by {gains} points; random "
+        f"choice stays within {spread:.1f} points over all L; the oracle reaches {oracle} at "
+        f"L = {mid}.", ""])
 
 
 def symmetry_section(root: Path) -> str:
@@ -527,6 +538,15 @@ def learning_curve_section(results: Path) -> str:
                          "-" if pd.isna(augment) else str(augment).replace("+", " + "),
                          f"{r['validation_auc']:.3f}", f"{r['mean_gap_closed']:.2f}"])
         n_cells = int(pooled["n_cells"].iloc[0])
+        closure = dict(zip(pooled["variant"], pooled["mean_gap_closed"]))
+        drops = {v: closure["gbm_all"] - c for v, c in closure.items() if v.startswith("gbm_no")}
+        finding = ""
+        if "gbm_all" in closure and drops:
+            worst = max(drops, key=drops.get)
+            finding = (f"Against all groups (`gbm_all`, {closure['gbm_all']:.2f}), leaving out one "
+                       f"group costs at most {drops[worst]:.2f} (`{worst}`, "
+                       f"{closure[worst]:.2f}); the others: "
+                       + ", ".join(f"`{v}` {closure[v]:.2f}" for v in drops if v != worst) + ".")
         out += ["**Ablation** (`results/learning_curve/tables/ablation_N4.csv`, written by "
                 "`benchmarks/ablation.py`): feature groups and symmetry augmentation at N = 4 "
                 f"with 1x data, pooled over both settings ({n_cells} cells): validation AUC and "
@@ -536,6 +556,8 @@ def learning_curve_section(results: Path) -> str:
                 "selector's own per-vehicle feature map:", "",
                 _table(["variant", "model", "features", "augmentation", "validation AUC",
                         "gap closed"], rows), ""]
+        if finding:
+            out += [finding, ""]
     return "\n".join(out)
 
 
