@@ -21,8 +21,10 @@ LINK = re.compile(r"\]\(([^)#\s]+)(#[^)\s]*)?\)")
 def _copy_sources(tmp_path: Path) -> Path:
     """The generator's inputs and outputs in a fresh folder: results/, docs/, README.md."""
     root = tmp_path / "repo"
-    shutil.copytree(REPO / "results", root / "results",
-                    ignore=shutil.ignore_patterns("*.png", "*.npz", "*.parquet", "mlflow", "ci"))
+    for table in (REPO / "results").rglob("*.csv"):  # only the tables (a rebuild leaves more)
+        target = root / table.relative_to(REPO)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(table, target)
     shutil.copytree(REPO / "docs", root / "docs", ignore=shutil.ignore_patterns("*.png"))
     shutil.copy2(REPO / "README.md", root / "README.md")
     return root

@@ -611,8 +611,9 @@ def headline_block(root: Path) -> str:
     cells = pd.concat([_cells(tables, s) for s in settings], ignore_index=True)
     rows = []
     for s in settings:
+        label = _setting_title(s) + (f", {PAPER_TABLE[s]}" if s in PAPER_TABLE else "")
         for nv, g in comp[comp["setting"] == s].groupby("n_vehicles"):
-            rows.append([s, int(nv),
+            rows.append([label, int(nv),
                          f"{_mean(g['ours_learned_p_s']):.1f} / {_mean(g['paper_learned_p_s']):.1f}",
                          f"{_mean(g['ours_random_p_s']):.1f} / {_mean(g['paper_random_p_s']):.1f}"])
     wins = int((cells["learned_p_s"] > cells["random_p_s"]).sum())
