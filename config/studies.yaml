@@ -4,7 +4,7 @@
 # the same output_dir (results/) and MLflow store as config.yaml and shares every other key, so it
 # reuses the default run's grids, data, models and evaluation cells: after `snakemake --cores 2`
 # it runs only the study jobs. The values below are the schema's defaults of the sections' keys
-# (tests/test_config.py checks it); config.yaml leaves the sections null (off).
+# (tests/pipeline/test_config.py checks it); config.yaml leaves the sections null (off).
 base: ../config.yaml
 
 protocol_study:                 # expected-random p_s per reading beside the paper's random rows

@@ -1,4 +1,4 @@
-"""Shared pytest fixtures.
+"""Shared pytest fixtures and constants (the repository root ``REPO``, the ``SNAKEMAKE`` runner).
 
 ``small_value_grid``: a real, converged pairwise value grid of the (v=6, R_c=4) setting on a
 41 x 41 x 41 grid over [-25, 25]^2 x [-pi, pi).  It is solved once and kept in pytest's cache
@@ -9,11 +9,17 @@ Coarse, but it gives the same qualitative simulator results as 101^3 (see test_s
 
 import hashlib
 import json
+import sys
 from pathlib import Path
 
 import pytest
 
 import safeinit  # noqa: F401  first: it pins the CPU kernels before numpy and torch load
+
+#: The repository's root (tests import it: ``from conftest import REPO``).
+REPO = Path(__file__).resolve().parents[1]
+#: The Snakemake of the environment that runs the tests (beside its python), for workflow tests.
+SNAKEMAKE = Path(sys.executable).with_name("snakemake")
 
 SMALL_GRID = dict(speed=6.0, danger_radius=4.0, max_turn_rate=1.0, n_points=(41, 41, 41))
 

@@ -1,6 +1,6 @@
 # SLURM workflow profile (snakemake-executor-plugin-slurm 2.8.0, pinned in environment.txt).
 # Use:  snakemake --workflow-profile profiles/slurm [--configfile ...]
-# README "Cluster runs (SLURM)" says what to set for your cluster; tests/test_slurm.py runs the
+# README "Cluster runs (SLURM)" says what to set for your cluster; tests/workflow/test_slurm.py runs the
 # CI configuration through this file unchanged on a one-node SLURM 22.05 without accounting.
 #
 # Threads: each rule's `threads:` comes from the config (value_grid.threads, simulation.threads,

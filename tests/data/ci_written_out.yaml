@@ -1,7 +1,7 @@
 # config/ci.yaml as it was written out in full (every key restated) before it became a `base:`
 # variant of config.yaml, with the keys added since (protocol, feature reference, protocol study,
 # three-vehicle check, L sweep, the selectors' scene data and set network);
-# tests/test_config.py checks that both give the same validated config.
+# tests/pipeline/test_config.py checks that both give the same validated config.
 output_dir: results/ci
 seed: 7
 settings:

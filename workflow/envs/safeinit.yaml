@@ -1,5 +1,5 @@
 # The software environment of every rule (`conda: CONDA_ENV` in workflow/rules/common.smk): Python
-# 3.11 and exactly the pinned pip requirements of environment.txt (tests/test_envs.py checks the
+# 3.11 and exactly the pinned pip requirements of environment.txt (tests/workflow/test_envs.py checks the
 # list). Regenerate the pip list from environment.txt when it changes. The pipeline normally runs
 # in the .venv of the README; `--software-deployment-method conda` builds this environment instead.
 name: safeinit

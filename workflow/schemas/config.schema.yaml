@@ -2,7 +2,7 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 description: safeinit pipeline configuration (see README, "Configuration")
 # Every key has a `description` (units in brackets); every key with a value of its own also has a
 # `default`, its value in config.yaml (a group of keys such as `vehicle` has only a description: its
-# default is that of its keys). tests/test_config.py checks both. The README's key table is printed
+# default is that of its keys). tests/pipeline/test_config.py checks both. The README's key table is printed
 # from this file: python -m safeinit.pipeline.config_doc
 type: object
 additionalProperties: false

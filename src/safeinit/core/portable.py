@@ -36,7 +36,7 @@ import sys
 NATIVE_KERNELS_FLAG = "SAFEINIT_NATIVE_KERNELS"
 
 # OpenBLAS cores whose double-precision kernels are the Haswell ones (OpenBLAS builds its Zen
-# target from the Haswell kernels; tests/test_portable.py checks that they give the same bits)
+# target from the Haswell kernels; tests/core/test_portable.py checks that they give the same bits)
 HASWELL_KERNELS = ("haswell", "zen")
 
 _CONFLICTS: dict[str, str] = {}

@@ -18,7 +18,7 @@ AVX-512, or none) without reordering any sum; numba compiles without fast-math, 
 multiply-add is fused. Everything else in training (ReLU, pooling, losses, Adam) runs in
 torch's ATen kernels, pinned to the portable ``default`` capability by
 :mod:`safeinit.core.portable`. No MKL or oneDNN routine is called while a safeinit network trains or
-predicts (``tests/test_portable.py`` checks both with their verbose logs).
+predicts (``tests/core/test_portable.py`` checks both with their verbose logs).
 """
 
 from __future__ import annotations

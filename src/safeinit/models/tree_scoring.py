@@ -8,7 +8,7 @@ arithmetic: the raw score starts at the baseline and adds each tree's leaf value
 (a NaN feature goes to the side ``missing_go_to_left`` says, otherwise left when ``x <=
 num_threshold``), then ``p = expit(raw)`` (``scipy.special.expit``, as scikit-learn's binomial
 loss). The probabilities are therefore bit-identical to ``predict_proba(X)[:, 1]``
-(``tests/test_online_api.py::test_compiled_ensemble_is_bit_identical_to_scikit_learn``).
+(``tests/selection/test_online_api.py::test_compiled_ensemble_is_bit_identical_to_scikit_learn``).
 Numerical splits only (the selector's features are all numerical): a categorical split is refused.
 """
 

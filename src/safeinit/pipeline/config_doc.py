@@ -3,7 +3,7 @@
 ``python -m safeinit.pipeline.config_doc`` prints one Markdown row per configuration key: its dotted name,
 its default (the schema's ``default``, which a test keeps equal to ``config.yaml``; the keys of a
 section that is off by default, such as ``protocol_study``, give the values that turn it on in
-``config/studies.yaml``) and its ``description``. ``tests/test_config.py`` checks that the
+``config/studies.yaml``) and its ``description``. ``tests/pipeline/test_config.py`` checks that the
 README holds exactly this table.
 """
 

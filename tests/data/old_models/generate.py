@@ -9,7 +9,7 @@ of how the files were made):
     git archive aa91964 src | tar -x -C /tmp/old
     PYTHONPATH=/tmp/old/src python tests/data/old_models/generate.py tests/data/old_models
 
-tests/test_estimators.py retrains with the current code and compares.
+tests/models/test_estimators.py retrains with the current code and compares.
 """
 import sys
 from pathlib import Path

@@ -229,7 +229,7 @@ def test_code_defaults_are_the_schemas_and_config_yaml():
 
     from safeinit.selection.selectors import DEFAULTS
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     schema = yaml.safe_load((root / "workflow/schemas/config.schema.yaml").read_text())
     props = schema["properties"]["selectors"]["properties"]
     for key, default in DEFAULTS.items():

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-REPO = Path(__file__).resolve().parents[1]
+from conftest import REPO, SNAKEMAKE  # noqa: E402
 
 
 def requirement_lines(text):
@@ -33,7 +33,7 @@ def test_conda_environment_lists_exactly_environment_txt():
 @pytest.mark.parametrize("configfile", [[], ["--configfile", str(REPO / "config" / "studies.yaml")]],
                          ids=["config.yaml", "studies"])  # the studies' rules exist only there
 def test_snakemake_lint_is_clean(configfile):
-    snakemake = Path(sys.executable).with_name("snakemake")
+    snakemake = SNAKEMAKE
     proc = subprocess.run([str(snakemake), "--lint", "-s", str(REPO / "Snakefile"), "-d", str(REPO),
                            *configfile], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]

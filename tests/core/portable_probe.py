@@ -1,9 +1,9 @@
 """Train and score every kind of safeinit model on small synthetic data; print one JSON object of
 SHA-256 digests (saved model files, predictions, features).
 
-Run in a fresh interpreter by ``tests/test_portable.py`` under environments that ask the
+Run in a fresh interpreter by ``tests/core/test_portable.py`` under environments that ask the
 libraries for other CPU kernels (the choices another machine would make); the digests must not
-change. ``python tests/portable_probe.py OUT_DIR [THREADS]``; with ``--write DIR`` it also writes
+change. ``python tests/core/portable_probe.py OUT_DIR [THREADS]``; with ``--write DIR`` it also writes
 the two network files that ``tests/data/portable_models/`` commits.
 """
 
@@ -41,7 +41,7 @@ def paper_data(seed: int = 11):
 def _training_scenes(rng):
     import yaml
 
-    config = yaml.safe_load((Path(__file__).resolve().parents[1] / "config.yaml").read_text())
+    config = yaml.safe_load((Path(__file__).resolve().parents[2] / "config.yaml").read_text())
     params = ScenarioParams.from_config(config)
     return training_runs(rng, N_VEHICLES, 300, params)
 

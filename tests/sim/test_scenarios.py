@@ -159,7 +159,7 @@ def test_training_runs_and_determinism():
 
 
 def test_params_from_config():
-    config = yaml.safe_load((Path(__file__).parents[1] / "config.yaml").read_text())
+    config = yaml.safe_load((Path(__file__).parents[2] / "config.yaml").read_text())
     params = sc.ScenarioParams.from_config(config)
     assert params.base_radius == config["scenario"]["base_radius"]
     assert params.box_heading == pytest.approx(np.pi / 5)

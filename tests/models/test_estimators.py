@@ -28,7 +28,7 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from safeinit import models
 
-OLD_MODELS = Path(__file__).parent / "data" / "old_models"
+OLD_MODELS = Path(__file__).parents[1] / "data" / "old_models"
 
 
 def small_network(**params):
@@ -214,7 +214,7 @@ def test_retraining_with_the_new_api_rewrites_the_old_files(tmp_path):
     (split inside fit / fit_on_split, history from loss_history) gives the same bytes: same
     rows, same weights, same history, same file layout. The MLP was trained with MKL's sums
     then (safeinit.models.fixed_order's now): its file keeps the layout and the configuration, its
-    weights agree to float32 rounding after six epochs (tests/test_portable.py holds the
+    weights agree to float32 rounding after six epochs (tests/core/test_portable.py holds the
     MLP file of the current training path)."""
     X, y, _ = _old_model_data()
     train, val = models.validation_split(len(y), 0.2, OLD_SEED)

@@ -8,7 +8,7 @@ import yaml
 
 from safeinit.pipeline.config import ConfigError, canonical, load_config, validate_config
 
-REPO = Path(__file__).resolve().parents[1]
+from conftest import REPO, SNAKEMAKE  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -276,7 +276,7 @@ def test_snakemake_configfile_replaces_config_yaml_and_config_overrides(tmp_path
     import subprocess
     import sys
 
-    snakemake = Path(sys.executable).with_name("snakemake")
+    snakemake = SNAKEMAKE
     cmd = [str(snakemake), "-s", str(REPO / "Snakefile"), "-d", str(tmp_path), "--cores", "1",
            "--configfile", str(REPO / "config" / "ci.yaml"), "--summary",
            "--config", "output_dir=elsewhere"]
@@ -314,7 +314,7 @@ def test_snakemakes_replace_flag_does_not_reach_spawned_jobs(tmp_path):
         ''').lstrip())
     (tmp_path / "base.yaml").write_text("aa: 1\nonly_in_base: 1\n")
     (tmp_path / "other.yaml").write_text("aa: 2\n")
-    snakemake = Path(sys.executable).with_name("snakemake")
+    snakemake = SNAKEMAKE
     proc = subprocess.run([str(snakemake), "--cores", "1", "-d", str(tmp_path), "-s",
                            str(tmp_path / "Snakefile"), "--configfile", str(tmp_path / "other.yaml"),
                            "--replace-workflow-config"], capture_output=True, text=True,

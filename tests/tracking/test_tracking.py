@@ -19,7 +19,7 @@ import torch
 from safeinit import models, tracking
 from safeinit.features.paper_map import feature_names
 
-SRC = Path(__file__).parents[1] / "src"
+SRC = Path(__file__).parents[2] / "src"
 EXPERIMENT = "training-test"
 NAMES = feature_names(2, "raw")  # the 10 features of N = 2
 

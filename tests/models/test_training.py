@@ -10,7 +10,7 @@ import yaml
 from safeinit.datasets.run_shards import state_columns
 from safeinit.models.training import train_classifier
 
-TRAINING = yaml.safe_load((Path(__file__).parents[1] / "config.yaml").read_text())["training"]
+TRAINING = yaml.safe_load((Path(__file__).parents[2] / "config.yaml").read_text())["training"]
 
 
 def _runs(labels, n=3):

@@ -3,7 +3,7 @@
 A second machine is simulated by fresh interpreters whose environment makes the libraries choose
 other CPU kernels, as another processor would: MKL's instruction sets and reproducibility modes,
 oneDNN's ISA, numba compiling for a generic x86-64 CPU (no AVX, no FMA), OpenBLAS's Zen kernels,
-two threads. ``tests/portable_probe.py`` trains every model kind there and prints digests of the
+two threads. ``tests/core/portable_probe.py`` trains every model kind there and prints digests of the
 saved files and predictions; they must all agree. Settings the pin refuses (a conflicting
 ``ATEN_CPU_CAPABILITY``, ``NPY_DISABLE_CPU_FEATURES``, ``OPENBLAS_CORETYPE``) must fail with a
 message naming the variable. ``tests/data/portable_models/`` holds network files trained on the
@@ -23,8 +23,8 @@ import torch
 from safeinit.core import portable as _portable
 from safeinit.models.fixed_order import FixedOrderLinear, fixed_order_linear
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBE = ROOT / "tests" / "portable_probe.py"
+ROOT = Path(__file__).resolve().parents[2]
+PROBE = ROOT / "tests" / "core" / "portable_probe.py"
 COMMITTED = ROOT / "tests" / "data" / "portable_models"
 PINNED = ("ATEN_CPU_CAPABILITY", "NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE",
           "NUMBA_DISABLE_INTEL_SVML", "MKL_CBWR", "MKL_ENABLE_INSTRUCTIONS", "MKL_DEBUG_CPU_TYPE",

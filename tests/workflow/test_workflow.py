@@ -18,8 +18,7 @@ import pandas as pd
 import pytest
 import yaml
 
-REPO = Path(__file__).resolve().parents[1]
-SNAKEMAKE = Path(sys.executable).with_name("snakemake")
+from conftest import REPO, SNAKEMAKE  # noqa: E402
 TABLES = ("v6_r4_paper_layout.csv", "v6_r4_cells.csv", "v6_r4_comparison.csv")
 
 pytestmark = pytest.mark.slow

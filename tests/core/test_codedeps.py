@@ -13,7 +13,7 @@ import pytest
 
 from safeinit.core import codedeps
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PACKAGE = REPO / "src" / "safeinit"
 SCRIPTS = REPO / "workflow" / "scripts"
 

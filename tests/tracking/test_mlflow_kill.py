@@ -17,8 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-REPO = Path(__file__).resolve().parents[1]
-SNAKEMAKE = Path(sys.executable).with_name("snakemake")
+from conftest import REPO, SNAKEMAKE  # noqa: E402
 
 pytestmark = pytest.mark.slow
 

@@ -15,7 +15,7 @@ from safeinit.studies.learning_curve import (cell_metrics, curve_point, curve_ru
 from safeinit.sim.scenarios import ScenarioParams, training_runs
 from safeinit.selection.selectors import ConstantSelector, OutcomeSelector
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_sizes_and_nested_shard_ranges():

@@ -11,7 +11,7 @@ from safeinit.reach.dynamics import dubins_step, relative_states
 from safeinit.sim.simulator import SimulationParams, SimulationResult, simulate, simulate_reference
 
 V, R_C = 6.0, 4.0
-CONFIG = Path(__file__).resolve().parents[1] / "config.yaml"
+CONFIG = Path(__file__).resolve().parents[2] / "config.yaml"
 
 
 # --------------------------------------------------------------------------------------------

@@ -12,7 +12,7 @@ from safeinit.features import paper_map as ft
 from safeinit.sim import scenarios as sc
 
 
-CONFIG = Path(__file__).resolve().parents[1] / "config.yaml"
+CONFIG = Path(__file__).resolve().parents[2] / "config.yaml"
 
 
 def states_at(points, headings=None):

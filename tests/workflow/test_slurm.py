@@ -34,11 +34,10 @@ import pytest
 from _procs import stop_process_group
 from safeinit.pipeline.reproduce import compare_tables
 
-REPO = Path(__file__).resolve().parents[1]
-SNAKEMAKE = Path(sys.executable).with_name("snakemake")
+from conftest import REPO, SNAKEMAKE  # noqa: E402
 DAEMONS = ("munged", "slurmctld", "slurmd")
 SYSTEM_CONF = Path("/etc/slurm/slurm.conf")
-CONF_MARK = "# written by safeinit tests/test_slurm.py (removed when the test ends)"
+CONF_MARK = "# written by safeinit tests/workflow/test_slurm.py (removed when the test ends)"
 # Rules the profile submits to SLURM; every other rule of the workflow is a localrule.
 # (config/ci.yaml has N = 3, 4: one evaluation rule per N, evaluate_cells_N<n>)
 REMOTE_RULES = {"value_grid", "data_shard", "train_mlp", "train_logistic", "train_gbm",

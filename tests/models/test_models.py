@@ -1,7 +1,7 @@
 """Classifiers: learning a known rule, bit-identical retrain, safe save/load, baselines.
 
 scikit-learn conformance (clone, grid search, calibration, estimator checks) and the old files:
-tests/test_estimators.py."""
+tests/models/test_estimators.py."""
 
 from pathlib import Path
 
@@ -12,7 +12,7 @@ import yaml
 
 from safeinit import models
 
-CONFIG = yaml.safe_load((Path(__file__).parents[1] / "config.yaml").read_text())
+CONFIG = yaml.safe_load((Path(__file__).parents[2] / "config.yaml").read_text())
 
 
 def known_rule_data(n_rows=1500, n_features=20, seed=0):

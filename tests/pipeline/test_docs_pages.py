@@ -12,7 +12,7 @@ import pytest
 
 from safeinit.pipeline import docs_pages
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 USER_DOCS = ["README.md", "docs/configuration.md", "docs/results.md", "docs/selectors.md",
              "docs/studies.md", "docs/operations.md"]
 LINK = re.compile(r"\]\(([^)#\s]+)(#[^)\s]*)?\)")

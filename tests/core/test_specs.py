@@ -13,7 +13,7 @@ from safeinit.core.io import DataFileError
 from safeinit.core.specs import (EvaluationSpec, GridSpec, ScenarioSpec, SimulationSpec, SpecError,
                             TrainingSpec)
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
