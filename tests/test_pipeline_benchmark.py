@@ -1,4 +1,4 @@
-"""benchmarks/pipeline.py: benchmark files and job logs of one job pair up, rules are named."""
+"""tools/pipeline.py: benchmark files and job logs of one job pair up, rules are named."""
 
 import importlib.util
 from pathlib import Path
@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def pipeline():
     spec = importlib.util.spec_from_file_location("pipeline_benchmark",
-                                                  ROOT / "benchmarks" / "pipeline.py")
+                                                  ROOT / "tools" / "pipeline.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module

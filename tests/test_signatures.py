@@ -1,7 +1,7 @@
 """Kernel signatures stay small: parameters travel as named records (issue 9), not long lists.
 
 Guards that every numba-compiled function of the package, and every function of the kernel
-modules, takes at most eight arguments (``benchmarks/arg_counts.py`` prints the counts). The
+modules, takes at most eight arguments (``tools/arg_counts.py`` prints the counts). The
 one exception is the solver's public entry point, whose keyword options mirror the config's
 ``value_grid`` section.
 """
@@ -18,8 +18,8 @@ LIMIT = 8
 
 
 def _argument_counts(root=PACKAGE):
-    """``benchmarks/arg_counts.py``'s ``[(count, module, function, is_numba)]`` under ``root``."""
-    spec = importlib.util.spec_from_file_location("arg_counts", REPO / "benchmarks" / "arg_counts.py")
+    """``tools/arg_counts.py``'s ``[(count, module, function, is_numba)]`` under ``root``."""
+    spec = importlib.util.spec_from_file_location("arg_counts", REPO / "tools" / "arg_counts.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module.argument_counts(root)

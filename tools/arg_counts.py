@@ -5,7 +5,7 @@ the most parameters (positional, keyword-only, ``*args``/``**kwargs`` each count
 numba-compiled ones (decorated with ``njit``/``jit``). Issue 9's target: no function takes more
 than about eight; ``tests/test_signatures.py`` guards the numba kernels and the kernel modules.
 
-    python benchmarks/arg_counts.py [--top 15] [--root src/safeinit]
+    python tools/arg_counts.py [--top 15] [--root src/safeinit]
 """
 
 from __future__ import annotations

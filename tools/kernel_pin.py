@@ -6,15 +6,17 @@ mode: pinned (``safeinit._portable.portable_environment()``) and native
 (``SAFEINIT_NATIVE_KERNELS=1``: this CPU's fastest ATen kernels). Prints the machine, then min
 and median seconds.
 
-    python benchmarks/kernel_pin.py [--repeat 3]
+    python tools/kernel_pin.py [--repeat 3]
 """
 
 import argparse
 import os
 import subprocess
 import sys
+from pathlib import Path
 
-from _machine import machine_line  # benchmarks/_machine.py
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from _machine import machine_line  # noqa: E402  (benchmarks/_machine.py)
 
 PINNED = ("ATEN_CPU_CAPABILITY", "NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE",
           "NUMBA_DISABLE_INTEL_SVML", "SAFEINIT_NATIVE_KERNELS")

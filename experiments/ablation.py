@@ -19,7 +19,7 @@ and pooled (mean over all cells of the settings and N run). Variants:
 Each variant is one fit per (setting, N) on ``data.runs[N]`` runs; ``--multiple k`` uses the
 first ``k x data.runs[N]`` runs when the shards hold them.
 
-    python benchmarks/ablation.py [--results /work/main/results] [--settings v6_r4 v5_r5]
+    python experiments/ablation.py [--results /work/main/results] [--settings v6_r4 v5_r5]
         [--sizes 5] [--variants all noV ...] [--out results/learning_curve/tables/ablation.csv]
 """
 

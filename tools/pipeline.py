@@ -17,7 +17,7 @@ wall time from its first to its last timestamp is printed too; with ``--compile-
 jobs started) the seconds of that compile. The first line names the machine (CPU model, cores,
 library versions).
 
-    python benchmarks/pipeline.py results/ci [--snakemake-log .snakemake/log/....snakemake.log]
+    python tools/pipeline.py results/ci [--snakemake-log .snakemake/log/....snakemake.log]
         [--compile-marker src/safeinit/__pycache__/numba-<key>/compiled.json]
 """
 
@@ -29,7 +29,7 @@ from collections import defaultdict
 from datetime import datetime
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from _machine import machine_line  # noqa: E402  (benchmarks/_machine.py)
 
 TIMING = re.compile(r"timing: start-up ([0-9.]+) s, body ([0-9.]+) s")

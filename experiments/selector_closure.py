@@ -10,7 +10,7 @@ the cells (per setting and over all), the pooled McNemar p against the stored ``
 and the online time per cell at N = 6 (ms, median of 5). ``stored`` is the run's own
 ``interaction_gbm.skops`` (not refitted).
 
-    OMP_NUM_THREADS=1 python benchmarks/selector_closure.py --results results \\
+    OMP_NUM_THREADS=1 python experiments/selector_closure.py --results results \\
         --variant gbm:n_estimators=300,max_depth=3 --variant hgb:max_iter=200
 """
 

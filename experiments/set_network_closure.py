@@ -10,7 +10,7 @@ the new selectors and with the stored ``paper_mlp`` and ``interaction_gbm``
 cells, the within-scene metrics of the held-out scenes and the online time per cell (ms,
 ``safeinit.selectors.timed_choice``).
 
-    python benchmarks/set_network_closure.py --results /work/main/results --out /tmp/bench \\
+    python experiments/set_network_closure.py --results /work/main/results --out /tmp/bench \\
         [--scenes 3000] [--variants listwise pairwise pointwise] [--settings v6_r4 v5_r5] [--ns 4 5 6]
 """
 

@@ -12,7 +12,7 @@ processes run a scratch copy of the package; with ``--edit MODULE`` a last proce
 which only compiled callers use): it must compile again (misses, a new cache folder), as a
 callee's edit must never be served from the old cache.
 
-    python benchmarks/numba_cache.py [--warm 2] [--edit assignment] [--src OTHER_CHECKOUT/src]
+    python tools/numba_cache.py [--warm 2] [--edit assignment] [--src OTHER_CHECKOUT/src]
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ prints per map the fraction of runs whose success, violation count and arrival t
 (``safeinit.symmetry_check``), and the grid's mirror asymmetry ``max |V(x, y, psi) - V(x, -y,
 -psi)|`` (m) on the finite part of the grid.
 
-    python benchmarks/symmetry.py [--grids /work/main/results/value_grids] [--runs 2000]
+    python experiments/symmetry.py [--grids /work/main/results/value_grids] [--runs 2000]
                                   [--sizes 4 5 6] [--settings v6_r4 v5_r5] [--threads 2]
 """
 

@@ -5,7 +5,7 @@ draw, permuted antipodal goals; the candidates of the evaluation follow the same
 simulated on one thread with the default controller; ``time.process_time`` is steadier than wall
 time on a busy machine. Grids: ``<grid-dir>/<setting>.npz`` (the pipeline's value grids).
 
-    python benchmarks/run_cost.py [--sizes 4 5 6 7 8 9 10] [--runs 1000]
+    python tools/run_cost.py [--sizes 4 5 6 7 8 9 10] [--runs 1000]
                                   [--grid-dir results/value_grids]
 """
 
