@@ -233,16 +233,18 @@ def markdown(record: dict) -> str:
     """The recording as Markdown: machine, versions, commit, then one table per benchmark."""
     machine = record["machine"]
     versions = ", ".join(f"{k} {v}" for k, v in record["versions"].items() if v)
-    load = ", ".join(f"{x:.2f}" for x in record["load_average_start"])
-    lines = [f"Recorded {record['started_utc']} on **{machine['cpu_model']}**, "
-             f"{machine['cores']} cores ({machine['description']}; {machine['system']}), "
-             f"load average at start {load} (1, 5, 15 min); {versions}; commit "
+    load = {when: ", ".join(f"{x:.2f}" for x in record[f"load_average_{when}"])
+            for when in ("start", "end") if f"load_average_{when}" in record}
+    lines = [f"Recorded {record['started_utc']} to {record.get('finished_utc', '?')} on "
+             f"**{machine['description']}** ({machine['system']}), load average "
+             + " and ".join(f"{value} at the {when}" for when, value in load.items())
+             + f" (1, 5, 15 min); {versions}; commit "
              f"`{(record['git']['commit'] or 'unknown')[:12]}`"
              f"{' with local changes' if record['git']['dirty'] else ''}; "
              f"{'quick workloads, ' if record['quick'] else ''}up to {record['repeat']} timed "
              f"calls per case after one warm-up.", ""]
     for benchmark, result in record["benchmarks"].items():
-        params = ", ".join(f"{k} {v}" for k, v in result["parameters"].items())
+        params = ", ".join(f"{k} {json.dumps(v)}" for k, v in result["parameters"].items())
         lines += [f"### {benchmark}", "", f"Parameters: {params}.", "",
                   "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
         lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row_cells(r)) + " |"
