@@ -27,7 +27,7 @@ def run_logged(snakemake, name, body):
 
     The last line of a successful job's log says how long its process took to reach ``body``
     (interpreter start, imports, Snakemake's script preamble) and how long ``body`` ran (s); the
-    start-up share of ``benchmarks/pipeline.py`` comes from it.
+    start-up share of ``tools/pipeline.py`` comes from it.
     """
     from safeinit.core.portable import check_portable_kernels
 

@@ -16,7 +16,7 @@ m, m, rad) and ``goals[..., N, 2]`` (m). The slots sit on a circle at polar angl
   ``V(x, y, psi) = V(x, -y, -psi)`` in the relative frame.
 
 Every image of a labelled training run is a labelled run of the same outcome as far as the
-simulator is symmetric (measured: ``benchmarks/symmetry.py``, ``docs/method.md``). What the maps
+simulator is symmetric (measured: ``experiments/symmetry.py``, ``docs/method.md``). What the maps
 do *not* keep in general is the **distribution** of the draws: a vehicle's region is an
 axis-aligned square (``candidates.box_xy``) around its slot, and a rotation by ``2 pi k / N``
 keeps that square only when the angle is a multiple of ``pi / 2`` (``4 k / N`` an integer, for

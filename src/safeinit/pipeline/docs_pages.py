@@ -415,7 +415,7 @@ def symmetry_section(root: Path) -> str:
     return "\n".join([
         "### Symmetry of the simulator", "",
         "Training scenes simulated beside their images under slot rotations and the mirror "
-        "(`docs/symmetry_check.csv`, written by `benchmarks/symmetry.py`; "
+        "(`docs/symmetry_check.csv`, written by `experiments/symmetry.py`; "
         "[studies](studies.md#symmetry-of-the-simulator)). *Agreement* is the smallest share, "
         "over the maps, of runs whose success, violation count and arrival times all agree:", "",
         _table(["setting", "N", "runs", "maps", "agreement", "largest arrival difference (s)"],
@@ -548,7 +548,7 @@ def learning_curve_section(results: Path) -> str:
                        f"{closure[worst]:.2f}); the others: "
                        + ", ".join(f"`{v}` {closure[v]:.2f}" for v in drops if v != worst) + ".")
         out += ["**Ablation** (`results/learning_curve/tables/ablation_N4.csv`, written by "
-                "`benchmarks/ablation.py`): feature groups and symmetry augmentation at N = 4 "
+                "`experiments/ablation.py`): feature groups and symmetry augmentation at N = 4 "
                 f"with 1x data, pooled over both settings ({n_cells} cells): validation AUC and "
                 "mean share of the gap closed. Feature groups: `V` (pair values at the start), "
                 "`approach` (closest approach of the straight paths), `meets` (meeting counts), "

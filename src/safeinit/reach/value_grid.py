@@ -34,7 +34,7 @@ def _locate(axes_spec, x, y, psi):
     lower node indices, the next ``psi`` node (periodic) and the fractions within the cell;
     ``inside`` False off the ``x``/``y`` extent (and for a NaN coordinate). Inlined into its
     callers by numba (``inline="always"``): called as a function, it made the simulator 17%
-    slower at N = 6 (``benchmarks/simulate.py``) and set_net's online phase 25% slower."""
+    slower at N = 6 (``python benchmarks/run.py simulate``) and set_net's online phase 25% slower."""
     x0, y0, psi0, dx, dy, dpsi, nxf, nyf, npsif = axes_spec
     nx = int(nxf)
     ny = int(nyf)
