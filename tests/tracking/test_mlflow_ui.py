@@ -104,6 +104,24 @@ def ui(store):
         stop_process_group(server)
 
 
+def run_chromium(args, attempts=3, timeout=90):
+    """Run one headless Chromium command; a run that hangs (seen under load: the page never goes
+    idle for --virtual-time-budget) is killed with its whole process group and tried again with a
+    fresh profile, up to ``attempts`` times."""
+    for attempt in range(1, attempts + 1):
+        proc = subprocess.Popen(args(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+        try:
+            stdout, stderr = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            stop_process_group(proc, grace=5)
+            proc.communicate()
+            if attempt == attempts:
+                raise AssertionError(f"chromium hung {attempts} times for {timeout} s: {args()[-1]}")
+            continue
+        return proc.returncode, stdout, stderr
+
+
 def render(browser, url, tmp_path, screenshot=None):
     """The page's DOM after its scripts ran; with ``screenshot``, also a PNG of it."""
     import tempfile
@@ -117,17 +135,15 @@ def render(browser, url, tmp_path, screenshot=None):
                 f"--virtual-time-budget={BUDGET_MS}"]
 
     if screenshot is not None:
-        done = subprocess.run(common() + [f"--screenshot={screenshot}", url],
-                              capture_output=True, text=True, timeout=180)
-        assert done.returncode == 0 and screenshot.is_file(), done.stderr[-2000:]
+        code, _, stderr = run_chromium(lambda: common() + [f"--screenshot={screenshot}", url])
+        assert code == 0 and screenshot.is_file(), stderr[-2000:]
         keep = os.environ.get("SAFEINIT_UI_SCREENSHOTS")
         if keep:
             Path(keep).mkdir(parents=True, exist_ok=True)
             shutil.copy(screenshot, Path(keep) / screenshot.name)
-    done = subprocess.run(common() + ["--dump-dom", url], capture_output=True, text=True,
-                          timeout=180)
-    assert done.returncode == 0, done.stderr[-2000:]
-    return done.stdout
+    code, stdout, stderr = run_chromium(lambda: common() + ["--dump-dom", url])
+    assert code == 0, stderr[-2000:]
+    return stdout
 
 
 def is_rendered_png(path):

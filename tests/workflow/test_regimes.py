@@ -61,7 +61,9 @@ def test_tiny_safe3_runs_the_check_and_the_l_sweep(tmp_path):
     config["three_vehicle_check"] = TINY_CHECK
     config["l_sweep"] = TINY_SWEEP
     write_config(tmp_path, config)
-    snakemake(tmp_path)
+    # only what the assertions read: the selectors, the protocol study and MLflow are not built
+    snakemake(tmp_path, "results/tables/three_vehicle_check.csv", "results/tables/v6_r4_l_sweep.csv",
+              "results/figures/v6_r4/l_sweep.png", "results/tables/v6_r4_paper_layout.csv")
     tables = tmp_path / "results" / "tables"
     check = pd.read_csv(tables / "three_vehicle_check.csv")
     assert list(check["variant"]) == ["default", "goal_only"]
@@ -90,7 +92,7 @@ def test_tiny_large_n_reaches_ten_vehicles(tmp_path):
     config["evaluation"]["n_runs"] = 8
     config["selectors"] = keys["selectors"]  # off, as in the variant (no scene data for N = 10)
     write_config(tmp_path, config)
-    snakemake(tmp_path)
+    snakemake(tmp_path, "results/tables/v6_r4_cells.csv")  # the studies of the base: not needed
     cells = pd.read_csv(tmp_path / "results" / "tables" / "v6_r4_cells.csv")
     assert set(zip(cells["n_vehicles"], cells["n_fixed"])) == \
         {(n, f) for n in ns for f in range(n)}

@@ -76,6 +76,12 @@ def tiny_run(tmp_path_factory):
 
 def test_end_to_end_builds_tables_models_and_mlflow_runs(tiny_run):
     tables = tiny_run / "results" / "tables"
+    # the reproduction check: a run from scratch gives the committed tables byte for byte (the
+    # SLURM test checks a second run from scratch, the killed-run test a resumed one)
+    from safeinit.pipeline.reproduce import compare_tables
+
+    problems = compare_tables(tables, REPO / "tests" / "expected" / "ci_tables")
+    assert problems == [], "\n".join(problems)
     layout = pd.read_csv(tables / "v6_r4_paper_layout.csv", dtype=str)
     assert list(layout["strategy"]) == ["Learned", "Random"] * 2
     assert list(layout["N"]) == ["3", "3", "4", "4"]
@@ -290,12 +296,6 @@ def test_after_the_default_run_the_studies_config_plans_only_the_studies(tiny_ru
 
 def _tables(workdir):
     return {name: (Path(workdir) / "results" / "tables" / name).read_bytes() for name in TABLES}
-
-
-def test_two_runs_from_scratch_give_byte_identical_tables(tiny_run, tmp_path):
-    write_config(tmp_path, tiny_config())
-    snakemake(tmp_path)
-    assert _tables(tmp_path) == _tables(tiny_run)
 
 
 def test_killed_run_resumes_to_the_same_tables(tiny_run, tmp_path):
