@@ -42,9 +42,8 @@ from safeinit.features.paper_map import feature_vector  # noqa: E402
 from safeinit.features.interaction import (InteractionParams, interaction_feature_names,  # noqa: E402
                                   interaction_features)
 from safeinit.studies.learning_curve import curve_point, make_curve_selector, prefix_rows  # noqa: E402
-from safeinit.core.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
 from safeinit.evaluation.selector_tables import read_cell  # noqa: E402
-from safeinit.selection.selectors import LEARNED_SELECTORS, selector_config  # noqa: E402
+from safeinit.selection.registry import selector_config, selector_seed  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -130,10 +129,8 @@ def main(argv=None) -> int:
                      for f in range(n)}
             for variant in args.variants:
                 name, groups, augment = VARIANTS[variant]
-                seed = integer_seed(config["seed"], STAGE_TRAINING, setting, n,
-                                    100 + LEARNED_SELECTORS.index(name))
-                selector = make_curve_selector(name, n, config, seed, interaction_params=params,
-                                               grid=grid)
+                seed = selector_seed(config["seed"], setting, n, name)
+                selector = make_curve_selector(name, n, config, seed, grid=grid, setting=spec)
                 if groups is not None:
                     selector.features = GroupFeatures(selector, group_mask(n, groups),
                                                       "plain" in groups, grid, params, plain_map)

@@ -34,7 +34,7 @@ from safeinit.models import train_val_split  # noqa: E402
 from safeinit.evaluation.selector_tables import cell_choices, read_cell, selector_rows  # noqa: E402
 from safeinit.selection.selectors import FeatureModelSelector, load_selector, timed_choice  # noqa: E402
 from safeinit.core.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
-from safeinit.selection.selectors import LEARNED_SELECTORS  # noqa: E402
+from safeinit.selection.registry import LEARNED_SELECTORS  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 

@@ -34,8 +34,8 @@ from safeinit.datasets.scene_shards import (generate_scene_shard, read_scene_sha
 from safeinit.selection.scene_training import (fit_set_selector, make_set_selector, split_scenes,  # noqa: E402
                                      take_scenes, within_scene_report)
 from safeinit.evaluation.selector_tables import cell_choices, read_cell, selector_rows  # noqa: E402
-from safeinit.selection.selectors import (DEFAULTS, FeatureModelSelector, load_selector,  # noqa: E402
-                                selector_config, timed_choice)
+from safeinit.selection.registry import DEFAULTS, selector_config  # noqa: E402
+from safeinit.selection.selectors import FeatureModelSelector, load_selector, timed_choice  # noqa: E402
 from safeinit.models.set_network import SetFeatureParams  # noqa: E402
 from safeinit.sim.simulator import SimulationParams  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
@@ -135,14 +135,11 @@ def main() -> None:
                       f"top-1 {rep['within_scene']['top1_success']:.3f} "
                       f"(gap {rep['within_scene']['top1_gap_closed']:.3f})", flush=True)
             if args.gbm_scenes:
-                from safeinit.features.interaction import InteractionParams
-                from safeinit.selection.selectors import make_trained_selector
+                from safeinit.selection.registry import SelectorContext, build_selector
 
-                ip = InteractionParams.from_config(sel["interaction"], s["speed"],
-                                                   s["danger_radius"],
-                                                   max(config["safety"]["threshold"]))
-                g = make_trained_selector("interaction_gbm", n, config["training"], sel, 12345,
-                                          interaction_params=ip, grid=grid)
+                g = build_selector("interaction_gbm", SelectorContext(
+                    n=n, random_state=12345, training=config["training"], selectors=sel,
+                    grid=grid, setting=s, conflict_level=max(config["safety"]["threshold"])))
                 st, go, y, _ = scene_rows(train)
                 g.model.fit(g.features(st, go), y)
                 selectors["interaction_gbm_scenes"] = g

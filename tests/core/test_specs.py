@@ -91,7 +91,7 @@ def test_stage_configs_are_what_the_package_functions_take(config):
 def test_training_seeds_and_registered_names():
     from safeinit.models import MODEL_KINDS
     from safeinit.core.seeding import STAGE_TRAINING, integer_seed
-    from safeinit.selection.selectors import LEARNED_SELECTORS, selector_seed
+    from safeinit.selection.registry import LEARNED_SELECTORS, selector_seed
 
     # the frozen seed keys are the model kinds' positions (the models' bytes depend on them)
     assert list(specs.MODEL_SEED_KEYS) == list(MODEL_KINDS)

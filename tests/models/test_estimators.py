@@ -245,9 +245,10 @@ def test_retraining_with_the_new_api_rewrites_the_old_files(tmp_path):
 
 
 def test_paper_selector_network_holds_out_the_selector_split():
-    """make_trained_selector's paper_mlp is make_model's network: fit_selector's split is the one
-    its fit draws, and the history it records is the network's loss curves."""
-    from safeinit.selection.selectors import DEFAULTS, fit_selector, make_trained_selector
+    """The registry's paper_mlp is make_model's network: fit_selector's split is the one its fit
+    draws, and the history it records is the network's loss curves."""
+    from safeinit.selection.registry import DEFAULTS, SelectorContext, build_selector
+    from safeinit.selection.selectors import fit_selector
 
     rng = np.random.default_rng(3)
     states = np.concatenate([rng.uniform(-30, 30, size=(120, 3, 2)),
@@ -257,7 +258,8 @@ def test_paper_selector_network_holds_out_the_selector_split():
     training = {"validation_fraction": 0.25,
                 "mlp": {"hidden_units": {"3": 4}, "learning_rate": 0.05, "epochs": 3,
                         "batch_size": 32, "torch_threads": 1}}
-    selector = make_trained_selector("paper_mlp", 3, training, DEFAULTS, 8)
+    selector = build_selector("paper_mlp", SelectorContext(n=3, random_state=8, training=training,
+                                                           selectors=DEFAULTS))
     assert isinstance(selector.model, models.TorchMLPClassifier)
     assert selector.model.validation_fraction == 0.25
     report = fit_selector(selector, states, goals, labels, 0.25, 8)

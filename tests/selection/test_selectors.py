@@ -214,7 +214,7 @@ def test_cell_file_problems_name_the_file(tmp_path):
 
 
 def test_selector_config_fills_defaults_key_by_key():
-    from safeinit.selection.selectors import DEFAULTS, selector_config
+    from safeinit.selection.registry import DEFAULTS, selector_config
 
     out = selector_config({"selectors": {"interaction_gbm": {"max_iter": 5}, "hybrid_k": [4]}})
     assert out["interaction_gbm"] == {**DEFAULTS["interaction_gbm"], "max_iter": 5}
@@ -227,7 +227,7 @@ def test_code_defaults_are_the_schemas_and_config_yaml():
 
     import yaml
 
-    from safeinit.selection.selectors import DEFAULTS
+    from safeinit.selection.registry import DEFAULTS
 
     root = Path(__file__).resolve().parents[2]
     schema = yaml.safe_load((root / "workflow/schemas/config.schema.yaml").read_text())

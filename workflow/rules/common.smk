@@ -174,9 +174,9 @@ def check_targets():
 
 
 # selectors.smk
-from safeinit.selection.selectors import (LEARNED_SELECTORS, MODEL_SELECTORS, SCENE_SELECTORS,
-                                SELECTOR_SUFFIX, TRAINED_SELECTORS,
-                                selector_config)
+from safeinit.selection.registry import (REFERENCE_SELECTOR, SELECTOR_SUFFIX, TRAINED_SELECTORS,
+                                        selector_config)
+from safeinit.selection.registry import kind as selector_kind, shaping_config
 
 # (null in a variant: not part of `all`)
 SELECTORS_ON = config.get("selectors", {}) is not None
@@ -184,11 +184,14 @@ SELECTORS = selector_config(config)  # checked against training.models by safein
 
 
 def selector_files(setting, n, name):
-    """{key: path} of one learned selector's fitted state (model file, and report if trained here)."""
+    """{key: path} of one learned selector's fitted state: model file and report if trained here,
+    the file of train_<model> for a "model" selector, nothing for an untrained one."""
     if name in TRAINED_SELECTORS:
         return {f"{name}_N{n}": f"{OUT}/selectors/{setting}/N{n}/{name}{SELECTOR_SUFFIX[name]}",
                 f"{name}_N{n}_report": f"{OUT}/selectors/{setting}/N{n}/{name}.json"}
-    return {f"{name}_N{n}": model_file(setting, n, name)}
+    if selector_kind(name).data == "model":
+        return {f"{name}_N{n}": model_file(setting, n, name)}
+    return {}
 
 
 def score_selectors_inputs(wildcards):
@@ -222,22 +225,6 @@ def tracked_selector_inputs(wildcards):
 def selector_targets():
     return [f"{OUT}/tables/{s}_selectors.csv" for s in SETTINGS] + [
         f"{OUT}/figures/selector_closure.png"]
-
-
-def selector_params(name, n):
-    """Only what shapes selector ``name`` of N: paper_mlp the paper network (training.mlp, the
-    width of this N) and its feature map, interaction_gbm its trees and interaction features."""
-    validation = {"validation_fraction": config["training"]["validation_fraction"]}
-    if name == "paper_mlp":
-        mlp = dict(config["training"]["mlp"])
-        mlp["hidden_units"] = {str(n): mlp["hidden_units"][str(n)]}
-        return canonical({"training": {**validation, "mlp": mlp},
-                          "selectors": {"paper_mlp": SELECTORS["paper_mlp"]}})
-    if name == "set_net":
-        return canonical({"training": validation,
-                          "selectors": {k: SELECTORS[k] for k in ("interaction", "set_net")}})
-    return canonical({"training": validation,
-                      "selectors": {k: SELECTORS[k] for k in ("interaction", "interaction_gbm")}})
 
 
 # scene-grouped selector data (rule scene_shard, safeinit.datasets.scene_shards)

@@ -1,9 +1,10 @@
 # Selectors (docs/method.md, "Selectors"): other ways to choose among a cell's candidates, scored
-# on the outcomes rules evaluate_cells_N<n> already stored (nothing is re-simulated). Learned selectors
-# trained here (paper_mlp, interaction_gbm, set_net) get a rule per (setting, N, selector); mlp /
-# logistic / gbm are the files of the rules train_<model>. One scoring job per setting writes the
-# table. Scene shards (rule scene_shard): runs drawn as the evaluation draws them, every candidate
-# simulated: the training data of set_net and the held-out scenes of every trained selector.
+# on the outcomes rules evaluate_cells_N<n> already stored (nothing is re-simulated). Every
+# selector of the registry (safeinit.selection.registry) that is trained here gets a rule per
+# (setting, N, selector); the "model" ones are the files of the rules train_<model>. One scoring
+# job per setting writes the table. Scene shards (rule scene_shard): runs drawn as the evaluation
+# draws them, every candidate simulated: the training data of the scene selectors and the
+# held-out scenes of every trained selector.
 
 
 rule scene_shard:
@@ -36,9 +37,10 @@ for _name in TRAINED_SELECTORS:
         name:
             f"train_selector_{_name}"
         input:
-            shards=lambda w, name=_name: [] if name in SCENE_SELECTORS
+            shards=lambda w, name=_name: [] if selector_kind(name).data == "scenes"
             else shard_files(w.setting, w.n),
-            # every trained selector is judged on the held-out scenes; set_net trains on the rest
+            # every trained selector is judged on the held-out scenes; a scene selector trains on
+            # the rest
             scenes=lambda w: scene_files(w.setting, w.n),
             grid=f"{OUT}/value_grids/{{setting}}.npz",
         output:
@@ -53,11 +55,11 @@ for _name in TRAINED_SELECTORS:
             seed=config["seed"],
             setting=lambda w: setting_params(w.setting),
             grid=lambda w: grid_params(w.setting),
-            config=lambda w, name=_name: selector_params(name, w.n),
+            config=lambda w, name=_name: canonical(shaping_config(name, config, w.n)),
             conflict_level=max(config["safety"]["threshold"]),
             code=script_code("train_selector.py"),
         threads: config["training"]["mlp"]["torch_threads"]
-        priority: 15 if _name == "set_net" else 10  # the longest training first
+        priority: selector_kind(_name).priority  # the longest training first
         conda:
             CONDA_ENV
         script:
@@ -77,9 +79,7 @@ rule score_selectors:
     params:
         n_vehicles=NS,
         selectors=canonical(SELECTORS),
-        trained=list(TRAINED_SELECTORS),
-        feature_map=canonical({"map": "ccw", "reference": config["features"].get("reference", "midway"),
-                               "heading_encoding": config["features"]["heading_encoding"]}),
+        features=canonical(config["features"]),
         simulation=lambda w: simulation_params(w.setting),
         grid=lambda w: grid_params(w.setting),
         confidence=config["evaluation"]["confidence"],

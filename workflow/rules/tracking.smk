@@ -49,10 +49,10 @@ rule track_setting:
             "scenario": config["scenario"], "candidates": config["candidates"]}
             for m in TRACKED_MODELS} for n in NS}),
         selectors=canonical({"learned": SELECTORS["learned"], "trained": TRACKED_SELECTORS,
-                             "reference": "paper_mlp"}) if SELECTORS_ON else None,
+                             "reference": REFERENCE_SELECTOR}) if SELECTORS_ON else None,
         selectors_logged=lambda w: canonical({f"N{n}": {s: {
             "setting": w.setting, "n_vehicles": n, "selector": s, "seed": config["seed"],
-            **setting_params(w.setting), **selector_params(s, n)}
+            **setting_params(w.setting), **shaping_config(s, config, n)}
             for s in TRACKED_SELECTORS} for n in NS}),
         code=script_code("track_setting.py"),
     conda:

@@ -396,13 +396,15 @@ properties:
         type: array
         minItems: 1
         uniqueItems: true
-        items: {enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm, set_net]}
+        items: {type: string}
         default: [paper_mlp, mlp, logistic, gbm, interaction_gbm, set_net]
         description: >-
-          learned selectors to score: paper_mlp (the paper's network on the paper-literal map),
-          mlp / logistic / gbm (the models of training.models, which must list them),
-          interaction_gbm (gradient boosting on the interaction features), set_net (the
-          permutation-invariant network trained with a ranking loss on the scene data)
+          learned selectors to score, each a module of safeinit.selection.kinds (the registry
+          refuses other names): paper_mlp (the paper's network on the paper-literal map), mlp /
+          logistic / gbm (the models of training.models, which must list them), interaction_gbm
+          (gradient boosting on the interaction features), set_net (the permutation-invariant
+          network trained with a ranking loss on the scene data), nearest (untrained: the
+          candidate nearest the proposed starts)
       paper_mlp:
         type: object
         additionalProperties: false

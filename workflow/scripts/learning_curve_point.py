@@ -7,13 +7,11 @@ sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
 from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
-from safeinit.features.interaction import InteractionParams  # noqa: E402
 from safeinit.core.io import write_json_atomic  # noqa: E402
 from safeinit.studies.learning_curve import (SCENE_CURVE_SELECTORS, curve_point,  # noqa: E402
                                      make_curve_selector, prefix_rows)
-from safeinit.core.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
 from safeinit.evaluation.selector_tables import read_cell  # noqa: E402
-from safeinit.selection.selectors import LEARNED_SELECTORS, selector_config  # noqa: E402
+from safeinit.selection.registry import selector_config, selector_seed  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 
@@ -49,19 +47,14 @@ def main(logger):
     grid = load_value_grid(snakemake.input.grid, expected={
         "speed": p.setting["speed"], "danger_radius": p.setting["danger_radius"]})
     selectors = selector_config(p.config)
-    interaction = InteractionParams.from_config(selectors["interaction"], p.setting["speed"],
-                                                p.setting["danger_radius"],
-                                                max(p.config["safety"]["threshold"]))
     # the seed of train_selector's selectors, so the 1x point is the default's training
-    key = 100 + (LEARNED_SELECTORS.index(name) if name in LEARNED_SELECTORS else 50)
-    seed = integer_seed(p.seed, STAGE_TRAINING, w.setting, n, key)
+    seed = selector_seed(p.seed, w.setting, n, name)
     cells = {f: read_cell(path) for f, path in enumerate(snakemake.input.cells)}
     if name in SCENE_CURVE_SELECTORS:
         point = main_scene_selector(logger, grid, cells, seed)
     else:
         df = prefix_rows(read_dataset(snakemake.input.shards, n), p.runs)
-        selector = make_curve_selector(name, n, p.config, seed, interaction_params=interaction,
-                                       grid=grid)
+        selector = make_curve_selector(name, n, p.config, seed, grid=grid, setting=p.setting)
         states, goals = states_and_goals(df, n)
         section = selectors.get(name)  # selectors.<name>.augment, where it has a section
         augment = section.get("augment", []) if isinstance(section, dict) else []

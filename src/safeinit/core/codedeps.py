@@ -21,7 +21,9 @@ What a piece of code depends on is read from its imports, never listed by hand:
 
 Imports are found by their statements (``import``/``from ... import`` lines, each parsed with
 :mod:`ast`; a test checks they equal a full :func:`ast.parse` walk on every file of the package
-and the scripts). Dynamic imports (``importlib.import_module``) are not seen: the package has none.
+and the scripts). Dynamic imports (``importlib.import_module``) are not seen, but for one case: a
+package whose ``__init__`` says ``DISCOVERS_ITS_MODULES = True`` (the selector kinds, found by the
+registry by listing their folder) counts as importing every module of its folder.
 """
 
 from __future__ import annotations
@@ -141,11 +143,20 @@ def module_closure(modules, package_dir=PACKAGE_DIR, files=None) -> set[str]:
     return seen
 
 
+#: a package ``__init__`` with this line imports every module of its folder by name (the selector
+#: kinds): importing the package counts as importing each of them
+DISCOVERY_MARKER = re.compile(r"^DISCOVERS_ITS_MODULES = True$", re.MULTILINE)
+
+
 @lru_cache(maxsize=None)
 def _module_imports(name: str, path: str, mtime_ns: int, size: int, names: tuple) -> frozenset:
-    """The package modules (among ``names``) that module ``name`` in ``path`` imports."""
-    return frozenset(_package_imports(dict.fromkeys(names), _statements(path, mtime_ns, size),
-                                      name, path.endswith("__init__.py")))
+    """The package modules (among ``names``) that module ``name`` in ``path`` imports (a
+    discovering package, :data:`DISCOVERY_MARKER`: also every module of its folder)."""
+    found = _package_imports(dict.fromkeys(names), _statements(path, mtime_ns, size), name,
+                             path.endswith("__init__.py"))
+    if path.endswith("__init__.py") and DISCOVERY_MARKER.search(Path(path).read_text("utf-8")):
+        found |= {other for other in names if other.rsplit(".", 1)[0] == name}
+    return frozenset(found)
 
 
 def _helper_imports(path: Path, names) -> tuple:

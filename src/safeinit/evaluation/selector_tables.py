@@ -37,10 +37,10 @@ import pandas as pd
 
 from safeinit.evaluation.statistics import gap_closed, mcnemar_exact, oracle_choice, wilson_interval
 from safeinit.evaluation.cell_files import read_cell_runs
+from safeinit.selection.registry import REFERENCE_SELECTOR
 from safeinit.selection.selectors import timed_choice
 from safeinit.sim.simulator import simulate
 
-REFERENCE_SELECTOR = "paper_mlp"
 CELL_ARRAYS = ("candidates", "goals", "fixed_mask", "success", "violations", "random_choice")
 _DECIMALS = 6
 

@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 
 import yaml
-from safeinit.selection.selectors import MODEL_SELECTORS, selector_config
+from safeinit.selection.registry import LEARNED_SELECTORS, MODEL_SELECTORS, selector_config
 from safeinit.sim.scenarios import ScenarioParams
 
 SCHEMA_PATH = Path(__file__).resolve().parents[3] / "workflow" / "schemas" / "config.schema.yaml"
@@ -148,6 +148,10 @@ def _check_selectors(config):
         return  # off (null): nothing of it is built
 
     selectors = selector_config(config)
+    unknown = [s for s in selectors["learned"] if s not in LEARNED_SELECTORS]
+    if unknown:
+        raise ConfigError(f"config key 'selectors.learned': {unknown} are not registered selectors "
+                          f"(safeinit.selection.kinds has {list(LEARNED_SELECTORS)})")
     models = config["training"]["models"]
     missing = [s for s in selectors["learned"] if s in MODEL_SELECTORS and s not in models]
     if missing:

@@ -7,7 +7,8 @@ scores[R, L]`` (higher is better) for ``candidates[R, L, N, 3]``, ``goals[R, N, 
 (:func:`save_selector` / :func:`load_selector`); its online cost is the wall time of scoring
 and choosing among all candidates of a cell (:func:`timed_choice`).
 
-Learned selectors (config ``selectors.learned``):
+Learned selectors (config ``selectors.learned``; each is one module of
+:mod:`safeinit.selection.kinds`, listed by :mod:`safeinit.selection.registry`):
 
 - ``paper_mlp``: the paper's network (``training.mlp``) on the paper-literal feature map
   (``selectors.paper_mlp``: twelve o'clock, raw heading), trained here;
@@ -35,55 +36,17 @@ from typing import Any, Mapping
 import numpy as np
 
 from safeinit.core.io import read_json, write_json_atomic
-from safeinit.core.seeding import STAGE_TRAINING, integer_seed
-from safeinit.core.specs import SELECTOR_SEED_OFFSET, SpecError
 from safeinit.datasets.augmentation import augment as augment_rows
 from safeinit.features.interaction import (InteractionParams, interaction_feature_names,
                                            interaction_features)
 from safeinit.features.paper_map import feature_names, feature_vector
-from safeinit.models import (classification_metrics, fit_on_split, hist_gradient_boosting_baseline,
-                             load_model, loss_history, make_model, save_model, validation_split)
+from safeinit.models import (classification_metrics, fit_on_split, load_model, loss_history,
+                             save_model, validation_split)
 from safeinit.models.tree_scoring import compile_ensemble, predict_p1
 from safeinit.selection.choice import choose_learned
 
 # numba, torch, scikit-learn and scipy are imported where used, so that the rule files can read
 # this module's names without paying for them
-
-LEARNED_SELECTORS = ("paper_mlp", "mlp", "logistic", "gbm", "interaction_gbm", "set_net")
-#: selectors that are the files of the rules train_<model> (training.models)
-MODEL_SELECTORS = ("mlp", "logistic", "gbm")
-#: selectors trained by the rule train_selector
-TRAINED_SELECTORS = ("paper_mlp", "interaction_gbm", "set_net")
-SELECTOR_SUFFIX = {"paper_mlp": ".pt", "interaction_gbm": ".skops", "set_net": ".pt"}
-#: selectors trained on the scene-grouped data (rule scene_shard) rather than the training shards
-SCENE_SELECTORS = ("set_net",)
-
-DEFAULTS = {
-    "learned": list(LEARNED_SELECTORS),
-    "paper_mlp": {"reference": "twelve_oclock", "heading_encoding": "raw", "augment": []},
-    "interaction": {"meet_radius_factor": 1.5, "meet_window": 6.0, "heading_horizon": 3.0,
-                    "value_clip": 30.0},
-    "interaction_gbm": {"max_iter": 200, "learning_rate": 0.05, "max_leaf_nodes": 15,
-                        "l2_regularization": 0.0, "augment": []},
-    "scenes": {"runs": {"4": 2000, "5": 2000, "6": 2000}, "runs_per_shard": 1000},
-    "set_net": {"hidden_units": 24, "edge_units": 16, "edge_layers": 2, "loss": "pointwise",
-                "bce_weight": 1.0,
-                "learning_rate": 0.003, "weight_decay": 0.0, "epochs": 15, "batch_scenes": 32},
-    "hybrid_base": "set_net",
-    "hybrid_k": [2, 3],
-    "timing_runs": 5,
-}
-
-
-def selector_config(config: Mapping[str, Any]) -> dict:
-    """The ``selectors`` section of a validated config with every default filled in."""
-    section = dict(config.get("selectors", {}) or {})
-    out = {}
-    for key, default in DEFAULTS.items():
-        value = section.get(key, default)
-        out[key] = {**default, **value} if isinstance(default, dict) else value
-    return out
-
 
 def choose(scores) -> np.ndarray:
     """Index of the highest score per run ``[R]``, ties to the lowest index."""
@@ -222,37 +185,6 @@ def paper_feature_map(section: Mapping[str, Any]) -> dict:
 def interaction_feature_map(params) -> dict:
     """The ``interaction`` feature map of these parameters (plain values, JSON-ready)."""
     return {"map": "interaction", **{k: float(v) for k, v in params.__dict__.items()}}
-
-
-def selector_seed(seed: int, setting: str, n: int, name: str) -> int:
-    """The integer seed of trained selector ``name`` of (setting, N) (``100 +`` its position in
-    :data:`LEARNED_SELECTORS`)."""
-    if name not in LEARNED_SELECTORS:
-        raise SpecError(f"no seed for selector {name!r}: one of {list(LEARNED_SELECTORS)}")
-    return integer_seed(seed, STAGE_TRAINING, setting, int(n),
-                        SELECTOR_SEED_OFFSET + LEARNED_SELECTORS.index(name))
-
-
-def make_trained_selector(name, n, training_config, selectors_config, random_state,
-                          interaction_params=None, grid=None) -> FeatureModelSelector:
-    """An unfitted selector of :data:`TRAINED_SELECTORS`: ``paper_mlp`` takes its network from
-    ``training.mlp`` (width per N), ``interaction_gbm`` its histogram-boosting trees from
-    ``selectors.interaction_gbm``."""
-    if name == "paper_mlp":
-        # the network of training.mlp (width per N, validation_fraction of training)
-        model = make_model("mlp", n, training_config, random_state)
-        return FeatureModelSelector(name, model, paper_feature_map(selectors_config["paper_mlp"]))
-    if name == "interaction_gbm":
-        gbm = selectors_config["interaction_gbm"]
-        model = hist_gradient_boosting_baseline(max_iter=int(gbm["max_iter"]),
-                                                learning_rate=float(gbm["learning_rate"]),
-                                                max_leaf_nodes=int(gbm["max_leaf_nodes"]),
-                                                l2_regularization=float(gbm["l2_regularization"]),
-                                                random_state=random_state)
-        return FeatureModelSelector(name, model, interaction_feature_map(interaction_params),
-                                    grid=grid)
-    raise ValueError(f"selector {name!r} is not trained here; trained selectors are "
-                     f"{TRAINED_SELECTORS}")
 
 
 def fit_selector(selector: FeatureModelSelector, states, goals, labels, validation_fraction,

@@ -10,13 +10,12 @@ N (``evaluation/<setting>/N<n>/fixed<f>.npz``, nothing re-simulated), the chosen
 success ``p_s`` per cell and the share of the expected-random -> oracle gap it closes
 (:func:`safeinit.evaluation.gap_closed`), with the mean over the cells.
 
-Selectors are built by the selector registry (:func:`make_curve_selector`): those of
-:data:`safeinit.selection.selectors.TRAINED_SELECTORS` by :func:`safeinit.selection.selectors.make_trained_selector`
-from the config's ``selectors`` section (so a change of their estimator carries over), the models
-of ``training.models`` (``mlp``, ``logistic``, ``gbm``) by :func:`safeinit.models.make_model` on
-the configured feature map (``features``), as the rules ``train_<model>`` build them.
+Selectors are built by the selector registry (:mod:`safeinit.selection.registry`,
+:func:`make_curve_selector`) from the config's ``selectors`` section (so a change of their
+estimator carries over); the models of ``training.models`` (``mlp``, ``logistic``, ``gbm``) on the
+configured feature map (``features``), as the rules ``train_<model>`` build them.
 
-``set_net`` trains on scene data (:mod:`safeinit.datasets.scene_shards`), not on runs: its point of size
+A scene selector (``set_net``) trains on scene data (:mod:`safeinit.datasets.scene_shards`), not on runs: its point of size
 ``multiple`` uses the first ``multiple x selectors.scenes.runs[N]`` scenes (scene seeds are per
 scene index, so these nest too), held out the same scenes as the default run (the split of its
 first ``selectors.scenes.runs[N]`` scenes, :func:`curve_scene_split`), so its 1x point is the
@@ -35,11 +34,10 @@ import pandas as pd
 
 from safeinit.evaluation.statistics import gap_closed, oracle_choice
 from safeinit.core.io import atomic_path
-from safeinit.models import MODEL_KINDS, make_model
-from safeinit.selection.scene_training import (fit_set_selector, make_set_selector, split_scenes,
-                                               take_scenes, within_scene_report)
-from safeinit.selection.selectors import (FeatureModelSelector, MODEL_SELECTORS, TRAINED_SELECTORS,
-                                          fit_selector, make_trained_selector, selector_config)
+from safeinit.selection.registry import SCENE_SELECTORS, SelectorContext, kind, selector_config
+from safeinit.selection.scene_training import (fit_set_selector, split_scenes, take_scenes,
+                                               within_scene_report)
+from safeinit.selection.selectors import fit_selector
 
 TABLE_COLUMNS = ("setting", "n_vehicles", "selector", "multiple", "runs", "simulations",
                  "train_size", "validation_auc", "held_out_top1_success",
@@ -47,7 +45,7 @@ TABLE_COLUMNS = ("setting", "n_vehicles", "selector", "multiple", "runs", "simul
                  "mean_chosen_p_s", "mean_random_p_s", "mean_oracle_p_s", "n_cells",
                  "train_time_s")
 #: selectors whose curve points train on scene data (the others on the runs of data shards)
-SCENE_CURVE_SELECTORS = ("set_net",)
+SCENE_CURVE_SELECTORS = SCENE_SELECTORS
 
 
 #: keys of the config section ``learning_curve`` and their defaults
@@ -139,32 +137,20 @@ def curve_scene_split(scenes: Mapping[str, np.ndarray], base: int, multiple: int
 
 
 def make_curve_selector(name: str, n: int, config: Mapping[str, Any], random_state: int,
-                        interaction_params=None, grid=None, setting=None):
-    """An unfitted selector ``name`` of N vehicles from the registry (module docstring); a
-    scene-data selector needs ``grid`` and the ``setting`` (``{speed, danger_radius}``)."""
-    if name in SCENE_CURVE_SELECTORS:
-        from safeinit.models.set_network import SetFeatureParams  # lazy: torch
-
-        if grid is None or setting is None:
-            raise ValueError(f"learning_curve.selectors: {name} needs the value grid and the "
-                             f"setting")
-        section = selector_config(config)
-        features = SetFeatureParams.from_config(section["interaction"], setting["speed"],
-                                                setting["danger_radius"])
-        return make_set_selector(section[name], features, grid, random_state,
-                                 torch_threads=config["training"]["mlp"]["torch_threads"])
-    if name in TRAINED_SELECTORS:
-        return make_trained_selector(name, n, config["training"], selector_config(config),
-                                     random_state, interaction_params=interaction_params,
-                                     grid=grid)
-    if name in MODEL_SELECTORS and name in MODEL_KINDS:
-        features = config["features"]
-        feature_map = {"map": "ccw", "reference": features.get("reference", "midway"),
-                       "heading_encoding": features["heading_encoding"]}
-        return FeatureModelSelector(name, make_model(name, n, config["training"], random_state),
-                                    feature_map)
-    raise ValueError(f"learning_curve.selectors: {name!r} is neither a selector trained by "
-                     f"train_selector {TRAINED_SELECTORS} nor a model {MODEL_SELECTORS}")
+                        grid=None, setting=None):
+    """An unfitted selector ``name`` of N vehicles from the registry (module docstring); one on
+    the interaction or scene features needs ``grid`` and the ``setting`` (``{speed,
+    danger_radius}``)."""
+    entry = kind(name)
+    if not (entry.trained or entry.data == "model"):
+        raise ValueError(f"learning_curve.selectors: {name!r} is not trained, it has no curve")
+    if "interaction" in entry.sections and (grid is None or setting is None):
+        raise ValueError(f"learning_curve.selectors: {name} needs the value grid and the setting")
+    return entry.build(SelectorContext(
+        n=int(n), random_state=random_state, training=config["training"],
+        selectors=selector_config(config), features=config["features"], grid=grid,
+        setting=setting, conflict_level=max(config["safety"]["threshold"]),
+        torch_threads=int(config["training"]["mlp"]["torch_threads"])))
 
 
 def cell_metrics(selector, cells: Mapping[int, Mapping[str, np.ndarray]]) -> list[dict]:
