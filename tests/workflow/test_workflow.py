@@ -393,3 +393,26 @@ def test_selectors_are_tracked_and_the_choose_command_uses_the_registry(tiny_run
     bad = subprocess.run(command[:-2] + ["--alias", "no-such-alias"], capture_output=True,
                          text=True, env=env, timeout=300)
     assert bad.returncode == 2 and "alias 'no-such-alias' not found" in bad.stderr
+
+
+def test_a_selector_added_to_the_config_is_scored_and_nothing_else_reruns(tiny_run, tmp_path):
+    """`nearest` (a registered, untrained selector) named in selectors.learned: only the
+    selectors' scoring reruns for its table, and the table gains its rows."""
+    shutil.copytree(tiny_run / "results", tmp_path / "results", symlinks=True)
+    config = tiny_config()
+    config["selectors"]["learned"] = list(config["selectors"].get(
+        "learned", ["paper_mlp", "mlp", "logistic", "gbm", "interaction_gbm", "set_net"])) + [
+        "nearest"]
+    write_config(tmp_path, config)
+    table = "results/tables/v6_r4_selectors.csv"
+    rules = {rule for rule, _ in planned(tmp_path)}
+    assert "score_selectors" in rules
+    costly = {r for r in rules if r.startswith(("value_grid", "data_shard", "scene_shard", "train",
+                                                "evaluate_cells"))}
+    assert not costly, costly  # nothing is simulated or trained again
+    snakemake(tmp_path, table)
+    rows = pd.read_csv(tmp_path / table)
+    before = pd.read_csv(tiny_run / table)
+    assert set(rows["selector"]) == set(before["selector"]) | {"nearest"}
+    same = rows[rows["selector"] != "nearest"].reset_index(drop=True)
+    pd.testing.assert_frame_equal(same, before.reset_index(drop=True))
