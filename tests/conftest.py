@@ -5,6 +5,9 @@
 directory (``.pytest_cache``, git-ignored), keyed by the solver parameters and the sources of
 ``hj_solver.py`` and ``pair_system.py``, so a change of the solver re-solves it; ``pytest --cache-clear`` does too.
 Coarse, but it gives the same qualitative simulator results as 101^3 (see test_simulator.py).
+
+``saved_figures``: the matplotlib figures a test's code saves, to check what they show (the
+helpers of ``tests/_figures.py`` read axes, labels, arrows, circles, lines and legends).
 """
 
 import hashlib
@@ -47,3 +50,26 @@ def small_value_grid(request):
 def small_grid_v6(small_value_grid):
     """Alias of ``small_value_grid`` (v=6, R_c=4, 41^3 on [-25, 25]^2): the same solve, shared."""
     return small_value_grid
+
+
+@pytest.fixture
+def saved_figures(monkeypatch):
+    """The matplotlib figures that the code under test saves, in order of saving.
+
+    ``Figure.savefig`` still writes the file; it only keeps a reference to the figure first, so a
+    test can read what the figure shows (axes, labels, artists) after the function has closed it
+    (``plt.close`` forgets the figure in pyplot; its artists stay readable)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    saved = []
+    savefig = Figure.savefig
+
+    def keeping(self, *args, **kwargs):
+        saved.append(self)
+        return savefig(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keeping)
+    return saved

@@ -55,16 +55,50 @@ def test_sizes_are_checked():
         check_sizes([0, 2])
 
 
-@pytest.mark.slow  # matplotlib's import and first figure: several seconds on the shared machine
-def test_figure_is_written(tmp_path):
-    rng = np.random.default_rng(6)
-    rows = []
-    for n in (3, 4):
-        for f in range(2):
-            success, violations, probabilities = outcomes(rng, 50)
-            choice = random_choices(1, "s", n, f, 50, SIZES)
-            rows += [{"n_vehicles": n, "n_fixed": f, **r} for r in
-                     sweep_metrics(success, violations, probabilities, choice, SIZES, 0.95)]
+def _sweep_table():
+    """p_s per (N, N_fixed, strategy, L) in shuffled row order: N = 3 with N_fixed 0, 1 and N = 4
+    with N_fixed 0 to 3; the value encodes its key."""
+    strategies = ("random", "learned", "oracle", "expected_random")
+    rows = [{"n_vehicles": n, "n_fixed": f, "strategy": s, "L": size,
+             "p_s": 10.0 * k + f + size / 10 + n / 100}
+            for n in (3, 4) for f in range(n) if (n, f) != (3, 2)
+            for k, s in enumerate(strategies) for size in (4, 1, 2)]
+    return pd.DataFrame(rows).sample(frac=1.0, random_state=0)
+
+
+def test_figure_shows_p_s_against_l_per_n_and_strategy(tmp_path, saved_figures):
+    import matplotlib.colors as mcolors
+
+    from _figures import is_png, legend_labels, only
+
+    table = _sweep_table()
     path = tmp_path / "l_sweep.png"
-    plot_sweep(pd.DataFrame(rows), path, title="test")
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    plot_sweep(table, path, title="test")
+    fig = only(saved_figures)
+    assert is_png(path)
+    assert fig.get_suptitle() == "test"
+    assert len(fig.axes) == 2  # one panel per N
+    assert [ax.get_title() for ax in fig.axes] == ["N = 3 (thick: N_fixed = 0)",
+                                                   "N = 4 (thick: N_fixed = 0)"]
+    assert [ax.get_ylabel() for ax in fig.axes] == ["p_s (%)", ""]
+    colours = {"random": "tab:orange", "learned": "tab:blue", "oracle": "tab:green",
+               "expected_random": "tab:grey"}
+    for ax, n, n_fixed in zip(fig.axes, (3, 4), ((0, 1), (0, 1, 2, 3))):
+        assert ax.get_xscale() == "log" and ax.get_xlabel() == "candidates L"
+        assert list(ax.get_xticks()) == [1, 2, 4]
+        lines = ax.get_lines()
+        assert len(lines) == len(colours) * len(n_fixed)  # one per strategy and N_fixed
+        thick = [line for line in lines if line.get_linewidth() == 2.0]
+        assert len(thick) == len(colours)
+        assert all(line.get_marker() == "o" for line in thick)
+        # lines in order: strategy, then N_fixed; each sorted by L, in the strategy's colour
+        for i, (k, f) in enumerate((k, f) for k in range(4) for f in n_fixed):
+            colour = list(colours.values())[k]
+            assert mcolors.to_rgb(lines[i].get_color()) == mcolors.to_rgb(colour)
+            np.testing.assert_array_equal(lines[i].get_xdata(), [1, 2, 4])
+            np.testing.assert_allclose(lines[i].get_ydata(),
+                                       10.0 * k + f + np.array([1, 2, 4]) / 10 + n / 100)
+            assert lines[i].get_linewidth() == (2.0 if f == 0 else 0.8)
+    assert fig.axes[0].get_legend() is None
+    assert legend_labels(fig.axes[1].get_legend()) == ["random", "learned", "oracle",
+                                                       "expected random"]

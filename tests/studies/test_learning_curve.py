@@ -58,7 +58,7 @@ def test_cell_metrics_of_the_oracle_and_of_a_fixed_index():
 
 
 @pytest.mark.slow  # a fit, a plot and matplotlib's import: about 10 s
-def test_a_curve_point_and_its_table_row(tmp_path):
+def test_a_curve_point_and_its_table_row(tmp_path, saved_figures):
     config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
     selector = make_curve_selector("logistic", 4, config, random_state=1)
     states, goals = training_runs(np.random.default_rng(2), 4, 300, ScenarioParams())
@@ -74,8 +74,44 @@ def test_a_curve_point_and_its_table_row(tmp_path):
     assert table["runs"].tolist() == [300, 900]
     plot_curves(table, tmp_path / "curve.png")
     assert (tmp_path / "curve.png").stat().st_size > 1000
+    fig, = saved_figures
+    assert [len(ax.get_lines()) for ax in fig.axes] == [1, 1, 1]  # one (selector, N) per panel
     with pytest.raises(ValueError, match="learning_curve.selectors"):
         make_curve_selector("nope", 4, config, 1)
+
+
+def test_plot_curves_draws_one_line_per_selector_and_n_in_each_panel(tmp_path, saved_figures):
+    from _figures import is_png, legend_labels, only
+
+    rows = [{"selector": name, "n_vehicles": n, "simulations": sims,
+             "validation_auc": 0.5 + k / 10 + n / 100 + sims / 1e6,
+             "held_out_top1_success": 0.4 + k / 10 + n / 100 + sims / 1e6,
+             "mean_gap_closed": k / 10 + n / 100 + sims / 1e6}
+            for k, (name, n) in enumerate([("logistic", 3), ("logistic", 4), ("mlp", 4)])
+            for sims in (1000, 3000, 10000)]
+    table = pd.DataFrame(rows[::-1])  # the lines follow the sorted (selector, N), not the rows
+    path = tmp_path / "curve.png"
+    plot_curves(table, path, title="v6_r4")
+    fig = only(saved_figures)
+    assert is_png(path)
+    assert fig.get_suptitle() == "v6_r4"
+    assert len(fig.axes) == 3
+    assert [ax.get_ylabel() for ax in fig.axes] == [
+        "validation AUC", "held-out scenes: top-1 success",
+        "mean share of the random -> oracle gap closed"]
+    for ax, base in zip(fig.axes, (0.5, 0.4, 0.0)):
+        assert ax.get_xscale() == "log"
+        assert ax.get_xlabel() == "simulations in the training data"
+        lines = ax.get_lines()
+        assert len(lines) == 3  # (logistic, 3), (logistic, 4), (mlp, 4)
+        for k, (line, n) in enumerate(zip(lines, (3, 4, 4))):
+            sims = np.sort(line.get_xdata())
+            np.testing.assert_array_equal(sims, [1000, 3000, 10000])
+            np.testing.assert_allclose(line.get_ydata(),
+                                       base + k / 10 + n / 100 + np.asarray(line.get_xdata()) / 1e6)
+    assert fig.axes[0].get_legend() is None and fig.axes[2].get_legend() is None
+    assert legend_labels(fig.axes[1].get_legend()) == ["logistic (N=3)", "logistic (N=4)",
+                                                       "mlp (N=4)"]
 
 
 def test_augmented_fit_adds_the_images_of_the_training_split_only():

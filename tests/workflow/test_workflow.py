@@ -102,11 +102,23 @@ def test_end_to_end_builds_tables_models_and_mlflow_runs(tiny_run):
 
 
 def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
-    figures = sorted((tiny_run / "results" / "figures").rglob("*.png"))
-    assert len(figures) == 2 + 3 * 2 + 1 + 1 + 1  # + the protocol study, the L sweep, the selectors
+    import matplotlib.image
+
+    root = tiny_run / "results" / "figures"
+    figures = sorted(root.rglob("*.png"))
+    # what each figure shows is tested on synthetic inputs (tests/report/test_figures.py, the
+    # studies' tests); here: the figures of the run, each a decodable image with something drawn
+    assert sorted(p.relative_to(root).as_posix() for p in figures) == sorted(
+        ["v6_r4/value_grid.png", "v6_r4/success.png"]
+        + [f"v6_r4/N{n}/{name}.png" for n in (3, 4)
+           for name in ("chosen_starts", "snapshots", "roc")]
+        + ["protocol_study.png", "v6_r4/l_sweep.png", "selector_closure.png"])
     for path in figures:
         data = path.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, path
+        image = matplotlib.image.imread(path)
+        assert image.ndim == 3 and min(image.shape[:2]) > 200, (path, image.shape)
+        assert float(image.std()) > 0.02, path  # not a blank canvas
     report = tiny_run / "report.html"
     snakemake(tiny_run, "--report", str(report))
     assert report.stat().st_size > 100_000
