@@ -144,8 +144,6 @@ def test_plot_study_panels_lines_and_paper_points(tmp_path, saved_figures):
     assert legend_labels(legend) == ["paper", "region", "jittered (default)"]  # lines first
 
 
-@pytest.mark.xfail(strict=True, reason="plot_study takes the figure legend from the first panel: "
-                   "no 'paper' entry when the paper lacks that cell (N = 3 of the default run)")
 def test_plot_study_legend_names_the_paper_points_of_any_panel(tmp_path, saved_figures):
     from _figures import legend_labels, only
 

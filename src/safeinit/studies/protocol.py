@@ -150,8 +150,13 @@ def plot_study(table: pd.DataFrame, path, default_protocol: str | None = None,
             if j == 0:
                 ax.set_ylabel("random p_s (%)")
             ax.grid(alpha=0.3)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
+    # every panel's entries, once each: the first panel may lack the paper's points (no N = 3)
+    legend = {}
+    for ax in axes.flat:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(label, handle)
+    fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=len(legend),
+               fontsize=8)
     fig.suptitle("Expected-random success per protocol reading vs the paper's random rows")
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     with atomic_path(path, suffix=".png") as tmp:
