@@ -27,6 +27,7 @@ from safeinit.sim.assignment import assign_avoiders_nb
 from safeinit.sim.controller import conflict_radius
 from safeinit.sim.controller import controller_params
 from safeinit.sim.controller import pair_values
+from safeinit.core.specs import SolverOptions
 from safeinit.reach.hj_solver import solve_value_grid
 from safeinit.sim.simulator import simulate
 from safeinit.reach.value_grid import load_value_grid
@@ -109,7 +110,8 @@ def cached_grid(setting: str, points: int, cache_dir: str):
     if path.exists():
         return load_value_grid(path, expected={"speed": speed, "danger_radius": radius})
     print(f"solving the {points}^3 {setting} value grid once -> {path}", flush=True)
-    grid = solve_value_grid(speed, radius, n_points=(points,) * 3, threads=2)
+    grid = solve_value_grid(speed, radius, options=SolverOptions(n_points=(points,) * 3),
+                            threads=2)
     path.parent.mkdir(parents=True, exist_ok=True)
     save_value_grid(path, grid)
     return grid

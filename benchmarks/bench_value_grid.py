@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from safeinit.core.specs import SolverOptions
 from safeinit.reach.hj_solver import solve_value_grid
 from safeinit.reach.value_grid import save_value_grid
 
@@ -49,9 +50,10 @@ def solver(setting, n, spatial, temporal, threads):
     speed, radius = SETTINGS[setting]
 
     def solve():
-        return solve_value_grid(speed, radius, max_turn_rate=1.0, x_range=DOMAIN,
-                                y_range=DOMAIN, n_points=(n, n, n), spatial_scheme=spatial,
-                                time_scheme=temporal, threads=threads)
+        options = SolverOptions(x_range=DOMAIN, y_range=DOMAIN, n_points=(n, n, n),
+                                spatial_scheme=spatial, time_scheme=temporal)
+        return solve_value_grid(speed, radius, max_turn_rate=1.0, options=options,
+                                threads=threads)
     return solve
 
 

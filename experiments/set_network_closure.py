@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from safeinit.pipeline.config import load_config  # noqa: E402
 from safeinit.sim.scenarios import ScenarioParams  # noqa: E402
+from safeinit.datasets.run_shards import ShardTask  # noqa: E402
 from safeinit.datasets.scene_shards import (generate_scene_shard, read_scene_shard, scene_rows,  # noqa: E402
                                  write_scene_shard)
 from safeinit.selection.scene_training import (fit_set_selector, make_set_selector, split_scenes,  # noqa: E402
@@ -68,9 +69,8 @@ def scenes_for(out, config, setting, n, count, grid, sim, scenario, scenes_from=
     path = out / f"scenes_{setting}_N{n}_{count}.npz"
     if path.exists():
         return read_scene_shard(path)[0]
-    arrays = generate_scene_shard(setting, n, 0, count, config["seed"],
-                                  config["evaluation"]["n_candidates"], scenario, sim, grid,
-                                  threads=1)
+    task = ShardTask(setting, n, 0, count, config["seed"], scenario, sim, grid, threads=1)
+    arrays = generate_scene_shard(task, config["evaluation"]["n_candidates"])
     write_scene_shard(path, arrays, {"setting": setting, "n_vehicles": n, "start": 0,
                                      "stop": count, "seed": config["seed"]})
     return arrays

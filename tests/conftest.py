@@ -10,18 +10,22 @@ Coarse, but it gives the same qualitative simulator results as 101^3 (see test_s
 import hashlib
 import json
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 import pytest
 
 import safeinit  # noqa: F401  first: it pins the CPU kernels before numpy and torch load
+from safeinit.core.specs import SolverOptions
 
 #: The repository's root (tests import it: ``from conftest import REPO``).
 REPO = Path(__file__).resolve().parents[1]
 #: The Snakemake of the environment that runs the tests (beside its python), for workflow tests.
 SNAKEMAKE = Path(sys.executable).with_name("snakemake")
 
-SMALL_GRID = dict(speed=6.0, danger_radius=4.0, max_turn_rate=1.0, n_points=(41, 41, 41))
+#: ``solve_value_grid``'s arguments of ``small_value_grid`` (the solver's other options default)
+SMALL_GRID = dict(speed=6.0, danger_radius=4.0, max_turn_rate=1.0,
+                  options=SolverOptions(n_points=(41, 41, 41)))
 
 
 @pytest.fixture(scope="session")
@@ -31,7 +35,7 @@ def small_value_grid(request):
     from safeinit.reach.value_grid import load_value_grid, save_value_grid
 
     source = Path(hj_solver.__file__).read_bytes() + Path(pair_system.__file__).read_bytes()
-    key = hashlib.sha256(source + json.dumps(SMALL_GRID, sort_keys=True).encode()).hexdigest()[:16]
+    key = hashlib.sha256(source + json.dumps(SMALL_GRID, sort_keys=True, default=asdict).encode()).hexdigest()[:16]
     path = Path(request.config.cache.mkdir("safeinit_value_grids")) / f"grid_{key}.npz"
     if path.exists():
         try:

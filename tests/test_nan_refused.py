@@ -39,8 +39,8 @@ def test_metric_inputs_refuse_a_success_with_violations_and_negative_counts():
     learned, random = np.array([0, 1]), np.array([1, 0])
     for violations, message in (([[1, 0], [0, 0]], "success"), ([[0, -1], [0, 0]], ">= 0")):
         with pytest.raises(ValueError, match=message):
-            evaluation.cell_metrics(success, np.array(violations), learned, random, 2, 0.95, 50,
-                                    np.random.default_rng(0))
+            evaluation.cell_metrics(success, np.array(violations), learned, random, 2,
+                                    evaluation.Intervals(0.95, 50, np.random.default_rng(0)))
 
 
 @pytest.mark.parametrize("folder", ["results/tables", "results/prefer_positive/tables",

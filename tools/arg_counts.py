@@ -3,7 +3,8 @@
 Parses every module of ``src/safeinit`` with :mod:`ast` and prints the ``--top`` functions with
 the most parameters (positional, keyword-only, ``*args``/``**kwargs`` each count one), marking
 numba-compiled ones (decorated with ``njit``/``jit``). Issue 9's target: no function takes more
-than about eight; ``tests/test_signatures.py`` guards the numba kernels and the kernel modules.
+than eight; ``tests/test_signatures.py`` guards the numba kernels, the kernel modules and every
+public function (estimators' ``__init__`` exempt).
 
     python tools/arg_counts.py [--top 15] [--root src/safeinit]
 """

@@ -475,35 +475,54 @@ def _register_once(client, name: str, model_uri: str, sha: str, run_name: str,
 # --------------------------------------------------------------------------------------------
 # Training runs and registered models
 # --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TrainingRunRecord:
+    """What one training run of :func:`log_training_run` records.
 
-def log_training_run(tracking_uri: str, experiment: str, run_name: str, key: str,
-                     params: Mapping[str, Any], history: Iterable[Mapping[str, Any]],
-                     metrics: Mapping[str, Any], dataset_info: Mapping[str, Any], model_file,
-                     feature_names: list[str], registered_name: str, description: str = "",
+    run_name: the run's name in the UI. key: ``run_key(...)`` of the job. params: nested config
+    dicts, flattened (``training.mlp.epochs``). history: per-epoch records, logged as step
+    metrics. metrics: e.g. ``{"val": classification_metrics, "train_time_s": s}`` (flattened,
+    step 0). dataset_info: numeric entries become metrics ``dataset.<key>``, the others params.
+    model_file: the ``.pt`` / ``.skops`` of ``models.save_model`` (path); feature_names: the
+    names of the features it expects, in order. artifacts: ``{folder: [files]}`` (figures,
+    metrics JSON). tags: extra run tags (e.g. :func:`provenance_tags`).
+    """
+
+    run_name: str
+    key: str
+    params: Mapping[str, Any]
+    history: Iterable[Mapping[str, Any]]
+    metrics: Mapping[str, Any]
+    dataset_info: Mapping[str, Any]
+    model_file: Any
+    feature_names: list[str]
+    artifacts: Mapping[str, Iterable] | None = None
+    tags: Mapping[str, Any] | None = None
+
+
+
+def log_training_run(tracking_uri: str, experiment: str, run: TrainingRunRecord,
+                     registered_name: str, *, description: str = "",
                      model_tags: Mapping[str, Any] | None = None,
-                     artifacts: Mapping[str, Iterable] | None = None,
-                     alias: str = DEFAULT_ALIAS, tags: Mapping[str, Any] | None = None) -> dict:
-    """Record one training job and register its model file, at most once per ``key``.
+                     alias: str = DEFAULT_ALIAS) -> dict:
+    """Record one training job and register its model file, at most once per ``run.key``.
 
-    key: ``run_key(...)`` of the job; a ``FINISHED`` run with this key is returned as it is
-    (``"reused": True``), ``RUNNING`` leftovers become ``KILLED``. params: nested config dicts,
-    flattened (``training.mlp.epochs``). history: per-epoch records, logged as step metrics.
-    metrics: e.g. ``{"val": classification_metrics, "train_time_s": s}`` (flattened, step 0).
-    dataset_info: numeric entries become metrics ``dataset.<key>``, the others params.
-    model_file: the ``.pt`` / ``.skops`` of ``models.save_model``; it must load with
-    ``models.load_model`` and expect ``len(feature_names)`` features. It is logged under
-    ``model_file/`` and as the model ``registered_name`` (pyfunc over the file, signature with the
-    feature names), then registered as a version of ``registered_name`` unless a version with the
-    same file checksum exists. artifacts: ``{folder: [files]}`` (figures, metrics JSON).
-    description / model_tags: of the registered model. ``alias`` then points at the highest
-    version of that name.
+    run: what the run records (:class:`TrainingRunRecord`). A ``FINISHED`` run with its key is
+    returned as it is (``"reused": True``), ``RUNNING`` leftovers become ``KILLED``.
+    ``run.model_file`` must load with ``models.load_model`` and expect
+    ``len(run.feature_names)`` features. It is logged under ``model_file/`` and as the model
+    ``registered_name`` (pyfunc over the file, signature with the feature names), then
+    registered as a version of ``registered_name`` unless a version with the same file checksum
+    exists. description / model_tags: of the registered model. ``alias`` then points at the
+    highest version of that name.
 
     Returns ``{"run_id", "experiment_id", "registered_name", "model_version" (int), "model_uri",
     "model_sha256", "reused"}``.
     """
     import mlflow
 
-    model_file = Path(model_file)
+    run_name, key, feature_names = run.run_name, run.key, run.feature_names
+    model_file = Path(run.model_file)
     if model_file.suffix not in _REQUIREMENTS:
         raise ValueError(f"model file {model_file}: expected a .pt or .skops file")
     _check_model_file(model_file, list(feature_names))
@@ -520,20 +539,21 @@ def log_training_run(tracking_uri: str, experiment: str, run_name: str, key: str
                     "model_version": int(version[0].version),
                     "model_uri": f"models:/{registered_name}/{version[0].version}"}
         client.delete_run(previous.info.run_id)  # its version was deleted: log it again
-    dataset = flatten(dataset_info, "dataset")
+    dataset = flatten(run.dataset_info, "dataset")
     all_tags = {"safeinit.stage": "training", RUN_KEY_TAG: key, **kernel_tags(),
-                **dict(tags or {})}
+                **dict(run.tags or {})}
     with mlflow.start_run(experiment_id=experiment_id, run_name=run_name,
-                          tags={k: str(v) for k, v in all_tags.items()}) as run:
-        run_id = run.info.run_id
+                          tags={k: str(v) for k, v in all_tags.items()}) as active:
+        run_id = active.info.run_id
         _log_batched(
             client, run_id,
-            params={**flatten(params), **{k: v for k, v in dataset.items() if not _is_number(v)}},
-            metrics=_history_metrics(history)
-            + [_metric(k, v) for k, v in flatten(metrics).items() if _is_number(v)]
+            params={**flatten(run.params),
+                    **{k: v for k, v in dataset.items() if not _is_number(v)}},
+            metrics=_history_metrics(run.history)
+            + [_metric(k, v) for k, v in flatten(run.metrics).items() if _is_number(v)]
             + [_metric(k, v) for k, v in dataset.items() if _is_number(v)])
         _log_artifacts(client, run_id, {MODEL_FILE_ARTIFACT_DIR: [model_file],
-                                        **dict(artifacts or {})})
+                                        **dict(run.artifacts or {})})
         info = mlflow.pyfunc.log_model(
             name=registered_name, loader_module=LOADER_MODULE, data_path=str(model_file),
             signature=_signature(list(feature_names)),
@@ -653,32 +673,47 @@ def evaluation_metrics(cells: Iterable[Mapping[str, Any]], constants: Iterable[s
     return dict(sorted(out.items(), key=lambda item: int(item[0][5:])))
 
 
-def log_evaluation_run(tracking_uri: str, experiment: str, run_name: str, key: str,
-                       metrics: Mapping[str, Any], artifacts: Mapping[str, Iterable] | None = None,
-                       model_name: str | None = None, model_version: int | None = None,
-                       params: Mapping[str, Any] | None = None,
-                       tags: Mapping[str, Any] | None = None,
-                       series: Mapping[str, Iterable] | None = None) -> dict:
-    """Record one evaluation job, at most once per ``key`` (see ``log_training_run``).
+@dataclass(frozen=True)
+class EvaluationRunRecord:
+    """What one evaluation run of :func:`log_evaluation_run` records.
 
-    metrics: nested dict, flattened to keys such as ``fixed2.learned_p_s``; non-numeric and
-    infinite entries are skipped, NaN is kept. artifacts: ``{folder: [files]}`` (tables,
-    figures). model_name / model_version: the registered model that chose the candidates,
-    recorded as tags ``safeinit.model_name``, ``safeinit.model_version`` and param ``model_uri``.
-    series: ``{metric: [value per step]}``, logged as step metrics (step 0, 1, ...; non-finite
-    values skipped), e.g. the share of the gap closed per cell, which the UI charts as a line.
+    run_name: the run's name in the UI. key: ``run_key(...)`` of the job. metrics: nested dict,
+    flattened to keys such as ``fixed2.learned_p_s``; non-numeric and infinite entries are
+    skipped, NaN is kept. params: nested dict, flattened, logged as params. artifacts:
+    ``{folder: [files]}`` (tables, figures). series: ``{metric: [value per step]}``, logged as
+    step metrics (step 0, 1, ...; non-finite values skipped), e.g. the share of the gap closed
+    per cell, which the UI charts as a line. tags: extra run tags.
+    """
+
+    run_name: str
+    key: str
+    metrics: Mapping[str, Any]
+    params: Mapping[str, Any] | None = None
+    artifacts: Mapping[str, Iterable] | None = None
+    series: Mapping[str, Iterable] | None = None
+    tags: Mapping[str, Any] | None = None
+
+
+def log_evaluation_run(tracking_uri: str, experiment: str, run: EvaluationRunRecord, *,
+                       model_name: str | None = None, model_version: int | None = None) -> dict:
+    """Record one evaluation job, at most once per ``run.key`` (see ``log_training_run``).
+
+    run: what the run records (:class:`EvaluationRunRecord`). model_name / model_version: the
+    registered model that chose the candidates, recorded as tags ``safeinit.model_name``,
+    ``safeinit.model_version`` and param ``model_uri``.
     Returns ``{"run_id", "experiment_id", "reused"}``.
     """
     import mlflow
 
+    key, metrics, series = run.key, run.metrics, run.series
     client = _client(tracking_uri)
     experiment_id = _experiment_id(client, experiment)
     previous = _previous_run(client, experiment_id, key)
     if previous is not None:
         return {"run_id": previous.info.run_id, "experiment_id": experiment_id, "reused": True}
-    all_params = flatten(params or {})
+    all_params = flatten(run.params or {})
     all_tags = {"safeinit.stage": "evaluation", RUN_KEY_TAG: key, **kernel_tags(),
-                **dict(tags or {})}
+                **dict(run.tags or {})}
     if model_name is not None:
         all_tags["safeinit.model_name"] = model_name
         if model_version is not None:
@@ -690,11 +725,11 @@ def log_evaluation_run(tracking_uri: str, experiment: str, run_name: str, key: s
     for name, values in dict(series or {}).items():
         cell_metrics += [_metric(name, v, step, stamp) for step, v in enumerate(values)
                          if _is_number(v) and math.isfinite(float(v))]
-    with mlflow.start_run(experiment_id=experiment_id, run_name=run_name,
-                          tags={k: str(v) for k, v in all_tags.items()}) as run:
-        _log_batched(client, run.info.run_id, params=all_params, metrics=cell_metrics)
-        _log_artifacts(client, run.info.run_id, artifacts or {})
-    run_id = _keep_one_finished(client, experiment_id, key, run.info.run_id)
+    with mlflow.start_run(experiment_id=experiment_id, run_name=run.run_name,
+                          tags={k: str(v) for k, v in all_tags.items()}) as active:
+        _log_batched(client, active.info.run_id, params=all_params, metrics=cell_metrics)
+        _log_artifacts(client, active.info.run_id, run.artifacts or {})
+    run_id = _keep_one_finished(client, experiment_id, key, active.info.run_id)
     return {"run_id": run_id, "experiment_id": experiment_id, "reused": False}
 
 

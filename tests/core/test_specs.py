@@ -84,8 +84,13 @@ def test_stage_configs_are_what_the_package_functions_take(config):
         config["training"]["gbm"]
     assert EvaluationSpec.from_config(config).evaluation_config() == config["evaluation"]
     kwargs = GridSpec.from_config(config, "v5_r5").solve_kwargs()
-    assert kwargs["speed"] == 5.0 and kwargs["n_points"] == (101, 101, 101)
+    assert kwargs["speed"] == 5.0 and kwargs["options"].n_points == (101, 101, 101)
     assert "threads" not in kwargs
+    # every field of the grid spec reaches the solver: the pair's three, the rest as options
+    solver = {f.name for f in dataclasses.fields(specs.SolverOptions)}
+    assert solver | {"speed", "danger_radius", "max_turn_rate"} == \
+        {f.name for f in dataclasses.fields(GridSpec)}
+    assert set(kwargs) == {"speed", "danger_radius", "max_turn_rate", "options"}
 
 
 def test_training_seeds_and_registered_names():

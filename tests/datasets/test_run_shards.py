@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from safeinit.datasets.run_shards import (draw_training_states, generate_shard, read_dataset, read_shard,
+from safeinit.datasets.run_shards import (ShardTask, draw_training_states, generate_shard, read_dataset, read_shard,
                                states_and_goals, write_shard)
 from safeinit.core.io import DataFileError
 from safeinit.sim.scenarios import ScenarioParams
@@ -19,8 +19,8 @@ def sim():
 
 
 def _shard(grid, sim, start, stop, threads=1, batch_size=500):
-    return generate_shard("v6_r4", N, start, stop, SEED, ScenarioParams(), sim, grid,
-                          threads=threads, batch_size=batch_size)
+    task = ShardTask("v6_r4", N, start, stop, SEED, ScenarioParams(), sim, grid, threads=threads)
+    return generate_shard(task, batch_size=batch_size)
 
 
 def test_shard_alone_and_among_several_is_byte_identical(small_value_grid, sim, tmp_path):

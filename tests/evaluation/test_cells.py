@@ -7,7 +7,7 @@ import pytest
 
 from safeinit.features import paper_map as ft
 from safeinit.models import make_model
-from safeinit.evaluation.cells import draw_cell, evaluate_cell, score_candidates
+from safeinit.evaluation.cells import Cell, draw_cell, evaluate_cell, score_candidates
 from safeinit.sim.scenarios import PROTOCOLS, ScenarioParams, nominal_goals, nominal_starts
 from safeinit.core.seeding import STAGE_EVALUATION, run_generator
 from safeinit.sim.simulator import SimulationParams
@@ -58,8 +58,8 @@ def test_evaluation_cell_pairs_learned_random_and_all_candidates(small_value_gri
     X = rng.normal(size=(60, 20))
     model.fit(X, (X[:, 0] > 0).astype(int))
     started = time.perf_counter()
-    metrics, timing, runs = evaluate_cell("v6_r4", 4, 1, 5, model, small_value_grid, sim,
-                                          ScenarioParams(), EVAL, "raw")
+    cell = Cell("v6_r4", 4, 1, 5, ScenarioParams(), small_value_grid, sim)
+    metrics, timing, runs = evaluate_cell(cell, model, EVAL, "raw")
     elapsed = time.perf_counter() - started
     r = np.arange(EVAL["n_runs"])
     probabilities = score_candidates(model, runs["candidates"], runs["goals"], "raw")
@@ -72,8 +72,7 @@ def test_evaluation_cell_pairs_learned_random_and_all_candidates(small_value_gri
     assert np.isclose(metrics["expected_random_p_s"], 100 * runs["success"].mean())
     # seconds of a part of the call (scoring and choosing), measured: not zero, not the whole call
     assert set(timing) == {"online_time_s"} and 0 < timing["online_time_s"] < elapsed
-    again, _, _ = evaluate_cell("v6_r4", 4, 1, 5, model, small_value_grid, sim, ScenarioParams(),
-                                EVAL, "raw")
+    again, _, _ = evaluate_cell(cell, model, EVAL, "raw")
     assert again == metrics
 
 

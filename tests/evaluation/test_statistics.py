@@ -29,8 +29,8 @@ N_VEH = 2
 
 @pytest.fixture(scope="module")
 def metrics():
-    return ev.cell_metrics(SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH, 0.95, 200,
-                           np.random.default_rng(7))
+    return ev.cell_metrics(SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH,
+                           ev.Intervals(0.95, 200, np.random.default_rng(7)))
 
 
 def test_success_rate_and_n_col_basic():
@@ -101,8 +101,8 @@ def test_bootstrap_interval_matches_cell_metrics_and_is_deterministic(metrics):
     lo, hi = ev.bootstrap_interval(per_run_learned, 200, 0.95, np.random.default_rng(7))
     assert metrics["learned_N_col_low"] == pytest.approx(lo)
     assert metrics["learned_N_col_high"] == pytest.approx(hi)
-    again = ev.cell_metrics(SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH, 0.95, 200,
-                            np.random.default_rng(7))
+    again = ev.cell_metrics(SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH,
+                            ev.Intervals(0.95, 200, np.random.default_rng(7)))
     assert again == metrics
     # constant data: degenerate interval; median statistic supported
     assert ev.bootstrap_interval(np.full(5, 2.0), 50, 0.95, np.random.default_rng(0)) == (2.0, 2.0)
@@ -152,11 +152,11 @@ def test_choose_learned_argmax_lowest_index_ties():
 
 def test_cell_metrics_rejects_bad_input():
     with pytest.raises(ValueError):
-        ev.cell_metrics(SUCCESS, VIOLATIONS[:, :2], LEARNED, RANDOM, 2, 0.95, 10,
-                        np.random.default_rng(0))
+        ev.cell_metrics(SUCCESS, VIOLATIONS[:, :2], LEARNED, RANDOM, 2,
+                        ev.Intervals(0.95, 10, np.random.default_rng(0)))
     with pytest.raises(ValueError):
-        ev.cell_metrics(SUCCESS, VIOLATIONS, np.array([0, 1, 3, 0]), RANDOM, 2, 0.95, 10,
-                        np.random.default_rng(0))
+        ev.cell_metrics(SUCCESS, VIOLATIONS, np.array([0, 1, 3, 0]), RANDOM, 2,
+                        ev.Intervals(0.95, 10, np.random.default_rng(0)))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -246,8 +246,8 @@ def test_timeouts_per_strategy_and_gap_closed():
                         [True, False, True],
                         [False, False, False],
                         [False, False, False]])
-    m = ev.cell_metrics(SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH, 0.95, 50,
-                        np.random.default_rng(0), timeout=timeout)
+    m = ev.cell_metrics(SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH,
+                        ev.Intervals(0.95, 50, np.random.default_rng(0)), timeout=timeout)
     # learned picks 0, 1, 2, 0 -> timeouts F F F F; random 1, 0, 0, 2 -> T T F F
     assert m["learned_timeout_runs"] == 0 and m["random_timeout_runs"] == 2
     assert m["expected_random_timeout_runs"] == pytest.approx(2 / 3 + 2 / 3)
@@ -256,10 +256,11 @@ def test_timeouts_per_strategy_and_gap_closed():
     # learned 75, expected random (1/3 + 0 + 2/3 + 1) / 4 = 50, oracle 75 -> the whole gap
     assert m["gap_closed"] == pytest.approx((75 - 50) / (75 - 50))
     assert "learned_timeout_runs" not in ev.cell_metrics(
-        SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH, 0.95, 50, np.random.default_rng(0))
+        SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH,
+        ev.Intervals(0.95, 50, np.random.default_rng(0)))
     with pytest.raises(ValueError, match="timeout"):
-        ev.cell_metrics(SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH, 0.95, 50,
-                        np.random.default_rng(0), timeout=timeout[:2])
+        ev.cell_metrics(SUCCESS, VIOLATIONS, LEARNED, RANDOM, N_VEH,
+                        ev.Intervals(0.95, 50, np.random.default_rng(0)), timeout=timeout[:2])
 
 
 def test_gap_closed_is_nan_safe():
@@ -267,8 +268,8 @@ def test_gap_closed_is_nan_safe():
     assert ev.gap_closed(30.0, 40.0, 80.0) == pytest.approx(-0.25)
     assert math.isnan(ev.gap_closed(50.0, 50.0, 50.0))  # no gap: undefined, not an error
     same = np.ones((3, 2), dtype=bool)
-    m = ev.cell_metrics(same, np.zeros((3, 2), int), np.zeros(3, int), np.ones(3, int), 2, 0.95,
-                        20, np.random.default_rng(0))
+    m = ev.cell_metrics(same, np.zeros((3, 2), int), np.zeros(3, int), np.ones(3, int), 2,
+                        ev.Intervals(0.95, 20, np.random.default_rng(0)))
     assert math.isnan(m["gap_closed"])
 
 

@@ -222,10 +222,12 @@ def test_scene_shard_round_trip_and_damage(small_value_grid, tmp_path):
     from safeinit.sim.scenarios import ScenarioParams
     from safeinit.datasets.scene_shards import (generate_scene_shard, read_scene_shard, read_scenes,
                                      write_scene_shard)
+    from safeinit.datasets.run_shards import ShardTask
     from safeinit.sim.simulator import SimulationParams
 
     sim = SimulationParams(speed=6.0, danger_radius=4.0)
-    arrays = generate_scene_shard("v6_r4", 3, 0, 4, 7, 3, ScenarioParams(), sim, small_value_grid)
+    task = ShardTask("v6_r4", 3, 0, 4, 7, ScenarioParams(), sim, small_value_grid)
+    arrays = generate_scene_shard(task, 3)
     assert arrays["success"].shape == (4, 3) and arrays["candidates"].shape == (4, 3, 3, 3)
     write_scene_shard(tmp_path / "a.npz", arrays, {"setting": "v6_r4", "n_vehicles": 3})
     back, meta = read_scene_shard(tmp_path / "a.npz")

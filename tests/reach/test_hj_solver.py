@@ -13,6 +13,7 @@
 import numpy as np
 import pytest
 
+from safeinit.core.specs import SolverOptions
 from safeinit.reach.hj_solver import _eno2_pair, _weno5_pair, solve_value_grid
 
 
@@ -151,9 +152,9 @@ def test_weno5_tvd_rk3_solve_matches_the_straight_line_solution():
     scheme smooths over a few cells (there the error reaches 0.74 m, about one cell). Measured:
     max error 0.045 m, mean 0.0062 m (on 65 x 65 x 8: 0.012 m and 0.0017 m)."""
     speed, radius = 6.0, 4.0
-    grid = solve_value_grid(speed, radius, max_turn_rate=0.0, x_range=(-16.0, 16.0),
-                            y_range=(-16.0, 16.0), n_points=(33, 33, 8), spatial_scheme="weno5",
-                            time_scheme="tvd_rk3", threads=1)
+    options = SolverOptions(x_range=(-16.0, 16.0), y_range=(-16.0, 16.0), n_points=(33, 33, 8),
+                            spatial_scheme="weno5", time_scheme="tvd_rk3")
+    grid = solve_value_grid(speed, radius, max_turn_rate=0.0, options=options, threads=1)
     exact = _closest_approach_value(grid.x, grid.y, grid.psi, speed, radius)
     inner = (np.abs(grid.x) <= 8.0)[:, None, None] & (np.abs(grid.y) <= 8.0)[None, :, None]
     compared = np.broadcast_to(inner, exact.shape) & (exact >= 0.0)

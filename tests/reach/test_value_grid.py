@@ -14,6 +14,7 @@ import pytest
 from numba import njit
 
 from safeinit.reach.dynamics import dubins_step, relative_dynamics, relative_states
+from safeinit.core.specs import SolverOptions
 from safeinit.reach.hj_solver import ConvergenceError, grid_axes, solve_value_grid
 from safeinit.core.io import DataFileError
 from safeinit.reach.pair_system import optimal_control, pair_system
@@ -37,8 +38,8 @@ def coarse_grid():
     """The same setting on a 31^3 grid (for the refinement test). One thread: the result does
     not depend on the thread count, and on a busy 2-core machine numba's parallel regions made
     two threads several times slower than one."""
-    return solve_value_grid(SPEED, DANGER_RADIUS, max_turn_rate=W_MAX, n_points=(31, 31, 31),
-                            threads=1)
+    return solve_value_grid(SPEED, DANGER_RADIUS, max_turn_rate=W_MAX,
+                            options=SolverOptions(n_points=(31, 31, 31)), threads=1)
 
 
 def _target(grid):
@@ -476,7 +477,8 @@ def test_solver_metadata(which, grid, coarse_grid):
 def test_convergence_error_when_time_limit_too_small():
     lines = []
     with pytest.raises(ConvergenceError, match="not converged"):
-        solve_value_grid(SPEED, DANGER_RADIUS, n_points=(21, 21, 21), time_limit=1.0,
+        solve_value_grid(SPEED, DANGER_RADIUS,
+                         options=SolverOptions(n_points=(21, 21, 21), time_limit=1.0),
                          threads=1, progress=lines.append)
     assert len(lines) == 1 and "residual" in lines[0]
 
@@ -485,4 +487,5 @@ def test_convergence_error_when_time_limit_too_small():
                                     {"n_points": (2, 21, 21)}])
 def test_solver_rejects_bad_options(kwargs):
     with pytest.raises(ValueError):
-        solve_value_grid(SPEED, DANGER_RADIUS, **{"n_points": (5, 5, 5), **kwargs})
+        solve_value_grid(SPEED, DANGER_RADIUS,
+                         options=SolverOptions(**{"n_points": (5, 5, 5), **kwargs}))

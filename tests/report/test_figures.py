@@ -94,3 +94,21 @@ def test_chosen_starts_writes_a_png(tmp_path):
     path = tmp_path / "starts.png"
     figures.chosen_starts(runs, [0, 1], path, "v6_r4 (v = 6 m/s, R_c = 4 m)")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_snapshots_writes_a_png_framed_by_the_simulation_params(tmp_path):
+    from types import SimpleNamespace
+
+    from safeinit.sim.simulator import SimulationParams
+
+    rng = np.random.default_rng(0)
+    steps = 5
+    states = np.cumsum(rng.normal(size=(1, steps + 1, 3, 3)), axis=1)
+    result = SimpleNamespace(states=states, flying=np.ones((1, steps + 1, 3), dtype=bool),
+                             steps=np.array([steps]))
+    goals = rng.uniform(-10, 10, size=(3, 2))
+    path = tmp_path / "snapshots.png"
+    figures.snapshots([("learned choice", result), ("random choice", result)], goals,
+                      SimulationParams(speed=6.0, danger_radius=4.0), path, "a title",
+                      n_times=3, convoy=("run 0", result, goals))
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

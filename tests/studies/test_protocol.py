@@ -9,7 +9,7 @@ import pytest
 from safeinit.studies import protocol as ps
 from safeinit.evaluation.paper_tables import load_paper_tables
 from safeinit.models import make_model
-from safeinit.evaluation.cells import evaluate_cell
+from safeinit.evaluation.cells import Cell, evaluate_cell
 from safeinit.sim.scenarios import PROTOCOLS, ScenarioParams
 from safeinit.sim.simulator import SimulationParams
 
@@ -18,7 +18,8 @@ SIM = SimulationParams(speed=6.0, danger_radius=4.0)
 
 @pytest.fixture(scope="module")
 def tiny_cells(small_value_grid):
-    return [ps.study_cell(p, "v6_r4", 4, f, 5, 6, 4, ScenarioParams(), small_value_grid, SIM)
+    return [ps.study_cell(Cell("v6_r4", 4, f, 5, ScenarioParams(), small_value_grid, SIM), p,
+                          n_runs=6, n_candidates=4)
             for p in PROTOCOLS for f in (0, 3)]
 
 
@@ -29,8 +30,8 @@ def test_study_cell_is_the_evaluations_expected_random(small_value_grid, tiny_ce
     X = rng.normal(size=(40, 24))
     model.fit(X, (X[:, 0] > 0).astype(int))
     ev = {"n_runs": 6, "n_candidates": 4, "n_bootstrap": 20, "confidence": 0.95}
-    metrics, _, runs = evaluate_cell("v6_r4", 4, 3, 5, model, small_value_grid, SIM,
-                                     ScenarioParams(protocol="region"), ev, "cos_sin")
+    cell = Cell("v6_r4", 4, 3, 5, ScenarioParams(protocol="region"), small_value_grid, SIM)
+    metrics, _, runs = evaluate_cell(cell, model, ev, "cos_sin")
     cell = next(c for c in tiny_cells if c["protocol"] == "region" and c["n_fixed"] == 3)
     assert cell["expected_random_p_s"] == pytest.approx(metrics["expected_random_p_s"])
     assert cell["oracle_p_s"] == pytest.approx(metrics["oracle_p_s"])

@@ -65,15 +65,17 @@ def store(tmp_path_factory):
         path = models.save_model(model, root / f"{kind}{models.MODEL_FILE_SUFFIXES[kind]}",
                                  history=history)
         name = f"safeinit-v6_r4-N3-{kind}"
-        logged[kind] = tracking.log_training_run(
-            uri, EXPERIMENT, f"train v6_r4 N3 {kind}", f"key-{kind}", {"model": kind},
-            history, {"val": models.classification_metrics(y[val], model.predict_proba(X[val]))},
-            {"size": 300}, path, names, name, description=f"{kind} of the UI test")
-    tracking.log_evaluation_run(uri, EXPERIMENT, "evaluate v6_r4 N3", "key-eval",
-                                {"fixed0": {"learned_p_s": 80.0, "random_p_s": 60.0}},
-                                model_name=logged["mlp"]["registered_name"],
-                                model_version=logged["mlp"]["model_version"],
-                                params={"setting": "v6_r4", "n_vehicles": 3})
+        run = tracking.TrainingRunRecord(
+            f"train v6_r4 N3 {kind}", f"key-{kind}", {"model": kind}, history,
+            {"val": models.classification_metrics(y[val], model.predict_proba(X[val]))},
+            {"size": 300}, path, names)
+        logged[kind] = tracking.log_training_run(uri, EXPERIMENT, run, name,
+                                                 description=f"{kind} of the UI test")
+    run = tracking.EvaluationRunRecord("evaluate v6_r4 N3", "key-eval",
+                                       {"fixed0": {"learned_p_s": 80.0, "random_p_s": 60.0}},
+                                       params={"setting": "v6_r4", "n_vehicles": 3})
+    tracking.log_evaluation_run(uri, EXPERIMENT, run, model_name=logged["mlp"]["registered_name"],
+                                model_version=logged["mlp"]["model_version"])
     return {"root": root, "uri": uri, "experiment_id": experiment_id, "logged": logged}
 
 

@@ -72,16 +72,18 @@ def small_data(seed=0, d=len(NAMES)):
 
 
 def log_mlp(store, name, model_file, key, history=(), figure=None, report=None, **extra):
-    return tracking.log_training_run(
-        store["uri"], EXPERIMENT, f"train {name}", key,
+    run = tracking.TrainingRunRecord(
+        f"train {name}", key,
         params={"setting": "v6_r4", "n_vehicles": 2, "training": {"mlp": {"hidden_units": 4}}},
         history=history, metrics={"val": {"auc": 0.75}},
         dataset_info={"size": 400, "success_rate": 0.5, "sha256": "abc123"},
-        model_file=model_file, feature_names=NAMES, registered_name=name,
-        description="an MLP of the test", model_tags={"setting": "v6_r4"},
+        model_file=model_file, feature_names=NAMES,
         artifacts={"figures": [figure] if figure else [], "metrics": [report] if report else []},
         tags={**tracking.provenance_tags("0" * 40, "d" * 64, "workflow/scripts/track_setting.py"),
-              "safeinit.setting": "v6_r4"}, **extra)
+              "safeinit.setting": "v6_r4"})
+    return tracking.log_training_run(store["uri"], EXPERIMENT, run, name,
+                                     description="an MLP of the test",
+                                     model_tags={"setting": "v6_r4"}, **extra)
 
 
 @pytest.fixture(scope="module")
@@ -219,10 +221,11 @@ def test_evaluation_run_links_the_model_and_is_idempotent(store, training_run, t
     key = tracking.run_key(EXPERIMENT, "track_setting", {"n": 2}, [table])
 
     def log():
-        return tracking.log_evaluation_run(
-            store["uri"], EXPERIMENT, "evaluate N2", key, metrics=metrics,
-            artifacts={"tables": [table]}, model_name="safeinit-test-N2-mlp", model_version=1,
-            params={"setting": "v6_r4", "n_vehicles": 2})
+        run = tracking.EvaluationRunRecord("evaluate N2", key, metrics=metrics,
+                                           params={"setting": "v6_r4", "n_vehicles": 2},
+                                           artifacts={"tables": [table]})
+        return tracking.log_evaluation_run(store["uri"], EXPERIMENT, run,
+                                           model_name="safeinit-test-N2-mlp", model_version=1)
 
     result = log()
     run = client_of(store).get_run(result["run_id"])
@@ -376,9 +379,9 @@ JOB_SCRIPT = textwrap.dedent("""
     model = models.logistic_baseline(random_state=seed).fit(X, y)
     history = models.loss_history(model, X, y)
     path = models.save_model(model, f"{out}.skops", history=history)
-    result = tracking.log_training_run(uri, experiment, f"job-{seed}", f"key-{seed}", {"seed": seed},
-                                       history, {}, {"n_rows": 200}, path,
-                                       [f"x{i}" for i in range(6)], "safeinit-test-concurrent")
+    run = tracking.TrainingRunRecord(f"job-{seed}", f"key-{seed}", {"seed": seed}, history, {},
+                                     {"n_rows": 200}, path, [f"x{i}" for i in range(6)])
+    result = tracking.log_training_run(uri, experiment, run, "safeinit-test-concurrent")
     json.dump(result, open(f"{out}.json", "w"))
 """)
 
@@ -464,11 +467,11 @@ def test_selector_evaluation_runs_chart_the_cells_and_are_idempotent(store, tmp_
         key = tracking.run_key(EXPERIMENT, "track_setting", {"selector": name}, [path])
 
         def log():
-            return tracking.log_evaluation_run(
-                store["uri"], EXPERIMENT, f"select v6_r4 {name}", key, metrics=metrics,
-                series=series, artifacts={"tables": [path]},
-                params={"selector": name, "cells": cells},
-                tags={"safeinit.stage": "selector_evaluation"})
+            run = tracking.EvaluationRunRecord(
+                f"select v6_r4 {name}", key, metrics=metrics,
+                params={"selector": name, "cells": cells}, artifacts={"tables": [path]},
+                series=series, tags={"safeinit.stage": "selector_evaluation"})
+            return tracking.log_evaluation_run(store["uri"], EXPERIMENT, run)
 
         first = log()
         assert log() == {**first, "reused": True}

@@ -9,7 +9,7 @@ from _common import run_logged, simulation_setup  # noqa: E402
 
 from safeinit.evaluation.cell_files import write_cell  # noqa: E402
 from safeinit.models import load_model  # noqa: E402
-from safeinit.evaluation.cells import evaluate_cell  # noqa: E402
+from safeinit.evaluation.cells import Cell, evaluate_cell  # noqa: E402
 from safeinit.core.specs import EvaluationSpec  # noqa: E402
 
 
@@ -22,10 +22,10 @@ def main(logger):
     for n_fixed in range(n):
         logger.info("evaluating %s N=%d N_fixed=%d: %d runs x %d candidates", setting, n, n_fixed,
                     ev.n_runs, ev.n_candidates)
-        metrics, timing, runs = evaluate_cell(setting, n, n_fixed, ev.seed, model, grid, sim,
-                                              scenario, ev.evaluation_config(),
-                                              ev.heading_encoding, threads=snakemake.threads,
-                                              progress=logger.info, reference=ev.reference)
+        cell = Cell(setting, n, n_fixed, ev.seed, scenario, grid, sim, threads=snakemake.threads)
+        metrics, timing, runs = evaluate_cell(cell, model, ev.evaluation_config(),
+                                              ev.heading_encoding, progress=logger.info,
+                                              reference=ev.reference)
         write_cell({"metrics": out.metrics[n_fixed], "timing": out.timing[n_fixed],
                     "runs": out.runs[n_fixed]}, metrics, timing, runs)
         logger.info("learned p_s %.1f%% (N_col %.3f), random %.1f%% (N_col %.3f), oracle %.1f%%, "

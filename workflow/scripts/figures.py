@@ -36,8 +36,7 @@ def snapshots(w, p, runs, out):
     show = snapshot_showcase(runs, grid, sim)
     title = (f"{setting_label(w.setting, p.simulation)}, N = {w.n}, "
              f"N_fixed = 0: run {show.run} (random choice: {show.outcome})")
-    figures.snapshots(show.rows, runs["goals"][show.run], sim.danger_radius, sim.dt, out,
-                      title, convoy=show.convoy, turn_radius=sim.speed / sim.max_turn_rate)
+    figures.snapshots(show.rows, runs["goals"][show.run], sim, out, title, convoy=show.convoy)
 
 
 def main(logger):

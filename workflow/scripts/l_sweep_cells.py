@@ -7,6 +7,7 @@ sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged, simulation_setup  # noqa: E402
 
 from safeinit.core.io import write_json_atomic  # noqa: E402
+from safeinit.evaluation.cells import Cell  # noqa: E402
 from safeinit.studies.candidate_sweep import sweep_cell  # noqa: E402
 from safeinit.models import load_model  # noqa: E402
 
@@ -19,12 +20,13 @@ def main(logger):
     for n_fixed in range(int(w.n)):
         logger.info("L sweep %s N=%s N_fixed=%d: %d runs, L in %s", w.setting, w.n, n_fixed,
                     p.sweep["n_runs"], p.sweep["sizes"])
-        cell = sweep_cell(w.setting, int(w.n), n_fixed, p.seed, model, grid, sim, scenario,
-                          p.sweep, p.heading_encoding, p.confidence, threads=snakemake.threads,
-                          reference=p.reference)
-        for row in cell:
+        cell = Cell(w.setting, int(w.n), n_fixed, p.seed, scenario, grid, sim,
+                    threads=snakemake.threads)
+        rows_of_cell = sweep_cell(cell, model, p.sweep, p.heading_encoding, p.confidence,
+                                  reference=p.reference)
+        for row in rows_of_cell:
             logger.info("  L=%d %s p_s %.1f%%", row["L"], row["strategy"], row["p_s"])
-        rows += cell
+        rows += rows_of_cell
     write_json_atomic(snakemake.output.rows, {"rows": rows})
 
 

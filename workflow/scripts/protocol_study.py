@@ -9,6 +9,7 @@ import pandas as pd
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged, simulation_setup  # noqa: E402
 
+from safeinit.evaluation.cells import Cell  # noqa: E402
 from safeinit.evaluation.paper_tables import load_paper_tables, write_csv_atomic  # noqa: E402
 from safeinit.studies.protocol import plot_study, study_cell, study_summary, study_table  # noqa: E402
 
@@ -20,8 +21,9 @@ def part(logger):
     cells = []
     for n in p.n_vehicles:
         for n_fixed in range(n):
-            cell = study_cell(w.protocol, w.setting, n, n_fixed, p.seed, p.n_runs,
-                              p.n_candidates, scenario, grid, sim, threads=snakemake.threads)
+            cell = study_cell(Cell(w.setting, n, n_fixed, p.seed, scenario, grid, sim,
+                                   threads=snakemake.threads),
+                              w.protocol, n_runs=p.n_runs, n_candidates=p.n_candidates)
             logger.info("%s %s N=%d N_fixed=%d: expected-random p_s %.1f%% (se %.1f), "
                         "oracle %.1f%%", w.protocol, w.setting, n, n_fixed,
                         cell["expected_random_p_s"], cell["expected_random_p_s_se"],

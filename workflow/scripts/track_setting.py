@@ -47,18 +47,19 @@ def main(logger):
             name = registered_model_name(setting, n, kind)
             description = tracking.model_description(kind, setting, p.setting_values, n, names,
                                                      encoding, dataset)
-            info = tracking.log_training_run(
-                p.tracking_uri, p.experiment, run_name=f"train {setting} N{n} {kind}", key=key,
-                params=logged, history=report["history"],
+            run = tracking.TrainingRunRecord(
+                run_name=f"train {setting} N{n} {kind}", key=key, params=logged,
+                history=report["history"],
                 metrics={"val": report["validation"], "train_time_s": report["train_time_s"]},
                 dataset_info=dataset, model_file=model_file, feature_names=names,
-                registered_name=name, description=description,
-                model_tags={"setting": setting, "n_vehicles": n, "model": kind,
-                            "heading_encoding": encoding, "n_features": len(names),
-                            "data.size": dataset["size"]},
                 artifacts={"figures": roc, "metrics": [report_file]},
                 tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
                       "safeinit.model_kind": kind})
+            info = tracking.log_training_run(
+                p.tracking_uri, p.experiment, run, name, description=description,
+                model_tags={"setting": setting, "n_vehicles": n, "model": kind,
+                            "heading_encoding": encoding, "n_features": len(names),
+                            "data.size": dataset["size"]})
             info["validation"] = report["validation"]
             reused = info.pop("reused")  # not in the file: it says the same either way
             write_json_atomic(next(o for o in snakemake.output.training
@@ -80,13 +81,15 @@ def main(logger):
         key = tracking.run_key(p.experiment, RULE, {"setting": setting, "n": n},
                                [f for files in artifacts.values() for f in files],
                                {"params": params, "model_uri": model["model_uri"], "code": p.code})
-        info = tracking.log_evaluation_run(
-            p.tracking_uri, p.experiment, run_name=f"evaluate {setting} N{n}", key=key,
+        run = tracking.EvaluationRunRecord(
+            run_name=f"evaluate {setting} N{n}", key=key,
             metrics=tracking.evaluation_metrics([c for _, c in cells_by_n[n]], p.evaluation),
-            artifacts=artifacts, model_name=model["registered_name"],
-            model_version=model["model_version"], params=params,
+            params=params, artifacts=artifacts,
             tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
                   "safeinit.training_run_id": model["run_id"]})
+        info = tracking.log_evaluation_run(p.tracking_uri, p.experiment, run,
+                                           model_name=model["registered_name"],
+                                           model_version=model["model_version"])
         reused = info.pop("reused")
         write_json_atomic(output, info)
         logger.info("%s evaluation run %s (model %s v%s)",
@@ -117,21 +120,22 @@ def track_selectors(logger, setting, p, provenance, chosen):
                                    [model_file, report_file], {"logged": logged, "code": p.code})
             registered = f"safeinit-{setting}-N{n}-{name}"
             dataset = report["dataset"]
-            info = tracking.log_training_run(
-                p.tracking_uri, p.experiment, run_name=f"train {setting} N{n} {name}", key=key,
-                params=logged, history=report.get("history", []),
+            run = tracking.TrainingRunRecord(
+                run_name=f"train {setting} N{n} {name}", key=key, params=logged,
+                history=report.get("history", []),
                 metrics={"val": report["validation"], "train_time_s": report["train_time_s"]},
                 dataset_info=dataset, model_file=model_file, feature_names=names,
-                registered_name=registered,
+                artifacts={"metrics": [report_file]},
+                tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
+                      "safeinit.model_kind": name, "safeinit.selector": name})
+            info = tracking.log_training_run(
+                p.tracking_uri, p.experiment, run, registered,
                 description=selector_model_description(name, report["feature_map"], setting,
                                                        p.setting_values, n, len(names), dataset),
                 model_tags={"setting": setting, "n_vehicles": n, "selector": name,
                             "feature_map": report["feature_map"]["map"],
                             "n_features": len(names),
-                            "data.size": dataset.get("size", dataset.get("scenes"))},
-                artifacts={"metrics": [report_file]},
-                tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
-                      "safeinit.model_kind": name, "safeinit.selector": name})
+                            "data.size": dataset.get("size", dataset.get("scenes"))})
             info["validation"] = report["validation"]
             reused = info.pop("reused")
             write_json_atomic(next(o for o in snakemake.output.selector_training
@@ -153,13 +157,14 @@ def track_selectors(logger, setting, p, provenance, chosen):
                   "model_uri": models}
         key = tracking.run_key(p.experiment, RULE, {"setting": setting, "selector": name}, files,
                                {"params": params, "code": p.code})
-        info = tracking.log_evaluation_run(
-            p.tracking_uri, p.experiment, run_name=f"select {setting} {name}", key=key,
-            metrics=metrics, series=series, artifacts={"tables": files}, params=params,
+        run = tracking.EvaluationRunRecord(
+            run_name=f"select {setting} {name}", key=key, metrics=metrics, params=params,
+            artifacts={"tables": files}, series=series,
             tags={**provenance, "safeinit.stage": "selector_evaluation",
                   "safeinit.setting": setting, "safeinit.selector": name,
                   **({f"safeinit.model_uri.N{n}": chosen[n][name]["model_uri"]
                       for n in p.n_vehicles} if learned else {})})
+        info = tracking.log_evaluation_run(p.tracking_uri, p.experiment, run)
         reused = info.pop("reused")
         runs[name] = {**info, "model_uri": models}
         logger.info("%s selector evaluation run %s (%s: gap closed %.3f)",

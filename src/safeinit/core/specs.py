@@ -97,6 +97,30 @@ def _number(spec, name, positive=True):
 #: (docs/method.md, "Training data"); safeinit.sim.scenarios re-exports it
 DEFAULT_PROTOCOL = "region"
 
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """How :func:`safeinit.reach.hj_solver.solve_value_grid` discretises and solves: the domain
+    ``x_range``, ``y_range`` (m, ``(low, high)``) of the relative position, ``n_points`` (nodes in
+    x, y, psi), ``spatial_scheme`` (``"eno2"`` or ``"weno5"``), ``time_scheme`` (``"tvd_rk2"``,
+    ``"tvd_rk3"``, ...), ``cfl`` (Courant number of the step), ``tolerance`` (m: converged when the
+    largest change of V over ``residual_window`` s of simulated time is below it), ``time_limit``
+    (s of simulated time before :class:`~safeinit.reach.hj_solver.ConvergenceError`). The
+    defaults are the solver's; :meth:`GridSpec.solver_options` gives a setting's. The values are
+    kept as given (the solver checks them).
+    """
+
+    x_range: tuple = (-25.0, 25.0)
+    y_range: tuple = (-25.0, 25.0)
+    n_points: tuple = (101, 101, 101)
+    spatial_scheme: str = "eno2"
+    time_scheme: str = "tvd_rk2"
+    cfl: float = 0.8
+    tolerance: float = 1e-3
+    residual_window: float = 1.0
+    time_limit: float = 40.0
+
+
 @dataclass(frozen=True)
 class GridSpec(StageSpec):
     """The value grid of one setting: the pair's parameters and the solver's.
@@ -148,9 +172,16 @@ class GridSpec(StageSpec):
                    **{f.name: grid[f.name] for f in fields(cls)
                       if f.name not in ("speed", "danger_radius", "max_turn_rate")})
 
+    def solver_options(self) -> SolverOptions:
+        """The solver's fields (all but the pair's ``speed``, ``danger_radius``,
+        ``max_turn_rate``) as :class:`SolverOptions`."""
+        return SolverOptions(**{f.name: getattr(self, f.name) for f in fields(SolverOptions)})
+
     def solve_kwargs(self) -> dict:
-        """Keyword arguments of :func:`safeinit.reach.hj_solver.solve_value_grid`."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """Keyword arguments of :func:`safeinit.reach.hj_solver.solve_value_grid` (``speed``,
+        ``danger_radius``, ``max_turn_rate`` and ``options``, :meth:`solver_options`)."""
+        return {"speed": self.speed, "danger_radius": self.danger_radius,
+                "max_turn_rate": self.max_turn_rate, "options": self.solver_options()}
 
     def recorded(self) -> dict:
         """The fields a grid file's metadata records (plain JSON values)."""

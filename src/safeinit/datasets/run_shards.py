@@ -7,17 +7,42 @@ scenario from its own generator (:func:`safeinit.core.seeding.run_generator` key
 
 import json
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from safeinit.core.io import DataFileError, atomic_path, sha256_bytes
-from safeinit.sim.scenarios import training_runs
+from safeinit.reach.value_grid import ValueGrid
+from safeinit.sim.scenarios import ScenarioParams, training_runs
 from safeinit.core.seeding import STAGE_DATA, run_generator, run_seed_value
-from safeinit.sim.simulator import simulate
+from safeinit.sim.simulator import SimulationParams, simulate
 
 SHARD_FORMAT = 1
 _META_KEY = b"safeinit"
+
+
+@dataclass(frozen=True, eq=False)
+class ShardTask:
+    """One shard to simulate: runs (or scenes) ``start..stop-1`` of (setting, N).
+
+    ``setting`` (the setting's id), ``n`` (vehicles N), ``start``, ``stop`` (the run or scene
+    index range, ``0 <= start < stop``), ``seed`` (the config's seed, the root of every run's
+    generator); ``scenario_params`` (how the runs are drawn), ``sim_params`` (the simulator's
+    parameters), ``grid`` (the setting's value grid); ``threads``: numba threads of the
+    simulation, which never changes a result. :func:`generate_shard` and
+    ``datasets.scene_shards.generate_scene_shard`` each take one.
+    """
+
+    setting: str
+    n: int
+    start: int
+    stop: int
+    seed: int
+    scenario_params: ScenarioParams
+    sim_params: SimulationParams
+    grid: ValueGrid
+    threads: int | None = 1
 
 
 def state_columns(n):
@@ -56,13 +81,13 @@ def shard_table(run_index, seeds, states, goals, result):
     return pd.DataFrame(table)
 
 
-def generate_shard(setting, n, start, stop, seed, scenario_params, sim_params, grid,
-                   threads=1, batch_size=500, progress=None):
-    """Simulate runs ``start..stop-1`` of (setting, N) and return their table.
+def generate_shard(task: ShardTask, *, batch_size=500, progress=None):
+    """Simulate runs ``task.start..task.stop-1`` of (setting, N) and return their table.
 
-    ``sim_params`` is a :class:`safeinit.sim.simulator.SimulationParams`; runs go through the batch
-    simulator ``batch_size`` at a time, with a progress line after each batch.
+    Runs go through the batch simulator ``batch_size`` at a time; ``progress``, if given, is
+    called with a line of text after each batch.
     """
+    setting, n, start, stop, seed = task.setting, task.n, task.start, task.stop, task.seed
     if not 0 <= start < stop:
         raise ValueError(f"shard range must satisfy 0 <= start < stop, got [{start}, {stop})")
     started = time.perf_counter()
@@ -70,8 +95,9 @@ def generate_shard(setting, n, start, stop, seed, scenario_params, sim_params, g
     successes = 0
     for lo in range(start, stop, batch_size):
         hi = min(lo + batch_size, stop)
-        states, goals, seeds = draw_training_states(seed, setting, n, lo, hi, scenario_params)
-        result = simulate(states, goals, grid, sim_params, threads=threads)
+        states, goals, seeds = draw_training_states(seed, setting, n, lo, hi,
+                                                    task.scenario_params)
+        result = simulate(states, goals, task.grid, task.sim_params, threads=task.threads)
         frames.append(shard_table(np.arange(lo, hi), seeds, states, goals, result))
         successes += int(result.success.sum())
         if progress is not None:

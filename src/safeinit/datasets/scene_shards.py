@@ -27,6 +27,7 @@ import json
 import numpy as np
 
 from safeinit.core.io import DataFileError, read_npz, write_npz_atomic
+from safeinit.datasets.run_shards import ShardTask
 from safeinit.sim.scenarios import draw_candidates, draw_scenarios
 from safeinit.core.seeding import STAGE_SCENES, run_generator
 from safeinit.sim.simulator import simulate
@@ -57,19 +58,22 @@ def draw_scenes(seed, setting, n, start, stop, n_candidates, scenario_params):
     return n_fixed, goals, fixed, candidates
 
 
-def generate_scene_shard(setting, n, start, stop, seed, n_candidates, scenario_params,
-                         sim_params, grid, threads=1, batch_scenes=500, progress=None) -> dict:
-    """Draw and simulate scenes ``start..stop-1`` of (setting, N); the arrays of a shard file."""
+def generate_scene_shard(task: ShardTask, n_candidates, *, batch_scenes=500,
+                         progress=None) -> dict:
+    """Draw and simulate scenes ``task.start..task.stop-1`` of (setting, N), ``n_candidates``
+    (L) candidates each, ``batch_scenes`` scenes per simulation; the arrays of a shard file.
+    ``progress``, if given, is called with a line of text after each batch."""
+    setting, n, start, stop, seed = task.setting, task.n, task.start, task.stop, task.seed
     parts = []
     for lo in range(start, stop, batch_scenes):
         hi = min(lo + batch_scenes, stop)
         n_fixed, goals, fixed, candidates = draw_scenes(seed, setting, n, lo, hi, n_candidates,
-                                                        scenario_params)
+                                                        task.scenario_params)
         count = hi - lo
         rep = np.ascontiguousarray(np.broadcast_to(goals[:, None], (count, n_candidates, n, 2))
                                    .reshape(-1, n, 2))
-        result = simulate(np.ascontiguousarray(candidates.reshape(-1, n, 3)), rep, grid,
-                          sim_params, threads=threads)
+        result = simulate(np.ascontiguousarray(candidates.reshape(-1, n, 3)), rep, task.grid,
+                          task.sim_params, threads=task.threads)
         parts.append({"scene_index": np.arange(lo, hi, dtype=np.int64), "n_fixed": n_fixed,
                       "goals": goals, "fixed_mask": fixed, "candidates": candidates,
                       "success": result.success.reshape(count, n_candidates).astype(bool),

@@ -11,15 +11,54 @@ them together give the oracle and the exact expectation of random choice.
 """
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from safeinit.evaluation.statistics import cell_metrics
+from safeinit.evaluation.statistics import Intervals, cell_metrics
 from safeinit.selection.choice import choose_learned
 from safeinit.features.paper_map import DEFAULT_REFERENCE, feature_vector
-from safeinit.sim.scenarios import draw_candidates, draw_scenarios
+from safeinit.sim.scenarios import ScenarioParams, draw_candidates, draw_scenarios
 from safeinit.core.seeding import STAGE_EVALUATION, run_generator
-from safeinit.sim.simulator import simulate
+from safeinit.reach.value_grid import ValueGrid
+from safeinit.sim.simulator import SimulationParams, simulate
+
+
+@dataclass(frozen=True, eq=False)
+class Cell:
+    """One cell: its identity and what drawing and simulating its runs needs.
+
+    ``setting`` (the setting's id, e.g. ``"v6_r4"``), ``n`` (vehicles N), ``n_fixed`` (fixed
+    vehicles N_fixed, ``0 <= n_fixed < n``), ``seed`` (the config's seed, the root of every
+    generator of the cell, :mod:`safeinit.core.seeding`); ``scenario_params`` (how the runs are
+    drawn, protocol included), ``grid`` (the setting's value grid), ``sim_params`` (the
+    simulator's parameters); ``threads``: numba threads of the simulation (``None``: numba's
+    default), which never changes a result. The evaluation (:func:`evaluate_cell`), the L sweep
+    (``studies.candidate_sweep.sweep_cell``) and the protocol study
+    (``studies.protocol.study_cell``) each take one.
+    """
+
+    setting: str
+    n: int
+    n_fixed: int
+    seed: int
+    scenario_params: ScenarioParams
+    grid: ValueGrid
+    sim_params: SimulationParams
+    threads: int | None = 1
+
+    def draw(self, n_runs, n_candidates):
+        """:func:`draw_cell` of this cell: ``n_runs`` runs of ``n_candidates`` candidates."""
+        return draw_cell(self.seed, self.setting, self.n, self.n_fixed, n_runs, n_candidates,
+                         self.scenario_params)
+
+    def simulate_candidates(self, goals, candidates):
+        """Simulate every candidate ``candidates[R, L, N, 3]`` towards its run's ``goals[R, N, 2]``;
+        the :class:`~safeinit.sim.simulator.SimulationResult` of the ``R L`` runs, run-major."""
+        n_runs, n_candidates, n = candidates.shape[:3]
+        rep_goals = np.broadcast_to(goals[:, None], (n_runs, n_candidates, n, 2)).reshape(-1, n, 2)
+        return simulate(candidates.reshape(-1, n, 3), np.ascontiguousarray(rep_goals), self.grid,
+                        self.sim_params, threads=self.threads)
 
 
 def draw_cell(seed, setting, n, n_fixed, n_runs, n_candidates, scenario_params):
@@ -53,19 +92,23 @@ def score_candidates(model, candidates, goals, heading_encoding, reference=DEFAU
     return model.predict_proba(X)[:, 1].reshape(runs, n_cand)
 
 
-def evaluate_cell(setting, n, n_fixed, seed, model, grid, sim_params, scenario_params,
-                  evaluation_config, heading_encoding, threads=1, progress=None,
+def evaluate_cell(cell: Cell, model, evaluation_config, heading_encoding, *, progress=None,
                   reference=DEFAULT_REFERENCE):
     """Evaluate learned against random choice on one cell; return ``(metrics, timing, runs)``.
+
+    ``evaluation_config``: ``n_runs``, ``n_candidates`` (L), ``confidence``, ``n_bootstrap``
+    (``core.specs.EvaluationSpec.evaluation_config``); ``heading_encoding`` and ``reference``:
+    the feature map ``model`` was trained on; ``progress``, if given, is called with a line of
+    text once the candidates are scored.
 
     ``metrics`` is the flat dict of :func:`safeinit.evaluation.cell_metrics` plus the cell keys
     (deterministic); ``timing`` holds ``online_time_s``, the wall time of scoring and choosing
     among all candidates of all runs (s), kept apart because it varies run to run; ``runs`` holds the per-run arrays (states, candidates, probabilities, outcomes, choices).
     """
     ev = evaluation_config
+    setting, n, n_fixed, seed = cell.setting, cell.n, cell.n_fixed, cell.seed
     n_runs, n_cand = int(ev["n_runs"]), int(ev["n_candidates"])
-    original, goals, candidates, fixed, random_choice = draw_cell(
-        seed, setting, n, n_fixed, n_runs, n_cand, scenario_params)
+    original, goals, candidates, fixed, random_choice = cell.draw(n_runs, n_cand)
     # one untimed call first: the first torch forward pays one-off set-up costs
     score_candidates(model, candidates[:1], goals[:1], heading_encoding, reference)
     started = time.perf_counter()
@@ -74,16 +117,15 @@ def evaluate_cell(setting, n, n_fixed, seed, model, grid, sim_params, scenario_p
     online_time = time.perf_counter() - started
     if progress is not None:
         progress(f"scored {n_runs * n_cand} candidates in {online_time:.3f} s; simulating them")
-    rep_goals = np.broadcast_to(goals[:, None], (n_runs, n_cand, n, 2)).reshape(-1, n, 2)
-    result = simulate(candidates.reshape(-1, n, 3), np.ascontiguousarray(rep_goals), grid,
-                      sim_params, threads=threads)
+    result = cell.simulate_candidates(goals, candidates)
     success = result.success.reshape(n_runs, n_cand)
     violations = result.violations.reshape(n_runs, n_cand)
     # the bootstrap's generator, keyed past every run index so that it is no run's generator
     metric_rng = run_generator(seed, STAGE_EVALUATION, setting, n, n_runs + 1_000_000, n_fixed)
     timeout = result.timeout.reshape(n_runs, n_cand)
     metrics = cell_metrics(success, violations, learned_choice, random_choice, n,
-                           ev["confidence"], ev["n_bootstrap"], metric_rng, timeout=timeout)
+                           Intervals(ev["confidence"], ev["n_bootstrap"], metric_rng),
+                           timeout=timeout)
     metrics = {"setting": setting, "n_vehicles": n, "n_fixed": n_fixed, **metrics}
     runs = {"original_states": original, "goals": goals, "candidates": candidates,
             "fixed_mask": fixed, "probabilities": probabilities, "success": success,

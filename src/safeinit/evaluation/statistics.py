@@ -54,6 +54,7 @@ runs ``b`` (learned succeeded, random failed) and ``c`` (random succeeded, learn
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -69,6 +70,7 @@ __all__ = [
     "wilson_interval",
     "bootstrap_interval",
     "mcnemar_exact",
+    "Intervals",
     "cell_metrics",
 ]
 
@@ -226,10 +228,24 @@ def _check_choice(choice, n_runs: int, n_candidates: int, name: str) -> np.ndarr
     return ch.astype(np.int64)
 
 
+@dataclass(frozen=True)
+class Intervals:
+    """How :func:`cell_metrics` computes its intervals: ``confidence``, the two-sided level in
+    (0, 1) (e.g. 0.95); ``n_bootstrap``, the number of bootstrap resamples; ``rng``, the
+    generator drawn once for the shared bootstrap index matrix (see the module docstring)."""
+
+    confidence: float
+    n_bootstrap: int
+    rng: np.random.Generator
+
+
 def cell_metrics(success, violations, learned_choice, random_choice, n_vehicles: int,
-                 confidence: float, n_bootstrap: int, rng: np.random.Generator,
-                 timeout=None) -> dict:
+                 intervals: Intervals, *, timeout=None) -> dict:
     """All metrics of one cell as a flat dict of plain Python ints and floats.
+
+    ``success[R, L]``, ``violations[R, L]``: every candidate's outcome; ``learned_choice[R]``,
+    ``random_choice[R]``: the paired picks; ``n_vehicles``: N; ``intervals``: the confidence
+    level, the bootstrap resamples and their generator (:class:`Intervals`).
 
     Keys, for each strategy ``s`` in :data:`STRATEGIES` (learned, random, expected_random,
     oracle):
@@ -260,8 +276,10 @@ def cell_metrics(success, violations, learned_choice, random_choice, n_vehicles:
 
     Bookkeeping: ``n_runs``, ``n_candidates``, ``confidence``, ``n_bootstrap``.
 
-    ``rng`` is used once, for the shared bootstrap index matrix (see the module docstring).
+    ``intervals.rng`` is used once, for the shared bootstrap index matrix (see the module
+    docstring).
     """
+    confidence, n_bootstrap, rng = intervals.confidence, intervals.n_bootstrap, intervals.rng
     s, v = check_outcomes(success, violations)
     n_runs, n_candidates = s.shape
     if timeout is not None:

@@ -30,6 +30,8 @@ import sys
 import time
 from pathlib import Path
 
+from safeinit.core.specs import SolverOptions
+
 MARKER = "compiled.json"
 SKIP_VARIABLE = "SAFEINIT_COMPILE_FIRST"
 
@@ -82,7 +84,8 @@ side by side."""
         from safeinit.sim.simulator import SimulationParams, simulate
 
         grid = timed("value_grid", lambda: solve_value_grid(
-            6.0, 4.0, n_points=(9, 9, 9), tolerance=1.0, time_limit=40.0, threads=1))
+            6.0, 4.0, options=SolverOptions(n_points=(9, 9, 9), tolerance=1.0, time_limit=40.0),
+            threads=1))
 
         def simulations():
             for levels in ((1.5,), (1.5, 3.0)):

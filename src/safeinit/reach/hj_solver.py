@@ -30,6 +30,7 @@ from collections import namedtuple
 import numpy as np
 from numba import get_num_threads, njit, prange, set_num_threads
 
+from safeinit.core.specs import SolverOptions
 from safeinit.reach.pair_system import dissipation_bounds, hamiltonian, pair_system
 from safeinit.reach.value_grid import ValueGrid
 
@@ -262,17 +263,23 @@ def grid_gradient(values, xs, ys):
     return grad
 
 
-def solve_value_grid(speed, danger_radius, max_turn_rate=1.0, x_range=(-25.0, 25.0),
-                     y_range=(-25.0, 25.0), n_points=(101, 101, 101), spatial_scheme="eno2",
-                     time_scheme="tvd_rk2", cfl=0.8, tolerance=1e-3, residual_window=1.0,
-                     time_limit=40.0, threads=None, progress=None):
+def solve_value_grid(speed, danger_radius, *, max_turn_rate=1.0,
+                     options: SolverOptions = SolverOptions(), threads=None, progress=None):
     """Solve the pairwise value function to convergence and return a :class:`ValueGrid`.
 
+    The pair: ``speed`` (m/s), ``danger_radius`` R_c (m), ``max_turn_rate`` w_max (rad/s); the
+    domain, grid, schemes and stopping rule: ``options``
+    (:class:`safeinit.core.specs.SolverOptions`; a setting's: ``GridSpec.solver_options()``).
     Time-steps ``D_tau V = min(0, H)`` with CFL-limited steps until the largest change of ``V``
-    over ``residual_window`` seconds of simulated time is below ``tolerance`` (m), and raises
-    :class:`ConvergenceError` if that has not happened by ``time_limit`` seconds. ``progress``,
-    if given, is called with a line of text after each residual window.
+    over ``options.residual_window`` seconds of simulated time is below ``options.tolerance``
+    (m), and raises :class:`ConvergenceError` if that has not happened by ``options.time_limit``
+    seconds. ``threads``: numba threads (``None``: leave numba's setting), which never changes
+    the grid. ``progress``, if given, is called with a line of text after each residual window.
     """
+    x_range, y_range, n_points = options.x_range, options.y_range, options.n_points
+    spatial_scheme, time_scheme, cfl = options.spatial_scheme, options.time_scheme, options.cfl
+    tolerance, residual_window = options.tolerance, options.residual_window
+    time_limit = options.time_limit
     if spatial_scheme not in SPATIAL_SCHEMES:
         raise ValueError(f"spatial_scheme must be one of {SPATIAL_SCHEMES}, got {spatial_scheme!r}")
     if time_scheme not in TIME_SCHEMES:

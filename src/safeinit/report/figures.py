@@ -132,13 +132,14 @@ def _draw_vehicles(ax, states, flying, t, danger_radius, trail=True):
                                     linestyle="dashdot"))
 
 
-def snapshots(rows, goals, danger_radius, dt, path, title, n_times=4, convoy=None,
-              turn_radius=0.0):
+def snapshots(rows, goals, sim_params, path, title, *, n_times=4, convoy=None):
     """The paper's Figures 2 and 3: vehicles as arrows with their danger circles (radius
-    ``danger_radius``, m) and trails at ``n_times`` evenly spaced times, goals as stars, on one
-    fixed square arena for every panel: the starts and goals plus ``danger_radius`` and one
-    turning radius (``turn_radius`` = v / w_max, m) of room around them, whatever the
-    trajectories do (a vehicle farther out leaves the frame).
+    ``sim_params.danger_radius``, m) and trails at ``n_times`` evenly spaced times, goals as
+    stars, on one fixed square arena for every panel: the starts and goals plus the danger
+    radius and one turning radius (v / w_max, m, ``sim_params.speed / sim_params.max_turn_rate``)
+    of room around them, whatever the trajectories do (a vehicle farther out leaves the frame).
+    ``sim_params`` is the :class:`~safeinit.sim.simulator.SimulationParams` the runs were
+    simulated with (its ``dt``, s, converts steps to times).
 
     ``rows`` is a list of ``(label, result)`` with ``result`` a :class:`SimulationResult` of one
     run recorded with ``record=True`` (``states[1, T+1, N, 3]``, ``flying[1, T+1, N]``); every
@@ -146,6 +147,8 @@ def snapshots(rows, goals, danger_radius, dt, path, title, n_times=4, convoy=Non
     ``(label, result, goals)`` of a run that timed out: drawn as a last, wider row of one panel
     with the whole trajectories (vehicles that keep flying past their goals).
     """
+    danger_radius, dt = sim_params.danger_radius, sim_params.dt
+    turn_radius = sim_params.speed / sim_params.max_turn_rate
     n_rows = len(rows) + (convoy is not None)
     fig, axes = plt.subplots(n_rows, n_times, figsize=(3.6 * n_times, 3.6 * n_rows), squeeze=False,
                              layout="constrained")

@@ -24,10 +24,9 @@ import numpy as np
 from safeinit.selection.choice import choose_learned
 from safeinit.evaluation.statistics import oracle_choice, success_rate, wilson_interval
 from safeinit.features.paper_map import DEFAULT_REFERENCE
-from safeinit.evaluation.cells import draw_cell, score_candidates
+from safeinit.evaluation.cells import Cell, score_candidates
 from safeinit.core.seeding import STAGE_L_SWEEP, run_generator
 from safeinit.core.io import atomic_path
-from safeinit.sim.simulator import simulate
 
 STRATEGIES = ("random", "learned", "oracle")
 COLUMNS = ("setting", "n_vehicles", "n_fixed", "L", "strategy", "p_s", "p_s_low", "p_s_high",
@@ -86,24 +85,24 @@ def sweep_metrics(success, violations, probabilities, random_choice, sizes, conf
     return rows
 
 
-def sweep_cell(setting, n, n_fixed, seed, model, grid, sim_params, scenario_params, sweep,
-               heading_encoding, confidence, threads=None, reference=DEFAULT_REFERENCE):
-    """The L-sweep rows of one cell: ``sweep`` is the ``l_sweep`` section (``sizes``,
-    ``n_runs``); ``heading_encoding`` and ``reference`` are the feature map the model was
-    trained on. Returns rows with the cell keys ``setting, n_vehicles, n_fixed`` first."""
+def sweep_cell(cell: Cell, model, sweep, heading_encoding, confidence, *,
+               reference=DEFAULT_REFERENCE):
+    """The L-sweep rows of one cell (a :class:`safeinit.evaluation.cells.Cell`): ``sweep`` is
+    the ``l_sweep`` section (``sizes``, ``n_runs``); ``heading_encoding`` and ``reference`` are
+    the feature map ``model`` was trained on; ``confidence`` the level of the Wilson intervals.
+    Returns rows with the cell keys ``setting, n_vehicles, n_fixed`` first."""
     sizes = check_sizes(sweep["sizes"])
     n_runs, largest = int(sweep["n_runs"]), sizes[-1]
-    _, goals, candidates, _, _ = draw_cell(seed, setting, n, n_fixed, n_runs, largest,
-                                           scenario_params)
+    _, goals, candidates, _, _ = cell.draw(n_runs, largest)
     probabilities = score_candidates(model, candidates, goals, heading_encoding, reference)
-    rep_goals = np.broadcast_to(goals[:, None], (n_runs, largest, n, 2)).reshape(-1, n, 2)
-    result = simulate(candidates.reshape(-1, n, 3), np.ascontiguousarray(rep_goals), grid,
-                      sim_params, threads=threads)
+    result = cell.simulate_candidates(goals, candidates)
     rows = sweep_metrics(result.success.reshape(n_runs, largest),
                          result.violations.reshape(n_runs, largest), probabilities,
-                         random_choices(seed, setting, n, n_fixed, n_runs, sizes), sizes,
-                         confidence)
-    return [{"setting": setting, "n_vehicles": n, "n_fixed": n_fixed, **row} for row in rows]
+                         random_choices(cell.seed, cell.setting, cell.n, cell.n_fixed, n_runs,
+                                        sizes),
+                         sizes, confidence)
+    return [{"setting": cell.setting, "n_vehicles": cell.n, "n_fixed": cell.n_fixed, **row}
+            for row in rows]
 
 
 def plot_sweep(table, path, title=""):

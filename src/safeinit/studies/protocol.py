@@ -25,9 +25,8 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from safeinit.evaluation.cells import draw_cell
+from safeinit.evaluation.cells import Cell
 from safeinit.core.io import atomic_path
-from safeinit.sim.simulator import simulate
 
 __all__ = ["study_cell", "study_table", "study_summary", "plot_study", "STUDY_COLUMNS",
            "SUMMARY_COLUMNS"]
@@ -41,8 +40,7 @@ SUMMARY_COLUMNS = ("protocol", "setting", "n_cells", "rms_diff_p_s", "mean_diff_
 _CELL = ["setting", "n_vehicles", "n_fixed"]
 
 
-def study_cell(protocol: str, setting: str, n: int, n_fixed: int, seed: int, n_runs: int,
-               n_candidates: int, scenario_params, grid, sim_params, threads: int = 1) -> dict:
+def study_cell(cell: Cell, protocol: str, *, n_runs: int, n_candidates: int) -> dict:
     """Simulate every candidate of ``n_runs`` runs of one cell under ``protocol``; return a dict:
 
     - ``expected_random_p_s``: 100 x mean over runs of the fraction of successful candidates (%);
@@ -53,20 +51,18 @@ def study_cell(protocol: str, setting: str, n: int, n_fixed: int, seed: int, n_r
       vehicle still flying at ``t_max`` (sum over runs of the timed-out fraction of candidates);
 
     plus the keys ``protocol, setting, n_vehicles, n_fixed, n_runs, n_candidates``.
-    ``scenario_params`` is a :class:`safeinit.sim.scenarios.ScenarioParams` (its protocol is replaced
-    by ``protocol``), ``sim_params`` a :class:`safeinit.sim.simulator.SimulationParams`.
+    ``cell`` is a :class:`safeinit.evaluation.cells.Cell` (the protocol of its
+    ``scenario_params`` is replaced by ``protocol``); ``n_candidates`` is L.
     """
-    params = replace(scenario_params, protocol=protocol)
-    _, goals, candidates, _, _ = draw_cell(seed, setting, n, n_fixed, n_runs, n_candidates, params)
-    rep_goals = np.broadcast_to(goals[:, None], (n_runs, n_candidates, n, 2)).reshape(-1, n, 2)
-    result = simulate(candidates.reshape(-1, n, 3), np.ascontiguousarray(rep_goals), grid,
-                      sim_params, threads=threads)
+    cell = replace(cell, scenario_params=replace(cell.scenario_params, protocol=protocol))
+    _, goals, candidates, _, _ = cell.draw(n_runs, n_candidates)
+    result = cell.simulate_candidates(goals, candidates)
     success = result.success.reshape(n_runs, n_candidates)
     fraction = success.mean(axis=1)
     se = float(100.0 * fraction.std(ddof=1) / np.sqrt(n_runs)) if n_runs > 1 else float("nan")
     return {
-        "protocol": protocol, "setting": setting, "n_vehicles": int(n), "n_fixed": int(n_fixed),
-        "n_runs": int(n_runs), "n_candidates": int(n_candidates),
+        "protocol": protocol, "setting": cell.setting, "n_vehicles": int(cell.n),
+        "n_fixed": int(cell.n_fixed), "n_runs": int(n_runs), "n_candidates": int(n_candidates),
         "expected_random_p_s": float(100.0 * fraction.mean()),
         "expected_random_p_s_se": se,
         "oracle_p_s": float(100.0 * success.any(axis=1).mean()),
