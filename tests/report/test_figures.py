@@ -9,6 +9,7 @@ import pytest
 from _figures import (arrows, circles, is_png, legend_labels, lines_with_marker, only, plain_texts,
                       points, sorted_points)
 from safeinit.report import figures
+from safeinit.sim.simulator import SimulationParams
 from safeinit.report.tables import paper_layout_markdown, side_by_side
 from safeinit.reach.value_grid import ValueGrid
 from safeinit.sim.simulator import SimulationResult
@@ -224,9 +225,9 @@ def test_snapshots_draw_one_arrow_and_one_danger_circle_per_flying_vehicle(tmp_p
     convoy = _straight_run([-2.0, 0.0, 2.0])
     path = tmp_path / "snapshots.png"
     figures.snapshots([("learned", _recorded(*learned, 6)), ("random", _recorded(*random, 6))],
-                      goals, 4.0, 0.5, path, "v6_r4, N = 3", n_times=4,
-                      convoy=("random, timeout", _recorded(*convoy, 6), goals[:2]),
-                      turn_radius=6.0)
+                      goals, SimulationParams(speed=6.0, danger_radius=4.0, dt=0.5), path,
+                      "v6_r4, N = 3", n_times=4,
+                      convoy=("random, timeout", _recorded(*convoy, 6), goals[:2]))
     fig = only(saved_figures)
     assert is_png(path)
     assert fig.get_suptitle() == "v6_r4, N = 3"
@@ -266,13 +267,14 @@ def test_snapshots_draw_one_arrow_and_one_danger_circle_per_flying_vehicle(tmp_p
 def test_snapshots_without_convoy_have_one_row_per_start_set(tmp_path, saved_figures):
     goals = np.array([[0.0, -3.0], [2.0, 0.0], [-3.0, 3.0]])
     run = _straight_run([-4.0, 0.0, 4.0])
-    figures.snapshots([("learned", _recorded(*run, 6))], goals, 4.0, 0.5, tmp_path / "s.png",
-                      "t", n_times=3)
+    figures.snapshots([("learned", _recorded(*run, 6))], goals,
+                      SimulationParams(speed=6.0, danger_radius=4.0, max_turn_rate=3.0, dt=0.5),
+                      tmp_path / "s.png", "t", n_times=3)
     fig = only(saved_figures)
     assert [ax.get_title() for ax in fig.axes] == ["learned: t = 0.0 s", "learned: t = 1.5 s",
                                                    "learned: t = 3.0 s"]
-    # no turning radius: 6 m + R_c = 10 m
-    assert {ax.get_xlim() for ax in fig.axes} == {(-10.0, 10.0)}
+    # 6 m + R_c + one turning radius (v / w_max = 2 m) = 12 m, up to the next 5 m: 15 m
+    assert {ax.get_xlim() for ax in fig.axes} == {(-15.0, 15.0)}
 
 
 def _report(kind, auc, fpr, tpr):
