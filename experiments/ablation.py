@@ -135,7 +135,7 @@ def main(argv=None) -> int:
                     selector.features = GroupFeatures(selector, group_mask(n, groups),
                                                       "plain" in groups, grid, params, plain_map)
                 started = time.perf_counter()
-                point = curve_point(selector, states, goals, df["label"].to_numpy(), cells,
+                point = curve_point(selector, (states, goals, df["label"].to_numpy()), cells,
                                     config["training"]["validation_fraction"], seed,
                                     augment=augment)
                 row = {"variant": variant, "selector": name,

@@ -3,8 +3,7 @@
 Guards that every numba-compiled function of the package, and every function of the kernel
 modules, takes at most eight arguments, and that no public function of any module does either
 (``tools/arg_counts.py`` prints the counts). Exempt: private names (``_...``), which includes the
-estimators' ``__init__`` (scikit-learn's convention: every hyper-parameter a keyword), and
-:data:`PENDING`.
+estimators' ``__init__`` (scikit-learn's convention: every hyper-parameter a keyword).
 """
 
 import importlib.util
@@ -14,10 +13,6 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGE = REPO / "src" / "safeinit"
 KERNEL_MODULES = ("pair_system", "dynamics", "hj_solver", "value_grid", "controller", "simulator",
                   "assignment")
-EXCEPTIONS = set()
-#: public functions still over the limit whose modules are being edited elsewhere; remove an
-#: entry when its function takes at most eight parameters
-PENDING = {("learning_curve", "curve_point"), ("selector_tables", "online_time_rows")}
 LIMIT = 8
 
 
@@ -29,10 +24,10 @@ def _argument_counts(root=PACKAGE):
     return module.argument_counts(root)
 
 
-def _public_too_long(root=PACKAGE, exempt=PENDING):
+def _public_too_long(root=PACKAGE):
     """``"module.function: count arguments"`` of every public function over :data:`LIMIT`."""
     return [f"{module}.{name}: {count} arguments" for count, module, name, _ in _argument_counts(root)
-            if count > LIMIT and not name.startswith("_") and (module, name) not in exempt]
+            if count > LIMIT and not name.startswith("_")]
 
 
 def test_no_kernel_takes_more_than_eight_arguments():
@@ -40,7 +35,7 @@ def test_no_kernel_takes_more_than_eight_arguments():
     for count, module, name, numba in _argument_counts():
         n_numba += numba
         checked = numba or module in KERNEL_MODULES
-        if checked and (module, name) not in EXCEPTIONS and count > LIMIT:
+        if checked and count > LIMIT:
             too_long.append(f"{module}.{name}: {count} arguments")
     assert n_numba >= 20, n_numba          # the parse found the kernels at all
     assert not too_long, too_long
@@ -48,8 +43,6 @@ def test_no_kernel_takes_more_than_eight_arguments():
 
 def test_no_public_function_takes_more_than_eight_arguments():
     assert not _public_too_long(), _public_too_long()
-    still = {(module, name) for count, module, name, _ in _argument_counts() if count > LIMIT}
-    assert PENDING <= still, f"remove {sorted(PENDING - still)} from PENDING: they are fixed"
 
 
 def test_the_public_guard_fails_on_a_planted_nine_parameter_function(tmp_path):

@@ -66,7 +66,7 @@ def test_a_curve_point_and_its_table_row(tmp_path, saved_figures):
     score = np.cos(states[..., 2]).sum(axis=1)
     labels = (score > np.median(score)).astype(int)
     cells = {0: _cell(np.random.default_rng(3), n=4)}
-    point = curve_point(selector, states, goals, labels, cells, 0.2, 1)
+    point = curve_point(selector, (states, goals, labels), cells, 0.2, 1)
     assert point["dataset"]["size"] == 300 and point["validation"]["auc"] > 0.6
     assert len(point["cells"]) == 1 and point["mean_gap_closed"] == point["cells"][0]["gap_closed"]
     point.update(setting="s", n_vehicles=4, multiple=1, runs=300)

@@ -59,7 +59,7 @@ def main(logger):
         section = selectors.get(name)  # selectors.<name>.augment, where it has a section
         augment = section.get("augment", []) if isinstance(section, dict) else []
         logger.info("%s %s N=%d: %d runs (x%s)", name, w.setting, n, len(df), w.multiple)
-        point = curve_point(selector, states, goals, df["label"].to_numpy(), cells,
+        point = curve_point(selector, (states, goals, df["label"].to_numpy()), cells,
                             p.config["training"]["validation_fraction"], seed, augment=augment,
                             held_out=curve_scenes(1)[1])
     point.update(setting=w.setting, n_vehicles=n, multiple=int(w.multiple), runs=int(p.runs))

@@ -150,10 +150,12 @@ def selectors_table(cell_rows: Sequence[dict], confidence: float) -> pd.DataFram
     return rounded
 
 
-def online_time_rows(setting: str, n: int, n_fixed: int, learned_seconds: Mapping[str, float],
-                     seconds_per_candidate: float, n_runs: int, n_candidates: int,
-                     hybrid_base: str | None, hybrid_k: Sequence[int]) -> list[dict]:
-    """Online time of every selector on one cell (module docstring), with how it was obtained."""
+def online_time_rows(cell_key: tuple, learned_seconds: Mapping[str, float],
+                     seconds_per_candidate: float, shape: tuple, hybrid_base: str | None,
+                     hybrid_k: Sequence[int]) -> list[dict]:
+    """Online time of every selector on the cell ``cell_key`` = ``(setting, N, N_fixed)`` of
+    ``shape`` = ``(n_runs, n_candidates)`` (module docstring), with how it was obtained (s)."""
+    (setting, n, n_fixed), (n_runs, n_candidates) = cell_key, shape
     rows = [{"setting": setting, "selector": name, "n_vehicles": n, "n_fixed": n_fixed,
              "online_time_s": float(t), "how": "measured"} for name, t in learned_seconds.items()]
     rows.append({"setting": setting, "selector": "random", "n_vehicles": n, "n_fixed": n_fixed,
@@ -211,9 +213,8 @@ def score_setting(setting, cell_paths, selectors, grid, sim_params, selectors_co
         rows += selector_rows(setting, n, n_fixed, cell, choices, confidence)
         per_candidate = simulation_seconds_per_candidate(cell, grid, sim_params,
                                                          selectors_config["timing_runs"])
-        runs, n_cand = cell["success"].shape
-        times += online_time_rows(setting, n, n_fixed, seconds, per_candidate, runs, n_cand,
-                                  hybrid_base, hybrid_k)
+        times += online_time_rows((setting, n, n_fixed), seconds, per_candidate,
+                                  cell["success"].shape, hybrid_base, hybrid_k)
         if progress is not None:
             progress(f"{setting} N={n} N_fixed={n_fixed}: " + ", ".join(
                 f"{r['selector']} {r['p_s']:.1f}" for r in rows[-len(choices):]))

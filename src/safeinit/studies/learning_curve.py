@@ -171,12 +171,14 @@ def cell_metrics(selector, cells: Mapping[int, Mapping[str, np.ndarray]]) -> lis
     return rows
 
 
-def curve_point(selector, states, goals, labels, cells, validation_fraction: float,
-                random_state: int, augment: Sequence[str] = (), held_out=None) -> dict:
-    """Fit ``selector`` on the runs given and score it on ``cells``: the fit report of
+def curve_point(selector, runs, cells, validation_fraction: float, random_state: int, *,
+                augment: Sequence[str] = (), held_out=None) -> dict:
+    """Fit ``selector`` on ``runs`` = ``(states[M, N, 3], goals[M, N, 2], labels[M])`` and score
+    it on ``cells``: the fit report of
     :func:`safeinit.selection.selectors.fit_selector` plus ``cells`` (:func:`cell_metrics`), the means
     over the cells (NaN cells left out of the closure) and, with ``held_out`` scenes,
     ``within_scene`` (:func:`safeinit.selection.scene_training.within_scene_report`)."""
+    states, goals, labels = runs
     report = fit_selector(selector, states, goals, labels, validation_fraction, random_state,
                           augment=augment)
     report["simulations"] = int(len(labels))
