@@ -26,6 +26,8 @@ from safeinit.features.paper_map import feature_names
 pytestmark = pytest.mark.slow
 EXPERIMENT = "ui-test"
 BUDGET_MS = 20000  # --virtual-time-budget: the UI's scripts and API calls settle well within it
+LIMIT_S = 75  # a Chromium run takes about 6 s; one still running after this hangs
+ATTEMPTS = 4
 
 
 def chromium():
@@ -106,46 +108,52 @@ def ui(store):
         stop_process_group(server)
 
 
-def run_chromium(args, attempts=3, timeout=90):
-    """Run one headless Chromium command; a run that hangs (seen under load: the page never goes
-    idle for --virtual-time-budget) is killed with its whole process group and tried again with a
-    fresh profile, up to ``attempts`` times."""
-    for attempt in range(1, attempts + 1):
-        proc = subprocess.Popen(args(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True)
-        try:
-            stdout, stderr = proc.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            stop_process_group(proc, grace=5)
-            proc.communicate()
-            if attempt == attempts:
-                raise AssertionError(f"chromium hung {attempts} times for {timeout} s: {args()[-1]}")
-            continue
-        return proc.returncode, stdout, stderr
+def run_chromium(args, limit_s):
+    """``(returncode, stdout, stderr)`` of one headless Chromium command, or None when it is
+    still running after ``limit_s`` seconds (then it is killed with its process group)."""
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=limit_s)
+    except subprocess.TimeoutExpired:
+        stop_process_group(proc, grace=5)
+        proc.communicate()
+        return None
+    return proc.returncode, stdout, stderr
 
 
-def render(browser, url, tmp_path, screenshot=None):
-    """The page's DOM after its scripts ran; with ``screenshot``, also a PNG of it."""
+def render(browser, url, tmp_path, expect, screenshot):
+    """The page's DOM once it shows every string of ``expect``, and a PNG of it at
+    ``screenshot``. Chromium runs the page's scripts for ``--virtual-time-budget`` (the data the
+    UI fetches arrive within it); now and then a Chromium never finishes that budget and hangs,
+    so each run is cut off after ``LIMIT_S`` and the page tried again, up to ``ATTEMPTS`` times."""
     import tempfile
 
-    def common():
+    def command(*what):
         # a fresh profile per browser: a second Chromium on the profile of one that has not quite
         # exited hands its work to that one (the profile's singleton lock) and can hang there
         profile = tempfile.mkdtemp(prefix="chromium-profile-", dir=tmp_path)
         return [browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
                 f"--user-data-dir={profile}", "--window-size=1600,900",
-                f"--virtual-time-budget={BUDGET_MS}"]
+                f"--virtual-time-budget={BUDGET_MS}", *what, url]
 
-    if screenshot is not None:
-        code, _, stderr = run_chromium(lambda: common() + [f"--screenshot={screenshot}", url])
-        assert code == 0 and screenshot.is_file(), stderr[-2000:]
+    tried = []
+    for _ in range(ATTEMPTS):
+        done = run_chromium(command("--dump-dom"), LIMIT_S)
+        if done is None or done[0] != 0 or not all(s in done[1] for s in expect):
+            tried.append("hung" if done is None else
+                         f"exit {done[0]}, missing {[s for s in expect if s not in done[1]]}")
+            continue
+        shot = run_chromium(command(f"--screenshot={screenshot}"), LIMIT_S)
+        if shot is None or shot[0] != 0 or not is_rendered_png(screenshot):
+            tried.append("the screenshot hung or is blank")
+            continue
         keep = os.environ.get("SAFEINIT_UI_SCREENSHOTS")
         if keep:
             Path(keep).mkdir(parents=True, exist_ok=True)
             shutil.copy(screenshot, Path(keep) / screenshot.name)
-    code, stdout, stderr = run_chromium(lambda: common() + ["--dump-dom", url])
-    assert code == 0, stderr[-2000:]
-    return stdout
+        return done[1]
+    raise AssertionError(f"{url} never showed {expect}: " + "; ".join(tried))
 
 
 def is_rendered_png(path):
@@ -156,21 +164,15 @@ def is_rendered_png(path):
 def test_ui_shows_the_runs_a_training_run_and_the_registered_models(store, ui, tmp_path):
     browser = chromium()
     experiment = store["experiment_id"]
-    runs_dom = render(browser, f"{ui}/#/experiments/{experiment}/runs", tmp_path,
-                      tmp_path / "runs.png")
-    for name in ("train v6_r4 N3 mlp", "train v6_r4 N3 logistic", "evaluate v6_r4 N3"):
-        assert name in runs_dom, f"runs table does not list {name!r}"
-
+    render(browser, f"{ui}/#/experiments/{experiment}/runs", tmp_path,
+           ["train v6_r4 N3 mlp", "train v6_r4 N3 logistic", "evaluate v6_r4 N3"],
+           tmp_path / "runs.png")
     mlp = store["logged"]["mlp"]
-    run_dom = render(browser, f"{ui}/#/experiments/{experiment}/runs/{mlp['run_id']}", tmp_path,
-                     tmp_path / "training_run.png")
-    assert "train v6_r4 N3 mlp" in run_dom
-    for metric in ("val.auc", "train_loss"):
-        assert metric in run_dom, f"the training run page shows no {metric}"
-    assert "safeinit-v6_r4-N3-mlp" in run_dom  # its registered model
-
-    models_dom = render(browser, f"{ui}/#/models", tmp_path, tmp_path / "models.png")
-    for kind in ("mlp", "logistic"):
-        assert f"safeinit-v6_r4-N3-{kind}" in models_dom
+    # the training run page: its name, metrics and registered model
+    render(browser, f"{ui}/#/experiments/{experiment}/runs/{mlp['run_id']}", tmp_path,
+           ["train v6_r4 N3 mlp", "val.auc", "train_loss", "safeinit-v6_r4-N3-mlp"],
+           tmp_path / "training_run.png")
+    render(browser, f"{ui}/#/models", tmp_path,
+           [f"safeinit-v6_r4-N3-{kind}" for kind in ("mlp", "logistic")], tmp_path / "models.png")
     for name in ("runs.png", "training_run.png", "models.png"):
         assert is_rendered_png(tmp_path / name), name
