@@ -247,7 +247,7 @@ def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_
     all_rules = set(_statuses(tiny_run, snakefile))
 
     def edit(module):
-        path = root / "src" / "safeinit" / f"{module}.py"
+        path = root / "src" / "safeinit" / (module.replace(".", "/") + ".py")
         stat, text = path.stat(), path.read_text()
         path.write_text(text + "\n# an edit\n")
         os.utime(path, (stat.st_atime, stat.st_mtime))  # same date: only the content changed
@@ -261,24 +261,25 @@ def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_
                 expected |= {r for r in all_rules if r == pattern or not exact and r.startswith(pattern)}
         return expected
 
-    # by hand: only the report table's script imports report_tables, only the value grid's the solver
-    undo = edit("report_tables")
+    # by hand: only the report table's script imports report.tables, only the value grid's the
+    # solver
+    undo = edit("report.tables")
     assert {rule for rule, _ in planned(tiny_run, snakefile=snakefile)} == {"report_table"}
-    assert _code_changed(tiny_run, snakefile) == {"report_table"} == reaching("report_tables")
+    assert _code_changed(tiny_run, snakefile) == {"report_table"} == reaching("report.tables")
     undo()
-    undo = edit("hj_solver")
-    assert _code_changed(tiny_run, snakefile) == {"value_grid"} == reaching("hj_solver")
+    undo = edit("reach.hj_solver")
+    assert _code_changed(tiny_run, snakefile) == {"value_grid"} == reaching("reach.hj_solver")
     undo()
     # the simulator: what simulates from the grid reruns for its code, what follows for its input
-    edit("simulator")
+    edit("sim.simulator")
     statuses = _statuses(tiny_run, snakefile)
     changed = _code_changed(tiny_run, snakefile)
     assert {"data_shard", "protocol_study_part", "three_vehicle_check"} <= changed
-    assert changed <= reaching("simulator")
-    assert "value_grid" not in reaching("simulator") and statuses["value_grid"] == {"ok"}
-    assert not reaching("simulator") & {"tables", "report_table"}
+    assert changed <= reaching("sim.simulator")
+    assert "value_grid" not in reaching("sim.simulator") and statuses["value_grid"] == {"ok"}
+    assert not reaching("sim.simulator") & {"tables", "report_table"}
     assert "mlflow_store" not in changed  # no code param: an existing store is never made again
-    assert {"evaluate_cells", "score_selectors", "figures_n"} <= {_family(r) for r in reaching("simulator")}
+    assert {"evaluate_cells", "score_selectors", "figures_n"} <= {_family(r) for r in reaching("sim.simulator")}
 
 
 STUDY_RULES = {"protocol_study_part", "protocol_study", "fig_protocol_study",
