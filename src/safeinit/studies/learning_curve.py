@@ -34,6 +34,7 @@ import pandas as pd
 
 from safeinit.evaluation.statistics import gap_closed, oracle_choice
 from safeinit.core.io import atomic_path
+from safeinit.core.specs import SpecError
 from safeinit.selection.registry import SCENE_SELECTORS, SelectorContext, kind, selector_config
 from safeinit.selection.scene_training import (fit_set_selector, split_scenes, take_scenes,
                                                within_scene_report)
@@ -141,7 +142,10 @@ def make_curve_selector(name: str, n: int, config: Mapping[str, Any], random_sta
     """An unfitted selector ``name`` of N vehicles from the registry (module docstring); one on
     the interaction or scene features needs ``grid`` and the ``setting`` (``{speed,
     danger_radius}``)."""
-    entry = kind(name)
+    try:
+        entry = kind(name)
+    except SpecError as error:
+        raise ValueError(f"learning_curve.selectors: {error}") from None
     if not (entry.trained or entry.data == "model"):
         raise ValueError(f"learning_curve.selectors: {name!r} is not trained, it has no curve")
     if "interaction" in entry.sections and (grid is None or setting is None):
