@@ -411,7 +411,9 @@ def test_selectors_are_tracked_and_the_choose_command_uses_the_registry(tiny_run
 def test_a_selector_added_to_the_config_is_scored_and_nothing_else_reruns(tiny_run, tmp_path):
     """`nearest` (a registered, untrained selector) named in selectors.learned: only the
     selectors' scoring reruns for its table, and the table gains its rows."""
-    shutil.copytree(tiny_run / "results", tmp_path / "results", symlinks=True)
+    # the run and Snakemake's records of it (the params each output was made with)
+    shutil.copytree(tiny_run, tmp_path, symlinks=True, dirs_exist_ok=True,
+                    ignore=shutil.ignore_patterns("locks", "incomplete", "shadow"))
     config = tiny_config()
     config["selectors"]["learned"] = list(config["selectors"].get(
         "learned", ["paper_mlp", "mlp", "logistic", "gbm", "interaction_gbm", "set_net"])) + [
