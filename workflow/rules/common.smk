@@ -252,14 +252,14 @@ def scene_range(wildcards):
 def curve_scene_files(w):
     """The scene shards of a curve point: a scene-data selector's first multiple x
     scenes.runs[N] scenes, any other's first scenes.runs[N] (the held-out scenes)."""
-    multiple = int(w.multiple) if w.selector in _lc.SCENE_CURVE_SELECTORS else 1
+    multiple = int(w.multiple) if selector_kind(w.selector).data == "scenes" else 1
     count = _lc.shards_for(multiple * _LC_SCENE_BASE[int(w.n)], _LC_SCENES["runs_per_shard"])
     return [f"{OUT}/curve_scenes/{w.setting}/N{w.n}/scenes{k:03d}.npz" for k in range(count)]
 
 
 def curve_run_shards(w):
     """The run shards of a curve point (none for a scene-data selector)."""
-    if w.selector in _lc.SCENE_CURVE_SELECTORS:
+    if selector_kind(w.selector).data == "scenes":
         return []
     count = _lc.shards_for(int(w.multiple) * config["data"]["runs"][w.n], _LC_PER)
     return [f"{OUT}/curve_data/{w.setting}/N{w.n}/shard{k:03d}.parquet" for k in range(count)]

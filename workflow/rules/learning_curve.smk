@@ -23,7 +23,7 @@ if LEARNING_CURVE:
     _LC_SCENES = SELECTORS["scenes"]
     _LC_SCENE_BASE = {n: _LC_SCENES["runs"][str(n)] for n in LEARNING_CURVE["n_vehicles"]}
     _LC_SCENE_TOTAL = {n: max([1] + [m for n2, name, m in _LC_POINTS if n2 == n
-                                     and name in _lc.SCENE_CURVE_SELECTORS]) * _LC_SCENE_BASE[n]
+                                     and selector_kind(name).data == "scenes"]) * _LC_SCENE_BASE[n]
                        for n in LEARNING_CURVE["n_vehicles"]}
 
     rule learning_curve:
@@ -97,7 +97,7 @@ if LEARNING_CURVE:
             seed=config["seed"],
             setting=lambda w: setting_params(w.setting),
             runs=lambda w: int(w.multiple) * (_LC_SCENE_BASE[int(w.n)]
-                                              if w.selector in _lc.SCENE_CURVE_SELECTORS
+                                              if selector_kind(w.selector).data == "scenes"
                                               else config["data"]["runs"][w.n]),
             scene_base=lambda w: _LC_SCENE_BASE[int(w.n)],
             config=canonical({k: config[k] for k in ("training", "features", "selectors", "safety")}),

@@ -8,10 +8,10 @@ from _common import run_logged  # noqa: E402
 
 from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
 from safeinit.core.io import write_json_atomic  # noqa: E402
-from safeinit.studies.learning_curve import (SCENE_CURVE_SELECTORS, curve_point,  # noqa: E402
+from safeinit.studies.learning_curve import (curve_point,  # noqa: E402
                                      make_curve_selector, prefix_rows)
 from safeinit.evaluation.selector_tables import read_cell  # noqa: E402
-from safeinit.selection.registry import selector_config, selector_seed  # noqa: E402
+from safeinit.selection.registry import kind, selector_config, selector_seed  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 
 
@@ -50,7 +50,7 @@ def main(logger):
     # the seed of train_selector's selectors, so the 1x point is the default's training
     seed = selector_seed(p.seed, w.setting, n, name)
     cells = {f: read_cell(path) for f, path in enumerate(snakemake.input.cells)}
-    if name in SCENE_CURVE_SELECTORS:
+    if kind(name).data == "scenes":
         point = main_scene_selector(logger, grid, cells, seed)
     else:
         df = prefix_rows(read_dataset(snakemake.input.shards, n), p.runs)

@@ -13,8 +13,8 @@ from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa:
 from safeinit.datasets.scene_shards import read_scenes  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 from safeinit.selection.registry import SelectorContext, kind, selector_seed  # noqa: E402
-from safeinit.selection.scene_training import split_scenes, take_scenes  # noqa: E402
-from safeinit.selection.scene_training import within_scene_report  # noqa: E402
+from safeinit.selection.scene_training import (split_scenes, take_scenes,  # noqa: E402
+                                               within_scene_report)
 from safeinit.selection.selectors import fit_selector, save_selector  # noqa: E402
 
 

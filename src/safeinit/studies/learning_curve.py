@@ -35,7 +35,7 @@ import pandas as pd
 from safeinit.evaluation.statistics import gap_closed, oracle_choice
 from safeinit.core.io import atomic_path
 from safeinit.core.specs import SpecError
-from safeinit.selection.registry import SCENE_SELECTORS, SelectorContext, kind, selector_config
+from safeinit.selection.registry import SelectorContext, kind, selector_config
 from safeinit.selection.scene_training import (fit_set_selector, split_scenes, take_scenes,
                                                within_scene_report)
 from safeinit.selection.selectors import fit_selector
@@ -45,8 +45,6 @@ TABLE_COLUMNS = ("setting", "n_vehicles", "selector", "multiple", "runs", "simul
                  "held_out_top1_gap_closed", "held_out_within_scene_auc", "mean_gap_closed",
                  "mean_chosen_p_s", "mean_random_p_s", "mean_oracle_p_s", "n_cells",
                  "train_time_s")
-#: selectors whose curve points train on scene data (the others on the runs of data shards)
-SCENE_CURVE_SELECTORS = SCENE_SELECTORS
 
 
 #: keys of the config section ``learning_curve`` and their defaults
