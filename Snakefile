@@ -1,7 +1,8 @@
 # safeinit: learning safe initial states for multi-vehicle systems.
 # Rules live in workflow/rules/*.smk, one file per topic; the science lives in src/safeinit.
-# The configuration: config.yaml, or the files given with --configfile instead of it, then any
-# --config key=value (workflow/rules/common.smk, safeinit.pipeline.config.run_config).
+# The configuration: config.yaml, or a --configfile that changes the keys it gives over the file
+# its `base:` names (config.yaml when none), then any --config key=value. No `configfile:`
+# directive on purpose: workflow/rules/common.smk, safeinit.pipeline.config.run_config.
 
 
 include: "workflow/rules/common.smk"

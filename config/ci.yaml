@@ -1,9 +1,8 @@
 # Tiny configuration for CI and the test suite: every rule runs, in a couple of minutes.
 #   snakemake --cores 2 --configfile config/ci.yaml
-# It replaces config.yaml as the run's configuration and starts from config/studies.yaml (`base:`,
-# itself config.yaml with the three studies on): the keys below are all that differ. `settings`
-# and the per-N tables replace the base's whole mapping.
-base: studies.yaml
+# It starts from config/studies.yaml (`base:`, itself config.yaml with the three studies on): the
+# keys below are all that differ. `settings` and the per-N tables replace the base's whole mapping.
+base: config/studies.yaml
 output_dir: results/ci
 seed: 7
 settings:

@@ -3,7 +3,7 @@
 # evaluation sizes as for N = 6; the MLP's hidden units continue the paper's 10/15/20 for
 # N = 4/5/6 by +5 per vehicle.
 #   snakemake --cores 2 --configfile config/large_n.yaml
-base: ../config.yaml
+base: config.yaml
 output_dir: results/large_n
 n_vehicles: [4, 5, 6, 7, 8, 9, 10]
 data:

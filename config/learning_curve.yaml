@@ -9,7 +9,7 @@
 # 1x, 3x, 10x for set_net (10x: 20 000 scenes, 200 000 simulations).
 #   mkdir -p results/learning_curve/value_grids && cp results/value_grids/*.npz results/learning_curve/value_grids/
 #   snakemake learning_curve --cores 2 --configfile config/learning_curve.yaml
-base: ../config.yaml
+base: config.yaml
 output_dir: results/learning_curve
 protocol_study: null
 three_vehicle_check: null

@@ -3,7 +3,7 @@
 # still positive. It removes most of the three-vehicle residue and raises success well above the
 # paper's random-choice regime, so it is a variant, not the default.
 #   snakemake --cores 2 --configfile config/prefer_positive.yaml
-base: ../config.yaml
+base: config.yaml
 output_dir: results/prefer_positive
 safety:
   prefer_positive_avoider: true

@@ -5,7 +5,7 @@
 # avoider whose own value is already <= 0. 0 violating runs in >= 10 000 eligible hard
 # three-vehicle runs per setting on the 101^3 grids.
 #   snakemake --cores 2 --configfile config/safe3.yaml
-base: ../config.yaml
+base: config.yaml
 output_dir: results/safe3
 safety:
   threshold: [1.5, 3.0]

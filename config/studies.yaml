@@ -5,7 +5,7 @@
 # reuses the default run's grids, data, models and evaluation cells: after `snakemake --cores 2`
 # it runs only the study jobs. The values below are the schema's defaults of the sections' keys
 # (tests/pipeline/test_config.py checks it); config.yaml leaves the sections null (off).
-base: ../config.yaml
+base: config.yaml
 
 protocol_study:                 # expected-random p_s per reading beside the paper's random rows
   n_runs: 1000                  # runs per cell and reading (L candidates each, no model)

@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     ap.add_argument("--multiple", type=int, default=1)
     ap.add_argument("--out", default=None, help="CSV of the per-(setting, N) rows and pooled rows")
     args = ap.parse_args(argv)
-    config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
+    config = validate_config(run_config({}))
     selectors = selector_config(config)
     results = Path(args.results)
     plain_map = {"heading_encoding": config["features"]["heading_encoding"],

@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     ap.add_argument("--settings", nargs="+", default=["v6_r4", "v5_r5"])
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args(argv)
-    config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
+    config = validate_config(run_config({}))
     scenario = ScenarioParams.from_config(config)
     print("setting,N,map,runs,success,violations,arrival,all,p_s_original,p_s_image,"
           "max_arrival_diff_s")

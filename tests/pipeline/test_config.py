@@ -1,7 +1,6 @@
 """Config validation: every kind of bad input is rejected with a message naming the key."""
 
 import copy
-from pathlib import Path
 
 import pytest
 import yaml
@@ -128,7 +127,7 @@ def test_a_variant_file_starts_from_its_base(tmp_path):
     assert all(variant[k] is None for k in own[3:]) and all(full[k] is None for k in own[3:6])
     assert full["selectors"]
     loop = tmp_path / "loop.yaml"
-    loop.write_text("base: loop.yaml\nseed: 1\n")
+    loop.write_text(f"base: {loop}\nseed: 1\n")
     with pytest.raises(ConfigError, match="cycle"):
         load_config(loop)
     bad = tmp_path / "bad.yaml"
@@ -138,23 +137,60 @@ def test_a_variant_file_starts_from_its_base(tmp_path):
 
 
 # --------------------------------------------------------------------------------------------
-# Which configuration a run uses: --configfile replaces config.yaml, --config overrides last
+# Which configuration a run uses: Snakemake's merged config over its base, config.yaml by default
 # --------------------------------------------------------------------------------------------
-def test_configfile_replaces_the_default_and_config_overrides_last(tmp_path):
+def test_a_run_is_its_given_keys_over_its_base_and_config_yaml_by_default(tmp_path):
     from safeinit.pipeline.config import run_config
 
-    default = REPO / "config.yaml"
-    assert run_config([], {}, default) == yaml.safe_load(default.read_text())
-    small = tmp_path / "small.yaml"
-    small.write_text("seed: 3\nsettings: {only: {speed: 1.0, danger_radius: 2.0}}\n")
-    assert run_config([small], {}, default) == {"seed": 3, "settings": {"only": {"speed": 1.0, "danger_radius": 2.0}}}
-    # several files merge in order; --config key=value (Snakemake's parsed mapping) comes last
-    more = tmp_path / "more.yaml"
-    more.write_text("seed: 4\nvehicle: {goal_radius: 2.0}\n")
-    chosen = run_config([small, more], {"seed": 11, "vehicle": {"heading_gain": 3.0}}, default)
-    assert chosen["seed"] == 11 and chosen["vehicle"] == {"goal_radius": 2.0, "heading_gain": 3.0}
-    assert list(chosen["settings"]) == ["only"]
-    assert run_config([], {"seed": 12}, default)["seed"] == 12  # overrides config.yaml too
+    full = yaml.safe_load((REPO / "config.yaml").read_text())
+    assert run_config({}) == full  # no --configfile, no --config: config.yaml
+    assert run_config({"seed": 12})["seed"] == 12  # --config alone overrides config.yaml
+    # a --configfile without base: changes its keys over config.yaml; a free mapping replaces
+    small = run_config({"seed": 3, "settings": {"only": {"speed": 1.0, "danger_radius": 2.0}}})
+    assert small == {**full, "seed": 3, "settings": {"only": {"speed": 1.0, "danger_radius": 2.0}}}
+    # base: is relative to the workflow folder (root), not to a file Snakemake no longer names
+    studies = run_config({"base": "config/studies.yaml", "seed": 5})
+    assert studies["seed"] == 5 and studies["protocol_study"] is not None
+    assert studies["value_grid"] == full["value_grid"]
+    mine = tmp_path / "mine.yaml"
+    mine.write_text("seed: 9\nvehicle: {goal_radius: 2.0}\n")
+    chained = run_config({"base": str(mine), "vehicle": {"heading_gain": 3.0}})  # absolute base
+    assert chained["seed"] == 9
+    assert chained["vehicle"] == {**full["vehicle"], "goal_radius": 2.0, "heading_gain": 3.0}
+    # the same chain read from a file, relative to another root
+    (tmp_path / "config.yaml").write_text("seed: 1\noutput_dir: elsewhere\n")
+    assert run_config({"base": "mine.yaml"}, root=tmp_path) == \
+        {"seed": 9, "output_dir": "elsewhere", "vehicle": {"goal_radius": 2.0}}
+    assert run_config({"base": None, "seed": 2}, root=tmp_path) == {"seed": 2}  # base: null
+    assert run_config({}, root=tmp_path) == {"seed": 1, "output_dir": "elsewhere"}
+
+
+def test_a_base_that_is_not_there_names_the_key_and_the_folder(tmp_path):
+    from safeinit.pipeline.config import run_config
+
+    with pytest.raises(ConfigError, match=r"config key 'base': .*other\.yaml not found; a base is a "
+                                          r"path relative to the workflow folder"):
+        run_config({"base": "../other.yaml"})
+    with pytest.raises(ConfigError, match="config key 'base' must be a path"):
+        run_config({"base": 3})
+    variant = tmp_path / "variant.yaml"
+    variant.write_text("base: ../config.yaml\nseed: 1\n")  # relative to the file: not any more
+    with pytest.raises(ConfigError, match=r"variant\.yaml: config key 'base': "):
+        load_config(variant, root=tmp_path)
+    with pytest.raises(ConfigError, match="variant.yaml: config key 'base': "):
+        run_config({"base": str(variant)}, root=tmp_path)
+
+
+def test_the_workflow_reads_no_snakemake_internals():
+    """The rules read Snakemake's documented `config` and `workflow.basedir` only (no
+    `workflow.overwrite_configfiles`, `workflow.config_settings`), and declare no `configfile:`
+    (it would merge config.yaml under every --configfile, keeping its other settings)."""
+    import re
+
+    texts = [(REPO / "Snakefile").read_text()] + [f.read_text() for f in (REPO / "workflow" / "rules").glob("*.smk")]
+    used = {m for text in texts for m in re.findall(r"(?<![\w/])workflow\.(\w+)", text)}
+    assert used == {"basedir"}
+    assert not any(re.search(r"^\s*configfile\s*:", text, re.M) for text in texts)
 
 
 def test_a_variant_replaces_free_mappings_and_merges_groups(tmp_path):
@@ -171,7 +207,7 @@ def test_a_variant_replaces_free_mappings_and_merges_groups(tmp_path):
 
 
 def test_ci_yaml_variant_gives_the_configuration_it_used_to_write_out():
-    """config/ci.yaml became `base: ../config.yaml` plus what differs; tests/data keeps the file
+    """config/ci.yaml became a variant (`base:`) plus what differs; tests/data keeps the file
     as it was (every key written out): every key it wrote out has the same validated value in the
     variant, and a key added to the schema since then takes config.yaml's value."""
     from safeinit.pipeline.config import _merge
@@ -255,26 +291,12 @@ def test_schema_enums_are_the_codes_constants():
     assert f'model=r"{"|".join(MODEL_KINDS)}"' in common
 
 
-def test_the_snakemake_attributes_common_smk_reads_exist():
-    """common.smk hands run_config `workflow.overwrite_configfiles` (the --configfile paths) and
-    `workflow.config_settings.config` (the parsed --config); the pinned Snakemake has both."""
-    import dataclasses
-
-    import snakemake.api  # noqa: F401  (snakemake.workflow imports it first, not circularly)
-    from snakemake.settings.types import ConfigSettings
-    from snakemake.workflow import Workflow
-
-    assert isinstance(Workflow.overwrite_configfiles, property)
-    assert {"config", "configfiles"} <= {f.name for f in dataclasses.fields(ConfigSettings)}
-
-
 @pytest.mark.slow
 def test_snakemake_configfile_replaces_config_yaml_and_config_overrides(tmp_path):
     """Against the pinned Snakemake: a dry run of config/ci.yaml plans only its setting and N, and
     `--config output_dir=...` moves every output."""
     import os
     import subprocess
-    import sys
 
     snakemake = SNAKEMAKE
     cmd = [str(snakemake), "-s", str(REPO / "Snakefile"), "-d", str(tmp_path), "--cores", "1",
@@ -291,39 +313,39 @@ def test_snakemake_configfile_replaces_config_yaml_and_config_overrides(tmp_path
 
 
 @pytest.mark.slow
-def test_snakemakes_replace_flag_does_not_reach_spawned_jobs(tmp_path):
-    """Why run_config exists (its docstring): with the pinned Snakemake, `--replace-workflow-config`
-    replaces the config of the main process, but a job Snakemake spawns (here a `run:` job; on a
-    cluster every job) parses the workflow again without the flag and sees the merged config.
-    If this test fails, Snakemake hands the flag on and run_config could give way to it."""
+def test_a_spawned_job_sees_the_configuration_of_the_main_process(tmp_path):
+    """The reason for run_config over Snakemake's `--replace-workflow-config`: a job Snakemake
+    spawns (here a `run:` job; on a cluster every job) parses the workflow again with the
+    --configfile files and --config entries only (the pinned Snakemake drops the replace flag), so
+    the configuration must follow from those alone. With run_config it does: the main process and
+    the job see the same configuration, base chain and overrides included."""
     import json
     import os
     import subprocess
-    import sys
     import textwrap
 
     (tmp_path / "Snakefile").write_text(textwrap.dedent('''
         import json
-        configfile: "base.yaml"
-        print("MAIN " + json.dumps(config, sort_keys=True))
+        from safeinit.pipeline.config import run_config
+        chosen = run_config(config, root=workflow.basedir)
+        print("MAIN " + json.dumps(chosen, sort_keys=True))
         rule show:
             output: "job.json"
             run:
                 with open(output[0], "w") as handle:
-                    json.dump(config, handle, sort_keys=True)
+                    json.dump(chosen, handle, sort_keys=True)
         ''').lstrip())
-    (tmp_path / "base.yaml").write_text("aa: 1\nonly_in_base: 1\n")
-    (tmp_path / "other.yaml").write_text("aa: 2\n")
-    snakemake = SNAKEMAKE
-    proc = subprocess.run([str(snakemake), "--cores", "1", "-d", str(tmp_path), "-s",
+    (tmp_path / "config.yaml").write_text("aa: 1\nkept: 1\ndd: {x: 1, y: 1}\n")
+    (tmp_path / "middle.yaml").write_text("aa: 2\nonly_in_middle: 2\n")  # over config.yaml
+    (tmp_path / "other.yaml").write_text("base: middle.yaml\nbb: 3\n")
+    proc = subprocess.run([str(SNAKEMAKE), "--cores", "1", "-d", str(tmp_path), "-s",
                            str(tmp_path / "Snakefile"), "--configfile", str(tmp_path / "other.yaml"),
-                           "--replace-workflow-config"], capture_output=True, text=True,
+                           "--config", "cc=4"], capture_output=True, text=True,
                           timeout=300, env=dict(os.environ))
     assert proc.returncode == 0, proc.stderr[-3000:]
     main = json.loads(next(line[5:] for line in proc.stdout.splitlines() if line.startswith("MAIN ")))
-    assert main == {"aa": 2}  # replaced in the main process
-    spawned = json.loads((tmp_path / "job.json").read_text())
-    assert spawned == {"aa": 2, "only_in_base": 1}, "the spawned job now sees the replaced config"
+    assert main == {"aa": 2, "kept": 1, "dd": {"x": 1, "y": 1}, "only_in_middle": 2, "bb": 3, "cc": 4}
+    assert json.loads((tmp_path / "job.json").read_text()) == main
 
 
 # --- cross-checks that a config cannot mislead silently (issue 14.4) and messages (14.5) -----

@@ -59,7 +59,7 @@ def test_cell_metrics_of_the_oracle_and_of_a_fixed_index():
 
 @pytest.mark.slow  # a fit, a plot and matplotlib's import: about 10 s
 def test_a_curve_point_and_its_table_row(tmp_path, saved_figures):
-    config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
+    config = validate_config(run_config({}))
     selector = make_curve_selector("logistic", 4, config, random_state=1)
     states, goals = training_runs(np.random.default_rng(2), 4, 300, ScenarioParams())
     # learnable from the plain map (linear in its cos th columns, whatever the vehicle order)
@@ -115,7 +115,7 @@ def test_plot_curves_draws_one_line_per_selector_and_n_in_each_panel(tmp_path, s
 
 
 def test_augmented_fit_adds_the_images_of_the_training_split_only():
-    config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
+    config = validate_config(run_config({}))
     selector = make_curve_selector("logistic", 4, config, random_state=1)
     states, goals = training_runs(np.random.default_rng(5), 4, 200, ScenarioParams())
     labels = np.arange(200) % 2
@@ -231,7 +231,7 @@ def test_scene_points_hold_out_the_default_scenes_and_nest():
 def test_a_scene_curve_point_reports_held_out_top1_and_cells(small_value_grid):
     from safeinit.studies.learning_curve import curve_scene_split, curve_table, scene_curve_point
 
-    config = validate_config(run_config([], {}, default=ROOT / "config.yaml"))
+    config = validate_config(run_config({}))
     config["selectors"] = {**config.get("selectors", {}),
                            "set_net": {**config["selectors"]["set_net"], "epochs": 2,
                                        "hidden_units": 8, "edge_units": 4}}

@@ -9,13 +9,11 @@ from safeinit.core.codedeps import code_hash
 from safeinit.pipeline.config import ConfigError, canonical, run_config, validate_config
 from safeinit.core.specs import EvaluationSpec, GridSpec, ScenarioSpec, SimulationSpec, TrainingSpec
 
-# --configfile replaces config.yaml (it is not merged into it), a file may start from another with
-# `base: <path>`, and --config key=value overrides last: safeinit.pipeline.config.run_config says why this
-# is done here and not by Snakemake's --replace-workflow-config.
+# The run's configuration (safeinit.pipeline.config.run_config): Snakemake's `config` (the
+# --configfile files, then --config key=value; the Snakefile declares no `configfile:`) merged
+# over the file its `base:` names, config.yaml when it names none.
 try:
-    _validated = validate_config(run_config(workflow.overwrite_configfiles,
-                                            workflow.config_settings.config,
-                                            default=Path(workflow.basedir) / "config.yaml"))
+    _validated = validate_config(run_config(config, root=workflow.basedir))
 except ConfigError as _error:
     sys.exit(f"Invalid configuration: {_error}")
 config.clear()

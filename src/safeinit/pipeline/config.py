@@ -6,7 +6,6 @@ express). Both raise :class:`ConfigError` whose message starts with the dotted k
 """
 
 import copy
-import json
 import math
 import os
 from pathlib import Path
@@ -15,7 +14,10 @@ import yaml
 from safeinit.selection.registry import LEARNED_SELECTORS, MODEL_SELECTORS, selector_config
 from safeinit.sim.scenarios import ScenarioParams
 
-SCHEMA_PATH = Path(__file__).resolve().parents[3] / "workflow" / "schemas" / "config.schema.yaml"
+# The workflow folder: the Snakefile, config.yaml and config/ (this package lives in its src/).
+WORKFLOW_ROOT = Path(__file__).resolve().parents[3]
+DEFAULT_CONFIG_FILE = "config.yaml"
+SCHEMA_PATH = WORKFLOW_ROOT / "workflow" / "schemas" / "config.schema.yaml"
 
 
 class ConfigError(ValueError):
@@ -337,60 +339,74 @@ def load_yaml_text(text, origin):
         raise ConfigError(f"{origin}: not valid YAML ({exc}){hint}") from None
 
 
-def read_config_file(path, _seen=()):
-    """Read one YAML config file, resolving its optional ``base:`` key.
+def _over_base(given, root, origin, seen):
+    """``given`` (a config mapping that came from ``origin``) merged over the file its ``base:``
+    names, ``config.yaml`` when it names none, ``base: null`` for none at all."""
+    given = dict(given)
+    base = given.pop("base", DEFAULT_CONFIG_FILE)
+    if base is None:
+        return given
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"{origin}: config key 'base' must be a path to a config file, got {base!r}")
+    path = (Path(root) / base).resolve()
+    if not path.exists():
+        raise ConfigError(f"{origin}: config key 'base': {path} not found; a base is a path "
+                          f"relative to the workflow folder {Path(root).resolve()} (for example "
+                          f"'base: config.yaml' or 'base: config/studies.yaml') or an absolute path")
+    return _merge(read_config_file(path, root, seen), given)
 
-    ``base: ../config.yaml`` (relative to the file) makes the file a variant: the base is read
-    first and this file's keys are merged over it (records key by key, any other value, a free
-    mapping such as ``settings`` included, replaces: see :func:`_merge`).
-    """
-    path = Path(path).resolve()
+
+def _read_mapping(path):
+    """The top-level mapping of the YAML config file ``path``; errors name the file."""
     if not path.exists():
         raise ConfigError(f"{path}: config file not found")
-    if path in _seen:
-        raise ConfigError(f"{path}: config key 'base' makes a cycle of config files")
     raw = load_yaml_text(path.read_text(), path)
     if raw is None:
         raise ConfigError(f"{path}: the config file is empty; it must hold a mapping of keys to "
-                          f"values (see config.yaml), or name a base with 'base: ../config.yaml'")
+                          f"values (see config.yaml), or name a base with 'base: config.yaml'")
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of keys to values")
-    base = raw.pop("base", None)
-    if base is None:
-        return raw
-    if not isinstance(base, str):
-        raise ConfigError(f"{path}: config key 'base' must be a path to a config file, got {base!r}")
-    return _merge(read_config_file(path.parent / base, _seen + (path,)), raw)
+    return raw
 
 
-def run_config(configfiles, overrides, default):
-    """The configuration a Snakemake run uses, before validation.
+def read_config_file(path, root=WORKFLOW_ROOT, _seen=()):
+    """Read one YAML config file over the files its ``base:`` keys chain to.
 
-    ``--configfile`` files *replace* the workflow's ``default`` file (``config.yaml``); several
-    are merged in order (:func:`_merge`), each after its ``base:``; the ``--config key=value``
-    ``overrides`` are merged last.  Without ``--configfile`` the ``default`` file is used.
-
-    Why this is not left to Snakemake (checked against the pinned Snakemake 9.27.1): Snakemake
-    merges ``--configfile`` into the Snakefile's ``configfile:`` key by key, so a small file
-    would keep, say, config.yaml's second setting.  Its ``--replace-workflow-config`` flag does
-    replace, but it is not handed on to the jobs Snakemake spawns (cluster jobs, ``run:`` jobs:
-    they parse the workflow again with ``--configfiles`` and ``--config`` only, and would see the
-    merged config), it has to be typed on every command, and a file's ``base:`` is relative to
-    that file, whose path Snakemake's merged ``config`` dict no longer has.  ``common.smk``
-    therefore calls this with ``workflow.overwrite_configfiles`` and
-    ``workflow.config_settings.config`` (the parsed ``--config``), which spawned jobs receive too.
+    ``base: config/studies.yaml`` (a path relative to ``root``, the workflow folder, or an
+    absolute path) makes the file a variant: the base is read first and this file's keys are
+    merged over it (records key by key; any other value, a free mapping such as ``settings``
+    included, replaces: see :func:`_merge`).  Without ``base:`` the base is ``config.yaml``, the
+    one complete file (``base: null`` makes another file complete).
     """
-    chosen = {}
-    for path in (configfiles or [default]):
-        chosen = _merge(chosen, read_config_file(path))
-    return _merge(chosen, dict(overrides or {}))
+    path = Path(path).resolve()
+    if path in _seen:
+        raise ConfigError(f"{path}: config key 'base' makes a cycle of config files")
+    raw = _read_mapping(path)
+    if path == (Path(root) / DEFAULT_CONFIG_FILE).resolve():
+        raw.setdefault("base", None)
+    return _over_base(raw, root, path, _seen + (path,))
 
 
-def load_config(path):
-    """Read a YAML config file (and its ``base``) and validate it; errors name the file and key."""
-    raw = read_config_file(path)
+def run_config(given, root=WORKFLOW_ROOT):
+    """The configuration of a run, before validation, from the mapping Snakemake hands the workflow.
+
+    ``given`` is Snakemake's ``config`` as it documents it: the ``--configfile`` files merged in
+    order, then the ``--config key=value`` entries (the Snakefile declares no ``configfile:``, so
+    nothing else is in it).  It is merged over the file its ``base:`` names, ``config.yaml`` when
+    it names none (:func:`read_config_file`): a run without ``--configfile`` is ``config.yaml``, a
+    file with ``base: config/studies.yaml`` changes only the keys it gives.  Every job Snakemake
+    spawns (cluster jobs included) gets the same files and entries, so the same configuration.
+    """
+    return _over_base(given or {}, root, "the run's configuration", ())
+
+
+def load_config(path, root=WORKFLOW_ROOT):
+    """The validated configuration of ``snakemake --configfile path`` (:func:`read_config_file`);
+    errors name the file and key."""
+    path = Path(path).resolve()
+    config = read_config_file(path, root)
     try:
-        return validate_config(raw)
+        return validate_config(config)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
 

@@ -665,21 +665,23 @@ message that names the key, for example `Invalid configuration: config key
 | command | what it does |
 | --- | --- |
 | `snakemake --cores 2` | runs `config.yaml` |
-| `snakemake --cores 2 --configfile my.yaml` | runs `my.yaml` **instead of** `config.yaml` (the file replaces it; it is not merged into it) |
+| `snakemake --cores 2 --configfile my.yaml` | runs `my.yaml`: its keys over the file its `base:` names, `config.yaml` when it names none |
 | `snakemake --cores 2 --config seed=7` | overrides single keys on top of whichever file is used |
 
-Snakemake itself would merge a `--configfile` into `config.yaml`; this workflow replaces it
-(`workflow/rules/common.smk` hands the files to `safeinit.pipeline.config.run_config`, whose docstring says
-why Snakemake's `--replace-workflow-config` flag is not used). `--config` does not nest dotted
-keys: write `--config 'mlflow={tracking_uri: sqlite:///other.db}'` or use a file.
+The workflow declares no `configfile:`; it takes Snakemake's `config` as Snakemake documents it
+(the `--configfile` files merged in order, then `--config`) and merges it over its base
+(`safeinit.pipeline.config.run_config`). Every job Snakemake spawns, on a cluster too, gets the
+same files and so the same configuration. `--config` does not nest dotted keys: write
+`--config 'mlflow={tracking_uri: sqlite:///other.db}'` or use a file.
 
 ## Variants: `base:`
 
-A file can start from another: `base: ../config.yaml` (a path relative to the file) reads the
-base first and merges the file's keys over it. A group of keys (`safety`, `training.mlp`, ...)
-merges key by key; any other value replaces the base's, including the mappings with free names
-(`settings`, and the per-N tables `data.runs` and `training.mlp.hidden_units`), so a variant with
-one setting has only that one.
+A file can start from another: `base: config/studies.yaml` (a path relative to the workflow
+folder, where `config.yaml` is, or an absolute path) reads the base first and merges the file's
+keys over it; without `base:` the base is `config.yaml`. A group of keys (`safety`,
+`training.mlp`, ...) merges key by key; any other value replaces the base's, including the
+mappings with free names (`settings`, and the per-N tables `data.runs` and
+`training.mlp.hidden_units`), so a variant with one setting has only that one.
 
 | file | what it is | output folder |
 | --- | --- | --- |
