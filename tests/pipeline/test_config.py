@@ -254,12 +254,15 @@ def test_every_schema_key_has_a_description_and_config_yaml_is_the_schemas_defau
         for part in parents:
             target = target.setdefault(part, {})
         target[last] = copy.deepcopy(node["default"])
-    assert sorted(sections_on) == ["l_sweep", "protocol_study", "three_vehicle_check"]
+    assert sorted(sections_on) == ["l_sweep", "learning_curve", "protocol_study", "three_vehicle_check"]
     # the configuration made of the schema's defaults is config.yaml, key for key
     assert validate_config(from_defaults) == load_config(REPO / "config.yaml")
-    # and config/studies.yaml is config.yaml with the off sections on at their keys' defaults
-    assert load_config(REPO / "config" / "studies.yaml") == validate_config({**from_defaults,
-                                                                               **sections_on})
+    # and config/studies.yaml is config.yaml with the three studies on at their keys' defaults
+    studies = {k: v for k, v in sections_on.items() if k != "learning_curve"}
+    assert load_config(REPO / "config" / "studies.yaml") == validate_config({**from_defaults, **studies})
+    # a section given empty gets its keys' defaults (validate_config fills them from the schema)
+    assert validate_config({**from_defaults, "learning_curve": {}})["learning_curve"] == \
+        sections_on["learning_curve"]
 
 
 def test_configuration_page_key_table_is_the_one_printed_from_the_schema():

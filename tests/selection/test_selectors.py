@@ -222,19 +222,21 @@ def test_selector_config_fills_defaults_key_by_key():
     assert selector_config({}) == DEFAULTS
 
 
-def test_code_defaults_are_the_schemas_and_config_yaml():
+def test_the_selector_defaults_are_the_schemas_and_config_yaml_states_them():
+    import dataclasses
     from pathlib import Path
 
     import yaml
 
     from safeinit.selection.registry import DEFAULTS
+    from safeinit.selection.selector_kind import SelectorKind
 
     root = Path(__file__).resolve().parents[2]
     schema = yaml.safe_load((root / "workflow/schemas/config.schema.yaml").read_text())
     props = schema["properties"]["selectors"]["properties"]
-    for key, default in DEFAULTS.items():
-        if isinstance(default, dict):
-            assert {k: v["default"] for k, v in props[key]["properties"].items()} == default, key
-        else:
-            assert props[key]["default"] == default, key
+    assert DEFAULTS["set_net"]["hidden_units"] == props["set_net"]["properties"]["hidden_units"]["default"]
+    assert DEFAULTS["interaction"]["meet_window"] == props["interaction"]["properties"]["meet_window"]["default"]
+    assert set(DEFAULTS) == set(props)  # every key of the section has a default
+    # no selector module restates a default: a kind names its sections, the schema their keys
+    assert "defaults" not in {f.name for f in dataclasses.fields(SelectorKind)}
     assert yaml.safe_load((root / "config.yaml").read_text())["selectors"] == DEFAULTS

@@ -52,7 +52,7 @@ rule l_sweep_cells:
         scenario=scenario_params(),
         grid=lambda w: grid_params(w.setting),
         heading_encoding=config["features"]["heading_encoding"],
-        reference=config["features"].get("reference", "midway"),
+        reference=config["features"]["reference"],
         code=script_code("l_sweep_cells.py"),
     threads: config["simulation"]["threads"]
     conda:

@@ -67,7 +67,7 @@ rule fig_protocol_study:
     benchmark:
         f"{OUT}/benchmarks/fig_protocol_study.tsv"
     params:
-        default_protocol=config["scenario"].get("protocol", "region"),
+        default_protocol=config["scenario"]["protocol"],
         n_vehicles=NS,
         code=script_code("protocol_study.py"),
     conda:

@@ -670,16 +670,45 @@ properties:
     description: >-
       Learning curves (safeinit.studies.learning_curve, config/learning_curve.yaml; target rule
       learning_curve: tables/<setting>_learning_curve.csv, figures/<setting>/learning_curve.png).
-      Null (the default experiment): not run. Keys, checked by safeinit.studies.learning_curve.curve_settings:
-      selectors (default [paper_mlp, mlp, interaction_gbm]: trained by train_selector or models
-      of training.models, built by the selector registry; set_net trains on scene data,
-      multiples of selectors.scenes.runs[N] scenes, the default's held-out scenes kept out; every
-      point is also judged on those held-out scenes), multiples (default [1, 3, 10, 30]:
-      training-set sizes as multiples of data.runs[N], nested prefixes of one data set),
-      n_vehicles (default [5], each in n_vehicles), max_multiple (default {}: per selector the
-      largest multiple trained, a budget cap), cells (default null: this run's own evaluation
-      cells; else a folder holding evaluation/<setting>/N<n>/fixed<f>.npz, relative to the working
-      directory, valid while the scenario, candidates, simulation, safety and evaluation keys
-      equal that run's)
+      Null (the default experiment): not run. Further checks: safeinit.studies.learning_curve.curve_settings
     type: [object, "null"]
     default: null
+    additionalProperties: false
+    properties:
+      selectors:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: string}
+        default: [paper_mlp, mlp, interaction_gbm]
+        description: >-
+          selectors to train at each size: trained by train_selector or models of
+          training.models, built by the selector registry; set_net trains on scene data,
+          multiples of selectors.scenes.runs[N] scenes, the default's held-out scenes kept out;
+          every point is also judged on those held-out scenes
+      multiples:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 1}
+        default: [1, 3, 10, 30]
+        description: training-set sizes as multiples of data.runs[N], nested prefixes of one data set
+      n_vehicles:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 2}
+        default: [5]
+        description: the N of the curves, each in n_vehicles
+      max_multiple:
+        type: object
+        additionalProperties: {type: integer, minimum: 1}
+        default: {}
+        description: per selector the largest multiple trained (a budget cap)
+      cells:
+        type: [string, "null"]
+        default: null
+        description: >-
+          null: this run's own evaluation cells; else a folder holding
+          evaluation/<setting>/N<n>/fixed<f>.npz, relative to the working directory, valid while
+          the scenario, candidates, simulation, safety and evaluation keys equal that run's

@@ -288,14 +288,14 @@ class ScenarioSpec(StageSpec):
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any]) -> "ScenarioSpec":
-        """The scenarios of a validated config (``scenario.protocol`` defaults to ``region``)."""
+        """The scenarios of a validated config (every key present: the schema's defaults)."""
         scenario, candidates = config["scenario"], config["candidates"]
         return cls(base_radius=scenario["base_radius"],
                    radius_per_vehicle=scenario["radius_per_vehicle"],
                    origin_jitter_xy=scenario["origin_jitter_xy"],
                    origin_jitter_heading=scenario["origin_jitter_heading"],
                    box_xy=candidates["box_xy"], box_heading=candidates["box_heading"],
-                   protocol=str(scenario.get("protocol", DEFAULT_PROTOCOL)))
+                   protocol=str(scenario["protocol"]))
 
     def for_training(self) -> "ScenarioSpec":
         """The spec of the training data: region draws whatever the evaluation protocol
@@ -340,7 +340,7 @@ class FeatureSpec(StageSpec):
     def from_config(cls, config: Mapping[str, Any]) -> "FeatureSpec":
         features = config["features"]
         return cls(heading_encoding=features["heading_encoding"],
-                   reference=features.get("reference", "midway"))
+                   reference=features["reference"])
 
 
 @dataclass(frozen=True)

@@ -11,13 +11,13 @@ import os
 from pathlib import Path
 
 import yaml
+from safeinit.core.schema import SCHEMA_PATH, read_schema, schema_node, with_defaults
 from safeinit.selection.registry import LEARNED_SELECTORS, MODEL_SELECTORS, selector_config
 from safeinit.sim.scenarios import ScenarioParams
 
 # The workflow folder: the Snakefile, config.yaml and config/ (this package lives in its src/).
 WORKFLOW_ROOT = Path(__file__).resolve().parents[3]
 DEFAULT_CONFIG_FILE = "config.yaml"
-SCHEMA_PATH = WORKFLOW_ROOT / "workflow" / "schemas" / "config.schema.yaml"
 
 
 class ConfigError(ValueError):
@@ -88,7 +88,8 @@ def _check_dotted_keys(config):
 
 
 def validate_config(config, schema_path=SCHEMA_PATH):
-    """Validate and normalise a configuration dict; return the normalised copy.
+    """Validate and normalise a configuration dict; return the normalised copy, with the schema's
+    default of every key it leaves out (:func:`safeinit.core.schema.with_defaults`).
 
     Raises :class:`ConfigError` naming the first offending key.
     """
@@ -98,7 +99,7 @@ def validate_config(config, schema_path=SCHEMA_PATH):
         raise ConfigError("config: the top level must be a mapping of keys to values")
     _check_dotted_keys(config)
     config = _normalise(config)
-    schema = _read_schema(schema_path)
+    schema = read_schema(schema_path)
     validator = jsonschema.Draft202012Validator(schema)
     errors = sorted(validator.iter_errors(config), key=lambda e: (len(e.absolute_path), str(e.absolute_path)))
     if errors:
@@ -107,6 +108,7 @@ def validate_config(config, schema_path=SCHEMA_PATH):
         deepest = max(errors, key=lambda e: len(e.absolute_path))
         chosen = deepest if len(deepest.absolute_path) > len(best.absolute_path) else best
         raise ConfigError(_schema_error_message(chosen))
+    config = with_defaults(config, schema, schema)  # the schema's defaults, stated nowhere else
     _check_consistency(config)
     return config
 
@@ -266,14 +268,6 @@ def _check_output_dir(output_dir):
                           f"write a path inside it (e.g. results) or an explicit absolute path")
 
 
-def _schema_node(schema, node):
-    """``node`` with a ``$ref`` into ``schema["$defs"]`` resolved (one level)."""
-    ref = node.get("$ref", "") if isinstance(node, dict) else ""
-    if ref.startswith("#/$defs/"):
-        return schema["$defs"][ref[len("#/$defs/"):]]
-    return node if isinstance(node, dict) else {}
-
-
 def _merge(base, override, schema=None, _node=None):
     """``base`` updated by ``override``, guided by the config schema.
 
@@ -283,21 +277,17 @@ def _merge(base, override, schema=None, _node=None):
     variant that lists one setting or N = 3, 4 must not keep the base's other settings or N.
     """
     if schema is None:
-        schema = _read_schema()
-    node = _schema_node(schema, schema if _node is None else _node)
+        schema = read_schema()
+    node = schema_node(schema, schema if _node is None else _node)
     fields = node.get("properties", {})
     merged = dict(base)
     for key, value in override.items():
         if isinstance(value, dict) and isinstance(merged.get(key), dict) and key in fields \
-                and "properties" in _schema_node(schema, fields[key]):
+                and "properties" in schema_node(schema, fields[key]):
             merged[key] = _merge(merged[key], value, schema, fields[key])
         else:
             merged[key] = value
     return merged
-
-
-def _read_schema(schema_path=SCHEMA_PATH):
-    return yaml.safe_load(Path(schema_path).read_text())
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):

@@ -9,7 +9,7 @@ README holds exactly this table.
 
 import json
 
-from safeinit.pipeline.config import SCHEMA_PATH, _read_schema, _schema_node
+from safeinit.core.schema import SCHEMA_PATH, read_schema, schema_node
 
 HEADER = "| key | default | meaning |\n| --- | --- | --- |"
 
@@ -20,16 +20,16 @@ def schema_keys(schema=None):
     A group of keys (``vehicle``) is followed by its keys; the items of a mapping with free names
     whose values are groups (``settings``) appear as ``settings.<name>.speed``.
     """
-    schema = _read_schema(SCHEMA_PATH) if schema is None else schema
+    schema = read_schema(SCHEMA_PATH) if schema is None else schema
 
     def walk(node, prefix):
-        for key, child in _schema_node(schema, node).get("properties", {}).items():
+        for key, child in schema_node(schema, node).get("properties", {}).items():
             yield prefix + key, child
-            resolved = _schema_node(schema, child)
+            resolved = schema_node(schema, child)
             if "properties" in resolved:
                 yield from walk(resolved, f"{prefix}{key}.")
             items = resolved.get("additionalProperties")
-            if isinstance(items, dict) and "properties" in _schema_node(schema, items):
+            if isinstance(items, dict) and "properties" in schema_node(schema, items):
                 yield from walk(items, f"{prefix}{key}.<name>.")
 
     yield from walk(schema, "")
@@ -37,7 +37,7 @@ def schema_keys(schema=None):
 
 def is_group(schema, node):
     """Whether ``node`` is a group of named keys (its default is that of its keys)."""
-    return "properties" in _schema_node(schema, node)
+    return "properties" in schema_node(schema, node)
 
 
 def _format_default(value):
@@ -47,7 +47,7 @@ def _format_default(value):
 def key_table(schema=None):
     """The Markdown table: one row per key that has a value of its own (groups are left out, but
     for a section that is off by default, ``default: null``, whose row says so)."""
-    schema = _read_schema(SCHEMA_PATH) if schema is None else schema
+    schema = read_schema(SCHEMA_PATH) if schema is None else schema
     rows = [HEADER]
     for key, node in schema_keys(schema):
         if is_group(schema, node) and "default" not in node:

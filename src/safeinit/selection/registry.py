@@ -17,6 +17,7 @@ import importlib
 import pkgutil
 from typing import Any, Mapping
 
+from safeinit.core.schema import read_schema, section_node, with_defaults
 from safeinit.core.seeding import STAGE_TRAINING, integer_seed
 from safeinit.core.specs import SELECTOR_SEED_OFFSET, SpecError
 from safeinit.models import load_model
@@ -53,18 +54,10 @@ SCENE_SELECTORS = tuple(k.name for k in REGISTRY.values() if k.data == "scenes")
 #: the selector the selector tables test every other against (McNemar)
 REFERENCE_SELECTOR = "paper_mlp"
 
-#: the selectors section's defaults: the shared sections here, each selector's own from its kind
-SHARED_DEFAULTS = {
-    "interaction": {"meet_radius_factor": 1.5, "meet_window": 6.0, "heading_horizon": 3.0,
-                    "value_clip": 30.0},
-    "scenes": {"runs": {"4": 2000, "5": 2000, "6": 2000}, "runs_per_shard": 1000},
-    "hybrid_base": "set_net",
-    "hybrid_k": [2, 3],
-    "timing_runs": 5,
-}
-DEFAULTS = {"learned": [k.name for k in REGISTRY.values() if k.data != "none"],
-            **{k.name: dict(k.defaults) for k in REGISTRY.values() if k.defaults is not None},
-            **SHARED_DEFAULTS}
+_SCHEMA = read_schema()
+_SELECTORS_NODE = section_node("selectors", schema=_SCHEMA)
+#: the ``selectors`` section of a config that gives none of its keys: the schema's defaults
+DEFAULTS = with_defaults({}, _SELECTORS_NODE, _SCHEMA)
 
 
 def kind(name: str) -> SelectorKind:
@@ -76,13 +69,9 @@ def kind(name: str) -> SelectorKind:
 
 
 def selector_config(config: Mapping[str, Any]) -> dict:
-    """The ``selectors`` section of a validated config with every default filled in."""
-    section = dict(config.get("selectors", {}) or {})
-    out = {}
-    for key, default in DEFAULTS.items():
-        value = section.get(key, default)
-        out[key] = {**default, **value} if isinstance(default, dict) else value
-    return out
+    """The ``selectors`` section of a config with every default of the schema filled in (all of
+    them for a section that is null or left out)."""
+    return with_defaults(dict(config.get("selectors", {}) or {}), _SELECTORS_NODE, _SCHEMA)
 
 
 def selector_seed(seed: int, setting: str, n: int, name: str) -> int:

@@ -35,8 +35,8 @@ class SelectorKind:
     selector on scene dicts (``"runs"`` selectors are fitted by
     :func:`safeinit.selection.selectors.fit_selector`). ``seed_index`` names its seed stream
     (:func:`selector_seed`) and is never reused; ``sections`` are the ``selectors.<section>``
-    keys that shape it (``uses_training_mlp``: also ``training.mlp``, the width of its N);
-    ``defaults`` fill its own section; ``priority`` orders its training job."""
+    keys that shape it (``uses_training_mlp``: also ``training.mlp``, the width of its N), their
+    keys and defaults stated in the config schema; ``priority`` orders its training job."""
 
     name: str
     data: str
@@ -44,7 +44,6 @@ class SelectorKind:
     build: Callable
     suffix: str | None = None
     sections: tuple = ()
-    defaults: Mapping[str, Any] | None = None
     fit: Callable | None = None
     uses_training_mlp: bool = False
     priority: int = 10

@@ -34,6 +34,7 @@ import pandas as pd
 
 from safeinit.evaluation.statistics import gap_closed, oracle_choice
 from safeinit.core.io import atomic_path
+from safeinit.core.schema import section_defaults
 from safeinit.core.specs import SpecError
 from safeinit.selection.registry import SelectorContext, kind, selector_config
 from safeinit.selection.scene_training import (fit_set_selector, split_scenes, take_scenes,
@@ -47,9 +48,8 @@ TABLE_COLUMNS = ("setting", "n_vehicles", "selector", "multiple", "runs", "simul
                  "train_time_s")
 
 
-#: keys of the config section ``learning_curve`` and their defaults
-DEFAULTS = {"selectors": ["paper_mlp", "mlp", "interaction_gbm"], "multiples": [1, 3, 10, 30],
-            "n_vehicles": [5], "max_multiple": {}, "cells": None}
+#: keys of the config section ``learning_curve`` and their defaults (the schema's)
+DEFAULTS = section_defaults("learning_curve")
 
 
 def curve_settings(config: Mapping[str, Any]) -> dict | None:

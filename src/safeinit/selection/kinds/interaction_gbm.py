@@ -26,6 +26,4 @@ def build(context):
 KINDS = (SelectorKind(
     name="interaction_gbm", data="runs", seed_index=4, build=build, suffix=".skops",
     sections=("interaction", "interaction_gbm"),
-    defaults={"max_iter": 200, "learning_rate": 0.05, "max_leaf_nodes": 15,
-              "l2_regularization": 0.0, "augment": []},
     summary="gradient boosting on the interaction features"),)

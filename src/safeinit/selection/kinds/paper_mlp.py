@@ -16,5 +16,4 @@ def build(context):
 KINDS = (SelectorKind(
     name="paper_mlp", data="runs", seed_index=0, build=build, suffix=".pt",
     sections=("paper_mlp",), uses_training_mlp=True,
-    defaults={"reference": "twelve_oclock", "heading_encoding": "raw", "augment": []},
     summary="the paper's network on the paper-literal feature map"),)

@@ -19,7 +19,4 @@ def build(context):
 KINDS = (SelectorKind(
     name="set_net", data="scenes", seed_index=5, build=build, suffix=".pt",
     sections=("interaction", "set_net"), fit=fit_set_selector, priority=15,
-    defaults={"hidden_units": 24, "edge_units": 16, "edge_layers": 2, "loss": "pointwise",
-              "bce_weight": 1.0, "learning_rate": 0.003, "weight_decay": 0.0, "epochs": 15,
-              "batch_scenes": 32},
     summary="the permutation-invariant network trained on the scene data"),)

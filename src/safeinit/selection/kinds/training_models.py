@@ -10,7 +10,7 @@ from safeinit.selection.selectors import FeatureModelSelector
 
 def feature_map(features) -> dict:
     """The ``ccw`` feature map of the config's ``features`` section."""
-    return {"map": "ccw", "reference": features.get("reference", "midway"),
+    return {"map": "ccw", "reference": features["reference"],
             "heading_encoding": features["heading_encoding"]}
 
 
