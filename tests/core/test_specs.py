@@ -181,3 +181,26 @@ def test_rules_without_a_torch_model_import_no_torch():
     out = subprocess.run([sys.executable, "-c", LIGHT_SCRIPT], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["[]", "False", "False", "default", "True"], out
+
+
+def test_study_specs_are_their_sections_and_refuse_an_off_study():
+    """The study rules' params are their specs' to_params(), and for config/studies.yaml those
+    are the sections as written (a rebuild reruns no study job for the change to specs)."""
+    from safeinit.core.specs import CandidateSweepSpec, ThreeVehicleCheckSpec, canonical
+
+    config = load_config(ROOT / "config" / "studies.yaml")
+    check = ThreeVehicleCheckSpec.from_config(config)
+    assert check.to_params() == canonical(config["three_vehicle_check"])
+    assert ThreeVehicleCheckSpec.from_params(check.to_params()) == check
+    assert check.variants["levels"]["safety"]["threshold"] == (1.5, 3.0)
+    sweep = CandidateSweepSpec.from_config(config)
+    assert sweep.to_params() == canonical(config["l_sweep"]) and sweep.sizes == (1, 2, 5, 10, 20, 50)
+    off = load_config(ROOT / "config.yaml")
+    with pytest.raises(SpecError, match="config key 'l_sweep' is None: the study is off"):
+        CandidateSweepSpec.from_config(off)
+    with pytest.raises(SpecError, match="CandidateSweepSpec.sizes must be positive integers"):
+        CandidateSweepSpec(sizes=(0, 2), n_runs=5)
+    with pytest.raises(SpecError, match="ThreeVehicleCheckSpec.runs must be a positive integer"):
+        check.replace(runs=0)
+    with pytest.raises(SpecError, match="params lack key"):
+        ThreeVehicleCheckSpec.from_params({"runs": 3})

@@ -33,18 +33,22 @@ def test_the_registered_selectors_keep_their_seeds_and_files():
         registry.kind("bogus")
 
 
-def test_shaping_config_holds_only_what_shapes_the_selector():
+def test_a_selector_spec_holds_only_what_shapes_the_selector():
     config = load_config(REPO / "config.yaml")
     selectors = registry.selector_config(config)
-    paper = registry.shaping_config("paper_mlp", config, 5)
+    paper = registry.SelectorSpec.from_config("paper_mlp", config, 5).to_params()
     assert paper["selectors"] == {"paper_mlp": selectors["paper_mlp"]}
     assert paper["training"]["mlp"]["hidden_units"] == \
         {"5": config["training"]["mlp"]["hidden_units"]["5"]}
-    assert registry.shaping_config("set_net", config, 5) == {
+    assert registry.SelectorSpec.from_config("set_net", config, 5).to_params() == {
         "training": {"validation_fraction": config["training"]["validation_fraction"]},
         "selectors": {"interaction": selectors["interaction"], "set_net": selectors["set_net"]}}
-    assert set(registry.shaping_config("interaction_gbm", config, 4)["selectors"]) == \
-        {"interaction", "interaction_gbm"}
+    spec = registry.SelectorSpec.from_config("interaction_gbm", config, 4)
+    assert set(spec.selectors) == {"interaction", "interaction_gbm"}
+    # the rule's params and what its script rebuilds from them agree
+    assert registry.SelectorSpec.from_params(spec.to_params()).to_params() == spec.to_params()
+    with pytest.raises(SpecError, match="SelectorSpec: params lack key"):
+        registry.SelectorSpec.from_params({"training": {}})
 
 
 def test_the_default_learned_list_is_every_trained_or_model_selector():

@@ -7,7 +7,7 @@ from scipy.stats import binom
 
 from safeinit.sim.scenarios import ScenarioParams, nominal_starts
 from safeinit.sim.simulator import SimulationParams
-from safeinit.core.specs import SimulationSpec
+from safeinit.core.specs import SimulationSpec, ThreeVehicleCheckSpec
 from safeinit.studies.three_vehicle import (COLUMNS, check_setting, clopper_pearson_upper, draw_hard_runs,
                                     initial_min_value, passing_variants)
 
@@ -60,8 +60,8 @@ def test_variant_overrides_safety_and_dt_only():
 
 
 def test_check_rows_count_eligible_runs_and_violations(small_value_grid):
-    check = {"runs": 400, "start_value_above": 1.5, "confidence": 0.95, "variants": {
-        "default": {}, "goal_only": {"safety": {"controller": "goal_only"}}}}
+    check = ThreeVehicleCheckSpec(runs=400, start_value_above=1.5, confidence=0.95, variants={
+        "default": {}, "goal_only": {"safety": {"controller": "goal_only"}}})
     rows = check_setting("v6_r4", small_value_grid, SimulationSpec.from_config(BASE, "v6_r4"),
                          check, 5, ScenarioParams())
     table = pd.DataFrame(rows, columns=list(COLUMNS))

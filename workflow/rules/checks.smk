@@ -22,7 +22,7 @@ rule three_vehicle_check:
         simulation={s: simulation_params(s) for s in SETTINGS},
         scenario=scenario_params(),
         grid={s: grid_params(s) for s in SETTINGS},
-        check=canonical(config.get("three_vehicle_check") or {}),
+        check=lambda w: ThreeVehicleCheckSpec.from_config(config).to_params(),
         code=script_code("three_vehicle_check.py"),
     threads: config["simulation"]["threads"]
     conda:
@@ -46,7 +46,7 @@ rule l_sweep_cells:
         f"{OUT}/benchmarks/l_sweep/{{setting}}/N{{n}}.tsv"
     params:
         seed=config["seed"],
-        sweep=canonical(config.get("l_sweep") or {}),
+        sweep=lambda w: CandidateSweepSpec.from_config(config).to_params(),
         confidence=config["evaluation"]["confidence"],
         simulation=lambda w: simulation_params(w.setting),
         scenario=scenario_params(),

@@ -7,7 +7,8 @@ sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
 from safeinit.core.codedeps import code_hash
 from safeinit.pipeline.config import ConfigError, canonical, run_config, validate_config
-from safeinit.core.specs import EvaluationSpec, GridSpec, ScenarioSpec, SimulationSpec, TrainingSpec
+from safeinit.core.specs import (CandidateSweepSpec, EvaluationSpec, GridSpec, ScenarioSpec,
+                                 SimulationSpec, ThreeVehicleCheckSpec, TrainingSpec)
 
 # The run's configuration (safeinit.pipeline.config.run_config): Snakemake's `config` (the
 # --configfile files, then --config key=value; the Snakefile declares no `configfile:`) merged
@@ -174,7 +175,7 @@ def check_targets():
 # selectors.smk
 from safeinit.selection.registry import (REFERENCE_SELECTOR, SELECTOR_SUFFIX, TRAINED_SELECTORS,
                                         selector_config)
-from safeinit.selection.registry import kind as selector_kind, shaping_config
+from safeinit.selection.registry import SelectorSpec, kind as selector_kind
 
 # (null in a variant: not part of `all`)
 SELECTORS_ON = config.get("selectors", {}) is not None

@@ -55,7 +55,7 @@ for _name in TRAINED_SELECTORS:
             seed=config["seed"],
             setting=lambda w: setting_params(w.setting),
             grid=lambda w: grid_params(w.setting),
-            config=lambda w, name=_name: canonical(shaping_config(name, config, w.n)),
+            config=lambda w, name=_name: SelectorSpec.from_config(name, config, w.n).to_params(),
             conflict_level=max(config["safety"]["threshold"]),
             code=script_code("train_selector.py"),
         threads: config["training"]["mlp"]["torch_threads"]

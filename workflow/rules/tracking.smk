@@ -52,7 +52,7 @@ rule track_setting:
                              "reference": REFERENCE_SELECTOR}) if SELECTORS_ON else None,
         selectors_logged=lambda w: canonical({f"N{n}": {s: {
             "setting": w.setting, "n_vehicles": n, "selector": s, "seed": config["seed"],
-            **setting_params(w.setting), **shaping_config(s, config, n)}
+            **setting_params(w.setting), **SelectorSpec.from_config(s, config, n).to_params()}
             for s in TRACKED_SELECTORS} for n in NS}),
         code=script_code("track_setting.py"),
     conda:

@@ -12,18 +12,17 @@ from safeinit.core.specs import GridSpec  # noqa: E402
 from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
 from safeinit.datasets.scene_shards import read_scenes  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
-from safeinit.selection.registry import SelectorContext, kind, selector_seed  # noqa: E402
+from safeinit.selection.registry import SelectorContext, SelectorSpec, kind, selector_seed  # noqa: E402
 from safeinit.selection.scene_training import (split_scenes, take_scenes,  # noqa: E402
                                                within_scene_report)
 from safeinit.selection.selectors import fit_selector, save_selector  # noqa: E402
 
 
-def held_out_scenes(w, p, n):
+def held_out_scenes(w, p, spec, n):
     """``(train, val)`` scenes of this (setting, N): the split every trained selector shares."""
     scenes = read_scenes(snakemake.input.scenes, n)
     train_idx, val_idx = split_scenes(len(scenes["scene_index"]),
-                                      p.config["training"]["validation_fraction"], p.seed,
-                                      w.setting, n)
+                                      spec.training["validation_fraction"], p.seed, w.setting, n)
     return take_scenes(scenes, train_idx), take_scenes(scenes, val_idx)
 
 
@@ -31,13 +30,14 @@ def main(logger):
     w, p = snakemake.wildcards, snakemake.params
     n, entry = int(w.n), kind(p.selector)
     grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))
-    selectors = p.config["selectors"]
+    spec = SelectorSpec.from_params(p.config)
+    selectors = spec.selectors
     seed = selector_seed(p.seed, w.setting, n, p.selector)
     selector = entry.build(SelectorContext(
-        n=n, random_state=seed, training=p.config["training"], selectors=selectors, grid=grid,
+        n=n, random_state=seed, training=spec.training, selectors=selectors, grid=grid,
         setting=p.setting, conflict_level=p.conflict_level, torch_threads=snakemake.threads))
     if entry.data == "scenes":  # trained on the scenes, the held-out ones its validation set
-        train, val = held_out_scenes(w, p, n)
+        train, val = held_out_scenes(w, p, spec, n)
         logger.info("training selector %s for %s N=%d on %d scenes, %d held out", p.selector,
                     w.setting, n, len(train["scene_index"]), len(val["scene_index"]))
         report = entry.fit(selector, train, val)
@@ -47,10 +47,10 @@ def main(logger):
         logger.info("training selector %s for %s N=%d on %d runs", p.selector, w.setting, n,
                     len(df))
         report = fit_selector(selector, states, goals, df["label"].to_numpy(),
-                              p.config["training"]["validation_fraction"], seed,
+                              spec.training["validation_fraction"], seed,
                               augment=selectors.get(p.selector, {}).get("augment", []))
         if snakemake.input.scenes:  # judged on the held-out scenes the scene selectors leave out
-            report["within_scene"] = within_scene_report(selector, held_out_scenes(w, p, n)[1])
+            report["within_scene"] = within_scene_report(selector, held_out_scenes(w, p, spec, n)[1])
     report.update(setting=w.setting, n_vehicles=n)
     save_selector(selector, snakemake.output.model, report, snakemake.output.report)
     v = report["validation"]

@@ -427,6 +427,71 @@ class EvaluationSpec(StageSpec):
                 "n_bootstrap": self.n_bootstrap, "confidence": self.confidence}
 
 
+# ----------------------------------------------------------------------------------------------
+# Studies and selectors
+# ----------------------------------------------------------------------------------------------
+def _study_section(config, key):
+    section = config.get(key)
+    if not isinstance(section, Mapping):
+        raise SpecError(f"config key {key!r} is {section!r}: the study is off (give the section, "
+                        f"for example with --configfile config/studies.yaml)")
+    return section
+
+
+def _positive_int(spec, name):
+    value = getattr(spec, name)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise SpecError(f"{type(spec).__name__}.{name} must be a positive integer, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ThreeVehicleCheckSpec(StageSpec):
+    """The three-vehicle check [``three_vehicle_check.*``]: ``runs`` hard three-vehicle runs per
+    setting, those whose every pairwise start value is above ``start_value_above`` (m) eligible,
+    one row per entry of ``variants`` (name: its ``safety.*`` and ``simulation.dt``/``t_max``
+    overrides, :meth:`SimulationSpec.with_variant`), upper bounds at ``confidence``. Values are
+    kept as the config gives them, so the params are the section itself."""
+
+    runs: int
+    start_value_above: float
+    confidence: float
+    variants: Mapping
+
+    def __post_init__(self):
+        _positive_int(self, "runs")
+        if not 0.0 < float(self.confidence) < 1.0:
+            raise SpecError(f"ThreeVehicleCheckSpec.confidence must be in (0, 1), got {self.confidence!r}")
+        if not isinstance(self.variants, Mapping) or not self.variants:
+            raise SpecError("ThreeVehicleCheckSpec.variants must name at least one variant")
+
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any]) -> "ThreeVehicleCheckSpec":
+        section = _study_section(config, "three_vehicle_check")
+        return cls(runs=section["runs"], start_value_above=section["start_value_above"],
+                   confidence=section["confidence"], variants=_frozen(section["variants"]))
+
+
+@dataclass(frozen=True)
+class CandidateSweepSpec(StageSpec):
+    """The L sweep [``l_sweep.*``]: success of random, learned and oracle choice on prefixes of
+    ``sizes`` candidates (the largest simulated once) over ``n_runs`` runs per cell."""
+
+    sizes: tuple
+    n_runs: int
+
+    def __post_init__(self):
+        _positive_int(self, "n_runs")
+        sizes = tuple(self.sizes)
+        if not sizes or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in sizes):
+            raise SpecError(f"CandidateSweepSpec.sizes must be positive integers, got {self.sizes!r}")
+        object.__setattr__(self, "sizes", sizes)
+
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any]) -> "CandidateSweepSpec":
+        section = _study_section(config, "l_sweep")
+        return cls(sizes=tuple(section["sizes"]), n_runs=section["n_runs"])
+
+
 def _setting(config, setting):
     try:
         return config["settings"][setting]

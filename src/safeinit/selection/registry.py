@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 from safeinit.core.schema import read_schema, section_node, with_defaults
 from safeinit.core.seeding import STAGE_TRAINING, integer_seed
-from safeinit.core.specs import SELECTOR_SEED_OFFSET, SpecError
+from safeinit.core.specs import SELECTOR_SEED_OFFSET, SpecError, StageSpec
 from safeinit.models import load_model
 from safeinit.selection import kinds as _kinds_package
 from safeinit.selection.selector_kind import SelectorContext, SelectorKind
@@ -81,17 +82,25 @@ def selector_seed(seed: int, setting: str, n: int, name: str) -> int:
                         SELECTOR_SEED_OFFSET + kind(name).seed_index)
 
 
-def shaping_config(name: str, config: Mapping[str, Any], n: int) -> dict:
-    """Only what shapes selector ``name`` of N (a rule's params): the training's validation
-    fraction, ``training.mlp`` with the width of this N where the selector uses it, and its
-    ``selectors`` sections (defaults filled in)."""
-    entry, selectors = kind(name), selector_config(config)
-    training = {"validation_fraction": config["training"]["validation_fraction"]}
-    if entry.uses_training_mlp:
-        mlp = dict(config["training"]["mlp"])
-        mlp["hidden_units"] = {str(n): mlp["hidden_units"][str(n)]}
-        training["mlp"] = mlp
-    return {"training": training, "selectors": {k: selectors[k] for k in entry.sections}}
+@dataclass(frozen=True)
+class SelectorSpec(StageSpec):
+    """What shapes one selector of one N (the params ``config`` of its rule
+    ``train_selector_<name>``): ``training`` (the validation fraction, and ``training.mlp`` with
+    the width of this N where the selector uses it) and ``selectors`` (its sections, every
+    default of the schema filled in)."""
+
+    training: Mapping
+    selectors: Mapping
+
+    @classmethod
+    def from_config(cls, name: str, config: Mapping[str, Any], n: int) -> "SelectorSpec":
+        entry, selectors = kind(name), selector_config(config)
+        training = {"validation_fraction": config["training"]["validation_fraction"]}
+        if entry.uses_training_mlp:
+            mlp = dict(config["training"]["mlp"])
+            mlp["hidden_units"] = {str(n): mlp["hidden_units"][str(n)]}
+            training["mlp"] = mlp
+        return cls(training=training, selectors={k: selectors[k] for k in entry.sections})
 
 
 def build_selector(name: str, context: SelectorContext):

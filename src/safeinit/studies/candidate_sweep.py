@@ -26,6 +26,7 @@ from safeinit.evaluation.statistics import oracle_choice, success_rate, wilson_i
 from safeinit.features.paper_map import DEFAULT_REFERENCE
 from safeinit.evaluation.cells import Cell, score_candidates
 from safeinit.core.seeding import STAGE_L_SWEEP, run_generator
+from safeinit.core.specs import CandidateSweepSpec
 from safeinit.core.io import atomic_path
 
 STRATEGIES = ("random", "learned", "oracle")
@@ -85,14 +86,14 @@ def sweep_metrics(success, violations, probabilities, random_choice, sizes, conf
     return rows
 
 
-def sweep_cell(cell: Cell, model, sweep, heading_encoding, confidence, *,
+def sweep_cell(cell: Cell, model, sweep: CandidateSweepSpec, heading_encoding, confidence, *,
                reference=DEFAULT_REFERENCE):
     """The L-sweep rows of one cell (a :class:`safeinit.evaluation.cells.Cell`): ``sweep`` is
-    the ``l_sweep`` section (``sizes``, ``n_runs``); ``heading_encoding`` and ``reference`` are
+    a :class:`safeinit.core.specs.CandidateSweepSpec`; ``heading_encoding`` and ``reference`` are
     the feature map ``model`` was trained on; ``confidence`` the level of the Wilson intervals.
     Returns rows with the cell keys ``setting, n_vehicles, n_fixed`` first."""
-    sizes = check_sizes(sweep["sizes"])
-    n_runs, largest = int(sweep["n_runs"]), sizes[-1]
+    sizes = check_sizes(sweep.sizes)
+    n_runs, largest = int(sweep.n_runs), sizes[-1]
     _, goals, candidates, _, _ = cell.draw(n_runs, largest)
     probabilities = score_candidates(model, candidates, goals, heading_encoding, reference)
     result = cell.simulate_candidates(goals, candidates)

@@ -22,14 +22,13 @@ mean goal-arrival time of the successful eligible runs (what the safety costs). 
 
 from __future__ import annotations
 
-from typing import Any, Mapping
-
 import numpy as np
 from scipy.stats import beta
 
 from safeinit.reach.dynamics import relative_states
 from safeinit.sim.scenarios import ScenarioParams, draw_in_box, nominal_goals, nominal_starts, wrap_angle
 from safeinit.core.seeding import STAGE_THREE_VEHICLE, run_generator
+from safeinit.core.specs import ThreeVehicleCheckSpec
 from safeinit.sim.simulator import SimulationParams, simulate
 
 N_VEHICLES = 3
@@ -91,28 +90,27 @@ def clopper_pearson_upper(k: int, n: int, confidence: float) -> float:
     return float(beta.ppf(confidence, k + 1, n - k))
 
 
-def check_setting(setting: str, grid, base, check: Mapping[str, Any],
+def check_setting(setting: str, grid, base, check: ThreeVehicleCheckSpec,
                   seed: int, scenario_params: ScenarioParams, threads: int | None = None,
                   progress=None) -> list[dict]:
-    """Rows of the three-vehicle table for one setting, one per variant of ``check["variants"]``.
+    """Rows of the three-vehicle table for one setting, one per variant of ``check.variants``.
 
     ``base`` is the setting's :class:`safeinit.core.specs.SimulationSpec`, which the variants override
-    (:meth:`~safeinit.core.specs.SimulationSpec.with_variant`); ``check`` is the
-    ``three_vehicle_check`` section (``runs``, ``start_value_above``, ``confidence``,
-    ``variants``).
+    (:meth:`~safeinit.core.specs.SimulationSpec.with_variant`); ``check`` the
+    :class:`~safeinit.core.specs.ThreeVehicleCheckSpec`.
     """
-    n_runs = int(check["runs"])
+    n_runs = int(check.runs)
     states, goals = draw_hard_runs(seed, setting, n_runs, scenario_params)
     min_value = initial_min_value(grid, states)
     unsafe = min_value <= 0.0
-    eligible = min_value > float(check["start_value_above"])
+    eligible = min_value > float(check.start_value_above)
     n_eligible = int(eligible.sum())
     if n_eligible == 0:
         raise ValueError(f"three_vehicle_check: no run of {setting} starts with every pairwise "
-                         f"value above start_value_above = {check['start_value_above']}")
+                         f"value above start_value_above = {check.start_value_above}")
     rows = []
-    for name in sorted(check["variants"]):
-        variant = check["variants"][name]
+    for name in sorted(check.variants):
+        variant = check.variants[name]
         params = SimulationParams.from_spec(base.with_variant(variant))
         result = simulate(states[eligible], goals[eligible], grid, params, threads=threads)
         violating = int(np.count_nonzero(result.violations))
@@ -130,8 +128,8 @@ def check_setting(setting: str, grid, base, check: Mapping[str, Any],
             "violations": int(result.violations.sum()),
             "violation_rate": violating / n_eligible,
             "violation_rate_upper": clopper_pearson_upper(violating, n_eligible,
-                                                          float(check["confidence"])),
-            "confidence": float(check["confidence"]),
+                                                          float(check.confidence)),
+            "confidence": float(check.confidence),
             "timeouts": int(result.timeout.sum()),
             "successes": int(result.success.sum()),
             "mean_arrival_time_s": float(arrival.mean()) if arrival.size else float("nan"),
