@@ -9,7 +9,7 @@ fused numba pass of ``safeinit.models.set_scoring``: features and network, no fe
 of ``threads`` numba threads (the bits do not depend on it). Unit: cells (also candidates).
 
 With ``split`` two more cases per (setting, N) on the ``N_fixed = 0`` cell: the features alone
-(``set_network.set_features``) and torch's forward pass on them
+(``set_features.set_features``) and torch's forward pass on them
 (``SetNetworkRanker.torch_decision_function``, the training graph on the pinned portable
 kernels): the cost of the same online phase without the numba scorer.
 
@@ -25,10 +25,8 @@ import functools
 from safeinit.evaluation.selector_tables import read_cell
 from safeinit.selection.selectors import choose
 from safeinit.selection.selectors import load_selector
-from safeinit.models.set_network import SetFeatureParams
+from safeinit.features.set_features import SetFeatureParams, set_feature_matrix, set_features
 from safeinit.models.set_network import SetNetworkRanker
-from safeinit.models.set_network import set_feature_matrix
-from safeinit.models.set_network import set_features
 from safeinit.reach.value_grid import load_value_grid
 
 from _common import Case, Workload, cell_scenes, repo_path, require

@@ -37,7 +37,7 @@ from safeinit.selection.scene_training import (fit_set_selector, make_set_select
 from safeinit.evaluation.selector_tables import cell_choices, read_cell, selector_rows  # noqa: E402
 from safeinit.selection.registry import DEFAULTS, selector_config  # noqa: E402
 from safeinit.selection.selectors import FeatureModelSelector, load_selector, timed_choice  # noqa: E402
-from safeinit.models.set_network import SetFeatureParams  # noqa: E402
+from safeinit.features.set_features import SetFeatureParams  # noqa: E402
 from safeinit.sim.simulator import SimulationParams  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 

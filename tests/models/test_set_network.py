@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from safeinit.models.set_network import (SetFeatureParams, SetNetworkRanker, listwise_loss,
-                                  load_set_network, pairwise_loss, save_set_network,
-                                  set_feature_matrix, set_features)
+from safeinit.features.set_features import SetFeatureParams, set_feature_matrix, set_features
+from safeinit.models.set_network import (SetNetworkRanker, listwise_loss, load_set_network,
+                                         pairwise_loss, save_set_network)
 
 PARAMS = SetFeatureParams(speed=6.0, danger_radius=4.0)
 
@@ -154,7 +154,8 @@ def test_registry_view_feature_names_and_the_generic_loader(small_value_grid, tm
     pyfunc's loader) reading a set network as it reads the other model files."""
     from safeinit.models import load_model
     from safeinit.selection.selectors import selector_feature_names
-    from safeinit.models.set_network import is_set_network_file, set_feature_names
+    from safeinit.features.set_features import set_feature_names
+    from safeinit.models.set_network import is_set_network_file
 
     model, _, _, X, _, _ = _fitted(small_value_grid)
     names = set_feature_names(4)

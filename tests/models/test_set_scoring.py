@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from safeinit.models.set_network import (SetFeatureParams, SetNetworkRanker, set_feature_matrix,
-                                  set_features, set_features_numpy)
+from safeinit.features.set_features import (SetFeatureParams, set_feature_matrix, set_features,
+                                            set_features_numpy)
+from safeinit.models.set_network import SetNetworkRanker
 from safeinit.models.set_scoring import CHUNK_SCENES, compile_set_network, row_scores, scene_scores
 
 PARAMS = SetFeatureParams(speed=6.0, danger_radius=4.0)

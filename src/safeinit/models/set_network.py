@@ -2,16 +2,10 @@
 
 ``docs/method.md`` ("Selectors", "Set network"). Units: metres, seconds, radians.
 
-**Input.** A scene (one candidate start set) is ``states[N, 3]`` and ``goals[N, 2]``. Every
-vehicle ``i`` gets :data:`VEHICLE_FEATURES` (relative to its goal and to the scene centre), every
-ordered pair ``(i, j)`` gets :data:`PAIR_FEATURES`: the values ``V_ij``, ``V_ji`` at the start
-(clipped to ``value_clip``), ``j``'s state and goal in ``i``'s body frame, their distance, and the
-closest approach (distance, time) of the pair's goal-directed and heading-directed straight
-paths (those of :mod:`safeinit.features.interaction`). Only relative quantities enter, so the features do
-not change when the whole scene is rotated about the origin (goals with it).
-:func:`set_features` returns both blocks, :func:`set_feature_matrix` their flat concatenation
-``[M, N Fv + N^2 Fe]`` (the ``X`` of the estimator; the diagonal pair entries are zero and
-unused).
+**Input.** The flat set features ``X[M, N Fv + N^2 Fe]`` of scenes: every vehicle's
+:data:`~safeinit.features.set_features.VEHICLE_FEATURES` and every ordered pair's
+:data:`~safeinit.features.set_features.PAIR_FEATURES`
+(:func:`safeinit.features.set_features.set_feature_matrix`).
 
 **Network** (:class:`SetScorer`, one round of message passing, a Deep Sets model with pairwise
 edge features): standardised inputs; an edge MLP ``phi_e([e_ij, v_i, v_j]) -> H``; a vehicle MLP
@@ -47,7 +41,6 @@ from __future__ import annotations
 import io
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -59,148 +52,14 @@ from torch import nn
 from safeinit.models.fixed_order import FixedOrderLinear
 from safeinit.core.io import atomic_path, sha256_arrays, sha256_bytes
 from safeinit.datasets.scene_shards import within_scene_metrics
-from safeinit.features.interaction import _closest_approach
+from safeinit.features.set_features import (PAIR_FEATURES, VEHICLE_FEATURES, SetFeatureParams,
+                                            n_vehicles_of_width, split_feature_matrix)
 from safeinit.models.base import ModelFileError
-from safeinit.models.set_scoring import (check_scenes, compile_set_network, features_into, row_scores,
-                                         scene_scores)
+from safeinit.models.set_scoring import compile_set_network, row_scores, scene_scores
 
-VEHICLE_FEATURES = ("goal_range", "cos_goal_bearing_error", "sin_goal_bearing_error",
-                    "centre_range", "cos_centre_bearing_error", "sin_centre_bearing_error")
-PAIR_FEATURES = ("value_ij", "value_ji", "rel_x", "rel_y", "rel_cos_psi", "rel_sin_psi",
-                 "distance", "goal_x", "goal_y", "goal_path_distance", "goal_path_time",
-                 "heading_path_distance", "heading_path_time")
 LOSSES = ("listwise", "pairwise", "pointwise")
 SET_NETWORK_FORMAT = "safeinit-setnet/1"
 _FV, _FE = len(VEHICLE_FEATURES), len(PAIR_FEATURES)
-
-
-# --------------------------------------------------------------------------------------------
-# features
-# --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class SetFeatureParams:
-    """speed v (m/s), danger_radius R_c (m), value_clip (m; off-grid values become this),
-    heading_horizon (s; length of the heading-directed path)."""
-
-    speed: float
-    danger_radius: float
-    value_clip: float = 30.0
-    heading_horizon: float = 3.0
-
-    @classmethod
-    def from_config(cls, section: Mapping[str, Any], speed, danger_radius) -> "SetFeatureParams":
-        """From the ``selectors.interaction`` section and the setting."""
-        return cls(float(speed), float(danger_radius), float(section["value_clip"]),
-                   float(section["heading_horizon"]))
-
-
-def vehicle_features(s, g):
-    """``(vehicle[M, N, Fv], (cos th, sin th))`` of checked scenes in numpy (the reference of
-    the kernel's ``_scene_vehicles``). The bearing errors' cos/sin are those of the angle
-    between the heading and the direction to the goal (to the centre), from dot and cross
-    products: no ``arctan2``."""
-    pos, th = s[..., :2], s[..., 2]
-    c, sn = np.cos(th), np.sin(th)
-    tx, ty = g[..., 0] - pos[..., 0], g[..., 1] - pos[..., 1]
-    goal_range = np.sqrt(tx * tx + ty * ty)
-    d = np.maximum(goal_range, 1e-12)
-    cx, cy = -pos[..., 0], -pos[..., 1]
-    centre_range = np.sqrt(cx * cx + cy * cy)
-    e = np.maximum(centre_range, 1e-12)
-    vehicle = np.stack([goal_range, (tx * c + ty * sn) / d, (ty * c - tx * sn) / d,
-                        centre_range, (cx * c + cy * sn) / e, (cy * c - cx * sn) / e], axis=-1)
-    return vehicle, (c, sn)
-
-
-def set_features(states, goals, grid, params: SetFeatureParams):
-    """``(vehicle[M, N, Fv], pair[M, N, N, Fe])`` of scenes ``states[M, N, 3]``,
-    ``goals[M, N, 2]`` (module docstring; ``pair[:, i, i]`` is zero), one numba pass per scene
-    (:func:`safeinit.models.set_scoring.features_into`): the same bits as :func:`set_features_numpy`."""
-    s, g = check_scenes(states, goals)
-    m, n = s.shape[:2]
-    vehicle, pair = np.empty((m, n, _FV)), np.empty((m, n, n, _FE))
-    features_into(s, g, grid, params, vehicle, pair)
-    return vehicle, pair
-
-
-def set_features_numpy(states, goals, grid, params: SetFeatureParams):
-    """:func:`set_features` in numpy (the reference the tests compare the kernel with). The
-    relative heading's cos/sin come from the angle-difference identities and the value grid
-    is read at ``th_j - th_i`` unwrapped (it is periodic in it)."""
-    s, g = check_scenes(states, goals)
-    vehicle, (cos_th, sin_th) = vehicle_features(s, g)
-    m, n = s.shape[:2]
-    pos, th = s[..., :2], s[..., 2]
-    to_goal = g - pos
-    goal_range = np.sqrt(to_goal[..., 0] * to_goal[..., 0] + to_goal[..., 1] * to_goal[..., 1])
-    c, sn = cos_th[:, :, None], sin_th[:, :, None]
-    cj, sj = cos_th[:, None, :], sin_th[:, None, :]
-    d = pos[:, None, :, :] - pos[:, :, None, :]          # j's position from i, world frame
-    rx = c * d[..., 0] + sn * d[..., 1]
-    ry = -sn * d[..., 0] + c * d[..., 1]
-    rel = np.stack([rx, ry, th[:, None, :] - th[:, :, None]], axis=-1)
-    values, _ = grid.lookup(rel)
-    values = np.minimum(np.where(np.isfinite(values), values, params.value_clip), params.value_clip)
-    dg = g[:, None, :, :] - pos[:, :, None, :]          # j's goal from i, world frame
-    goal_x = c * dg[..., 0] + sn * dg[..., 1]
-    goal_y = -sn * dg[..., 0] + c * dg[..., 1]
-    v = params.speed
-    d_goal = np.maximum(goal_range, 1e-12)[..., None]
-    goal_vel = v * to_goal / d_goal
-    arrival = goal_range / v
-    head_vel = np.stack([v * cos_th, v * sin_th], axis=-1)
-    pi_, pj_ = pos[:, :, None, :], pos[:, None, :, :]
-    gd, gt = _closest_approach(pi_, goal_vel[:, :, None, :], pj_, goal_vel[:, None, :, :],
-                               np.minimum(arrival[:, :, None], arrival[:, None, :]))
-    hd, ht = _closest_approach(pi_, head_vel[:, :, None, :], pj_, head_vel[:, None, :, :],
-                               params.heading_horizon)
-    # each unordered pair's approach as the kernel computes it, from the lower index's side
-    upper = np.triu(np.ones((n, n), dtype=bool), 1)[None]
-    gd, gt, hd, ht = (np.where(upper, x, np.swapaxes(x, 1, 2)) for x in (gd, gt, hd, ht))
-    pair = np.stack([values, np.swapaxes(values, 1, 2), rx, ry, cj * c + sj * sn,
-                     sj * c - cj * sn, np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]),
-                     goal_x, goal_y, gd, gt, hd, ht], axis=-1)
-    pair[:, np.arange(n), np.arange(n)] = 0.0
-    return vehicle, pair
-
-
-def set_feature_matrix(states, goals, grid, params: SetFeatureParams) -> np.ndarray:
-    """The flat features ``[M, N Fv + N^2 Fe]`` of :func:`set_features` (the estimator's X)."""
-    vehicle, pair = set_features(states, goals, grid, params)
-    m = vehicle.shape[0]
-    return np.concatenate([vehicle.reshape(m, -1), pair.reshape(m, -1)], axis=1)
-
-
-def set_feature_names(n: int) -> list[str]:
-    """Column names of :func:`set_feature_matrix` for ``n`` vehicles (the registered model's
-    signature): ``v<i>.<vehicle feature>``, then ``p<i>_<j>.<pair feature>`` for every ordered
-    pair, the diagonal included (zero)."""
-    names = [f"v{i}.{f}" for i in range(n) for f in VEHICLE_FEATURES]
-    return names + [f"p{i}_{j}.{f}" for i in range(n) for j in range(n) for f in PAIR_FEATURES]
-
-
-def is_set_network_file(path) -> bool:
-    """Whether ``path`` (a ``.pt`` file) holds a set network (format ``safeinit-setnet/1``), read
-    with ``weights_only=True``; False for any other or unreadable file."""
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception:  # noqa: BLE001 - not ours to judge here: the loader names the problem
-        return False
-    return isinstance(payload, dict) and payload.get("format") == SET_NETWORK_FORMAT
-
-
-def n_vehicles_of_width(width: int) -> int:
-    """The N whose flat feature width ``N Fv + N^2 Fe`` is ``width``."""
-    n = int(round((-_FV + math.sqrt(_FV ** 2 + 4 * _FE * width)) / (2 * _FE)))
-    if n < 2 or n * _FV + n * n * _FE != width:
-        raise ValueError(f"{width} columns are not the set features of any N >= 2 "
-                         f"(N Fv + N^2 Fe with Fv = {_FV}, Fe = {_FE})")
-    return n
-
-
-def _split(X: np.ndarray, n: int):
-    m = X.shape[0]
-    return X[:, :n * _FV].reshape(m, n, _FV), X[:, n * _FV:].reshape(m, n, n, _FE)
 
 
 # --------------------------------------------------------------------------------------------
@@ -302,9 +161,9 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
     """The set network trained to rank the candidates of a scene (module docstring).
 
     ``fit(X, y, groups=None, X_val=None, y_val=None, groups_val=None)`` with ``X`` the flat set
-    features (:func:`set_feature_matrix`), ``y`` 0/1 success and ``groups`` the scene of each row
-    (None: every row its own scene, so only the pointwise term acts). ``decision_function`` is
-    the score (a logit), ``predict_proba`` its sigmoid. ``history_``: one record per epoch with the
+    features (:func:`~safeinit.features.set_features.set_feature_matrix`), ``y`` 0/1 success
+    and ``groups`` the scene of each row (None: every row its own scene, so only the pointwise
+    term acts). ``decision_function`` is the score (a logit), ``predict_proba`` its sigmoid. ``history_``: one record per epoch with the
     mean training loss and, with a validation set, its loss and within-scene metrics."""
 
     def __init__(self, hidden_units=32, loss="listwise", bce_weight=0.5, learning_rate=3e-3,
@@ -352,7 +211,7 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
 
     def _tensors(self, X):
         X, n = self._checked_rows(X)
-        vehicle, pair = _split(X, n)
+        vehicle, pair = split_feature_matrix(X, n)
         return (torch.as_tensor(vehicle, dtype=torch.float32),
                 torch.as_tensor(pair, dtype=torch.float32), n)
 
@@ -519,6 +378,16 @@ def success_probability(model: "SetNetworkRanker", states, goals, grid, params,
 # --------------------------------------------------------------------------------------------
 # files
 # --------------------------------------------------------------------------------------------
+def is_set_network_file(path) -> bool:
+    """Whether ``path`` (a ``.pt`` file) holds a set network (format ``safeinit-setnet/1``), read
+    with ``weights_only=True``; False for any other or unreadable file."""
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001 - not ours to judge here: the loader names the problem
+        return False
+    return isinstance(payload, dict) and payload.get("format") == SET_NETWORK_FORMAT
+
+
 def _payload_checksum(payload: Mapping[str, Any]) -> str:
     arrays = {name: t.detach().cpu().numpy() for name, t in payload["state_dict"].items()}
     values = json.dumps({k: payload[k] for k in ("format", "config", "history")}, sort_keys=True)

@@ -1,4 +1,4 @@
-"""The set network's online phase in numba: its pair features and its forward pass, fused.
+"""The set network's online phase in numba: its scene features and its forward pass, fused.
 
 ``docs/method.md`` ("Set network", "Online cost"). :mod:`safeinit.models.set_network` trains the
 network in torch; this module scores candidates with the trained weights without torch, for
@@ -13,14 +13,13 @@ two reasons:
   input feature, in float32 as the network was trained) and numba compiles without fast-math, so
   no compiler or CPU reorders it, and no BLAS is involved.
 
-:func:`features_into` fills the blocks of :func:`safeinit.models.set_network.set_features` (one
-numba pass per scene, the same float operations as the numpy reference
-``set_network.set_features_numpy``); :func:`compile_set_network` turns a fitted
+:func:`compile_set_network` turns a fitted
 :class:`~safeinit.models.set_network.SetNetworkRanker` into a :data:`CompiledSetNetwork` record;
-:func:`scene_scores` scores scenes from their states and goals (features and network fused, no
-feature matrix in memory), :func:`row_scores` the rows of a flat feature matrix ``X``; both give
-the same bits for the same scenes, within ~1e-5 of the torch forward pass (float32 rounding in
-another order).
+:func:`scene_scores` scores scenes from their states and goals (the per-scene feature kernels of
+:mod:`safeinit.features.set_features`, the same float operations as its numpy reference
+``set_features_numpy``, and the network fused, no feature matrix in memory), :func:`row_scores`
+the rows of a flat feature matrix ``X``; both give the same bits for the same scenes, within
+~1e-5 of the torch forward pass (float32 rounding in another order).
 
 Chunk layout (``S`` scenes, ``N`` vehicles, ``Q = N - 1`` partners): vehicle ``i`` of scene
 ``s`` is column ``v = i S + s``, its pair with its ``q``-th partner (``j = q`` if ``q < i``,
@@ -35,8 +34,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from safeinit.features.interaction import _approach
-from safeinit.reach.value_grid import interpolate_value
+from safeinit.features.set_features import (_grid_record, _scene_pairs, _scene_vehicles, _trig,
+                                            check_scenes, feature_record)
 
 CHUNK_SCENES = 64  # scenes per chunk: a chunk's work arrays stay in the CPU's L2 cache
 
@@ -48,26 +47,6 @@ CompiledSetNetwork = namedtuple("CompiledSetNetwork", [
 CompiledSetNetwork.__doc__ = """A fitted set network for :func:`scene_scores` / :func:`row_scores`:
 the standardisation statistics and the weights of every linear layer (float32, torch's
 ``[out, in]`` layout). One edge layer: ``edge2_w`` is ``[0, 0]``."""
-
-SetFeatureRecord = namedtuple("SetFeatureRecord", ["speed", "value_clip", "heading_horizon"])
-SetFeatureRecord.__doc__ = """The pair-feature parameters as one numba record: speed v (m/s),
-value_clip (m), heading_horizon (s)."""
-
-
-def check_scenes(states, goals):
-    """``(states, goals)`` as contiguous float64 ``[M, N, 3]``, ``[M, N, 2]``; ``ValueError``
-    for other shapes, N < 2 or NaN (a NaN position would read as V = +inf, no conflict)."""
-    s = np.ascontiguousarray(states, dtype=float)
-    g = np.ascontiguousarray(goals, dtype=float)
-    if s.ndim != 3 or s.shape[-1] != 3 or g.shape != s.shape[:-1] + (2,):
-        raise ValueError(f"states must be [M, N, 3] and goals [M, N, 2], got {s.shape}, {g.shape}")
-    if s.shape[1] < 2:
-        raise ValueError(f"the set network needs N >= 2 vehicles, got {s.shape[1]}")
-    if np.isnan(s).any() or np.isnan(g).any():
-        raise ValueError("states or goals hold NaN: a NaN position would read as V = +inf "
-                         "(no conflict)")
-    return s, g
-
 
 
 def compile_set_network(model) -> CompiledSetNetwork:
@@ -83,129 +62,6 @@ def compile_set_network(model) -> CompiledSetNetwork:
         f32("edge2.bias") if two else np.zeros(0, np.float32),
         f32("node1.weight"), f32("node1.bias"), f32("node2.weight"), f32("node2.bias"),
         f32("out1.weight"), f32("out1.bias"), f32("out2.weight"), f32("out2.bias"))
-
-
-def _grid_record(grid):
-    """``(values, axes_spec)`` of a ``ValueGrid`` for :func:`_scene_pairs`."""
-    return np.ascontiguousarray(grid.values, dtype=np.float64), grid.axes_spec
-
-
-def feature_record(params) -> SetFeatureRecord:
-    """The :data:`SetFeatureRecord` of :class:`~safeinit.models.set_network.SetFeatureParams`."""
-    return SetFeatureRecord(float(params.speed), float(params.value_clip),
-                            float(params.heading_horizon))
-
-
-# --------------------------------------------------------------------------------------------
-# pair features (the numpy reference is safeinit.models.set_network.set_features_numpy)
-# --------------------------------------------------------------------------------------------
-@njit(cache=True)
-def _scene_pairs(s, g, trig, k, grid, record, motion, out):
-    """Fill ``out[N, N, Fe]`` with the pair features of scene ``k`` of ``s[M, N, 3]``,
-    ``g[M, N, 2]``; ``trig`` is ``(cos th, sin th)`` ``[M, N]`` (from numpy), ``grid`` the value
-    grid's ``(values, axes_spec)``; ``motion[N, 5]`` is scratch for every vehicle's nominal
-    motions (goal-path velocity, arrival time, heading-path velocity). ``out[i, i]`` is zero."""
-    cos_th, sin_th = trig
-    values, axes_spec = grid
-    v, value_clip, heading_horizon = record
-    n = s.shape[1]
-    for i in range(n):  # goal-directed velocity (m/s) and arrival time (s)
-        tx = g[k, i, 0] - s[k, i, 0]
-        ty = g[k, i, 1] - s[k, i, 1]
-        goal_range = np.sqrt(tx * tx + ty * ty)
-        d = max(goal_range, 1e-12)
-        motion[i, 0] = v * tx / d
-        motion[i, 1] = v * ty / d
-        motion[i, 2] = goal_range / v
-        motion[i, 3] = v * cos_th[k, i]
-        motion[i, 4] = v * sin_th[k, i]
-    for i in range(n):
-        for f in range(out.shape[2]):
-            out[i, i, f] = 0.0
-        c = cos_th[k, i]
-        sn = sin_th[k, i]
-        for j in range(n):
-            if j == i:
-                continue
-            dx = s[k, j, 0] - s[k, i, 0]
-            dy = s[k, j, 1] - s[k, i, 1]
-            rx = c * dx + sn * dy
-            ry = -sn * dx + c * dy
-            # the relative heading th_j - th_i: the value grid is periodic in it, and its cos/sin
-            # come from the angle-difference identities (no trigonometric call per pair)
-            val = interpolate_value(values, axes_spec, rx, ry, s[k, j, 2] - s[k, i, 2])
-            if not np.isfinite(val):
-                val = value_clip
-            out[i, j, 0] = min(val, value_clip)
-            out[j, i, 1] = out[i, j, 0]
-            out[i, j, 2] = rx
-            out[i, j, 3] = ry
-            out[i, j, 4] = cos_th[k, j] * c + sin_th[k, j] * sn
-            out[i, j, 5] = sin_th[k, j] * c - cos_th[k, j] * sn
-            out[i, j, 6] = np.sqrt(dx * dx + dy * dy)
-            gx = g[k, j, 0] - s[k, i, 0]
-            gy = g[k, j, 1] - s[k, i, 1]
-            out[i, j, 7] = c * gx + sn * gy
-            out[i, j, 8] = -sn * gx + c * gy
-            if j < i:  # the closest approaches are symmetric: computed once per pair
-                for f in range(9, 13):
-                    out[i, j, f] = out[j, i, f]
-                continue
-            p_i, p_j = (s[k, i, 0], s[k, i, 1]), (s[k, j, 0], s[k, j, 1])
-            gd, gt = _approach(p_i, (motion[i, 0], motion[i, 1]), p_j, (motion[j, 0], motion[j, 1]),
-                               min(motion[i, 2], motion[j, 2]))
-            hd, ht = _approach(p_i, (motion[i, 3], motion[i, 4]), p_j, (motion[j, 3], motion[j, 4]),
-                               heading_horizon)
-            out[i, j, 9] = gd
-            out[i, j, 10] = gt
-            out[i, j, 11] = hd
-            out[i, j, 12] = ht
-
-
-@njit(cache=True)
-def _scene_vehicles(s, g, trig, k, out):
-    """Fill ``out[N, Fv]`` with the vehicle features of scene ``k``: goal range (m), cos/sin of
-    the angle from the heading to the goal's direction, centre range (m), the same for the
-    direction to the centre (dot and cross products over the range, no ``arctan2``)."""
-    cos_th, sin_th = trig
-    for i in range(s.shape[1]):
-        c = cos_th[k, i]
-        sn = sin_th[k, i]
-        tx = g[k, i, 0] - s[k, i, 0]
-        ty = g[k, i, 1] - s[k, i, 1]
-        goal_range = np.sqrt(tx * tx + ty * ty)
-        d = max(goal_range, 1e-12)
-        cx = -s[k, i, 0]
-        cy = -s[k, i, 1]
-        centre_range = np.sqrt(cx * cx + cy * cy)
-        e = max(centre_range, 1e-12)
-        out[i, 0] = goal_range
-        out[i, 1] = (tx * c + ty * sn) / d
-        out[i, 2] = (ty * c - tx * sn) / d
-        out[i, 3] = centre_range
-        out[i, 4] = (cx * c + cy * sn) / e
-        out[i, 5] = (cy * c - cx * sn) / e
-
-
-@njit(cache=True)
-def _features_kernel(s, g, trig, grid, record, vehicle, pair):
-    """``vehicle[M, N, Fv]``, ``pair[M, N, N, Fe]``: the features of every scene."""
-    motion = np.empty((s.shape[1], 5))
-    for k in range(s.shape[0]):
-        _scene_vehicles(s, g, trig, k, vehicle[k])
-        _scene_pairs(s, g, trig, k, grid, record, motion, pair[k])
-
-
-def features_into(states, goals, grid, params, vehicle, pair) -> None:
-    """Fill ``vehicle[M, N, Fv]`` and ``pair[M, N, N, Fe]`` (float64) with the features of
-    checked scenes ``states[M, N, 3]``, ``goals[M, N, 2]`` (contiguous float64)."""
-    _features_kernel(states, goals, _trig(states), _grid_record(grid), feature_record(params),
-                     vehicle, pair)
-
-
-def _trig(states):
-    """``(cos th, sin th)`` ``[M, N]`` in numpy (the numpy reference's bits)."""
-    return np.cos(states[..., 2]), np.sin(states[..., 2])
 
 
 # --------------------------------------------------------------------------------------------
@@ -503,7 +359,7 @@ def row_scores(compiled: CompiledSetNetwork, X, n: int, threads: int = 1) -> np.
 def scene_scores(compiled: CompiledSetNetwork, states, goals, grid, params,
                  threads: int = 1) -> np.ndarray:
     """Scores ``[M]`` of scenes ``states[M, N, 3]``, ``goals[M, N, 2]``: the same bits as
-    :func:`row_scores` of their :func:`safeinit.models.set_network.set_feature_matrix`."""
+    :func:`row_scores` of their :func:`safeinit.features.set_features.set_feature_matrix`."""
     s, g = check_scenes(states, goals)
     trig = _trig(s)
     out = np.empty(s.shape[0], dtype=np.float32)

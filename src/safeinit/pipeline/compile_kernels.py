@@ -101,7 +101,8 @@ side by side."""
     if group != "features_and_networks":
         raise ValueError(f"group must be one of {GROUPS}, got {group!r}")
     from safeinit.features.interaction import InteractionParams, interaction_features
-    from safeinit.models.set_network import SetFeatureParams, SetNetworkRanker, set_feature_matrix
+    from safeinit.features.set_features import SetFeatureParams, set_feature_matrix
+    from safeinit.models.set_network import SetNetworkRanker
     from safeinit.models.set_scoring import compile_set_network, row_scores, scene_scores
     from safeinit.models.mlp import TorchMLPClassifier
     from safeinit.models.tree_scoring import compile_ensemble, predict_p1

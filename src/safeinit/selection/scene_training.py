@@ -34,7 +34,7 @@ def take_scenes(scenes: Mapping[str, np.ndarray], idx) -> dict:
 
 
 def set_feature_map(params) -> dict:
-    """The ``set`` feature map of these :class:`~safeinit.models.set_network.SetFeatureParams`."""
+    """The ``set`` feature map of these :class:`~safeinit.features.set_features.SetFeatureParams`."""
     return {"map": "set", **{k: float(v) for k, v in params.__dict__.items()}}
 
 

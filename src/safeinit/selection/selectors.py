@@ -60,7 +60,7 @@ class FeatureModelSelector:
     ordered states and goals, :func:`safeinit.features.feature_vector`), ``{"map":
     "interaction", **InteractionParams fields}`` (:func:`safeinit.features.interaction.interaction_features`,
     which needs ``grid``) or ``{"map": "set", **SetFeatureParams fields}``
-    (:func:`safeinit.models.set_network.set_feature_matrix`, which needs ``grid``).
+    (:func:`safeinit.features.set_features.set_feature_matrix`, which needs ``grid``).
     """
 
     def __init__(self, name: str, model, feature_map: Mapping[str, Any], grid=None):
@@ -71,7 +71,7 @@ class FeatureModelSelector:
             raise ValueError(f"selector {name}: feature map must be 'ccw', 'interaction' or "
                              f"'set', got {self.feature_map.get('map')!r}")
         if self.feature_map["map"] == "set":
-            from safeinit.models.set_network import SetFeatureParams  # lazy: torch
+            from safeinit.features.set_features import SetFeatureParams  # lazy: numba
 
             if grid is None:
                 raise ValueError(f"selector {name}: set features need the value grid")
@@ -109,7 +109,7 @@ class FeatureModelSelector:
             return feature_vector(states, goals, self.feature_map["heading_encoding"],
                                   self.feature_map["reference"])
         if self.feature_map["map"] == "set":
-            from safeinit.models.set_network import set_feature_matrix  # lazy: torch
+            from safeinit.features.set_features import set_feature_matrix  # lazy: numba
 
             return set_feature_matrix(states, goals, self.grid, self._set)
         return interaction_features(states, goals, self.grid, self._interaction)
@@ -272,7 +272,7 @@ def selector_feature_names(feature_map: Mapping[str, Any], n: int) -> list[str]:
     if feature_map.get("map") == "interaction":
         return interaction_feature_names(n)
     if feature_map.get("map") == "set":
-        from safeinit.models.set_network import set_feature_names  # lazy: torch
+        from safeinit.features.set_features import set_feature_names  # lazy: numba
 
         return set_feature_names(n)
     raise ValueError(f"unknown feature map {feature_map.get('map')!r}")

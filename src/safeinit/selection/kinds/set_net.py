@@ -7,7 +7,7 @@ from safeinit.selection.selector_kind import SelectorKind
 
 
 def build(context):
-    from safeinit.models.set_network import SetFeatureParams  # lazy: torch
+    from safeinit.features.set_features import SetFeatureParams  # lazy: numba
 
     features = SetFeatureParams.from_config(context.selectors["interaction"],
                                             context.setting["speed"],
