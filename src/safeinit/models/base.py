@@ -170,6 +170,15 @@ def _check_random_state(random_state) -> int:
     return int(random_state)
 
 
+def check_int_params(estimator, names) -> None:
+    """``ValueError`` naming the first of the ``names`` attributes of ``estimator`` that is not
+    an int (a bool is not) >= 1 (the networks' hyper-parameter checks)."""
+    for name in names:
+        value = getattr(estimator, name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+
+
 #: the hyper-parameters a ``.pt`` file records, in the order it records them
 MLP_FILE_PARAMS = {"hidden_units": int, "learning_rate": float, "epochs": int, "batch_size": int,
                    "torch_threads": int, "random_state": int}

@@ -70,7 +70,7 @@ def save_model(model, path, history=None) -> Path:
             raise ValueError("the history given differs from the network's loss curves")
         from safeinit.models.mlp import save_mlp  # lazy: torch
 
-        _write_atomically(path, lambda tmp: save_mlp(model, own, tmp))
+        save_mlp(model, own, path)
     else:
         records = [dict(record) for record in (history or [])]
         _write_atomically(path, lambda tmp: _save_sklearn(model, records, tmp))

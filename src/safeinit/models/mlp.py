@@ -1,7 +1,8 @@
 """The paper's network in torch: :class:`TorchMLPClassifier` (a scikit-learn estimator, see the
-convention in :mod:`safeinit.models`), its module :class:`StandardizedNetwork`, deterministic
-torch execution, and the ``.pt`` file format (written and read through
-:func:`safeinit.models.save_model` / :func:`safeinit.models.read_model_file`).
+convention in :mod:`safeinit.models`), its module :class:`StandardizedNetwork`, and its ``.pt``
+file (:data:`MLP_FILE`, a format of :mod:`safeinit.models.torch_common`, written and read through
+:func:`safeinit.models.save_model` / :func:`safeinit.models.read_model_file`). Deterministic
+torch execution (``torch_determinism``) is :mod:`safeinit.models.torch_common`'s.
 
 A module of its own so that importing :mod:`safeinit.models` does not import torch (about a CPU
 second per process); :mod:`safeinit.core.portable`, imported first by ``safeinit/__init__.py``, has
@@ -10,8 +11,6 @@ pinned torch's CPU kernels before this module imports it.
 
 from __future__ import annotations
 
-import contextlib
-import math
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -22,34 +21,17 @@ from sklearn.utils.multiclass import check_classification_targets, type_of_targe
 from sklearn.utils.validation import check_is_fitted, validate_data
 from torch import nn
 
-from safeinit.core.portable import check_portable_kernels
+from safeinit.models.base import (MLP_FILE_FORMAT, MLP_FILE_PARAMS, SavedModel,
+                                  _check_random_state, check_int_params, model_file_config,
+                                  validation_split)
 from safeinit.models.fixed_order import FixedOrderLinear
-from safeinit.core.io import sha256_arrays, sha256_bytes
-from safeinit.models.base import (MLP_FILE_FORMAT, MLP_FILE_PARAMS, ModelFileError, SavedModel,
-                     _check_random_state, model_file_config, validation_split)
+from safeinit.models.torch_common import (TorchFileFormat, check_tensors, content_checks,
+                                          init_linear_layers, torch_determinism)
 
 
 # --------------------------------------------------------------------------------------------
 # The torch network
 # --------------------------------------------------------------------------------------------
-
-@contextlib.contextmanager
-def torch_determinism(threads: int):
-    """Run torch with ``threads`` intra-op threads and deterministic algorithms, restoring the
-    previous settings afterwards (both are process-wide in torch). Raises
-    ``safeinit.core.portable.PortableKernelsError`` first if a library runs other CPU kernels than
-    the pinned ones."""
-    check_portable_kernels(torch)
-    previous_threads = torch.get_num_threads()
-    previous_deterministic = torch.are_deterministic_algorithms_enabled()
-    torch.set_num_threads(int(threads))
-    torch.use_deterministic_algorithms(True)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous_threads)
-        torch.use_deterministic_algorithms(previous_deterministic)
-
 
 class StandardizedNetwork(nn.Module):
     """``x[n, d]`` -> ``(x - mean) / std`` -> Linear(d, h) -> ReLU -> Linear(h, 1) -> sigmoid.
@@ -121,10 +103,7 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
         return tags
 
     def _check_params(self) -> None:
-        for name in ("hidden_units", "epochs", "batch_size", "torch_threads"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        check_int_params(self, ("hidden_units", "epochs", "batch_size", "torch_threads"))
         if isinstance(self.learning_rate, bool) or not isinstance(
                 self.learning_rate, (int, float, np.integer, np.floating)) \
                 or not self.learning_rate > 0:
@@ -201,10 +180,7 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
         std = X.std(axis=0)
         network.mean.copy_(torch.as_tensor(X.mean(axis=0), dtype=torch.float32))
         network.std.copy_(torch.as_tensor(np.where(std > 0, std, 1.0), dtype=torch.float32))
-        for layer in (network.hidden, network.output):  # nn.Linear's default initialisation
-            torch.nn.init.kaiming_uniform_(layer.weight, a=math.sqrt(5), generator=generator)
-            bound = 1.0 / math.sqrt(layer.in_features)
-            torch.nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
+        init_linear_layers((network.hidden, network.output), generator)
         return network
 
     def _train(self, network, X, y, validation, generator) -> list[dict]:
@@ -252,106 +228,61 @@ def predict_with_network(network, X: np.ndarray, threads: int = 1) -> np.ndarray
     return out.reshape(-1).double().numpy()
 
 
-def save_mlp(model: TorchMLPClassifier, history: list[dict], tmp: str) -> None:
-    import io
+def _mlp_tensors(payload: Mapping[str, Any]) -> dict:
+    """The tensors of an MLP file by their checksum names: ``state_dict.<name>``, then
+    ``scaler_mean`` and ``scaler_std``."""
+    tensors = {f"state_dict.{name}": tensor for name, tensor in payload["state_dict"].items()}
+    tensors.update(scaler_mean=payload["scaler_mean"], scaler_std=payload["scaler_std"])
+    return tensors
 
+
+#: the ``.pt`` file of a :class:`TorchMLPClassifier`
+MLP_FILE = TorchFileFormat(MLP_FILE_FORMAT, "model", _mlp_tensors, older={
+    "safeinit-mlp/1": "was written by an older safeinit (format safeinit-mlp/1, without checksum)"})
+
+
+def save_mlp(model: TorchMLPClassifier, history: list[dict], path) -> Path:
+    """Write a fitted :class:`TorchMLPClassifier` and its per-epoch ``history`` to ``path``
+    (``.pt``) atomically; equal models give equal bytes."""
     network = model.torch_module()
     weights = {name: tensor.detach().clone() for name, tensor in network.state_dict().items()
                if name not in ("mean", "std")}
     config = dict(model_file_config(model), n_features=int(model.n_features_in_))
-    # saved through a buffer: torch names the archive after the file it writes to (here a random
-    # temp name), a buffer gets the fixed name "archive", so equal models give equal bytes
     payload = {"format": MLP_FILE_FORMAT, "config": config, "state_dict": weights,
                "scaler_mean": network.mean.detach().clone(),
                "scaler_std": network.std.detach().clone(),
                "history": [dict(record) for record in history]}
-    payload["checksum_sha256"] = mlp_checksum(payload)
-    buffer = io.BytesIO()
-    torch.save(payload, buffer)
-    Path(tmp).write_bytes(buffer.getvalue())
+    return MLP_FILE.write(payload, path)
 
 
 def mlp_checksum(payload: Mapping[str, Any]) -> str:
     """SHA-256 over an MLP file's content: format, config and history (canonical JSON) and every
     tensor (name, dtype, shape, bytes). Any flipped bit of a weight or value changes it."""
-    import json
-
-    tensors = {f"state_dict.{name}": tensor for name, tensor in payload["state_dict"].items()}
-    tensors.update(scaler_mean=payload["scaler_mean"], scaler_std=payload["scaler_std"])
-    if not all(isinstance(t, torch.Tensor) for t in tensors.values()):
-        raise TypeError("the model's weights are not all tensors")
-    arrays = {name: t.detach().cpu().numpy() for name, t in tensors.items()}
-    values = json.dumps({"format": payload["format"], "config": payload["config"],
-                         "history": payload["history"]}, sort_keys=True)
-    return sha256_bytes(values.encode() + sha256_arrays(arrays).encode())
-
-
-def _without_pickle_advice(error: Exception) -> str:
-    """torch's error text minus its advice to load with ``weights_only=False`` (which would run
-    arbitrary code from the file): what the user needs is that the file is not a safe model."""
-    first = str(error).strip().splitlines()[0] if str(error).strip() else ""
-    if "weights_only" in str(error) or "pickle" in str(error).lower():
-        return type(error).__name__
-    return f"{type(error).__name__}: {first[:200]}"
+    return MLP_FILE.checksum(payload)
 
 
 def load_mlp(path: Path) -> SavedModel:
-
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # noqa: BLE001 - any failure to read is a bad file
-        raise ModelFileError(path, "is damaged or not a safeinit model file (it cannot be read "
-                                   f"as a safe torch file: {_without_pickle_advice(error)})") \
-            from None
-    if isinstance(payload, dict) and payload.get("format") == "safeinit-mlp/1":
-        raise ModelFileError(path, "was written by an older safeinit (format safeinit-mlp/1, "
-                                   "without checksum)")
-    if not isinstance(payload, dict) or payload.get("format") != MLP_FILE_FORMAT:
-        raise ModelFileError(path, f"is damaged or not a safeinit model file (not a "
-                                   f"{MLP_FILE_FORMAT} model file)")
-    try:
-        checksum = mlp_checksum(payload)
-    except (KeyError, TypeError, ValueError, AttributeError) as error:
-        raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
-            from None
-    if payload.get("checksum_sha256") != checksum:
-        raise ModelFileError(path, "content does not match its checksum (damaged or edited)")
-    try:
+    """Read a file of :func:`save_mlp`; ``ModelFileError`` naming the file when it is missing,
+    unsafe, damaged, edited or inconsistent."""
+    payload = MLP_FILE.read(path)
+    with content_checks(path):
         config = dict(payload["config"])
         model = TorchMLPClassifier(**{name: config[name] for name in MLP_FILE_PARAMS})
         model._check_params()
         n_features = int(config["n_features"])
         network = StandardizedNetwork(n_features, int(model.hidden_units))
-        _check_mlp_tensors(payload, network)
-        network.load_state_dict(dict(payload["state_dict"], mean=payload["scaler_mean"],
-                                     std=payload["scaler_std"]))
+        tensors = dict(payload["state_dict"], mean=payload["scaler_mean"],
+                       std=payload["scaler_std"])
+        check_tensors(tensors, {name: tuple(t.shape) for name, t in network.state_dict().items()})
+        if not bool((tensors["std"] > 0).all()):
+            raise ValueError("scaler_std must be positive")
+        network.load_state_dict(tensors)
         history = [dict(record) for record in payload.get("history", [])]
         model.loss_curve_ = [record["train_loss"] for record in history]
         model.validation_loss_curve_ = [record["val_loss"] for record in history
                                         if "val_loss" in record]
-    except ModelFileError:
-        raise
-    except (KeyError, TypeError, ValueError, RuntimeError) as error:
-        raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
-            from error
     model.network_ = network.eval()
     model.classes_ = np.array([0, 1])
     model.n_features_in_ = n_features
     model.n_iter_ = len(history)
     return SavedModel(model=model, kind="mlp", history=history, config=config)
-
-
-def _check_mlp_tensors(payload: dict, network) -> None:
-
-    expected = {name: tuple(t.shape) for name, t in network.state_dict().items()}
-    tensors = dict(payload["state_dict"], mean=payload["scaler_mean"], std=payload["scaler_std"])
-    if set(tensors) != set(expected):
-        raise ValueError(f"tensor names {sorted(tensors)} differ from {sorted(expected)}")
-    for name, tensor in tensors.items():
-        if not isinstance(tensor, torch.Tensor) or tuple(tensor.shape) != expected[name]:
-            shape = tuple(tensor.shape) if isinstance(tensor, torch.Tensor) else type(tensor)
-            raise ValueError(f"{name} has shape {shape}, expected {expected[name]}")
-        if not bool(torch.isfinite(tensor).all()):
-            raise ValueError(f"{name} holds NaN or infinite values")
-    if not bool((tensors["std"] > 0).all()):
-        raise ValueError("scaler_std must be positive")

@@ -28,19 +28,17 @@ adds ``bce_weight x`` the pointwise loss of every row (it anchors the scale of t
 uses the scenes whose candidates all succeed or all fail).
 
 :class:`SetNetworkRanker` follows the scikit-learn estimator convention (``__init__`` only
-stores its arguments). It trains with :func:`safeinit.models.torch_determinism` (fixed threads,
-deterministic algorithms) and a ``torch.Generator`` seeded with ``random_state`` (from
-``SeedSequence``, :func:`safeinit.core.seeding.integer_seed`) for the initial weights and the batch
-order, so a retrain is bit-identical. Files (:func:`save_set_network` / :func:`load_set_network`):
-``torch.save`` of tensors and plain values, read back with ``weights_only=True``, with a SHA-256
-over every tensor and value verified on load.
+stores its arguments). It trains with :func:`safeinit.models.torch_common.torch_determinism`
+(fixed threads, deterministic algorithms) and a ``torch.Generator`` seeded with ``random_state``
+(from ``SeedSequence``, :func:`safeinit.core.seeding.integer_seed`) for the initial weights and
+the batch order, so a retrain is bit-identical. Files (:func:`save_set_network` /
+:func:`load_set_network`, :data:`SET_NETWORK_FILE`, a format of
+:mod:`safeinit.models.torch_common`): ``torch.save`` of tensors and plain values, read back with
+``weights_only=True``, with a SHA-256 over every tensor and value verified on load.
 """
 
 from __future__ import annotations
 
-import io
-import json
-import math
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -49,13 +47,14 @@ import torch
 from sklearn.base import BaseEstimator, ClassifierMixin
 from torch import nn
 
-from safeinit.models.fixed_order import FixedOrderLinear
-from safeinit.core.io import atomic_path, sha256_arrays, sha256_bytes
 from safeinit.datasets.scene_shards import within_scene_metrics
 from safeinit.features.set_features import (PAIR_FEATURES, VEHICLE_FEATURES, SetFeatureParams,
                                             n_vehicles_of_width, split_feature_matrix)
-from safeinit.models.base import ModelFileError
+from safeinit.models.base import ModelFileError, _check_random_state, check_int_params
+from safeinit.models.fixed_order import FixedOrderLinear
 from safeinit.models.set_scoring import compile_set_network, row_scores, scene_scores
+from safeinit.models.torch_common import (TorchFileFormat, check_tensors, content_checks,
+                                          init_linear_layers, torch_determinism)
 
 LOSSES = ("listwise", "pairwise", "pointwise")
 SET_NETWORK_FORMAT = "safeinit-setnet/1"
@@ -163,8 +162,9 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
     ``fit(X, y, groups=None, X_val=None, y_val=None, groups_val=None)`` with ``X`` the flat set
     features (:func:`~safeinit.features.set_features.set_feature_matrix`), ``y`` 0/1 success
     and ``groups`` the scene of each row (None: every row its own scene, so only the pointwise
-    term acts). ``decision_function`` is the score (a logit), ``predict_proba`` its sigmoid. ``history_``: one record per epoch with the
-    mean training loss and, with a validation set, its loss and within-scene metrics."""
+    term acts). ``decision_function`` is the score (a logit), ``predict_proba`` its sigmoid.
+    ``history_``: one record per epoch with the mean training loss and, with a validation set,
+    its loss and within-scene metrics."""
 
     def __init__(self, hidden_units=32, loss="listwise", bce_weight=0.5, learning_rate=3e-3,
                  weight_decay=0.0, epochs=30, batch_groups=64, torch_threads=1, random_state=0,
@@ -186,17 +186,13 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
     def _check_params(self):
         if self.loss not in LOSSES:
             raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
-        for name in ("hidden_units", "epochs", "batch_groups", "torch_threads"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
-        if self.edge_units is not None and int(self.edge_units) < 1:
-            raise ValueError(f"edge_units must be >= 1 or None, got {self.edge_units!r}")
+        check_int_params(self, ("hidden_units", "epochs", "batch_groups", "torch_threads")
+                         + (() if self.edge_units is None else ("edge_units",)))
         if self.edge_layers not in (1, 2):
             raise ValueError(f"edge_layers must be 1 or 2, got {self.edge_layers!r}")
         if self.loss == "pointwise" and float(self.bce_weight) <= 0:
             raise ValueError("loss 'pointwise' needs bce_weight > 0")
-        if isinstance(self.random_state, bool) or int(self.random_state) < 0:
-            raise ValueError(f"random_state must be a non-negative int, got {self.random_state!r}")
+        _check_random_state(self.random_state)
 
     def _checked_rows(self, X):
         """``(X, N)``: finite float64 rows of set features, of the fitted N if fitted."""
@@ -216,8 +212,6 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
                 torch.as_tensor(pair, dtype=torch.float32), n)
 
     def fit(self, X, y, groups=None, X_val=None, y_val=None, groups_val=None):
-        from safeinit.models.mlp import torch_determinism  # lazy: torch
-
         self._check_params()
         y = np.asarray(y)
         if y.ndim != 1 or y.shape[0] != np.asarray(X).shape[0] or not np.all((y == 0) | (y == 1)):
@@ -270,10 +264,7 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
                 mean, std = rows.mean(axis=0), rows.std(axis=0)
                 getattr(net, f"{name}_mean").copy_(torch.from_numpy(mean).float())
                 getattr(net, f"{name}_std").copy_(torch.from_numpy(np.where(std > 0, std, 1.0)).float())
-        for layer in net.layers():
-            torch.nn.init.kaiming_uniform_(layer.weight, a=math.sqrt(5), generator=generator)
-            bound = 1.0 / math.sqrt(layer.in_features)
-            torch.nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
+        init_linear_layers(net.layers(), generator)
         return net
 
     def _batch_loss(self, net, vehicle, pair, targets, idx):
@@ -333,8 +324,6 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
     def torch_decision_function(self, X) -> np.ndarray:
         """The scores of torch's forward pass (the training graph; within ~1e-5 of
         :meth:`decision_function`)."""
-        from safeinit.models.mlp import torch_determinism  # lazy: torch
-
         self._check_fitted()
         vehicle, pair, _ = self._tensors(X)
         with torch_determinism(int(self.torch_threads)), torch.no_grad():
@@ -378,20 +367,19 @@ def success_probability(model: "SetNetworkRanker", states, goals, grid, params,
 # --------------------------------------------------------------------------------------------
 # files
 # --------------------------------------------------------------------------------------------
+def _set_network_tensors(payload: Mapping[str, Any]) -> dict:
+    """The tensors of a set-network file by their checksum names: the state dict's."""
+    return dict(payload["state_dict"])
+
+
+#: the ``.pt`` file of a :class:`SetNetworkRanker`
+SET_NETWORK_FILE = TorchFileFormat(SET_NETWORK_FORMAT, "set-network", _set_network_tensors)
+
+
 def is_set_network_file(path) -> bool:
     """Whether ``path`` (a ``.pt`` file) holds a set network (format ``safeinit-setnet/1``), read
     with ``weights_only=True``; False for any other or unreadable file."""
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception:  # noqa: BLE001 - not ours to judge here: the loader names the problem
-        return False
-    return isinstance(payload, dict) and payload.get("format") == SET_NETWORK_FORMAT
-
-
-def _payload_checksum(payload: Mapping[str, Any]) -> str:
-    arrays = {name: t.detach().cpu().numpy() for name, t in payload["state_dict"].items()}
-    values = json.dumps({k: payload[k] for k in ("format", "config", "history")}, sort_keys=True)
-    return sha256_bytes(values.encode() + sha256_arrays(arrays).encode())
+    return SET_NETWORK_FILE.holds(path)
 
 
 def save_set_network(model: SetNetworkRanker, path) -> Path:
@@ -405,46 +393,22 @@ def save_set_network(model: SetNetworkRanker, path) -> Path:
                "config": dict(model.params(), n_vehicles=int(model.n_vehicles_)),
                "state_dict": {k: v.detach().clone() for k, v in model.network_.state_dict().items()},
                "history": [dict(r) for r in model.history_]}
-    payload["checksum_sha256"] = _payload_checksum(payload)
-    buffer = io.BytesIO()
-    torch.save(payload, buffer)
-    with atomic_path(path) as tmp:
-        Path(tmp).write_bytes(buffer.getvalue())
-    return path
+    return SET_NETWORK_FILE.write(payload, path)
 
 
 def load_set_network(path) -> SetNetworkRanker:
     """Read a file of :func:`save_set_network`; ``ModelFileError`` naming the file when it is
     missing, unsafe, damaged, edited or inconsistent."""
-    path = Path(path)
-    if not path.is_file():
-        raise ModelFileError(path, "no such file")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # noqa: BLE001 - any failure to read is a bad file
-        raise ModelFileError(path, "is damaged or not a safeinit set-network file (it cannot be "
-                                   f"read as a safe torch file: {type(error).__name__})") from None
-    if not isinstance(payload, dict) or payload.get("format") != SET_NETWORK_FORMAT:
-        raise ModelFileError(path, f"is not a {SET_NETWORK_FORMAT} file")
-    try:
-        ok = payload.get("checksum_sha256") == _payload_checksum(payload)
-    except (KeyError, TypeError, ValueError, AttributeError) as error:
-        raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
-            from None
-    if not ok:
-        raise ModelFileError(path, "content does not match its checksum (damaged or edited)")
-    try:
+    payload = SET_NETWORK_FILE.read(path)
+    with content_checks(path):
         config = dict(payload["config"])
         n = int(config.pop("n_vehicles"))
         config.pop("kind")
         model = SetNetworkRanker(**config)
         net = model._network()
+        check_tensors(payload["state_dict"],
+                      {name: tuple(t.shape) for name, t in net.state_dict().items()})
         net.load_state_dict(payload["state_dict"])
-        if not all(bool(torch.isfinite(t).all()) for t in net.state_dict().values()):
-            raise ValueError("weights hold NaN or infinite values")
-    except (KeyError, TypeError, ValueError, RuntimeError) as error:
-        raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
-            from None
     model.network_ = net.eval()
     model.n_vehicles_ = n
     model.classes_ = np.array([0, 1])
