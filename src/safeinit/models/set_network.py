@@ -2,16 +2,10 @@
 
 ``docs/method.md`` ("Selectors", "Set network"). Units: metres, seconds, radians.
 
-**Input.** A scene (one candidate start set) is ``states[N, 3]`` and ``goals[N, 2]``. Every
-vehicle ``i`` gets :data:`VEHICLE_FEATURES` (relative to its goal and to the scene centre), every
-ordered pair ``(i, j)`` gets :data:`PAIR_FEATURES`: the values ``V_ij``, ``V_ji`` at the start
-(clipped to ``value_clip``), ``j``'s state and goal in ``i``'s body frame, their distance, and the
-closest approach (distance, time) of the pair's goal-directed and heading-directed straight
-paths (those of :mod:`safeinit.features.interaction`). Only relative quantities enter, so the features do
-not change when the whole scene is rotated about the origin (goals with it).
-:func:`set_features` returns both blocks, :func:`set_feature_matrix` their flat concatenation
-``[M, N Fv + N^2 Fe]`` (the ``X`` of the estimator; the diagonal pair entries are zero and
-unused).
+**Input.** The flat set features ``X[M, N Fv + N^2 Fe]`` of scenes: every vehicle's
+:data:`~safeinit.features.set_features.VEHICLE_FEATURES` and every ordered pair's
+:data:`~safeinit.features.set_features.PAIR_FEATURES`
+(:func:`safeinit.features.set_features.set_feature_matrix`).
 
 **Network** (:class:`SetScorer`, one round of message passing, a Deep Sets model with pairwise
 edge features): standardised inputs; an edge MLP ``phi_e([e_ij, v_i, v_j]) -> H``; a vehicle MLP
@@ -34,20 +28,17 @@ adds ``bce_weight x`` the pointwise loss of every row (it anchors the scale of t
 uses the scenes whose candidates all succeed or all fail).
 
 :class:`SetNetworkRanker` follows the scikit-learn estimator convention (``__init__`` only
-stores its arguments). It trains with :func:`safeinit.models.torch_determinism` (fixed threads,
-deterministic algorithms) and a ``torch.Generator`` seeded with ``random_state`` (from
-``SeedSequence``, :func:`safeinit.core.seeding.integer_seed`) for the initial weights and the batch
-order, so a retrain is bit-identical. Files (:func:`save_set_network` / :func:`load_set_network`):
-``torch.save`` of tensors and plain values, read back with ``weights_only=True``, with a SHA-256
-over every tensor and value verified on load.
+stores its arguments). It trains with :func:`safeinit.models.torch_common.torch_determinism`
+(fixed threads, deterministic algorithms) and a ``torch.Generator`` seeded with ``random_state``
+(from ``SeedSequence``, :func:`safeinit.core.seeding.integer_seed`) for the initial weights and
+the batch order, so a retrain is bit-identical. Files (:func:`save_set_network` /
+:func:`load_set_network`, :data:`SET_NETWORK_FILE`, a format of
+:mod:`safeinit.models.torch_common`): ``torch.save`` of tensors and plain values, read back with
+``weights_only=True``, with a SHA-256 over every tensor and value verified on load.
 """
 
 from __future__ import annotations
 
-import io
-import json
-import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -56,151 +47,18 @@ import torch
 from sklearn.base import BaseEstimator, ClassifierMixin
 from torch import nn
 
-from safeinit.models.fixed_order import FixedOrderLinear
-from safeinit.core.io import atomic_path, sha256_arrays, sha256_bytes
 from safeinit.datasets.scene_shards import within_scene_metrics
-from safeinit.features.interaction import _closest_approach
-from safeinit.models.base import ModelFileError
-from safeinit.models.set_scoring import (check_scenes, compile_set_network, features_into, row_scores,
-                                         scene_scores)
+from safeinit.features.set_features import (PAIR_FEATURES, VEHICLE_FEATURES, SetFeatureParams,
+                                            n_vehicles_of_width, split_feature_matrix)
+from safeinit.models.base import ModelFileError, _check_random_state, check_int_params
+from safeinit.models.fixed_order import FixedOrderLinear
+from safeinit.models.set_scoring import compile_set_network, row_scores, scene_scores
+from safeinit.models.torch_common import (TorchFileFormat, check_tensors, content_checks,
+                                          init_linear_layers, torch_determinism)
 
-VEHICLE_FEATURES = ("goal_range", "cos_goal_bearing_error", "sin_goal_bearing_error",
-                    "centre_range", "cos_centre_bearing_error", "sin_centre_bearing_error")
-PAIR_FEATURES = ("value_ij", "value_ji", "rel_x", "rel_y", "rel_cos_psi", "rel_sin_psi",
-                 "distance", "goal_x", "goal_y", "goal_path_distance", "goal_path_time",
-                 "heading_path_distance", "heading_path_time")
 LOSSES = ("listwise", "pairwise", "pointwise")
 SET_NETWORK_FORMAT = "safeinit-setnet/1"
 _FV, _FE = len(VEHICLE_FEATURES), len(PAIR_FEATURES)
-
-
-# --------------------------------------------------------------------------------------------
-# features
-# --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class SetFeatureParams:
-    """speed v (m/s), danger_radius R_c (m), value_clip (m; off-grid values become this),
-    heading_horizon (s; length of the heading-directed path)."""
-
-    speed: float
-    danger_radius: float
-    value_clip: float = 30.0
-    heading_horizon: float = 3.0
-
-    @classmethod
-    def from_config(cls, section: Mapping[str, Any], speed, danger_radius) -> "SetFeatureParams":
-        """From the ``selectors.interaction`` section and the setting."""
-        return cls(float(speed), float(danger_radius), float(section["value_clip"]),
-                   float(section["heading_horizon"]))
-
-
-def vehicle_features(s, g):
-    """``(vehicle[M, N, Fv], (cos th, sin th))`` of checked scenes in numpy (the reference of
-    the kernel's ``_scene_vehicles``). The bearing errors' cos/sin are those of the angle
-    between the heading and the direction to the goal (to the centre), from dot and cross
-    products: no ``arctan2``."""
-    pos, th = s[..., :2], s[..., 2]
-    c, sn = np.cos(th), np.sin(th)
-    tx, ty = g[..., 0] - pos[..., 0], g[..., 1] - pos[..., 1]
-    goal_range = np.sqrt(tx * tx + ty * ty)
-    d = np.maximum(goal_range, 1e-12)
-    cx, cy = -pos[..., 0], -pos[..., 1]
-    centre_range = np.sqrt(cx * cx + cy * cy)
-    e = np.maximum(centre_range, 1e-12)
-    vehicle = np.stack([goal_range, (tx * c + ty * sn) / d, (ty * c - tx * sn) / d,
-                        centre_range, (cx * c + cy * sn) / e, (cy * c - cx * sn) / e], axis=-1)
-    return vehicle, (c, sn)
-
-
-def set_features(states, goals, grid, params: SetFeatureParams):
-    """``(vehicle[M, N, Fv], pair[M, N, N, Fe])`` of scenes ``states[M, N, 3]``,
-    ``goals[M, N, 2]`` (module docstring; ``pair[:, i, i]`` is zero), one numba pass per scene
-    (:func:`safeinit.models.set_scoring.features_into`): the same bits as :func:`set_features_numpy`."""
-    s, g = check_scenes(states, goals)
-    m, n = s.shape[:2]
-    vehicle, pair = np.empty((m, n, _FV)), np.empty((m, n, n, _FE))
-    features_into(s, g, grid, params, vehicle, pair)
-    return vehicle, pair
-
-
-def set_features_numpy(states, goals, grid, params: SetFeatureParams):
-    """:func:`set_features` in numpy (the reference the tests compare the kernel with). The
-    relative heading's cos/sin come from the angle-difference identities and the value grid
-    is read at ``th_j - th_i`` unwrapped (it is periodic in it)."""
-    s, g = check_scenes(states, goals)
-    vehicle, (cos_th, sin_th) = vehicle_features(s, g)
-    m, n = s.shape[:2]
-    pos, th = s[..., :2], s[..., 2]
-    to_goal = g - pos
-    goal_range = np.sqrt(to_goal[..., 0] * to_goal[..., 0] + to_goal[..., 1] * to_goal[..., 1])
-    c, sn = cos_th[:, :, None], sin_th[:, :, None]
-    cj, sj = cos_th[:, None, :], sin_th[:, None, :]
-    d = pos[:, None, :, :] - pos[:, :, None, :]          # j's position from i, world frame
-    rx = c * d[..., 0] + sn * d[..., 1]
-    ry = -sn * d[..., 0] + c * d[..., 1]
-    rel = np.stack([rx, ry, th[:, None, :] - th[:, :, None]], axis=-1)
-    values, _ = grid.lookup(rel)
-    values = np.minimum(np.where(np.isfinite(values), values, params.value_clip), params.value_clip)
-    dg = g[:, None, :, :] - pos[:, :, None, :]          # j's goal from i, world frame
-    goal_x = c * dg[..., 0] + sn * dg[..., 1]
-    goal_y = -sn * dg[..., 0] + c * dg[..., 1]
-    v = params.speed
-    d_goal = np.maximum(goal_range, 1e-12)[..., None]
-    goal_vel = v * to_goal / d_goal
-    arrival = goal_range / v
-    head_vel = np.stack([v * cos_th, v * sin_th], axis=-1)
-    pi_, pj_ = pos[:, :, None, :], pos[:, None, :, :]
-    gd, gt = _closest_approach(pi_, goal_vel[:, :, None, :], pj_, goal_vel[:, None, :, :],
-                               np.minimum(arrival[:, :, None], arrival[:, None, :]))
-    hd, ht = _closest_approach(pi_, head_vel[:, :, None, :], pj_, head_vel[:, None, :, :],
-                               params.heading_horizon)
-    # each unordered pair's approach as the kernel computes it, from the lower index's side
-    upper = np.triu(np.ones((n, n), dtype=bool), 1)[None]
-    gd, gt, hd, ht = (np.where(upper, x, np.swapaxes(x, 1, 2)) for x in (gd, gt, hd, ht))
-    pair = np.stack([values, np.swapaxes(values, 1, 2), rx, ry, cj * c + sj * sn,
-                     sj * c - cj * sn, np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]),
-                     goal_x, goal_y, gd, gt, hd, ht], axis=-1)
-    pair[:, np.arange(n), np.arange(n)] = 0.0
-    return vehicle, pair
-
-
-def set_feature_matrix(states, goals, grid, params: SetFeatureParams) -> np.ndarray:
-    """The flat features ``[M, N Fv + N^2 Fe]`` of :func:`set_features` (the estimator's X)."""
-    vehicle, pair = set_features(states, goals, grid, params)
-    m = vehicle.shape[0]
-    return np.concatenate([vehicle.reshape(m, -1), pair.reshape(m, -1)], axis=1)
-
-
-def set_feature_names(n: int) -> list[str]:
-    """Column names of :func:`set_feature_matrix` for ``n`` vehicles (the registered model's
-    signature): ``v<i>.<vehicle feature>``, then ``p<i>_<j>.<pair feature>`` for every ordered
-    pair, the diagonal included (zero)."""
-    names = [f"v{i}.{f}" for i in range(n) for f in VEHICLE_FEATURES]
-    return names + [f"p{i}_{j}.{f}" for i in range(n) for j in range(n) for f in PAIR_FEATURES]
-
-
-def is_set_network_file(path) -> bool:
-    """Whether ``path`` (a ``.pt`` file) holds a set network (format ``safeinit-setnet/1``), read
-    with ``weights_only=True``; False for any other or unreadable file."""
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception:  # noqa: BLE001 - not ours to judge here: the loader names the problem
-        return False
-    return isinstance(payload, dict) and payload.get("format") == SET_NETWORK_FORMAT
-
-
-def n_vehicles_of_width(width: int) -> int:
-    """The N whose flat feature width ``N Fv + N^2 Fe`` is ``width``."""
-    n = int(round((-_FV + math.sqrt(_FV ** 2 + 4 * _FE * width)) / (2 * _FE)))
-    if n < 2 or n * _FV + n * n * _FE != width:
-        raise ValueError(f"{width} columns are not the set features of any N >= 2 "
-                         f"(N Fv + N^2 Fe with Fv = {_FV}, Fe = {_FE})")
-    return n
-
-
-def _split(X: np.ndarray, n: int):
-    m = X.shape[0]
-    return X[:, :n * _FV].reshape(m, n, _FV), X[:, n * _FV:].reshape(m, n, n, _FE)
 
 
 # --------------------------------------------------------------------------------------------
@@ -302,10 +160,11 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
     """The set network trained to rank the candidates of a scene (module docstring).
 
     ``fit(X, y, groups=None, X_val=None, y_val=None, groups_val=None)`` with ``X`` the flat set
-    features (:func:`set_feature_matrix`), ``y`` 0/1 success and ``groups`` the scene of each row
-    (None: every row its own scene, so only the pointwise term acts). ``decision_function`` is
-    the score (a logit), ``predict_proba`` its sigmoid. ``history_``: one record per epoch with the
-    mean training loss and, with a validation set, its loss and within-scene metrics."""
+    features (:func:`~safeinit.features.set_features.set_feature_matrix`), ``y`` 0/1 success
+    and ``groups`` the scene of each row (None: every row its own scene, so only the pointwise
+    term acts). ``decision_function`` is the score (a logit), ``predict_proba`` its sigmoid.
+    ``history_``: one record per epoch with the mean training loss and, with a validation set,
+    its loss and within-scene metrics."""
 
     def __init__(self, hidden_units=32, loss="listwise", bce_weight=0.5, learning_rate=3e-3,
                  weight_decay=0.0, epochs=30, batch_groups=64, torch_threads=1, random_state=0,
@@ -327,17 +186,13 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
     def _check_params(self):
         if self.loss not in LOSSES:
             raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
-        for name in ("hidden_units", "epochs", "batch_groups", "torch_threads"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
-        if self.edge_units is not None and int(self.edge_units) < 1:
-            raise ValueError(f"edge_units must be >= 1 or None, got {self.edge_units!r}")
+        check_int_params(self, ("hidden_units", "epochs", "batch_groups", "torch_threads")
+                         + (() if self.edge_units is None else ("edge_units",)))
         if self.edge_layers not in (1, 2):
             raise ValueError(f"edge_layers must be 1 or 2, got {self.edge_layers!r}")
         if self.loss == "pointwise" and float(self.bce_weight) <= 0:
             raise ValueError("loss 'pointwise' needs bce_weight > 0")
-        if isinstance(self.random_state, bool) or int(self.random_state) < 0:
-            raise ValueError(f"random_state must be a non-negative int, got {self.random_state!r}")
+        _check_random_state(self.random_state)
 
     def _checked_rows(self, X):
         """``(X, N)``: finite float64 rows of set features, of the fitted N if fitted."""
@@ -352,13 +207,11 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
 
     def _tensors(self, X):
         X, n = self._checked_rows(X)
-        vehicle, pair = _split(X, n)
+        vehicle, pair = split_feature_matrix(X, n)
         return (torch.as_tensor(vehicle, dtype=torch.float32),
                 torch.as_tensor(pair, dtype=torch.float32), n)
 
     def fit(self, X, y, groups=None, X_val=None, y_val=None, groups_val=None):
-        from safeinit.models.mlp import torch_determinism  # lazy: torch
-
         self._check_params()
         y = np.asarray(y)
         if y.ndim != 1 or y.shape[0] != np.asarray(X).shape[0] or not np.all((y == 0) | (y == 1)):
@@ -411,10 +264,7 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
                 mean, std = rows.mean(axis=0), rows.std(axis=0)
                 getattr(net, f"{name}_mean").copy_(torch.from_numpy(mean).float())
                 getattr(net, f"{name}_std").copy_(torch.from_numpy(np.where(std > 0, std, 1.0)).float())
-        for layer in net.layers():
-            torch.nn.init.kaiming_uniform_(layer.weight, a=math.sqrt(5), generator=generator)
-            bound = 1.0 / math.sqrt(layer.in_features)
-            torch.nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
+        init_linear_layers(net.layers(), generator)
         return net
 
     def _batch_loss(self, net, vehicle, pair, targets, idx):
@@ -474,8 +324,6 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
     def torch_decision_function(self, X) -> np.ndarray:
         """The scores of torch's forward pass (the training graph; within ~1e-5 of
         :meth:`decision_function`)."""
-        from safeinit.models.mlp import torch_determinism  # lazy: torch
-
         self._check_fitted()
         vehicle, pair, _ = self._tensors(X)
         with torch_determinism(int(self.torch_threads)), torch.no_grad():
@@ -519,10 +367,19 @@ def success_probability(model: "SetNetworkRanker", states, goals, grid, params,
 # --------------------------------------------------------------------------------------------
 # files
 # --------------------------------------------------------------------------------------------
-def _payload_checksum(payload: Mapping[str, Any]) -> str:
-    arrays = {name: t.detach().cpu().numpy() for name, t in payload["state_dict"].items()}
-    values = json.dumps({k: payload[k] for k in ("format", "config", "history")}, sort_keys=True)
-    return sha256_bytes(values.encode() + sha256_arrays(arrays).encode())
+def _set_network_tensors(payload: Mapping[str, Any]) -> dict:
+    """The tensors of a set-network file by their checksum names: the state dict's."""
+    return dict(payload["state_dict"])
+
+
+#: the ``.pt`` file of a :class:`SetNetworkRanker`
+SET_NETWORK_FILE = TorchFileFormat(SET_NETWORK_FORMAT, "set-network", _set_network_tensors)
+
+
+def is_set_network_file(path) -> bool:
+    """Whether ``path`` (a ``.pt`` file) holds a set network (format ``safeinit-setnet/1``), read
+    with ``weights_only=True``; False for any other or unreadable file."""
+    return SET_NETWORK_FILE.holds(path)
 
 
 def save_set_network(model: SetNetworkRanker, path) -> Path:
@@ -536,46 +393,22 @@ def save_set_network(model: SetNetworkRanker, path) -> Path:
                "config": dict(model.params(), n_vehicles=int(model.n_vehicles_)),
                "state_dict": {k: v.detach().clone() for k, v in model.network_.state_dict().items()},
                "history": [dict(r) for r in model.history_]}
-    payload["checksum_sha256"] = _payload_checksum(payload)
-    buffer = io.BytesIO()
-    torch.save(payload, buffer)
-    with atomic_path(path) as tmp:
-        Path(tmp).write_bytes(buffer.getvalue())
-    return path
+    return SET_NETWORK_FILE.write(payload, path)
 
 
 def load_set_network(path) -> SetNetworkRanker:
     """Read a file of :func:`save_set_network`; ``ModelFileError`` naming the file when it is
     missing, unsafe, damaged, edited or inconsistent."""
-    path = Path(path)
-    if not path.is_file():
-        raise ModelFileError(path, "no such file")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # noqa: BLE001 - any failure to read is a bad file
-        raise ModelFileError(path, "is damaged or not a safeinit set-network file (it cannot be "
-                                   f"read as a safe torch file: {type(error).__name__})") from None
-    if not isinstance(payload, dict) or payload.get("format") != SET_NETWORK_FORMAT:
-        raise ModelFileError(path, f"is not a {SET_NETWORK_FORMAT} file")
-    try:
-        ok = payload.get("checksum_sha256") == _payload_checksum(payload)
-    except (KeyError, TypeError, ValueError, AttributeError) as error:
-        raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
-            from None
-    if not ok:
-        raise ModelFileError(path, "content does not match its checksum (damaged or edited)")
-    try:
+    payload = SET_NETWORK_FILE.read(path)
+    with content_checks(path):
         config = dict(payload["config"])
         n = int(config.pop("n_vehicles"))
         config.pop("kind")
         model = SetNetworkRanker(**config)
         net = model._network()
+        check_tensors(payload["state_dict"],
+                      {name: tuple(t.shape) for name, t in net.state_dict().items()})
         net.load_state_dict(payload["state_dict"])
-        if not all(bool(torch.isfinite(t).all()) for t in net.state_dict().values()):
-            raise ValueError("weights hold NaN or infinite values")
-    except (KeyError, TypeError, ValueError, RuntimeError) as error:
-        raise ModelFileError(path, f"inconsistent content ({type(error).__name__}: {error})") \
-            from None
     model.network_ = net.eval()
     model.n_vehicles_ = n
     model.classes_ = np.array([0, 1])
