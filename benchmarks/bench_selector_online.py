@@ -21,7 +21,7 @@ import functools
 
 import yaml
 
-from safeinit.models import load_model
+from safeinit.models.kinds import load_model
 from safeinit.evaluation.selector_tables import read_cell
 from safeinit.selection.selectors import FeatureModelSelector
 from safeinit.selection.selectors import choose

@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
 from safeinit.evaluation.statistics import mcnemar_exact  # noqa: E402
 from safeinit.features.interaction import InteractionParams  # noqa: E402
-from safeinit.models import train_val_split  # noqa: E402
+from safeinit.models.base import train_val_split  # noqa: E402
 from safeinit.evaluation.selector_tables import cell_choices, read_cell, selector_rows  # noqa: E402
 from safeinit.selection.selectors import FeatureModelSelector, load_selector, timed_choice  # noqa: E402
 from safeinit.core.seeding import STAGE_TRAINING, integer_seed  # noqa: E402

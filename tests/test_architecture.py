@@ -148,6 +148,52 @@ def test_an_import_inside_a_function_defers_a_heavy_dependency_and_says_so():
     assert not wrong, "\n".join(wrong)
 
 
+SUBPACKAGES = [n for n, p in modules().items() if p.name == "__init__.py" and n != "safeinit"]
+#: the code of the package and the workflow (tests and users may import a subpackage's names)
+INTERNAL = [PACKAGE, ROOT / "workflow" / "scripts", ROOT / "benchmarks", ROOT / "experiments"]
+
+
+def test_code_imports_a_name_from_the_module_that_defines_it():
+    """A subpackage re-exports its names lazily (safeinit.core.lazy), with no import statement a
+    rule's code= hash could follow; so the package and the workflow import from the defining
+    module (a submodule itself, ``from safeinit.reach import value_grid``, is fine)."""
+    known = modules()
+    wrong = []
+    for folder in INTERNAL:
+        for path in sorted(folder.rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.ImportFrom) and node.module in SUBPACKAGES:
+                    wrong += [f"{path.relative_to(ROOT)}:{node.lineno}: from {node.module} import "
+                              f"{a.name}" for a in node.names if f"{node.module}.{a.name}" not in known]
+    assert not wrong, "import these from their defining modules:\n" + "\n".join(wrong)
+
+
+def test_every_subpackage_re_exports_names_of_its_modules_lazily():
+    import importlib
+    import subprocess
+    import sys
+
+    for name in SUBPACKAGES:
+        package = importlib.import_module(name)
+        if name in ("safeinit.cli", "safeinit.selection.kinds"):  # programs; discovered selectors
+            continue
+        assert package.__all__, f"{name} re-exports nothing"
+        for export in package.__all__:
+            value = getattr(package, export)
+            owner = getattr(value, "__module__", None)
+            if owner is not None and not isinstance(value, (dict, tuple, str, int, float)):
+                assert owner.startswith(name + "."), f"{name}.{export} comes from {owner}"
+        with pytest.raises(AttributeError, match="has no attribute 'nonsense'"):
+            getattr(package, "nonsense")
+    # importing a subpackage loads none of its modules
+    probe = ("import sys, safeinit.sim, safeinit.models, safeinit.selection, safeinit.evaluation; "
+             "print(sorted(m for m in sys.modules if m.count('.') == 2 and m.split('.')[1] in "
+             "('sim', 'models', 'selection', 'evaluation')))")
+    loaded = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                            check=True).stdout.strip()
+    assert loaded == "[]", loaded
+
+
 def test_the_architecture_page_names_every_module_and_layer():
     page = (ROOT / "docs" / "ARCHITECTURE.md").read_text(encoding="utf-8")
     missing = [n for n in modules() if n != "safeinit" and f"`{n.split('.', 1)[1]}`" not in page]

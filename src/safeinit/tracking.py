@@ -65,7 +65,8 @@ import numpy as np
 
 from safeinit.core.io import DataFileError
 from safeinit.core.portable import kernels_pinned
-from safeinit.models import load_model, model_kind
+from safeinit.models.kinds import load_model
+from safeinit.models.base import model_kind
 
 os.environ["MLFLOW_DISABLE_TELEMETRY"] = "true"
 

@@ -166,9 +166,11 @@ def test_params_from_config():
     assert params.origin_jitter_heading == pytest.approx(np.pi / 10)
     assert params.nominal_radius(6) == pytest.approx(16.0)
     assert params.protocol == config["scenario"]["protocol"] == "region"
-    assert sc.ScenarioParams.from_config({"scenario": {k: v for k, v in config["scenario"].items()
-                                                       if k != "protocol"},
-                                          "candidates": config["candidates"]}).protocol == "region"
+    # left out, the protocol is the schema's default (validate_config fills it in)
+    from safeinit.pipeline.config import validate_config
+
+    without = {**config, "scenario": {k: v for k, v in config["scenario"].items() if k != "protocol"}}
+    assert sc.ScenarioParams.from_config(validate_config(without)).protocol == "region"
     with pytest.raises(ValueError, match="scenario.protocol"):
         sc.ScenarioParams(protocol="boxed")
 

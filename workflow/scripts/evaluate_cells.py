@@ -8,7 +8,7 @@ sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged, simulation_setup  # noqa: E402
 
 from safeinit.evaluation.cell_files import write_cell  # noqa: E402
-from safeinit.models import load_model  # noqa: E402
+from safeinit.models.kinds import load_model  # noqa: E402
 from safeinit.evaluation.cells import Cell, evaluate_cell  # noqa: E402
 from safeinit.core.specs import EvaluationSpec  # noqa: E402
 

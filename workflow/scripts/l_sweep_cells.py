@@ -10,7 +10,7 @@ from safeinit.core.io import write_json_atomic  # noqa: E402
 from safeinit.core.specs import CandidateSweepSpec  # noqa: E402
 from safeinit.evaluation.cells import Cell  # noqa: E402
 from safeinit.studies.candidate_sweep import sweep_cell  # noqa: E402
-from safeinit.models import load_model  # noqa: E402
+from safeinit.models.kinds import load_model  # noqa: E402
 
 
 def main(logger):

@@ -8,7 +8,7 @@ from _common import run_logged  # noqa: E402
 
 from safeinit.datasets.run_shards import read_dataset  # noqa: E402
 from safeinit.core.io import write_json_atomic  # noqa: E402
-from safeinit.models import save_model  # noqa: E402
+from safeinit.models.kinds import save_model  # noqa: E402
 from safeinit.core.specs import TrainingSpec  # noqa: E402
 from safeinit.models.training import train_classifier  # noqa: E402
 

@@ -4,3 +4,17 @@ statistics (``statistics``), the paper's tables (``paper_tables``), selector tab
 
 Imports: every subpackage below ``studies`` (``core`` ... ``selection``).
 """
+
+from safeinit.core.lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "Cell": "cells", "evaluate_cell": "cells",
+    "read_cell_runs": "cell_files", "write_cell": "cell_files",
+    "success_rate": "statistics", "gap_closed": "statistics", "wilson_interval": "statistics",
+    "bootstrap_interval": "statistics", "mcnemar_exact": "statistics", "Intervals": "statistics",
+    "paper_layout_table": "paper_tables", "comparison_table": "paper_tables",
+    "long_table": "paper_tables", "load_paper_tables": "paper_tables",
+    "write_csv_atomic": "paper_tables",
+    "score_setting": "selector_tables", "selector_rows": "selector_tables",
+    "check_cells": "checks",
+})

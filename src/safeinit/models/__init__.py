@@ -7,35 +7,26 @@ by kind (:mod:`~safeinit.models.kinds`).
 Imports: ``core``, ``reach``, ``datasets``, ``features`` (see ``docs/ARCHITECTURE.md``).
 """
 
-from safeinit.models.base import (MODEL_KINDS, MODEL_FILE_SUFFIXES, MLP_FILE_FORMAT,
-                                  SKLEARN_FILE_FORMAT, SKOPS_CHECKSUM_PREFIX, SKOPS_TRUSTED_TYPES,
-                                  LOGISTIC_STEPS, ModelFileError, train_val_split,
-                                  validation_split, classification_metrics, MLP_FILE_PARAMS,
-                                  logistic_baseline, gradient_boosting_baseline,
-                                  hist_gradient_boosting_baseline, model_kind, loss_history,
-                                  fit_on_split, SavedModel, model_file_config, deterministic_skops)
-from safeinit.models.kinds import (make_model, save_model, read_model_file, load_model)
+from safeinit.core.lazy import lazy_exports
 
-__all__ = ['MODEL_KINDS', 'MODEL_FILE_SUFFIXES', 'MLP_FILE_FORMAT', 'SKLEARN_FILE_FORMAT',
-           'SKOPS_CHECKSUM_PREFIX', 'SKOPS_TRUSTED_TYPES', 'LOGISTIC_STEPS', 'ModelFileError',
-           'train_val_split', 'validation_split', 'classification_metrics', 'MLP_FILE_PARAMS',
-           'logistic_baseline', 'gradient_boosting_baseline', 'hist_gradient_boosting_baseline',
-           'model_kind', 'loss_history', 'fit_on_split', 'SavedModel', 'model_file_config',
-           'deterministic_skops', 'make_model', 'save_model', 'read_model_file', 'load_model',
-           'TorchMLPClassifier', 'StandardizedNetwork', 'torch_determinism',
-           'predict_with_network', 'mlp_checksum', 'save_mlp', 'load_mlp']
-
-# The torch network lives in safeinit.models.mlp, imported on first use, so that a process that
-# touches no network (the baselines' training, the tables) does not pay for importing torch.
-# Its names stay importable from here (an older safeinit logged StandardizedNetwork to MLflow as
-# safeinit.models.StandardizedNetwork; pickles look it up by that name).
-_TORCH_NAMES = ("TorchMLPClassifier", "StandardizedNetwork", "torch_determinism",
-                "predict_with_network", "mlp_checksum", "save_mlp", "load_mlp")
-
-
-def __getattr__(name):
-    if name in _TORCH_NAMES:
-        from safeinit.models import mlp  # lazy: torch
-
-        return getattr(mlp, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# Every name is read from its module on first use (safeinit.core.lazy): a process that
+# touches no network does not import torch. The names stay importable from here (an older
+# safeinit logged StandardizedNetwork to MLflow as safeinit.models.StandardizedNetwork;
+# pickles look it up by that name).
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "MODEL_KINDS": "base", "MODEL_FILE_SUFFIXES": "base", "MLP_FILE_FORMAT": "base",
+    "SKLEARN_FILE_FORMAT": "base", "SKOPS_CHECKSUM_PREFIX": "base", "SKOPS_TRUSTED_TYPES": "base",
+    "LOGISTIC_STEPS": "base", "ModelFileError": "base", "train_val_split": "base",
+    "validation_split": "base", "classification_metrics": "base", "MLP_FILE_PARAMS": "base",
+    "logistic_baseline": "base", "gradient_boosting_baseline": "base",
+    "hist_gradient_boosting_baseline": "base", "model_kind": "base", "loss_history": "base",
+    "fit_on_split": "base", "SavedModel": "base", "model_file_config": "base",
+    "deterministic_skops": "base",
+    "make_model": "kinds", "save_model": "kinds", "read_model_file": "kinds",
+    "load_model": "kinds",
+    "TorchMLPClassifier": "mlp", "StandardizedNetwork": "mlp", "predict_with_network": "mlp",
+    "mlp_checksum": "mlp", "save_mlp": "mlp", "load_mlp": "mlp",
+    "torch_determinism": "torch_common",
+    "SetNetworkRanker": "set_network",
+    "train_classifier": "training",
+})

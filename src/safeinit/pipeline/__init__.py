@@ -4,3 +4,12 @@ before the first job (``compile_kernels``).
 
 Imports: any subpackage but ``cli``.
 """
+
+from safeinit.core.lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "ConfigError": "config", "load_config": "config", "run_config": "config",
+    "read_config_file": "config", "validate_config": "config",
+    "find_damaged": "verify", "delete_damaged": "verify",
+    "compare_tables": "reproduce",
+})

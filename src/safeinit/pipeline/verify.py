@@ -27,7 +27,7 @@ from pathlib import Path
 from safeinit.core.io import DataFileError, read_json, read_npz
 from safeinit.tracking import check_sqlite_store
 from safeinit.datasets.run_shards import read_shard
-from safeinit.models import load_model
+from safeinit.models.kinds import load_model
 from safeinit.reach.value_grid import load_value_grid
 
 TEMP_FILE = re.compile(r"^\..+\.[A-Za-z0-9_]+\.tmp(\..*)?$")  # see io.atomic_path

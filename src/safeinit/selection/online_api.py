@@ -27,7 +27,7 @@ import numpy as np
 from safeinit import tracking
 from safeinit.core.io import read_json
 from safeinit.features.paper_map import DEFAULT_REFERENCE
-from safeinit.models import load_model
+from safeinit.models.kinds import load_model
 from safeinit.reach.value_grid import load_value_grid
 from safeinit.selection.selectors import FeatureModelSelector
 from safeinit.sim.scenarios import draw_in_box

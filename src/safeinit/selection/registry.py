@@ -21,7 +21,7 @@ from typing import Any, Mapping
 from safeinit.core.schema import read_schema, section_node, with_defaults
 from safeinit.core.seeding import STAGE_TRAINING, integer_seed
 from safeinit.core.specs import SELECTOR_SEED_OFFSET, SpecError, StageSpec
-from safeinit.models import load_model
+from safeinit.models.kinds import load_model
 from safeinit.selection import kinds as _kinds_package
 from safeinit.selection.selector_kind import SelectorContext, SelectorKind
 from safeinit.selection.selectors import load_selector

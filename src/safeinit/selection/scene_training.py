@@ -16,7 +16,7 @@ import numpy as np
 
 from safeinit.datasets.scene_shards import scene_rows, within_scene_metrics
 from safeinit.core.seeding import STAGE_SCENES, integer_seed
-from safeinit.models import classification_metrics, train_val_split
+from safeinit.models.base import classification_metrics, train_val_split
 from safeinit.selection.selectors import FeatureModelSelector
 
 

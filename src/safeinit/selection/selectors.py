@@ -40,8 +40,9 @@ from safeinit.datasets.augmentation import augment as augment_rows
 from safeinit.features.interaction import (InteractionParams, interaction_feature_names,
                                            interaction_features)
 from safeinit.features.paper_map import feature_names, feature_vector
-from safeinit.models import (classification_metrics, fit_on_split, load_model, loss_history,
-                             save_model, validation_split)
+from safeinit.models.base import (classification_metrics, fit_on_split, loss_history,
+                                  validation_split)
+from safeinit.models.kinds import load_model, save_model
 from safeinit.models.tree_scoring import compile_ensemble, predict_p1
 from safeinit.selection.choice import choose_learned
 

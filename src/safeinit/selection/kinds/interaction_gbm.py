@@ -3,7 +3,7 @@ interaction features of :mod:`safeinit.features.interaction`, trained on the tra
 scored online by the compiled ensemble of :mod:`safeinit.models.tree_scoring`."""
 
 from safeinit.features.interaction import InteractionParams
-from safeinit.models import hist_gradient_boosting_baseline
+from safeinit.models.base import hist_gradient_boosting_baseline
 from safeinit.selection.selector_kind import SelectorKind
 from safeinit.selection.selectors import FeatureModelSelector, interaction_feature_map
 

@@ -2,7 +2,7 @@
 feature map (``selectors.paper_mlp``: twelve o'clock reference, raw heading), trained on the
 training shards."""
 
-from safeinit.models import make_model
+from safeinit.models.kinds import make_model
 from safeinit.selection.selector_kind import SelectorKind
 from safeinit.selection.selectors import FeatureModelSelector, paper_feature_map
 

@@ -3,7 +3,7 @@
 
 from functools import partial
 
-from safeinit.models import make_model
+from safeinit.models.kinds import make_model
 from safeinit.selection.selector_kind import SelectorKind
 from safeinit.selection.selectors import FeatureModelSelector
 
