@@ -28,6 +28,8 @@ def tiny_config(workdir):
     config = read_config_file(REPO / "config" / "ci.yaml")  # resolves its `base:`
     config["output_dir"] = "results"
     config["mlflow"]["tracking_uri"] = "sqlite:///results/mlflow/mlflow.db"
+    # the studies log nothing to MLflow: off, so that each resumed run is shorter
+    config.update(protocol_study=None, three_vehicle_check=None, l_sweep=None)
     (Path(workdir) / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
 
 

@@ -196,7 +196,7 @@ def slurm_cluster(tmp_path_factory):
         if SYSTEM_CONF.exists() and CONF_MARK not in SYSTEM_CONF.read_text():
             pytest.skip(f"{SYSTEM_CONF} exists (a configured SLURM): not replacing it")
         SYSTEM_CONF.parent.mkdir(parents=True, exist_ok=True)
-        SYSTEM_CONF.write_text(slurm_conf(root, _free_port(), _free_port(), os.cpu_count(),
+        SYSTEM_CONF.write_text(slurm_conf(root, _free_port(), _free_port(), 2 * os.cpu_count(),
                                           _mem_total_mb()))
         cluster.wrote_conf = True
         conf = str(SYSTEM_CONF)

@@ -337,7 +337,8 @@ def test_killed_run_resumes_to_the_same_tables(tiny_run, tmp_path):
     for shard in (tmp_path / "results" / "data").rglob("*.parquet"):
         read_shard(shard)
     snakemake(tmp_path, "--unlock")
-    snakemake(tmp_path, "--rerun-incomplete")
+    # resumed to the tables compared (grids, data, models and evaluation cells; not the studies)
+    snakemake(tmp_path, "--rerun-incomplete", *[f"results/tables/{name}" for name in TABLES])
     assert _tables(tmp_path) == _tables(tiny_run)
 
 
