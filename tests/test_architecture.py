@@ -214,3 +214,36 @@ def test_the_rules_catch_a_violation(tmp_path, monkeypatch, bad, rule):
             test_imports_point_down_the_layers()
     finally:
         planted.unlink()
+
+
+DOC_MODULE = re.compile(r"`(?:safeinit\.)?((?:core|reach|sim|datasets|features|models|tracking|selection|"
+                        r"evaluation|studies|report|pipeline|cli)(?:\.[a-z_]+)*)[`.(]")
+DOC_FILE = re.compile(r"`([A-Za-z_][\w/]*\.py)`")
+
+
+def test_the_documents_name_modules_and_files_that_exist():
+    """A module (`sim.scenarios`, `safeinit.models.set_network.SetNetworkRanker`) or a file
+    (`run.py`) a user document names exists: a moved module leaves no stale name behind."""
+    known = modules()
+    files = {p.name for p in ROOT.rglob("*.py") if ".venv" not in p.parts} | \
+        {str(p.relative_to(ROOT)) for p in ROOT.rglob("*.py") if ".venv" not in p.parts}
+    from safeinit.pipeline.config_doc import schema_keys
+
+    config_keys = {key for key, _ in schema_keys()}  # `evaluation.n_runs` is a key, not a module
+    wrong = []
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = doc.read_text(encoding="utf-8")
+        for match in DOC_MODULE.finditer(text):
+            if match.group(1) in config_keys or match.group(1).endswith(".py"):
+                continue
+            parts = match.group(1).split(".")
+            # the longest prefix that is a module; what follows may be a name in it
+            if not any(f"safeinit.{'.'.join(parts[:k])}" in known for k in range(len(parts), 0, -1)) \
+                    or (len(parts) > 1 and f"safeinit.{parts[0]}" in known
+                        and f"safeinit.{'.'.join(parts[:2])}" not in known
+                        and (PACKAGE / parts[0]).is_dir()
+                        and not hasattr(__import__(f"safeinit.{parts[0]}", fromlist=["x"]), parts[1])):
+                wrong.append(f"{doc.name}: `{match.group(1)}`")
+        wrong += [f"{doc.name}: `{m.group(1)}`" for m in DOC_FILE.finditer(text)
+                  if m.group(1) not in files and m.group(1).rsplit("/", 1)[-1] not in files]
+    assert not wrong, "names of no module or file:\n" + "\n".join(sorted(set(wrong)))
