@@ -295,7 +295,7 @@ def test_schema_enums_are_the_codes_constants():
 
 
 @pytest.mark.slow
-def test_snakemake_configfile_replaces_config_yaml_and_config_overrides(tmp_path):
+def test_a_configfile_plans_only_its_settings_and_config_overrides(tmp_path):
     """Against the pinned Snakemake: a dry run of config/ci.yaml plans only its setting and N, and
     `--config output_dir=...` moves every output."""
     import os
