@@ -86,11 +86,12 @@ def test_stage_configs_are_what_the_package_functions_take(config):
     kwargs = GridSpec.from_config(config, "v5_r5").solve_kwargs()
     assert kwargs["speed"] == 5.0 and kwargs["options"].n_points == (101, 101, 101)
     assert "threads" not in kwargs
-    # every field of the grid spec reaches the solver: the pair's three, the rest as options
+    # every field of the grid spec reaches the solver: the pair's four, the rest as options
     solver = {f.name for f in dataclasses.fields(specs.SolverOptions)}
-    assert solver | {"speed", "danger_radius", "max_turn_rate"} == \
-        {f.name for f in dataclasses.fields(GridSpec)}
-    assert set(kwargs) == {"speed", "danger_radius", "max_turn_rate", "options"}
+    pair = {"speed", "danger_radius", "max_turn_rate", "disturbance"}
+    assert solver | pair == {f.name for f in dataclasses.fields(GridSpec)}
+    assert set(kwargs) == pair | {"options"}
+    assert kwargs["disturbance"] == specs.Disturbance() and kwargs["disturbance"].is_zero
 
 
 def test_training_seeds_and_registered_names():
@@ -116,7 +117,7 @@ def test_load_value_grid_checks_the_spec(tmp_path, small_value_grid):
 
     m = small_value_grid.metadata
     spec = GridSpec(**{f.name: m[f.name] for f in dataclasses.fields(GridSpec)
-                       if f.name != "time_limit"}, time_limit=40.0)
+                       if f.name != "time_limit" and f.name in m}, time_limit=40.0)  # nominal: no disturbance
     path = tmp_path / "grid.npz"
     save_value_grid(path, small_value_grid)
     grid = load_value_grid(path, expected=spec)

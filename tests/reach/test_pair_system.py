@@ -38,7 +38,7 @@ def test_hamiltonian_is_the_max_min_over_the_turn_rates(seed):
         scale = 1.0 + np.abs(p).sum() * 40.0
         assert h == pytest.approx(brute, abs=1e-12 * scale)
         u = ps.optimal_control(SYSTEM, x, y, *p)
-        d = ps.optimal_disturbance(SYSTEM, p[2])
+        d = ps.optimal_pursuer_turn(SYSTEM, p[2])
         assert _p_dot_f(x, y, psi, p, u, d) == pytest.approx(h, abs=1e-12 * scale)
         # the optimal turn is a best response: no other w_i in [-w, w] does better against d
         assert all(_p_dot_f(x, y, psi, p, wi, d) <= h + 1e-12 * scale

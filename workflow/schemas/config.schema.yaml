@@ -145,6 +145,15 @@ properties:
         minimum: 1
         description: numba threads of the solver (the grid never depends on it); 1 by default, so that the settings' grids solve at once on --cores 2
         default: 1
+      disturbance:
+        type: object
+        additionalProperties: false
+        description: bounded disturbance on both cars of every pair, solved into a robust grid (docs/method.md, "Robust grid"); zero is the nominal grid, solved exactly as without the key
+        properties:
+          turn_rate:
+            $ref: "#/$defs/nonneg"
+            description: d_max, the bound of |d| added to each car's turn rate; below vehicle.max_turn_rate, which keeps the avoider some authority [rad/s]
+            default: 0.0
   safety:
     type: object
     additionalProperties: false

@@ -44,6 +44,8 @@ def _frozen(value):
 
 
 def _plain(value):
+    if isinstance(value, Disturbance):
+        return value.as_dict()
     if isinstance(value, tuple):
         return [_plain(v) for v in value]
     if isinstance(value, Mapping):
@@ -52,11 +54,22 @@ def _plain(value):
 
 
 class StageSpec:
-    """Mix-in of the stage specs: canonical params out, checked params in."""
+    """Mix-in of the stage specs: canonical params out, checked params in.
+
+    A field named in ``OMITTED_AT_DEFAULT`` (one added after results existed) is left out of
+    the params while it holds its default, and may be absent from them (it takes its default),
+    so the params of every earlier config, and every job's, stay byte for byte as they were.
+    """
+
+    OMITTED_AT_DEFAULT: tuple = ()
+
+    def _omitted(self, name) -> bool:
+        return name in self.OMITTED_AT_DEFAULT and getattr(self, name) == _default(type(self), name)
 
     def to_params(self) -> dict:
         """The spec as a plain JSON-able dict with sorted keys (a rule's ``params`` value)."""
-        return canonical({f.name: _plain(getattr(self, f.name)) for f in fields(self)})
+        return canonical({f.name: _plain(getattr(self, f.name)) for f in fields(self)
+                          if not self._omitted(f.name)})
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]):
@@ -65,20 +78,24 @@ class StageSpec:
         if not isinstance(params, Mapping):
             raise SpecError(f"{cls.__name__}: params must be a mapping, got {type(params).__name__}")
         names = [f.name for f in fields(cls)]
-        missing = [n for n in names if n not in params]
+        missing = [n for n in names if n not in params and n not in cls.OMITTED_AT_DEFAULT]
         unknown = sorted(str(k) for k in params if k not in names)
         if missing:
             raise SpecError(f"{cls.__name__}: params lack key(s) {missing}")
         if unknown:
             raise SpecError(f"{cls.__name__}: params have unknown key(s) {unknown}")
         try:
-            return cls(**{n: _frozen(params[n]) for n in names})
+            return cls(**{n: _frozen(params[n]) for n in names if n in params})
         except (TypeError, ValueError) as exc:
             raise SpecError(f"{cls.__name__}: {exc}") from exc
 
     def replace(self, **changes):
         """A copy with some fields changed."""
         return replace(self, **changes)
+
+
+def _default(cls, name):
+    return next(f.default for f in fields(cls) if f.name == name)
 
 
 def _number(spec, name, positive=True):
@@ -122,16 +139,64 @@ class SolverOptions:
 
 
 @dataclass(frozen=True)
+class Disturbance:
+    """Bounded disturbance on both cars of the pair (docs/method.md, "Robust grid"):
+    ``turn_rate`` d_max (rad/s) bounds ``|d|`` added to each car's turn rate. 0 (the default):
+    no disturbance, the nominal pair. [``value_grid.disturbance.turn_rate``]
+
+    No speed mismatch: with one car up to ``e`` faster than the other the pursuer catches the
+    evader from anywhere, given time, so the tube never converges (docs/method.md)."""
+
+    turn_rate: float = 0.0
+
+    def __post_init__(self):
+        _number(self, "turn_rate", positive=False)
+        if self.turn_rate < 0.0:
+            raise SpecError(f"Disturbance.turn_rate must be >= 0, got {self.turn_rate!r}")
+
+    @classmethod
+    def of(cls, value) -> "Disturbance":
+        """``value`` as a :class:`Disturbance`: one already, ``None`` (none), or a mapping
+        ``{turn_rate: d_max}`` (the key optional)."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if not isinstance(value, Mapping):
+            raise SpecError(f"a disturbance must be a mapping {{turn_rate: d_max}}, got {value!r}")
+        unknown = sorted(set(value) - {"turn_rate"})
+        if unknown:
+            raise SpecError(f"Disturbance: unknown key(s) {unknown}")
+        return cls(**value)
+
+    def as_dict(self) -> dict:
+        """``{"turn_rate": d_max}``: the form of a rule's params and of a grid file's metadata."""
+        return {"turn_rate": self.turn_rate}
+
+    @property
+    def is_zero(self) -> bool:
+        """No disturbance: the nominal pair (and today's solver path)."""
+        return self.turn_rate == 0.0
+
+
+#: the nominal pair: no disturbance
+NO_DISTURBANCE = Disturbance()
+
+
+@dataclass(frozen=True)
 class GridSpec(StageSpec):
     """The value grid of one setting: the pair's parameters and the solver's.
 
     speed (m/s), danger_radius R_c (m), max_turn_rate w_max (rad/s) [``settings.<s>``,
     ``vehicle.max_turn_rate``]; x_range, y_range (m), n_points (nodes in x, y, psi),
     spatial_scheme, time_scheme, cfl, tolerance (m), residual_window (s), time_limit (s of
-    simulated time) [``value_grid.*`` but ``threads``, which never changes the grid].
+    simulated time) [``value_grid.*`` but ``threads``, which never changes the grid];
+    disturbance, a :class:`Disturbance` [``value_grid.disturbance``]: left out of the params
+    and the file's metadata while it is zero, so a nominal grid's params are the ones they were
+    before the field existed.
 
     A grid file's metadata records every field but ``time_limit`` (a bound on the solve that a
-    converged grid does not depend on): :meth:`check_metadata` compares them.
+    converged grid does not depend on): :meth:`mismatches` compares them.
     """
 
     speed: float
@@ -146,8 +211,10 @@ class GridSpec(StageSpec):
     tolerance: float
     residual_window: float
     time_limit: float
+    disturbance: Disturbance = NO_DISTURBANCE
 
     NOT_RECORDED = ("time_limit",)
+    OMITTED_AT_DEFAULT = ("disturbance",)
 
     def __post_init__(self):
         for name in ("speed", "danger_radius", "max_turn_rate", "cfl", "tolerance",
@@ -162,6 +229,7 @@ class GridSpec(StageSpec):
         if len(points) != 3:
             raise SpecError(f"GridSpec.n_points must be three node counts, got {points}")
         object.__setattr__(self, "n_points", points)
+        object.__setattr__(self, "disturbance", Disturbance.of(self.disturbance))
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any], setting: str) -> "GridSpec":
@@ -170,27 +238,34 @@ class GridSpec(StageSpec):
         return cls(speed=s["speed"], danger_radius=s["danger_radius"],
                    max_turn_rate=config["vehicle"]["max_turn_rate"],
                    **{f.name: grid[f.name] for f in fields(cls)
-                      if f.name not in ("speed", "danger_radius", "max_turn_rate")})
+                      if f.name not in ("speed", "danger_radius", "max_turn_rate")
+                      and (f.name in grid or f.name not in cls.OMITTED_AT_DEFAULT)})
 
     def solver_options(self) -> SolverOptions:
         """The solver's fields (all but the pair's ``speed``, ``danger_radius``,
-        ``max_turn_rate``) as :class:`SolverOptions`."""
+        ``max_turn_rate``, ``disturbance``) as :class:`SolverOptions`."""
         return SolverOptions(**{f.name: getattr(self, f.name) for f in fields(SolverOptions)})
 
     def solve_kwargs(self) -> dict:
         """Keyword arguments of :func:`safeinit.reach.hj_solver.solve_value_grid` (``speed``,
-        ``danger_radius``, ``max_turn_rate`` and ``options``, :meth:`solver_options`)."""
+        ``danger_radius``, ``max_turn_rate``, ``disturbance`` and ``options``,
+        :meth:`solver_options`)."""
         return {"speed": self.speed, "danger_radius": self.danger_radius,
-                "max_turn_rate": self.max_turn_rate, "options": self.solver_options()}
+                "max_turn_rate": self.max_turn_rate, "disturbance": self.disturbance,
+                "options": self.solver_options()}
 
     def recorded(self) -> dict:
         """The fields a grid file's metadata records (plain JSON values)."""
         return {k: v for k, v in self.to_params().items() if k not in self.NOT_RECORDED}
 
     def mismatches(self, metadata: Mapping[str, Any]) -> list[str]:
-        """``"key: file has A, spec has B"`` for every recorded field that differs."""
+        """``"key: file has A, spec has B"`` for every recorded field that differs; a field the
+        spec leaves out at its default (``disturbance``) must be absent from the file too (a
+        robust grid is not a nominal one)."""
         out = []
-        for key, want in self.recorded().items():
+        recorded = self.recorded()
+        wanted = {**{k: None for k in self.OMITTED_AT_DEFAULT if k not in recorded}, **recorded}
+        for key, want in wanted.items():
             have = metadata.get(key)
             if have != want:
                 out.append(f"{key}: file has {have!r}, spec has {want!r}")

@@ -125,6 +125,12 @@ def _check_consistency(config):
             raise ConfigError(
                 f"config key 'value_grid.{axis}': {[lo, hi]} does not contain the danger disk "
                 f"(radius {largest_radius})")
+    turn_disturbance = config["value_grid"]["disturbance"]["turn_rate"]
+    if turn_disturbance >= config["vehicle"]["max_turn_rate"]:
+        raise ConfigError(
+            f"config key 'value_grid.disturbance.turn_rate': {turn_disturbance} must be below "
+            f"vehicle.max_turn_rate {config['vehicle']['max_turn_rate']} (a disturbance as large "
+            f"as the turn rate leaves the avoiding car no control authority)")
     sim = config["simulation"]
     if sim["dt"] >= sim["t_max"]:
         raise ConfigError(f"config key 'simulation.dt': {sim['dt']} must be below simulation.t_max")

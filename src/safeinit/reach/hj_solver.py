@@ -7,7 +7,10 @@ It solves the backward reachable tube, converged in time,
 in time-to-go ``tau``, with the Hamiltonian of docs/method.md section 2 (car i maximises, car j
 minimises):
 
-    H = p1 (-v + v cos psi) + p2 v sin psi + w_max |p1 y - p2 x - p3| - w_max |p3|.
+    H = p1 (-v + v cos psi) + p2 v sin psi + w_max |p1 y - p2 x - p3| - w_max |p3|,
+
+or, with a disturbance (``value_grid.disturbance``), the robust pair's Hamiltonian (section 2,
+"Robust grid"; :mod:`safeinit.reach.pair_system`), whose disturbances also minimise.
 
 The pieces, each in its own place, after hj_reachability's layout:
 
@@ -30,7 +33,7 @@ from collections import namedtuple
 import numpy as np
 from numba import get_num_threads, njit, prange, set_num_threads
 
-from safeinit.core.specs import SolverOptions
+from safeinit.core.specs import Disturbance, SolverOptions
 from safeinit.reach.pair_system import dissipation_bounds, hamiltonian, pair_system
 from safeinit.reach.value_grid import ValueGrid
 
@@ -150,7 +153,8 @@ def _rate(padded, axes, system, weno, out):
     """``D_tau V = min(0, H_LLF)`` on every node, local Lax-Friedrichs numerical Hamiltonian.
 
     ``padded`` the values with ghost layers (:func:`_fill_ghosts`), ``axes`` a
-    :class:`SolverAxes`, ``system`` a :class:`~safeinit.reach.pair_system.PairSystem`, ``weno`` True
+    :class:`SolverAxes`, ``system`` a :class:`~safeinit.reach.pair_system.PairSystem` (or a
+    ``RobustPairSystem``: numba compiles one kernel per record type), ``weno`` True
     for WENO5 (else ENO2) derivatives; writes ``out[nx, ny, npsi]``. In time-to-go the equation
     is ``V_tau = H``; its upwind-stable Lax-Friedrichs form is
     ``H(x, (p+ + p-)/2) + sum_d alpha_d (p+_d - p-_d) / 2``.
@@ -263,11 +267,14 @@ def grid_gradient(values, xs, ys):
     return grad
 
 
-def solve_value_grid(speed, danger_radius, *, max_turn_rate=1.0,
+def solve_value_grid(speed, danger_radius, *, max_turn_rate=1.0, disturbance=None,
                      options: SolverOptions = SolverOptions(), threads=None, progress=None):
     """Solve the pairwise value function to convergence and return a :class:`ValueGrid`.
 
-    The pair: ``speed`` (m/s), ``danger_radius`` R_c (m), ``max_turn_rate`` w_max (rad/s); the
+    The pair: ``speed`` (m/s), ``danger_radius`` R_c (m), ``max_turn_rate`` w_max (rad/s),
+    ``disturbance`` (a :class:`safeinit.core.specs.Disturbance` or its mapping; ``None`` or zero:
+    the nominal pair, solved exactly as without the argument; else the robust pair of
+    :func:`safeinit.reach.pair_system.pair_system`, recorded in the metadata); the
     domain, grid, schemes and stopping rule: ``options``
     (:class:`safeinit.core.specs.SolverOptions`; a setting's: ``GridSpec.solver_options()``).
     Time-steps ``D_tau V = min(0, H)`` with CFL-limited steps until the largest change of ``V``
@@ -286,6 +293,8 @@ def solve_value_grid(speed, danger_radius, *, max_turn_rate=1.0,
         raise ValueError(f"time_scheme must be one of {tuple(TIME_SCHEMES)}, got {time_scheme!r}")
     if min(int(n) for n in n_points) < 3:
         raise ValueError(f"n_points needs at least 3 nodes per axis, got {tuple(n_points)}")
+    disturbance = Disturbance.of(disturbance)
+    system = pair_system(speed, max_turn_rate, disturbance)
     previous_threads = get_num_threads()
     if threads:
         set_num_threads(int(threads))
@@ -293,7 +302,7 @@ def solve_value_grid(speed, danger_radius, *, max_turn_rate=1.0,
         started = time.perf_counter()
         xs, ys, psis = grid_axes(x_range, y_range, n_points)
         values = target_function(xs, ys, psis, danger_radius)
-        axes, system = solver_axes(xs, ys, psis), pair_system(speed, max_turn_rate)
+        axes = solver_axes(xs, ys, psis)
         stepper = _Stepper(values.shape, axes, system, spatial_scheme, TIME_SCHEMES[time_scheme])
         dt_max = cfl / max_cfl_rate(axes, system)
         steps_per_window = int(math.ceil(residual_window / dt_max - 1e-9))
@@ -330,4 +339,6 @@ def solve_value_grid(speed, danger_radius, *, max_turn_rate=1.0,
         "residual_history": history, "wall_time_s": wall,
         "unsafe_fraction": float(np.mean(values <= 0.0)),
     }
+    if not disturbance.is_zero:  # a nominal grid's metadata stays as it was
+        metadata["disturbance"] = disturbance.as_dict()
     return ValueGrid(xs, ys, psis, values, gradient, metadata)

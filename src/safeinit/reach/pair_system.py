@@ -4,11 +4,11 @@ The single source of the pair's maths (docs/method.md section 2), used by the so
 (:mod:`safeinit.reach.hj_solver`), the value grid (:mod:`safeinit.reach.value_grid`) and the controller
 (:mod:`safeinit.sim.controller`); laid out after hj_reachability's control- and disturbance-affine
 dynamics (one object yields dynamics, Hamiltonian, optimal inputs and dissipation bounds), as
-plain numba functions of a :class:`PairSystem` record.
+plain numba functions of a :class:`PairSystem` record (or a :class:`RobustPairSystem`, below).
 
 State ``(x, y, psi)``: car j relative to car i in i's body frame (m, m, rad; see
 :func:`safeinit.reach.dynamics.relative_state`). Control ``w_i``: car i's turn rate, the avoider, which
-maximises the value; disturbance ``w_j``: car j's turn rate, which minimises it; both in
+maximises the value; car j's turn rate ``w_j`` (the pursuer) minimises it; both in
 ``[-w_max, w_max]`` (rad/s). Both cars fly at ``speed`` ``v`` (m/s). The dynamics are affine in
 both inputs,
 
@@ -21,8 +21,25 @@ so with ``p = grad V`` (V in metres) the Hamiltonian ``max_{w_i} min_{w_j} p . f
             = p1 (-v + v cos psi) + p2 v sin psi + w_max |p1 y - p2 x - p3| - w_max |p3|,
 
 reached at ``w_i* = w_max sign(p . B)`` (:func:`optimal_control`, the avoidance turn) and
-``w_j* = -w_max sign(p3)`` (:func:`optimal_disturbance`); and ``|dH/dp_d| <= |f0_d| +
+``w_j* = -w_max sign(p3)`` (:func:`optimal_pursuer_turn`); and ``|dH/dp_d| <= |f0_d| +
 w_max |B_d| + w_max |D_d|`` (:func:`dissipation_bounds`, the Lax-Friedrichs coefficients).
+
+The robust pair (:class:`RobustPairSystem`, docs/method.md "Robust grid") adds a bounded
+disturbance to both cars' turn rates: car i turns at ``w_i + d_i``, car j at ``w_j + d_j``,
+``|d_i|, |d_j| <= d_max < w_max``, so ``f = f0 + B (w_i + d_i) + D (w_j + d_j)``
+(:func:`relative_dynamics` of the summed turn rates). Both disturbances minimise the value,
+with car j, so
+
+    H = max_{w_i} min_{d_i, w_j, d_j} p . f
+      = p1 (-v + v cos psi) + p2 v sin psi + (w_max - d_max) |p1 y - p2 x - p3|
+        - (w_max + d_max) |p3|,
+
+reached at ``w_i*`` and ``w_j*`` as above, ``d_i* = -d_max sign(p . B)`` and ``d_j* = -d_max
+sign(p3)`` (:func:`optimal_disturbance`); ``p . f`` separates into one term per input, so the
+order of max and min does not matter. The dissipation bounds are ``|f0_d| + (w_max + d_max)
+(|B_d| + |D_d|)``. :func:`hamiltonian` and :func:`dissipation_bounds` take either record: numba
+picks the function of the record's type when it compiles a caller, so a :class:`PairSystem`
+runs exactly the nominal expressions (the committed grids' bits and speed).
 
 Every function takes ``cos psi`` and ``sin psi`` where it needs the heading (the solver computes
 them once per heading node). The expressions are written in a fixed floating-point order (no
@@ -35,16 +52,54 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
+
+from safeinit.core.specs import Disturbance
 
 PairSystem = namedtuple("PairSystem", ["speed", "max_turn_rate"])
 PairSystem.__doc__ = """Parameters of the pair: ``speed`` v of both cars (m/s), ``max_turn_rate``
 w_max bounding both turn rates (rad/s). A plain record (floats) that numba functions take."""
 
+RobustPairSystem = namedtuple("RobustPairSystem", ["speed", "max_turn_rate", "turn_disturbance"])
+RobustPairSystem.__doc__ = """The pair under a bounded disturbance on both cars' turn rates:
+``speed`` v and ``max_turn_rate`` w_max as in :class:`PairSystem`, ``turn_disturbance`` d_max
+(rad/s, below w_max) bounding ``|d|`` added to each car's turn rate. Floats, like
+:class:`PairSystem`."""
 
-def pair_system(speed, max_turn_rate) -> PairSystem:
-    """A :class:`PairSystem` with both fields as Python floats (one numba type for every call)."""
-    return PairSystem(float(speed), float(max_turn_rate))
+
+def pair_system(speed, max_turn_rate, disturbance=None):
+    """The pair's record, fields as Python floats (one numba type for every call): a
+    :class:`PairSystem`, or with a nonzero ``disturbance`` (a
+    :class:`safeinit.core.specs.Disturbance` or its mapping ``{turn_rate: d_max}``) a
+    :class:`RobustPairSystem`. Raises ``ValueError`` for a turn disturbance that leaves car i no
+    control authority (``d_max >= w_max``)."""
+    disturbance = Disturbance.of(disturbance)
+    if disturbance.is_zero:
+        return PairSystem(float(speed), float(max_turn_rate))
+    if disturbance.turn_rate >= max_turn_rate:
+        raise ValueError(f"turn-rate disturbance {disturbance.turn_rate} must be below the "
+                         f"max turn rate {max_turn_rate} (else the avoider has no authority left)")
+    return RobustPairSystem(float(speed), float(max_turn_rate), disturbance.turn_rate)
+
+
+def _is_robust(system_type) -> bool:
+    """Whether a numba type is that of a :class:`RobustPairSystem` (at compile time)."""
+    return isinstance(system_type, types.BaseNamedTuple) and \
+        system_type.instance_class is RobustPairSystem
+
+
+def turn_disturbance(system):
+    """d_max of the record (rad/s): a :class:`RobustPairSystem`'s ``turn_disturbance``, 0.0 for a
+    :class:`PairSystem` (in numba too, chosen by the record's type)."""
+    return system.turn_disturbance if isinstance(system, RobustPairSystem) else 0.0
+
+
+@overload(turn_disturbance)
+def _turn_disturbance_typed(system):
+    if _is_robust(system):
+        return lambda system: system.turn_disturbance
+    return lambda system: 0.0
 
 
 @njit(cache=True)
@@ -89,7 +144,7 @@ def optimal_control(system, x, y, p1, p2, p3):
 
 
 @njit(cache=True)
-def optimal_disturbance(system, p3):
+def optimal_pursuer_turn(system, p3):
     """Car j's worst-case turn (rad/s), minimising ``p . f``: ``-w_max`` if ``p3 > 0``, else ``+w_max``."""
     if p3 > 0.0:
         return -system.max_turn_rate
@@ -97,12 +152,21 @@ def optimal_disturbance(system, p3):
 
 
 @njit(cache=True)
-def hamiltonian(system, x, y, cos_psi, sin_psi, p1, p2, p3):
-    """``H = max_{w_i} min_{w_j} p . f(x, w_i, w_j)`` (units of V per second; module docstring).
+def optimal_disturbance(system, x, y, p1, p2, p3):
+    """The worst-case turn-rate disturbances ``(d_i, d_j)`` (rad/s) at a state and gradient,
+    minimising ``p . f``: ``d_i = -d_max`` if ``p1 y - p2 x - p3 >= 0`` (against the avoidance
+    turn, same tie rule) else ``+d_max``; ``d_j = -d_max`` if ``p3 > 0`` else ``+d_max`` (with
+    car j's turn, :func:`optimal_pursuer_turn`). ``(0.0, 0.0)`` for a :class:`PairSystem`."""
+    d_max = turn_disturbance(system)
+    d_i = -d_max if control_switch(x, y, p1, p2, p3) >= 0.0 else d_max
+    d_j = -d_max if p3 > 0.0 else d_max
+    return d_i, d_j
 
-    ``p1 (-v + v cos psi) + p2 v sin psi + w_max |p1 y - p2 x - p3| - w_max |p3|``, in this
-    order of operations.
-    """
+
+@njit(cache=True)
+def nominal_hamiltonian(system, x, y, cos_psi, sin_psi, p1, p2, p3):
+    """:func:`hamiltonian` of a :class:`PairSystem`: ``p1 (-v + v cos psi) + p2 v sin psi +
+    w_max |p1 y - p2 x - p3| - w_max |p3|``, in this order of operations."""
     speed = system.speed
     w_max = system.max_turn_rate
     return (p1 * (-speed + speed * cos_psi) + p2 * speed * sin_psi
@@ -110,18 +174,72 @@ def hamiltonian(system, x, y, cos_psi, sin_psi, p1, p2, p3):
 
 
 @njit(cache=True)
-def dissipation_bounds(system, x, y, cos_psi, sin_psi):
-    """Bounds ``(alpha_x, alpha_y, alpha_psi)`` of ``|dH/dp|`` at a state, for Lax-Friedrichs.
+def robust_hamiltonian(system, x, y, cos_psi, sin_psi, p1, p2, p3):
+    """:func:`hamiltonian` of a :class:`RobustPairSystem`: ``p1 (-v + v cos psi) + p2 v sin psi
+    + (w_max - d_max) |p1 y - p2 x - p3| - (w_max + d_max) |p3|``."""
+    speed = system.speed
+    w_max = system.max_turn_rate
+    d_max = system.turn_disturbance
+    return (p1 * (-speed + speed * cos_psi) + p2 * speed * sin_psi
+            + (w_max - d_max) * abs(control_switch(x, y, p1, p2, p3)) - (w_max + d_max) * abs(p3))
 
-    ``alpha_x = |-v + v cos psi| + w_max |y|``, ``alpha_y = |v sin psi| + w_max |x|``,
-    ``alpha_psi = 2 w_max`` (m/s, m/s, rad/s): ``|f0| + w_max |B| + w_max |D|`` per axis.
-    """
+
+def hamiltonian(system, x, y, cos_psi, sin_psi, p1, p2, p3):
+    """``H = max_{w_i} min_{w_j, d_i, d_j} p . f`` (units of V per second; module docstring):
+    :func:`nominal_hamiltonian` of a :class:`PairSystem`, :func:`robust_hamiltonian` of a
+    :class:`RobustPairSystem` (in numba chosen by the record's type, when the caller compiles)."""
+    impl = robust_hamiltonian if isinstance(system, RobustPairSystem) else nominal_hamiltonian
+    return impl(system, x, y, cos_psi, sin_psi, p1, p2, p3)
+
+
+@overload(hamiltonian)
+def _hamiltonian_typed(system, x, y, cos_psi, sin_psi, p1, p2, p3):
+    impl = robust_hamiltonian if _is_robust(system) else nominal_hamiltonian
+
+    def typed(system, x, y, cos_psi, sin_psi, p1, p2, p3):
+        return impl(system, x, y, cos_psi, sin_psi, p1, p2, p3)
+    return typed
+
+
+@njit(cache=True)
+def nominal_dissipation_bounds(system, x, y, cos_psi, sin_psi):
+    """:func:`dissipation_bounds` of a :class:`PairSystem`: ``alpha_x = |-v + v cos psi| +
+    w_max |y|``, ``alpha_y = |v sin psi| + w_max |x|``, ``alpha_psi = 2 w_max`` (m/s, m/s,
+    rad/s): ``|f0| + w_max |B| + w_max |D|`` per axis."""
     speed = system.speed
     w_max = system.max_turn_rate
     alpha_x = abs(-speed + speed * cos_psi) + w_max * abs(y)
     alpha_y = abs(speed * sin_psi) + w_max * abs(x)
     alpha_psi = 2.0 * w_max
     return alpha_x, alpha_y, alpha_psi
+
+
+@njit(cache=True)
+def robust_dissipation_bounds(system, x, y, cos_psi, sin_psi):
+    """:func:`dissipation_bounds` of a :class:`RobustPairSystem`, the largest ``|f_d|`` over
+    every input and disturbance: the nominal bounds with ``w_max + d_max`` for ``w_max``,
+    ``alpha_x = |-v + v cos psi| + (w_max + d_max) |y|``, ``alpha_y = |v sin psi| + (w_max +
+    d_max) |x|``, ``alpha_psi = 2 (w_max + d_max)``."""
+    widest = PairSystem(system.speed, system.max_turn_rate + system.turn_disturbance)
+    return nominal_dissipation_bounds(widest, x, y, cos_psi, sin_psi)
+
+
+def dissipation_bounds(system, x, y, cos_psi, sin_psi):
+    """Bounds ``(alpha_x, alpha_y, alpha_psi)`` of ``|dH/dp|`` at a state, for Lax-Friedrichs:
+    :func:`nominal_dissipation_bounds` of a :class:`PairSystem`,
+    :func:`robust_dissipation_bounds` of a :class:`RobustPairSystem` (as :func:`hamiltonian`)."""
+    impl = (robust_dissipation_bounds if isinstance(system, RobustPairSystem)
+            else nominal_dissipation_bounds)
+    return impl(system, x, y, cos_psi, sin_psi)
+
+
+@overload(dissipation_bounds)
+def _dissipation_bounds_typed(system, x, y, cos_psi, sin_psi):
+    impl = robust_dissipation_bounds if _is_robust(system) else nominal_dissipation_bounds
+
+    def typed(system, x, y, cos_psi, sin_psi):
+        return impl(system, x, y, cos_psi, sin_psi)
+    return typed
 
 
 # --------------------------------------------------------------------------------------------
