@@ -16,6 +16,7 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import safeinit  # noqa: F401  first: it pins the CPU kernels before numpy and torch load
@@ -48,6 +49,19 @@ def small_value_grid(request):
     grid = hj_solver.solve_value_grid(**SMALL_GRID, threads=2)
     save_value_grid(path, grid)
     return grid
+
+
+def states_in_band(grid, n, low, high, rng):
+    """``n`` uniform random relative states on ``grid``'s x/y extent (any heading) with
+    ``low < V < high``, drawn 5000 at a time from ``rng``."""
+    found = []
+    while sum(len(f) for f in found) < n:
+        cand = np.column_stack([rng.uniform(grid.x[0], grid.x[-1], 5000),
+                                rng.uniform(grid.y[0], grid.y[-1], 5000),
+                                rng.uniform(-np.pi, np.pi, 5000)])
+        v, _ = grid.lookup(cand)
+        found.append(cand[(v > low) & (v < high)])
+    return np.concatenate(found)[:n]
 
 
 @pytest.fixture(scope="session")

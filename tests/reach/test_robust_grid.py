@@ -28,12 +28,11 @@ from safeinit.reach.dynamics import dubins_step, relative_states
 from safeinit.reach.hj_solver import solve_value_grid
 from safeinit.reach.value_grid import load_value_grid, save_value_grid
 
-from conftest import REPO
+from conftest import REPO, states_in_band
 
 SPEED, DANGER_RADIUS, W_MAX = 6.0, 4.0, 1.0
 COARSE = SolverOptions(n_points=(31, 31, 31))
 THRESHOLD = 1.5      # safety.threshold of config.yaml
-EDGE = 25.0
 
 
 def _solve(d_max, options=COARSE):
@@ -90,81 +89,8 @@ def test_params_of_a_config_without_a_disturbance_have_no_disturbance_key():
 
 
 # ----------------------------------------------------------------------------------------------
-# the robust Hamiltonian
+# the robust pair system (its Hamiltonian, optimal inputs, bounds: tests/reach/test_pair_system.py)
 # ----------------------------------------------------------------------------------------------
-def _samples(seed, n=300):
-    rng = np.random.default_rng(seed)
-    rel = np.column_stack([rng.uniform(-25, 25, n), rng.uniform(-25, 25, n),
-                           rng.uniform(-np.pi, np.pi, n)])
-    grad = rng.normal(size=(n, 3)) * rng.choice([1e-3, 1.0, 10.0], size=(n, 1))
-    return rel, grad
-
-
-def _p_dot_f(system, rel, p, w_i, w_j):
-    """``p . f`` with car i turning at ``w_i`` and car j at ``w_j`` (disturbances included)."""
-    x, y, psi = rel
-    return float(np.dot(p, ps.relative_dynamics(system, x, y, np.cos(psi), np.sin(psi), w_i, w_j)))
-
-
-@pytest.mark.parametrize("d_max", [0.1, 0.4])
-def test_robust_hamiltonian_is_the_brute_force_max_min(d_max):
-    """``H = max_{w_i} min_{d_i, w_j, d_j} p . f(w_i + d_i, w_j + d_j)`` over 5 samples of each
-    input (the extremes among them; ``p . f`` is affine in each), to round-off; ``p . f`` at
-    :func:`optimal_control`, :func:`optimal_pursuer_turn` and :func:`optimal_disturbance` is H;
-    no disturbance does worse against the optimal turn; and the robust H lies below the nominal
-    one by ``d_max (|p . B| + |p3|)``."""
-    system = ps.pair_system(SPEED, W_MAX, {"turn_rate": d_max})
-    nominal = ps.pair_system(SPEED, W_MAX)
-    assert isinstance(system, ps.RobustPairSystem)
-    turns, disturbances = np.linspace(-W_MAX, W_MAX, 5), np.linspace(-d_max, d_max, 5)
-    rel, grad = _samples(int(d_max * 10))
-    for r, p in zip(rel, grad):
-        x, y, psi = r
-        c, s = np.cos(psi), np.sin(psi)
-        h = ps.hamiltonian(system, x, y, c, s, *p)
-        brute = max(min(_p_dot_f(system, r, p, wi + di, wj + dj)
-                        for di in disturbances for wj in turns for dj in disturbances)
-                    for wi in turns)
-        scale = 1.0 + np.abs(p).sum() * 40.0
-        assert h == pytest.approx(brute, abs=1e-12 * scale)
-        w_i = ps.optimal_control(system, x, y, *p)
-        w_j = ps.optimal_pursuer_turn(system, p[2])
-        d_i, d_j = ps.optimal_disturbance(system, x, y, *p)
-        assert abs(d_i) == abs(d_j) == d_max
-        assert _p_dot_f(system, r, p, w_i + d_i, w_j + d_j) == pytest.approx(h, abs=1e-12 * scale)
-        assert all(_p_dot_f(system, r, p, w_i + di, w_j + dj) >= h - 1e-12 * scale
-                   for di in disturbances for dj in disturbances)
-        switch = ps.control_switch(x, y, *p)
-        assert ps.hamiltonian(nominal, x, y, c, s, *p) - h == pytest.approx(
-            d_max * (abs(switch) + abs(p[2])), abs=1e-12 * scale)
-    # the numba solver reaches the same functions: one kernel per record type
-    assert ps.optimal_disturbance(nominal, 1.0, 2.0, 0.1, 0.2, 0.3) == (0.0, 0.0)
-
-
-def test_robust_dissipation_bounds_bound_the_slopes():
-    """``|H(p + e_d t) - H(p)| <= alpha_d |t|`` per axis with the robust bounds, and the bound
-    is the largest ``|f_d|`` over the inputs and disturbances (tight somewhere)."""
-    d_max = 0.3
-    system = ps.pair_system(SPEED, W_MAX, {"turn_rate": d_max})
-    rel, grad = _samples(5, 200)
-    rng = np.random.default_rng(6)
-    tight = np.zeros(3)
-    extremes = (-W_MAX - d_max, W_MAX + d_max)
-    for (x, y, psi), p in zip(rel, grad):
-        c, s = np.cos(psi), np.sin(psi)
-        alphas = ps.dissipation_bounds(system, x, y, c, s)
-        corners = [ps.relative_dynamics(system, x, y, c, s, ui, uj)
-                   for ui in extremes for uj in extremes]
-        for d in range(3):
-            step = np.zeros(3)
-            step[d] = rng.normal()
-            slope = abs(ps.hamiltonian(system, x, y, c, s, *(p + step))
-                        - ps.hamiltonian(system, x, y, c, s, *p)) / abs(step[d])
-            assert slope <= alphas[d] * (1 + 1e-9) + 1e-9
-            tight[d] = max(tight[d], max(abs(f[d]) for f in corners) / alphas[d])
-    np.testing.assert_allclose(tight, 1.0, rtol=1e-12)
-
-
 def test_a_disturbance_that_leaves_no_authority_is_refused():
     with pytest.raises(ValueError, match="must be below the max turn rate"):
         ps.pair_system(SPEED, W_MAX, {"turn_rate": W_MAX})
@@ -235,16 +161,6 @@ def test_grid_file_records_its_disturbance_and_is_refused_for_another(tmp_path, 
 # ----------------------------------------------------------------------------------------------
 # closed loop: the robust guarantee against the worst-case disturbances
 # ----------------------------------------------------------------------------------------------
-def _states_in_band(grid, n, low, high, rng):
-    found = []
-    while sum(len(f) for f in found) < n:
-        cand = np.column_stack([rng.uniform(-EDGE, EDGE, 5000), rng.uniform(-EDGE, EDGE, 5000),
-                                rng.uniform(-np.pi, np.pi, 5000)])
-        v, _ = grid.lookup(cand)
-        found.append(cand[(v > low) & (v < high)])
-    return np.concatenate(found)[:n]
-
-
 def _adversarial_closed_loop(grid, system, rel0, t_max=15.0, dt=0.1, substeps=10):
     """Car i at the origin heading 0, car j at ``rel0``; each step i turns at its optimal
     control plus the worst-case ``d_i``, j at its worst-case turn plus the worst-case ``d_j``
@@ -286,10 +202,10 @@ def test_robust_grid_keeps_the_pair_apart_against_worst_case_disturbances(small_
     grid = _solve(d_max, SolverOptions(n_points=(41, 41, 41)))
     system = ps.pair_system(SPEED, W_MAX, {"turn_rate": d_max})
     closest, lowest_v = _adversarial_closed_loop(
-        grid, system, _states_in_band(grid, 300, THRESHOLD, 5.0, np.random.default_rng(2024)))
+        grid, system, states_in_band(grid, 300, THRESHOLD, 5.0, np.random.default_rng(2024)))
     assert np.all(closest > DANGER_RADIUS), closest.min()
     assert lowest_v.min() > 0.0, lowest_v.min()
     closest, _ = _adversarial_closed_loop(
         small_value_grid, system,
-        _states_in_band(small_value_grid, 300, THRESHOLD, 5.0, np.random.default_rng(2024)))
+        states_in_band(small_value_grid, 300, THRESHOLD, 5.0, np.random.default_rng(2024)))
     assert np.sum(closest <= DANGER_RADIUS) >= 1, closest.min()

@@ -21,6 +21,8 @@ from safeinit.reach.pair_system import optimal_control, pair_system
 from safeinit.reach.value_grid import (ValueGrid, interpolate, interpolate_value, load_value_grid,
                                  save_value_grid)
 
+from conftest import states_in_band
+
 SPEED = 6.0
 DANGER_RADIUS = 4.0
 W_MAX = 1.0
@@ -181,17 +183,6 @@ def _closed_loop(grid, rel0, disturbance, rng, t_max=15.0, dt=0.1, substeps=10):
     return closest, lowest_v
 
 
-def _states_in_band(grid, n, low, high, rng):
-    """``n`` uniform random relative states on the grid with ``low < V < high``."""
-    found = []
-    while sum(len(f) for f in found) < n:
-        cand = np.column_stack([rng.uniform(-EDGE, EDGE, 5000), rng.uniform(-EDGE, EDGE, 5000),
-                                rng.uniform(-np.pi, np.pi, 5000)])
-        v, _ = grid.lookup(cand)
-        found.append(cand[(v > low) & (v < high)])
-    return np.concatenate(found)[:n]
-
-
 @pytest.mark.parametrize("disturbance", ["adversarial", "random"])
 def test_closed_loop_safety(grid, disturbance):
     """From 300 random relative states with ``1.5 < V < 5`` (the threshold band's edge, where it
@@ -207,7 +198,7 @@ def test_closed_loop_safety(grid, disturbance):
     is what absorbs the grid error.
     """
     rng = np.random.default_rng(2021 if disturbance == "adversarial" else 2022)
-    rel0 = _states_in_band(grid, 300, THRESHOLD, 5.0, rng)
+    rel0 = states_in_band(grid, 300, THRESHOLD, 5.0, rng)
     closest, lowest_v = _closed_loop(grid, rel0, disturbance, rng)
     violations = int(np.sum(closest <= DANGER_RADIUS))
     assert violations == 0, (violations, closest.min())
@@ -217,7 +208,7 @@ def test_closed_loop_safety(grid, disturbance):
 def test_avoidance_turn_maximises_the_hamiltonian_term(grid):
     """At every sampled state the chosen ``w_i`` maximises ``p . f`` over ``w_i = +-w_max``."""
     rng = np.random.default_rng(5)
-    rel = _states_in_band(grid, 500, -2.0, 3.0, rng)
+    rel = states_in_band(grid, 500, -2.0, 3.0, rng)
     _, grad = grid.lookup(rel)
     w_i = grid.avoidance_turn(rel, W_MAX)
     w_j = np.zeros(rel.shape[0])
