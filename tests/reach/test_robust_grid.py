@@ -1,10 +1,11 @@
-"""The robust value grid (docs/method.md section 2, "Robust grid"): the pair system with a bounded
-turn-rate disturbance ``|d| <= d_max`` on both cars, solved by the same solver.
+"""The robust value grid (docs/method.md section 2a, "Robust grid"): the pair system with a
+bounded turn-rate disturbance ``|d| <= d_max`` on both cars, solved by the same solver.
 
 * a zero disturbance is the nominal solve, bit for bit, and keeps the params and metadata as
   they were (no ``disturbance`` key);
-* the robust Hamiltonian is the brute-force max-min over sampled controls and disturbances,
-  reached at the optimal inputs; its dissipation bounds bound its slopes;
+* a disturbance that leaves the avoider no authority, or a negative one, is refused (the
+  config's check: tests/pipeline/test_config.py; the robust Hamiltonian against the brute-force
+  max-min and its dissipation bounds: tests/reach/test_pair_system.py);
 * the robust unsafe set contains the nominal one and grows with ``d_max``; the solve meets
   its stopping rule;
 * a grid file records its disturbance and is refused for another one;
