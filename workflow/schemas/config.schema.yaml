@@ -92,6 +92,58 @@ properties:
         minimum: 1
         description: numba threads of the simulator (results never depend on it); 1 by default, so that Snakemake runs one single-threaded job per core (job-level parallelism keeps the cores busier than threads within a job)
         default: 1
+      disturbance:
+        type: [object, "null"]
+        additionalProperties: false
+        description: "model mismatch of the simulated vehicles (docs/method.md, Model mismatch); left out or null: none, the nominal simulation. A named level expands to explicit numbers (table below), explicit keys win over them; every draw comes from the run's own seed, the same for all candidates of a run"
+        properties:
+          level:
+            enum: [none, low, medium, high]
+            description: named level of every model at once (its numbers in safeinit.core.mismatch.DISTURBANCE_LEVELS)
+            default: none
+          turn_rate:
+            type: [object, "null"]
+            additionalProperties: false
+            description: "turn-rate disturbance: applied turn = commanded + d(t), |d| <= d_max, constant over a step"
+            properties:
+              model:
+                enum: [none, uniform, ou]
+                description: "uniform: i.i.d. per step on [-d_max, d_max]; ou: Ornstein-Uhlenbeck of standard deviation d_max / 2, clipped to d_max"
+              d_max:
+                $ref: "#/$defs/nonneg"
+                description: bound of the disturbance; below vehicle.max_turn_rate [rad/s]
+              correlation_time:
+                $ref: "#/$defs/positive"
+                description: correlation time of the ou model [s]
+          speed:
+            type: [object, "null"]
+            additionalProperties: false
+            description: "speed mismatch: vehicle i flies at v (1 + e_i), e_i uniform on [-e_max, e_max], fixed per run"
+            properties:
+              e_max:
+                type: number
+                minimum: 0
+                exclusiveMaximum: 1
+                description: bound of the relative speed error
+          sensing:
+            type: [object, "null"]
+            additionalProperties: false
+            description: "sensing noise: the controller sees the other vehicles' states with Gaussian noise drawn every step; vehicles fly, and are judged on, their true states"
+            properties:
+              sigma_xy:
+                $ref: "#/$defs/nonneg"
+                description: standard deviation of each position coordinate [m]
+              sigma_heading:
+                $ref: "#/$defs/nonneg"
+                description: standard deviation of the heading [rad]
+          delay_steps:
+            type: integer
+            minimum: 0
+            maximum: 2
+            description: actuation delay; a command acts this many steps late (zero turn until the first command arrives)
+          adversarial:
+            type: boolean
+            description: "the turn disturbance is the worst case of size d_max against each vehicle's lowest-value pair (from the value grid's gradient) instead of a draw: a test of the guarantee, not a realistic model"
   value_grid:
     type: object
     additionalProperties: false

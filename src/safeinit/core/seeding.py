@@ -15,6 +15,8 @@ STAGE_TRAINING = 3    # model initialisation, data split
 STAGE_THREE_VEHICLE = 4  # the three-vehicle check of the controller (three_vehicle.py)
 STAGE_L_SWEEP = 5     # the random choice of the L sweep (l_sweep.py)
 STAGE_SCENES = 6      # scene-grouped selector training data (scene_data.py)
+#: the last spawn-key entry of a run's disturbance seed (sim.mismatch), apart from its draws
+DISTURBANCE_STREAM = 0x6D69736D  # "mism"
 
 
 def setting_id(name):
@@ -43,3 +45,11 @@ def run_seed_value(seed, stage, setting, n_vehicles, run_index, *extra):
 def integer_seed(seed, stage, setting, *key):
     """A 31-bit integer seed (for torch and scikit-learn ``random_state``)."""
     return int(seed_sequence(seed, stage, setting, *key).generate_state(1, np.uint32)[0] >> 1)
+
+
+def disturbance_seeds(seed, stage, setting, n_vehicles, run_indices):
+    """The disturbance seed (uint64) of each run of ``run_indices``: the 64-bit integer of the
+    seed sequence ``(seed, stage, setting, N, run index, DISTURBANCE_STREAM)``. It does not depend
+    on the run's candidate or N_fixed, so every candidate of a run sees the same disturbance."""
+    return np.array([run_seed_value(seed, stage, setting, n_vehicles, int(r), DISTURBANCE_STREAM)
+                     for r in np.atleast_1d(run_indices)], dtype=np.uint64)

@@ -22,6 +22,7 @@ import json
 import math
 from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
+from safeinit.core.mismatch import Disturbance, disturbance_from_config
 from safeinit.core.seeding import STAGE_TRAINING, integer_seed
 
 
@@ -207,7 +208,11 @@ class SimulationSpec(StageSpec):
 
     [``settings.<s>.speed/danger_radius``, ``vehicle.*``, ``simulation.dt/t_max``,
     ``safety.threshold`` (as ``thresholds``, sorted), ``safety.controller/objective_order/
-    prefer_positive_avoider``]
+    prefer_positive_avoider``, ``simulation.disturbance`` (a
+    :class:`~safeinit.core.mismatch.Disturbance`, None when nothing is disturbed)]
+
+    A rule's params leave ``disturbance`` out when it is None, so a config without model mismatch
+    gives the params it gave before the key existed (no result reruns).
     """
 
     speed: float
@@ -221,11 +226,20 @@ class SimulationSpec(StageSpec):
     controller: str
     objective_order: str
     prefer_positive_avoider: bool
+    disturbance: Disturbance | None = None
 
     def __post_init__(self):
         for name in ("speed", "danger_radius", "max_turn_rate", "goal_radius", "heading_gain",
                      "dt", "t_max"):
             _number(self, name)
+        disturbance = self.disturbance
+        if isinstance(disturbance, Mapping):
+            disturbance = Disturbance.from_params(disturbance)
+        if disturbance is not None and not isinstance(disturbance, Disturbance):
+            raise SpecError(f"SimulationSpec.disturbance must be a Disturbance or None, "
+                            f"got {disturbance!r}")
+        object.__setattr__(self, "disturbance",
+                           None if disturbance is None or disturbance.is_none else disturbance)
         levels = self.thresholds
         levels = (levels,) if isinstance(levels, (int, float)) else tuple(levels)
         if not levels:
@@ -244,10 +258,28 @@ class SimulationSpec(StageSpec):
                        heading_gain=vehicle["heading_gain"], dt=sim["dt"], t_max=sim["t_max"],
                        thresholds=safety["threshold"], controller=safety["controller"],
                        objective_order=safety["objective_order"],
-                       prefer_positive_avoider=safety["prefer_positive_avoider"])
+                       prefer_positive_avoider=safety["prefer_positive_avoider"],
+                       disturbance=disturbance_from_config(sim.get("disturbance"),
+                                                           vehicle["max_turn_rate"]))
         except KeyError as exc:
             raise SpecError(f"config lacks key {exc.args[0]!r} needed for the simulation of "
                             f"setting {setting!r}") from exc
+
+    def to_params(self) -> dict:
+        """:meth:`StageSpec.to_params`, ``disturbance`` as a dict and left out when None."""
+        params = {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+        if self.disturbance is None:
+            del params["disturbance"]
+        else:
+            params["disturbance"] = self.disturbance.to_params()
+        return canonical(params)
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> "SimulationSpec":
+        """:meth:`StageSpec.from_params`; a left-out ``disturbance`` is None."""
+        if isinstance(params, Mapping) and "disturbance" not in params:
+            params = {**params, "disturbance": None}
+        return super().from_params(params)
 
     def with_variant(self, variant: Mapping[str, Any]) -> "SimulationSpec":
         """A copy with a variant's ``safety.*`` and ``simulation.dt`` / ``t_max`` overrides

@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 import yaml
+from safeinit.core.mismatch import disturbance_from_config
 from safeinit.core.schema import SCHEMA_PATH, read_schema, schema_node, with_defaults
 from safeinit.selection.registry import LEARNED_SELECTORS, MODEL_SELECTORS, selector_config
 from safeinit.sim.scenarios import ScenarioParams
@@ -139,6 +140,7 @@ def _check_consistency(config):
                           f"{config['training']['models']}")
     _check_seed(config["seed"])
     _check_time_steps(sim)
+    _check_disturbance(config)
     _check_geometry(config)
     _check_splits(config)
     _check_output_dir(config["output_dir"])
@@ -176,6 +178,25 @@ def _check_seed(seed):
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ConfigError(f"config key 'seed': {seed!r} must be a whole number written without a "
                           f"decimal point (e.g. 7, not 7.0; on the command line --config seed=7)")
+
+
+def _check_disturbance(config):
+    """The model mismatch (``simulation.disturbance``) expands to valid numbers, leaves the
+    controller some turn authority (``d_max < w_max``) and delays commands by less than a run."""
+    sim, w_max = config["simulation"], config["vehicle"]["max_turn_rate"]
+    try:
+        disturbance = disturbance_from_config(sim.get("disturbance"), w_max)
+    except ValueError as exc:
+        raise ConfigError(f"config key {exc}") from exc
+    if disturbance.d_max >= w_max:
+        raise ConfigError(
+            f"config key 'simulation.disturbance.turn_rate.d_max': {disturbance.d_max} rad/s must "
+            f"be below vehicle.max_turn_rate = {w_max} rad/s (no control authority would be left)")
+    steps = round(sim["t_max"] / sim["dt"])
+    if disturbance.delay_steps >= steps:
+        raise ConfigError(
+            f"config key 'simulation.disturbance.delay_steps': {disturbance.delay_steps} steps is "
+            f"not below the {steps} steps of simulation.t_max")
 
 
 def _check_time_steps(sim):

@@ -132,6 +132,13 @@ def pair_values(states, flying, params, values, turns):
     conflict possible) and pairs off the grid get ``V = +inf`` and turn 0.  ``w*_ij`` is the
     pair system's :func:`~safeinit.reach.pair_system.optimal_control` at the interpolated gradient.
     """
+    pair_values_seen(states, states, flying, params, values, turns)
+
+
+@njit(cache=True)
+def pair_values_seen(states, observed, flying, params, values, turns):
+    """:func:`pair_values` with vehicle ``i`` at its own ``states[i]`` and the others as it
+    sees them, ``observed[j]`` (sensing noise, docs/method.md "Model mismatch")."""
     table, axes_spec, system = params.table, axes_spec_of(params), system_of(params)
     n = states.shape[0]
     radius_sq = params.lookup_radius * params.lookup_radius
@@ -141,12 +148,13 @@ def pair_values(states, flying, params, values, turns):
             turns[i, j] = 0.0
             if i == j or not flying[i] or not flying[j]:
                 continue
-            dx = states[j, 0] - states[i, 0]
-            dy = states[j, 1] - states[i, 1]
+            dx = observed[j, 0] - states[i, 0]
+            dy = observed[j, 1] - states[i, 1]
             if dx * dx + dy * dy > radius_sq:
                 continue
             x, y, psi = relative_state(
-                states[i, 0], states[i, 1], states[i, 2], states[j, 0], states[j, 1], states[j, 2]
+                states[i, 0], states[i, 1], states[i, 2],
+                observed[j, 0], observed[j, 1], observed[j, 2]
             )
             v, p1, p2, p3 = interpolate(table, axes_spec, x, y, psi)
             values[i, j] = v
@@ -178,6 +186,14 @@ def compute_controls(params, states, goals, flying, previous, work):
     :class:`ControlWork` whose ``values``, ``turns`` (``[N, N]``) are filled with ``V_ij`` and
     ``w*_ij``.  Vehicles that are not flying get control 0 and partner -1.
     """
+    compute_controls_seen(params, states, states, goals, flying, previous, work)
+
+
+@njit(cache=True)
+def compute_controls_seen(params, states, observed, goals, flying, previous, work):
+    """:func:`compute_controls` of a team whose pair values each vehicle computes from its own
+    state ``states[i]`` and the others' ``observed[j]`` (:func:`pair_values_seen`); the goal
+    controller steers from the own state."""
     values, turns, controls, partners = work.values, work.turns, work.controls, work.partners
     controller, levels = params.controller, params.levels
     n = states.shape[0]
@@ -185,7 +201,7 @@ def compute_controls(params, states, goals, flying, previous, work):
         for i in range(n):
             partners[i] = NONE
     else:
-        pair_values(states, flying, params, values, turns)
+        pair_values_seen(states, observed, flying, params, values, turns)
         if controller == ASSIGNMENT:
             assigned = assign_avoiders_nb(values, levels, previous, params.keep_first,
                                           params.prefer_positive)

@@ -37,9 +37,12 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from safeinit.core.mismatch import Disturbance
+from safeinit.sim import mismatch
 from safeinit.sim.assignment import NONE, OBJECTIVE_ORDERS
-from safeinit.sim.controller import (CONTROLLERS, ControlWork, compute_controls, conflict_radius,
-                         control_work, controller_params)
+from safeinit.sim.controller import (CONTROLLERS, ControlWork, compute_controls,
+                                     compute_controls_seen, conflict_radius, control_work,
+                                     controller_params)
 from safeinit.reach.dynamics import dubins_step
 from safeinit.reach.value_grid import AxesSpec
 from safeinit.core.specs import SimulationSpec
@@ -55,7 +58,9 @@ class SimulationParams:
     speed (m/s), danger_radius R_c (m), max_turn_rate w_max (rad/s), goal_radius (m),
     heading_gain k_h (1/rad), dt (s), t_max (s), thresholds (safety levels of V, m),
     controller (assignment | lowest_value | goal_only), objective_order (keep_first |
-    value_first), prefer_positive_avoider.
+    value_first), prefer_positive_avoider, disturbance (a
+    :class:`~safeinit.core.mismatch.Disturbance` or None: the nominal simulation; one with
+    nothing disturbed becomes None).
     """
 
     speed: float
@@ -69,6 +74,7 @@ class SimulationParams:
     controller: str = "assignment"
     objective_order: str = "keep_first"
     prefer_positive_avoider: bool = False
+    disturbance: Disturbance | None = None
 
     def __post_init__(self):
         def fail(name, what):
@@ -92,6 +98,22 @@ class SimulationParams:
         if self.n_steps < 1:
             fail("t_max", f"at least one step of dt = {self.dt}")
         object.__setattr__(self, "prefer_positive_avoider", bool(self.prefer_positive_avoider))
+        disturbance = self.disturbance
+        if isinstance(disturbance, Mapping):
+            disturbance = Disturbance.from_params(disturbance)
+        if disturbance is not None:
+            if not isinstance(disturbance, Disturbance):
+                fail("disturbance", "a Disturbance or None")
+            if disturbance.d_max >= self.max_turn_rate:
+                fail("disturbance", f"a turn-rate bound d_max below max_turn_rate = "
+                                    f"{self.max_turn_rate}")
+            if disturbance.delay_steps >= self.n_steps:
+                fail("disturbance", f"a delay below the {self.n_steps} steps of a run")
+            if disturbance.adversarial and self.controller == "goal_only":
+                fail("disturbance", "non-adversarial with goal_only (the adversary needs a grid)")
+            if disturbance.is_none:
+                disturbance = None
+        object.__setattr__(self, "disturbance", disturbance)
 
     @property
     def n_steps(self) -> int:
@@ -264,14 +286,94 @@ def _run_one(initial, goals, control, run, arrived, arrival_time, recording):
         if record:
             rec_states[steps] = state
             rec_flying[steps] = flying
-    if record:  # after the end: vehicles stay put, nobody flies
-        for k in range(steps + 1, n_steps + 1):
-            rec_states[k] = state
-            rec_flying[k] = False
-        for k in range(steps, n_steps):
-            rec_controls[k] = 0.0
-            rec_partners[k] = NONE
+    if record:
+        _record_rest(recording, state, steps, n_steps)
     return violations, min_distance, steps, vehicle_steps
+
+
+@njit(cache=True)
+def _record_rest(recording, state, steps, n_steps):
+    """After a run's end at ``steps``: the vehicles stay put, nobody flies, no control."""
+    for k in range(steps + 1, n_steps + 1):
+        recording.states[k] = state
+        recording.flying[k] = False
+    for k in range(steps, n_steps):
+        recording.controls[k] = 0.0
+        recording.partners[k] = NONE
+
+
+@njit(cache=True)
+def _run_one_disturbed(initial, goals, control, run, dist, r, outputs, recording):
+    """:func:`_run_one` under the model mismatch ``dist`` (a
+    :class:`~safeinit.sim.mismatch.DisturbanceParams`) with run ``r``'s seed ``dist.seeds[r]``;
+    writes row ``r`` of ``outputs`` (a :class:`RunOutputs`).  Each step: the controller's view
+    (sensing noise), its commands from that view, the commands ``delay_steps`` late (zero turn
+    before the first arrives), plus the turn disturbance, flown at each vehicle's own speed;
+    ``recording.controls`` holds the applied turns."""
+    seed, k_delay, n_steps, dt = dist.seeds[r], dist.delay_steps, run.n_steps, run.dt
+    arrived, arrival_time = outputs.arrived[r], outputs.arrival_time[r]
+    n = initial.shape[0]
+    state = initial.copy()
+    observed = initial.copy()
+    flying = np.ones(n, dtype=np.bool_)
+    previous = np.full(n, NONE, dtype=np.int64)
+    partners = np.full(n, NONE, dtype=np.int64)
+    controls = np.zeros(n)
+    work = ControlWork(np.empty((n, n)), np.empty((n, n)), controls, partners)
+    speeds = np.empty(n)
+    mismatch.vehicle_speeds(seed, dist, control.speed, speeds)
+    latent = np.zeros(n)
+    mismatch.start_ou(seed, dist, latent)
+    turn_noise = np.zeros(n)
+    history = np.zeros((k_delay + 1, n))
+    applied = np.zeros(n)
+    sensing = dist.sigma_xy > 0.0 or dist.sigma_heading > 0.0
+    arrived[:] = False
+    arrival_time[:] = np.nan
+
+    n_flying = _mark_arrivals(state, goals, flying, arrived, arrival_time, run.goal_radius, 0.0)
+    violations, min_distance = _count_violations(state, flying, run.danger_radius)
+    if run.record:
+        recording.states[0] = state
+        recording.flying[0] = flying
+    steps = 0
+    vehicle_steps = 0
+    while steps < n_steps and n_flying > 0:
+        if sensing:
+            mismatch.observe(seed, dist, steps, state, observed)
+        else:
+            observed[:] = state
+        compute_controls_seen(control, state, observed, goals, flying, previous, work)
+        previous[:] = partners
+        history[steps % (k_delay + 1)] = controls
+        mismatch.turn_disturbance(seed, dist, control, steps, state, flying, latent, turn_noise)
+        for i in range(n):
+            applied[i] = 0.0
+            if flying[i]:
+                if steps >= k_delay:
+                    applied[i] = history[(steps - k_delay) % (k_delay + 1), i]
+                applied[i] += turn_noise[i]
+                state[i, 0], state[i, 1], state[i, 2] = dubins_step(
+                    state[i, 0], state[i, 1], state[i, 2], applied[i], speeds[i], dt)
+        vehicle_steps += n_flying
+        steps += 1
+        if run.record:
+            recording.controls[steps - 1] = applied
+            recording.partners[steps - 1] = partners
+        n_flying = _mark_arrivals(state, goals, flying, arrived, arrival_time, run.goal_radius,
+                                  steps * dt)
+        count, closest = _count_violations(state, flying, run.danger_radius)
+        violations += count
+        min_distance = min(min_distance, closest)
+        if run.record:
+            recording.states[steps] = state
+            recording.flying[steps] = flying
+    if run.record:
+        _record_rest(recording, state, steps, n_steps)
+    outputs.violations[r] = violations
+    outputs.min_distance[r] = min_distance
+    outputs.steps[r] = steps
+    outputs.vehicle_steps[r] = vehicle_steps
 
 
 @njit(parallel=True, cache=True)
@@ -300,6 +402,21 @@ def _simulate_kernel(initial_states, goals, control, run, outputs, recording):
         min_distance[r] = d
         steps[r] = s
         vehicle_steps[r] = vs
+
+
+@njit(parallel=True, cache=True)
+def _simulate_disturbed_kernel(initial_states, goals, control, run, dist, outputs, recording):
+    """:func:`_simulate_kernel` under the model mismatch ``dist`` (a
+    :class:`~safeinit.sim.mismatch.DisturbanceParams`, one seed per run); every run only reads
+    its inputs and seed and writes its own output rows."""
+    rec_states, rec_controls = recording.states, recording.controls
+    rec_partners, rec_flying = recording.partners, recording.flying
+    record = run.record
+    for r in prange(initial_states.shape[0]):
+        k = np.int64(r) if record else np.int64(0)
+        _run_one_disturbed(
+            initial_states[r], goals[r], control, run, dist, np.int64(r), outputs,
+            Recording(rec_states[k], rec_controls[k], rec_partners[k], rec_flying[k]))
 
 
 # --------------------------------------------------------------------------------------------
@@ -387,17 +504,38 @@ def kernel_params(grid, params, record=False):
                       bool(record)))
 
 
+def _run_seeds(params, run_seeds, n_runs):
+    """The per-run seeds as uint64[R] when ``params`` has a disturbance, else None (ignored)."""
+    if params.disturbance is None:
+        return None
+    if run_seeds is None:
+        raise ValueError("params have a disturbance: pass run_seeds, one integer seed per run "
+                         "(the same for every candidate of a run; safeinit.core.seeding."
+                         "disturbance_seed)")
+    seeds = np.asarray(run_seeds)
+    if seeds.shape != (n_runs,) or not (np.issubdtype(seeds.dtype, np.integer) or n_runs == 0):
+        raise ValueError(f"run_seeds must be {n_runs} integers, one per run, got {seeds.dtype} "
+                         f"of shape {seeds.shape}")
+    if np.issubdtype(seeds.dtype, np.signedinteger) and (seeds < 0).any():
+        raise ValueError("run_seeds must be non-negative")
+    return np.ascontiguousarray(seeds.astype(np.uint64))
+
+
 def simulate(initial_states, goals, grid, params: SimulationParams, record: bool = False,
-             threads: int | None = None) -> SimulationResult:
+             threads: int | None = None, *, run_seeds=None) -> SimulationResult:
     """Simulate ``R`` independent runs of ``N`` vehicles with the numba kernel.
 
     ``initial_states[R, N, 3]`` (m, m, rad), ``goals[R, N, 2]`` (m), ``grid`` the pair's
     :class:`~safeinit.reach.value_grid.ValueGrid` (may be None for ``goal_only``), ``params`` a
     :class:`SimulationParams`.  ``threads`` sets numba's thread count for the call (restored
     afterwards); results never depend on it.  See the module docstring for the step.
+    ``run_seeds`` (uint64[R]): each run's disturbance seed, needed when ``params.disturbance``
+    is set (every draw of run ``r`` comes from ``run_seeds[r]`` alone, :mod:`safeinit.sim.mismatch`)
+    and ignored otherwise: without a disturbance the nominal kernel runs, with no draw.
     """
     states, goals = _validate_inputs(initial_states, goals, grid, params)
     n_runs, n = states.shape[:2]
+    seeds = _run_seeds(params, run_seeds, n_runs)
     out = _allocate(n_runs, n, params.n_steps, record)
     previous_threads = numba.get_num_threads()
     if threads is not None:
@@ -405,42 +543,61 @@ def simulate(initial_states, goals, grid, params: SimulationParams, record: bool
             raise ValueError(f"threads must be >= 1, got {threads}")
         numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
     try:
-        _simulate_kernel(
-            states, goals, *kernel_params(grid, params, record),
-            RunOutputs(*(out[name] for name in RunOutputs._fields)),
-            Recording(*(out[name] for name in Recording._fields)))
+        outputs = RunOutputs(*(out[name] for name in RunOutputs._fields))
+        recording = Recording(*(out[name] for name in Recording._fields))
+        if seeds is None:
+            _simulate_kernel(states, goals, *kernel_params(grid, params, record), outputs,
+                             recording)
+        else:
+            _simulate_disturbed_kernel(
+                states, goals, *kernel_params(grid, params, record),
+                mismatch.disturbance_params(params.disturbance, params.dt, seeds), outputs,
+                recording)
     finally:
         numba.set_num_threads(previous_threads)
     return _finish(out, record)
 
 
 def simulate_reference(initial_states, goals, grid, params: SimulationParams,
-                       record: bool = False) -> SimulationResult:
+                       record: bool = False, *, run_seeds=None) -> SimulationResult:
     """The same simulation as :func:`simulate` as a plain Python loop over runs and steps.
 
     It calls the Python bodies (``.py_func``) of the step functions the kernel uses
-    (:func:`~safeinit.sim.controller.compute_controls`, :func:`~safeinit.reach.dynamics.dubins_step`) and
-    keeps its own numpy bookkeeping of arrivals, violations and records, so that tests can check
+    (:func:`~safeinit.sim.controller.compute_controls`, :func:`~safeinit.reach.dynamics.dubins_step`,
+    and under a disturbance those of :mod:`safeinit.sim.mismatch`) and keeps its own numpy
+    bookkeeping of arrivals, violations, the actuation delay and records, so that tests can check
     the kernel run by run.  Slow: for tests only.
     """
     states0, goals_all = _validate_inputs(initial_states, goals, grid, params)
     n_runs, n = states0.shape[:2]
-    n_steps = params.n_steps
+    seeds = _run_seeds(params, run_seeds, n_runs)
+    with np.errstate(over="ignore"):  # the draws' uint64 products wrap on purpose
+        return _reference_runs(states0, goals_all, grid, params, record, seeds)
+
+
+def _reference_runs(states0, goals_all, grid, params, record, seeds):
+    """The loop of :func:`simulate_reference`; nominal when ``seeds`` is None, else under
+    ``params.disturbance`` with run ``r``'s draws from ``seeds[r]``."""
+    n_runs, n = states0.shape[:2]
+    n_steps, dt = params.n_steps, params.dt
     out = _allocate(n_runs, n, n_steps, record)
     control, _ = kernel_params(grid, params)
-    step_controls = compute_controls.py_func
-    arc = dubins_step.py_func
+    disturbed = seeds is not None
+    dist = mismatch.disturbance_params(params.disturbance, dt, seeds) if disturbed else None
+    delay = dist.delay_steps if disturbed else 0
+    sensing = disturbed and (dist.sigma_xy > 0 or dist.sigma_heading > 0)
     upper = np.triu(np.ones((n, n), dtype=bool), k=1)
-
     for r in range(n_runs):
-        state = states0[r].copy()
-        goal = goals_all[r]
+        seed = dist.seeds[r] if disturbed else None
+        state, goal = states0[r].copy(), goals_all[r]
         flying = np.ones(n, dtype=bool)
         previous = np.full(n, NONE, dtype=np.int64)
         work = control_work(n)
-        work.partners[:] = NONE
-        work.controls[:] = 0.0
-        partners, controls = work.partners, work.controls
+        speeds, latent, noise = np.full(n, params.speed), np.zeros(n), np.zeros(n)
+        if disturbed:
+            mismatch.vehicle_speeds.py_func(seed, dist, params.speed, speeds)
+            mismatch.start_ou.py_func(seed, dist, latent)
+        commands = []  # every step's commands, in order
 
         def arrive_and_check(t):
             at_goal = flying & (np.hypot(*(state[:, :2] - goal).T) <= params.goal_radius)
@@ -448,10 +605,11 @@ def simulate_reference(initial_states, goals, grid, params: SimulationParams,
             out["arrival_time"][r, at_goal] = t
             flying[at_goal] = False
             both = upper & flying[:, None] & flying[None, :]
-            dist = np.hypot(state[:, None, 0] - state[None, :, 0], state[:, None, 1] - state[None, :, 1])
-            out["violations"][r] += int(np.count_nonzero(both & (dist <= params.danger_radius)))
+            dist_ij = np.hypot(state[:, None, 0] - state[None, :, 0],
+                               state[:, None, 1] - state[None, :, 1])
+            out["violations"][r] += int(np.count_nonzero(both & (dist_ij <= params.danger_radius)))
             if both.any():
-                out["min_distance"][r] = min(out["min_distance"][r], float(dist[both].min()))
+                out["min_distance"][r] = min(out["min_distance"][r], float(dist_ij[both].min()))
 
         arrive_and_check(0.0)
         if record:
@@ -459,16 +617,26 @@ def simulate_reference(initial_states, goals, grid, params: SimulationParams,
             out["flying"][r, 0] = flying
         step = 0
         while step < n_steps and flying.any():
-            step_controls(control, state, goal, flying, previous, work)
-            previous = partners.copy()
+            observed = state.copy()
+            if sensing:
+                mismatch.observe.py_func(seed, dist, step, state, observed)
+            compute_controls_seen.py_func(control, state, observed, goal, flying, previous, work)
+            previous = work.partners.copy()
+            commands.append(work.controls.copy())
+            applied = commands[step - delay] if step >= delay else np.zeros(n)
+            if disturbed:
+                mismatch.turn_disturbance.py_func(seed, dist, control, step, state, flying,
+                                                  latent, noise)
+                applied = np.where(flying, applied + noise, 0.0)
             out["vehicle_steps"][r] += int(flying.sum())
             for i in np.flatnonzero(flying):
-                state[i] = arc(state[i, 0], state[i, 1], state[i, 2], controls[i], params.speed, params.dt)
+                state[i] = dubins_step.py_func(state[i, 0], state[i, 1], state[i, 2], applied[i],
+                                               speeds[i], dt)
             step += 1
             if record:
-                out["controls"][r, step - 1] = controls
-                out["partners"][r, step - 1] = partners
-            arrive_and_check(step * params.dt)
+                out["controls"][r, step - 1] = applied
+                out["partners"][r, step - 1] = work.partners
+            arrive_and_check(step * dt)
             if record:
                 out["states"][r, step:] = state
                 out["flying"][r, step] = flying
