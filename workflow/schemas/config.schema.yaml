@@ -109,12 +109,15 @@ properties:
               model:
                 enum: [none, uniform, ou]
                 description: "uniform: i.i.d. per step on [-d_max, d_max]; ou: Ornstein-Uhlenbeck of standard deviation d_max / 2, clipped to d_max"
+                x-default: "the level's"
               d_max:
                 $ref: "#/$defs/nonneg"
                 description: bound of the disturbance; below vehicle.max_turn_rate [rad/s]
+                x-default: "the level's"
               correlation_time:
                 $ref: "#/$defs/positive"
                 description: correlation time of the ou model [s]
+                x-default: "the level's"
           speed:
             type: [object, "null"]
             additionalProperties: false
@@ -125,6 +128,7 @@ properties:
                 minimum: 0
                 exclusiveMaximum: 1
                 description: bound of the relative speed error
+                x-default: "the level's"
           sensing:
             type: [object, "null"]
             additionalProperties: false
@@ -133,17 +137,21 @@ properties:
               sigma_xy:
                 $ref: "#/$defs/nonneg"
                 description: standard deviation of each position coordinate [m]
+                x-default: "the level's"
               sigma_heading:
                 $ref: "#/$defs/nonneg"
                 description: standard deviation of the heading [rad]
+                x-default: "the level's"
           delay_steps:
             type: integer
             minimum: 0
             maximum: 2
             description: actuation delay; a command acts this many steps late (zero turn until the first command arrives)
+            x-default: "the level's"
           adversarial:
             type: boolean
             description: "the turn disturbance is the worst case of size d_max against each vehicle's lowest-value pair (from the value grid's gradient) instead of a draw: a test of the guarantee, not a realistic model"
+            default: false
   value_grid:
     type: object
     additionalProperties: false

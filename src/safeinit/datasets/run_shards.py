@@ -16,7 +16,7 @@ from safeinit.core.io import DataFileError, atomic_path, sha256_bytes
 from safeinit.reach.value_grid import ValueGrid
 from safeinit.sim.scenarios import ScenarioParams, training_runs
 from safeinit.core.seeding import STAGE_DATA, run_generator, run_seed_value
-from safeinit.sim.simulator import SimulationParams, simulate
+from safeinit.sim.simulator import SimulationParams, disturbance_run_seeds, simulate
 
 SHARD_FORMAT = 1
 _META_KEY = b"safeinit"
@@ -97,7 +97,10 @@ def generate_shard(task: ShardTask, *, batch_size=500, progress=None):
         hi = min(lo + batch_size, stop)
         states, goals, seeds = draw_training_states(seed, setting, n, lo, hi,
                                                     task.scenario_params)
-        result = simulate(states, goals, task.grid, task.sim_params, threads=task.threads)
+        run_seeds = disturbance_run_seeds(task.sim_params, seed, STAGE_DATA, setting, n,
+                                          np.arange(lo, hi))
+        result = simulate(states, goals, task.grid, task.sim_params, threads=task.threads,
+                          run_seeds=run_seeds)
         frames.append(shard_table(np.arange(lo, hi), seeds, states, goals, result))
         successes += int(result.success.sum())
         if progress is not None:

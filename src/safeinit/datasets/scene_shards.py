@@ -30,7 +30,7 @@ from safeinit.core.io import DataFileError, read_npz, write_npz_atomic
 from safeinit.datasets.run_shards import ShardTask
 from safeinit.sim.scenarios import draw_candidates, draw_scenarios
 from safeinit.core.seeding import STAGE_SCENES, run_generator
-from safeinit.sim.simulator import simulate
+from safeinit.sim.simulator import disturbance_run_seeds, simulate
 
 SCENE_FORMAT = "safeinit-scenes/1"
 SCENE_ARRAYS = ("scene_index", "n_fixed", "goals", "fixed_mask", "candidates", "success",
@@ -72,8 +72,10 @@ def generate_scene_shard(task: ShardTask, n_candidates, *, batch_scenes=500,
         count = hi - lo
         rep = np.ascontiguousarray(np.broadcast_to(goals[:, None], (count, n_candidates, n, 2))
                                    .reshape(-1, n, 2))
+        run_seeds = disturbance_run_seeds(task.sim_params, seed, STAGE_SCENES, setting, n,
+                                          np.arange(lo, hi), per_run=n_candidates)
         result = simulate(np.ascontiguousarray(candidates.reshape(-1, n, 3)), rep, task.grid,
-                          task.sim_params, threads=task.threads)
+                          task.sim_params, threads=task.threads, run_seeds=run_seeds)
         parts.append({"scene_index": np.arange(lo, hi, dtype=np.int64), "n_fixed": n_fixed,
                       "goals": goals, "fixed_mask": fixed, "candidates": candidates,
                       "success": result.success.reshape(count, n_candidates).astype(bool),

@@ -21,7 +21,7 @@ from safeinit.features.paper_map import DEFAULT_REFERENCE, feature_vector
 from safeinit.sim.scenarios import ScenarioParams, draw_candidates, draw_scenarios
 from safeinit.core.seeding import STAGE_EVALUATION, run_generator
 from safeinit.reach.value_grid import ValueGrid
-from safeinit.sim.simulator import SimulationParams, simulate
+from safeinit.sim.simulator import SimulationParams, disturbance_run_seeds, simulate
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,11 +54,15 @@ class Cell:
 
     def simulate_candidates(self, goals, candidates):
         """Simulate every candidate ``candidates[R, L, N, 3]`` towards its run's ``goals[R, N, 2]``;
-        the :class:`~safeinit.sim.simulator.SimulationResult` of the ``R L`` runs, run-major."""
+        the :class:`~safeinit.sim.simulator.SimulationResult` of the ``R L`` runs, run-major.
+        The runs are the cell's first ``R``; under a disturbance every candidate of run ``r``
+        gets run ``r``'s disturbance seed (the same for every N_fixed: paired)."""
         n_runs, n_candidates, n = candidates.shape[:3]
         rep_goals = np.broadcast_to(goals[:, None], (n_runs, n_candidates, n, 2)).reshape(-1, n, 2)
+        seeds = disturbance_run_seeds(self.sim_params, self.seed, STAGE_EVALUATION, self.setting,
+                                      self.n, np.arange(n_runs), per_run=n_candidates)
         return simulate(candidates.reshape(-1, n, 3), np.ascontiguousarray(rep_goals), self.grid,
-                        self.sim_params, threads=self.threads)
+                        self.sim_params, threads=self.threads, run_seeds=seeds)
 
 
 def draw_cell(seed, setting, n, n_fixed, n_runs, n_candidates, scenario_params):

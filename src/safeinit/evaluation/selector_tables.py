@@ -188,9 +188,10 @@ def simulation_seconds_per_candidate(cell, grid, sim_params, timing_runs: int) -
     rep = np.ascontiguousarray(np.broadcast_to(goals[:runs, None], (runs, n_cand, n, 2))
                                .reshape(-1, n, 2))
     flat = np.ascontiguousarray(cand[:runs].reshape(-1, n, 3))
-    simulate(flat[:1], rep[:1], grid, sim_params, threads=1)
+    seeds = np.arange(len(flat))  # timing only: under a disturbance any seeds cost the same
+    simulate(flat[:1], rep[:1], grid, sim_params, threads=1, run_seeds=seeds[:1])
     started = time.perf_counter()
-    simulate(flat, rep, grid, sim_params, threads=1)
+    simulate(flat, rep, grid, sim_params, threads=1, run_seeds=seeds)
     return (time.perf_counter() - started) / flat.shape[0]
 
 

@@ -82,6 +82,7 @@ side by side."""
         from safeinit.reach.dynamics import wrap_angle
         from safeinit.reach.hj_solver import solve_value_grid
         from safeinit.sim.simulator import SimulationParams, simulate
+        from safeinit.core.mismatch import Disturbance
 
         grid = timed("value_grid", lambda: solve_value_grid(
             6.0, 4.0, options=SolverOptions(n_points=(9, 9, 9), tolerance=1.0, time_limit=40.0),
@@ -92,6 +93,14 @@ side by side."""
                 params = SimulationParams(6.0, 4.0, thresholds=levels, t_max=2.0)
                 simulate(states, goals, grid, params)
                 simulate(states, goals, grid, params, record=True)
+            # the disturbed kernel (simulation.disturbance), every model at once
+            disturbed = params.replace(disturbance=Disturbance(
+                "ou", 0.2, 1.0, 0.05, 0.1, 0.01, 1, False))
+            seeds = np.arange(len(states))
+            simulate(states, goals, grid, disturbed, run_seeds=seeds)
+            simulate(states, goals, grid, disturbed, record=True, run_seeds=seeds)
+            simulate(states, goals, grid, disturbed.replace(disturbance=Disturbance(
+                d_max=0.2, adversarial=True)), run_seeds=seeds)
             grid.lookup(np.zeros((2, 3)))
             for shape in ((), (2,), (2, 2), (2, 2, 2)):  # called from numpy code on arrays too
                 wrap_angle(np.zeros(shape) if shape else 0.0)

@@ -52,7 +52,10 @@ def key_table(schema=None):
     for key, node in schema_keys(schema):
         if is_group(schema, node) and "default" not in node:
             continue
-        default = f"`{_format_default(node['default'])}`" if "default" in node else "per setting"
+        if "default" in node:
+            default = f"`{_format_default(node['default'])}`"
+        else:  # a key whose value comes from elsewhere says where (x-default), else a setting's
+            default = node.get("x-default", "per setting")
         meaning = node.get("description", "").replace("|", r"\|")
         rows.append(f"| `{key}` | {default} | {meaning} |")
     return "\n".join(rows)

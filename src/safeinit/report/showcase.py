@@ -40,6 +40,8 @@ def snapshot_showcase(runs, grid, sim_params) -> SnapshotShowcase:
 
     def replay(run, choice):
         start = runs["candidates"][run, choice][None]
+        if sim_params.disturbance is not None:  # the cell's seeds are not in its runs arrays
+            raise NotImplementedError("snapshot replays under a disturbance need the run's seed")
         return simulate(start, runs["goals"][run][None], grid, sim_params, record=True)
 
     rows = [(f"{name} choice", replay(r, runs[f"{name}_choice"][r]))

@@ -38,6 +38,7 @@ import numpy as np
 from numba import njit, prange
 
 from safeinit.core.mismatch import Disturbance
+from safeinit.core.seeding import disturbance_seeds
 from safeinit.sim import mismatch
 from safeinit.sim.assignment import NONE, OBJECTIVE_ORDERS
 from safeinit.sim.controller import (CONTROLLERS, ControlWork, compute_controls,
@@ -502,6 +503,15 @@ def kernel_params(grid, params, record=False):
     return (controller_params(params, table, axes_spec, lookup_radius),
             RunParams(params.danger_radius, params.goal_radius, params.dt, params.n_steps,
                       bool(record)))
+
+
+def disturbance_run_seeds(params, seed, stage, setting, n, run_indices, *, per_run=1):
+    """The ``run_seeds`` of :func:`simulate` for the runs ``run_indices`` of (stage, setting, N)
+    (:func:`safeinit.core.seeding.disturbance_seeds`), each repeated for its ``per_run``
+    candidates (run-major); None when ``params`` has no disturbance (no seed is derived)."""
+    if params.disturbance is None:
+        return None
+    return np.repeat(disturbance_seeds(seed, stage, setting, n, run_indices), per_run)
 
 
 def _run_seeds(params, run_seeds, n_runs):

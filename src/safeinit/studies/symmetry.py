@@ -30,8 +30,10 @@ def outcome_agreement(states, goals, grid, params, mirrored: bool, k: int, threa
     states = np.asarray(states, dtype=float)
     goals = np.asarray(goals, dtype=float)
     image_states, image_goals = apply(states, goals, mirrored, k)
-    a = simulate(states, goals, grid, params, threads=threads)
-    b = simulate(image_states, image_goals, grid, params, threads=threads)
+    # under a disturbance a run and its image share the run's seed (arbitrary: the run's index)
+    seeds = np.arange(len(states))
+    a = simulate(states, goals, grid, params, threads=threads, run_seeds=seeds)
+    b = simulate(image_states, image_goals, grid, params, threads=threads, run_seeds=seeds)
     same_success = a.success == b.success
     same_violations = a.violations == b.violations
     same_arrived = (a.arrived == b.arrived).all(axis=1)

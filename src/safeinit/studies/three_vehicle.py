@@ -29,7 +29,7 @@ from safeinit.reach.dynamics import relative_states
 from safeinit.sim.scenarios import ScenarioParams, draw_in_box, nominal_goals, nominal_starts, wrap_angle
 from safeinit.core.seeding import STAGE_THREE_VEHICLE, run_generator
 from safeinit.core.specs import ThreeVehicleCheckSpec
-from safeinit.sim.simulator import SimulationParams, simulate
+from safeinit.sim.simulator import SimulationParams, disturbance_run_seeds, simulate
 
 N_VEHICLES = 3
 
@@ -112,7 +112,10 @@ def check_setting(setting: str, grid, base, check: ThreeVehicleCheckSpec,
     for name in sorted(check.variants):
         variant = check.variants[name]
         params = SimulationParams.from_spec(base.with_variant(variant))
-        result = simulate(states[eligible], goals[eligible], grid, params, threads=threads)
+        run_seeds = disturbance_run_seeds(params, seed, STAGE_THREE_VEHICLE, setting, N_VEHICLES,
+                                          np.flatnonzero(eligible))
+        result = simulate(states[eligible], goals[eligible], grid, params, threads=threads,
+                          run_seeds=run_seeds)
         violating = int(np.count_nonzero(result.violations))
         arrival = result.arrival_time[result.success]
         rows.append({
