@@ -235,20 +235,30 @@ def test_every_schema_key_has_a_description_and_config_yaml_is_the_schemas_defau
     schema = _schema()
     keys = list(schema_keys(schema))
     assert len(keys) > 50
-    from_defaults, sections_on = {}, {}
+    from_defaults, sections_on, nested_off = {}, {}, []
     for key, node in keys:
         assert node.get("description"), f"schema key {key} has no description"
+        *parents, last = key.split(".")
         if is_group(schema, node) and "default" in node:
-            # a study section, off by default (null); its keys' defaults are what turns it on
+            # a section off by default (null): a study, whose keys' defaults are what turns it
+            # on, or a nested one (simulation.disturbance), whose keys' values a level gives
             assert node["default"] is None and "null" in node["type"], key
-            from_defaults[key] = None
+            target = from_defaults
+            for part in parents:
+                target = target.setdefault(part, {})
+            target[last] = None
+            if parents:
+                nested_off.append(key + ".")
             continue
         if is_group(schema, node) or "<name>" in key:
             # a group's default is that of its keys; a setting's keys have none of their own
             assert "default" not in node, f"schema key {key}: a group has no default of its own"
             continue
+        if any(key.startswith(prefix) for prefix in nested_off):
+            # a key of a nested off section: a default of its own or where its value comes from
+            assert "default" in node or node.get("x-default"), f"schema key {key}: no default"
+            continue
         assert "default" in node, f"schema key {key} has no default"
-        *parents, last = key.split(".")
         off = parents and from_defaults.get(parents[0], {}) is None  # a key of an off section
         target = sections_on if off else from_defaults
         for part in parents:

@@ -74,7 +74,7 @@ def test_the_params_of_the_committed_config_are_unchanged():
     assert SimulationSpec.from_config(config, "v6_r4").to_params() == expected
     for setting in config["settings"]:
         assert "disturbance" not in SimulationSpec.from_config(config, setting).to_params()
-    assert "disturbance" not in config["simulation"]  # left out stays out (config digest too)
+    assert config["simulation"]["disturbance"] is None  # the schema's default: off
 
 
 def test_a_disturbance_travels_through_the_params():

@@ -95,6 +95,7 @@ properties:
       disturbance:
         type: [object, "null"]
         additionalProperties: false
+        default: null
         description: "model mismatch of the simulated vehicles (docs/method.md, Model mismatch); left out or null: none, the nominal simulation. A named level expands to explicit numbers (table below), explicit keys win over them; every draw comes from the run's own seed, the same for all candidates of a run"
         properties:
           level:

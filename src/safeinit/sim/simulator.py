@@ -239,6 +239,18 @@ def _count_violations(state, flying, danger_radius):
 
 
 @njit(cache=True)
+def _start_run(initial, arrived, arrival_time):
+    """A run's start: ``(state, flying, previous partners, ControlWork)``; clears the run's
+    ``arrived`` and ``arrival_time`` rows."""
+    n = initial.shape[0]
+    work = ControlWork(np.empty((n, n)), np.empty((n, n)), np.zeros(n),
+                       np.full(n, NONE, dtype=np.int64))
+    arrived[:] = False
+    arrival_time[:] = np.nan
+    return initial.copy(), np.ones(n, dtype=np.bool_), np.full(n, NONE, dtype=np.int64), work
+
+
+@njit(cache=True)
 def _run_one(initial, goals, control, run, arrived, arrival_time, recording):
     """Simulate one run; writes ``arrived[N]``, ``arrival_time[N]`` and, if ``run.record``, the
     run's :class:`Recording` rows.  ``control`` a :class:`~safeinit.sim.controller.ControllerParams`,
@@ -251,14 +263,8 @@ def _run_one(initial, goals, control, run, arrived, arrival_time, recording):
     speed, danger_radius, goal_radius = control.speed, run.danger_radius, run.goal_radius
     dt, n_steps, record = run.dt, run.n_steps, run.record
     n = initial.shape[0]
-    state = initial.copy()
-    flying = np.ones(n, dtype=np.bool_)
-    previous = np.full(n, NONE, dtype=np.int64)
-    partners = np.full(n, NONE, dtype=np.int64)
-    controls = np.zeros(n)
-    work = ControlWork(np.empty((n, n)), np.empty((n, n)), controls, partners)
-    arrived[:] = False
-    arrival_time[:] = np.nan
+    state, flying, previous, work = _start_run(initial, arrived, arrival_time)
+    controls, partners = work.controls, work.partners
 
     n_flying = _mark_arrivals(state, goals, flying, arrived, arrival_time, goal_radius, 0.0)
     violations, min_distance = _count_violations(state, flying, danger_radius)
@@ -314,13 +320,9 @@ def _run_one_disturbed(initial, goals, control, run, dist, r, outputs, recording
     seed, k_delay, n_steps, dt = dist.seeds[r], dist.delay_steps, run.n_steps, run.dt
     arrived, arrival_time = outputs.arrived[r], outputs.arrival_time[r]
     n = initial.shape[0]
-    state = initial.copy()
+    state, flying, previous, work = _start_run(initial, arrived, arrival_time)
+    controls, partners = work.controls, work.partners
     observed = initial.copy()
-    flying = np.ones(n, dtype=np.bool_)
-    previous = np.full(n, NONE, dtype=np.int64)
-    partners = np.full(n, NONE, dtype=np.int64)
-    controls = np.zeros(n)
-    work = ControlWork(np.empty((n, n)), np.empty((n, n)), controls, partners)
     speeds = np.empty(n)
     mismatch.vehicle_speeds(seed, dist, control.speed, speeds)
     latent = np.zeros(n)
@@ -329,8 +331,6 @@ def _run_one_disturbed(initial, goals, control, run, dist, r, outputs, recording
     history = np.zeros((k_delay + 1, n))
     applied = np.zeros(n)
     sensing = dist.sigma_xy > 0.0 or dist.sigma_heading > 0.0
-    arrived[:] = False
-    arrival_time[:] = np.nan
 
     n_flying = _mark_arrivals(state, goals, flying, arrived, arrival_time, run.goal_radius, 0.0)
     violations, min_distance = _count_violations(state, flying, run.danger_radius)
