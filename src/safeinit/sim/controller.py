@@ -132,13 +132,6 @@ def pair_values(states, flying, params, values, turns):
     conflict possible) and pairs off the grid get ``V = +inf`` and turn 0.  ``w*_ij`` is the
     pair system's :func:`~safeinit.reach.pair_system.optimal_control` at the interpolated gradient.
     """
-    pair_values_seen(states, states, flying, params, values, turns)
-
-
-@njit(cache=True)
-def pair_values_seen(states, observed, flying, params, values, turns):
-    """:func:`pair_values` with vehicle ``i`` at its own ``states[i]`` and the others as it
-    sees them, ``observed[j]`` (sensing noise, docs/method.md "Model mismatch")."""
     table, axes_spec, system = params.table, axes_spec_of(params), system_of(params)
     n = states.shape[0]
     radius_sq = params.lookup_radius * params.lookup_radius
@@ -148,13 +141,12 @@ def pair_values_seen(states, observed, flying, params, values, turns):
             turns[i, j] = 0.0
             if i == j or not flying[i] or not flying[j]:
                 continue
-            dx = observed[j, 0] - states[i, 0]
-            dy = observed[j, 1] - states[i, 1]
+            dx = states[j, 0] - states[i, 0]
+            dy = states[j, 1] - states[i, 1]
             if dx * dx + dy * dy > radius_sq:
                 continue
             x, y, psi = relative_state(
-                states[i, 0], states[i, 1], states[i, 2],
-                observed[j, 0], observed[j, 1], observed[j, 2]
+                states[i, 0], states[i, 1], states[i, 2], states[j, 0], states[j, 1], states[j, 2]
             )
             v, p1, p2, p3 = interpolate(table, axes_spec, x, y, psi)
             values[i, j] = v
@@ -186,7 +178,65 @@ def compute_controls(params, states, goals, flying, previous, work):
     :class:`ControlWork` whose ``values``, ``turns`` (``[N, N]``) are filled with ``V_ij`` and
     ``w*_ij``.  Vehicles that are not flying get control 0 and partner -1.
     """
-    compute_controls_seen(params, states, states, goals, flying, previous, work)
+    values, turns, controls, partners = work.values, work.turns, work.controls, work.partners
+    controller, levels = params.controller, params.levels
+    n = states.shape[0]
+    if controller == GOAL_ONLY:
+        for i in range(n):
+            partners[i] = NONE
+    else:
+        pair_values(states, flying, params, values, turns)
+        if controller == ASSIGNMENT:
+            assigned = assign_avoiders_nb(values, levels, previous, params.keep_first,
+                                          params.prefer_positive)
+            partners[:] = assigned
+        else:
+            lowest_value_partners(values, levels.max(), partners)
+    speed, max_turn_rate = params.speed, params.max_turn_rate
+    for i in range(n):
+        if not flying[i]:
+            controls[i] = 0.0
+            partners[i] = NONE
+        elif partners[i] >= 0:
+            controls[i] = turns[i, partners[i]]
+        else:
+            controls[i] = goal_turn(
+                states[i, 0], states[i, 1], states[i, 2], goals[i, 0], goals[i, 1],
+                speed, max_turn_rate, params.heading_gain,
+            )
+
+
+@njit(cache=True)
+def pair_values_seen(states, observed, flying, params, values, turns):
+    """:func:`pair_values` with vehicle ``i`` at its own ``states[i]`` and the others as it
+    sees them, ``observed[j]`` (sensing noise, docs/method.md "Model mismatch").
+
+    Deliberately a copy of :func:`pair_values`' loop, not called by it: the nominal kernel's
+    ``pair_values`` delegating here (with ``observed = states``) cost about 10% of the nominal
+    simulator's throughput (measured on an AMD EPYC), so the nominal path stays the code it was;
+    ``test_disturbance.py::test_kernel_agrees_with_reference_run_by_run`` and the nominal digest
+    keep the two in step."""
+    table, axes_spec, system = params.table, axes_spec_of(params), system_of(params)
+    n = states.shape[0]
+    radius_sq = params.lookup_radius * params.lookup_radius
+    for i in range(n):
+        for j in range(n):
+            values[i, j] = np.inf
+            turns[i, j] = 0.0
+            if i == j or not flying[i] or not flying[j]:
+                continue
+            dx = observed[j, 0] - states[i, 0]
+            dy = observed[j, 1] - states[i, 1]
+            if dx * dx + dy * dy > radius_sq:
+                continue
+            x, y, psi = relative_state(
+                states[i, 0], states[i, 1], states[i, 2],
+                observed[j, 0], observed[j, 1], observed[j, 2]
+            )
+            v, p1, p2, p3 = interpolate(table, axes_spec, x, y, psi)
+            values[i, j] = v
+            if v < np.inf:
+                turns[i, j] = optimal_control(system, x, y, p1, p2, p3)
 
 
 @njit(cache=True)
