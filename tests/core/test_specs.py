@@ -91,7 +91,7 @@ def test_stage_configs_are_what_the_package_functions_take(config):
     pair = {"speed", "danger_radius", "max_turn_rate", "disturbance"}
     assert solver | pair == {f.name for f in dataclasses.fields(GridSpec)}
     assert set(kwargs) == pair | {"options"}
-    assert kwargs["disturbance"] == specs.Disturbance() and kwargs["disturbance"].is_zero
+    assert kwargs["disturbance"] == specs.GridDisturbance() and kwargs["disturbance"].is_zero
 
 
 def test_training_seeds_and_registered_names():

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from safeinit.core.io import DataFileError
-from safeinit.core.specs import Disturbance, GridSpec, SolverOptions
+from safeinit.core.specs import GridDisturbance, GridSpec, SolverOptions
 from safeinit.pipeline.config import load_config
 from safeinit.reach import pair_system as ps
 from safeinit.reach.dynamics import dubins_step, relative_states
@@ -54,12 +54,12 @@ def grids():
 # ----------------------------------------------------------------------------------------------
 def test_zero_disturbance_is_the_nominal_solve_bit_for_bit():
     """The solve without the argument (today's call) is the reference: ``disturbance=None``,
-    ``{turn_rate: 0.0}`` and a zero :class:`Disturbance` give the same bits and the same metadata
+    ``{turn_rate: 0.0}`` and a zero :class:`GridDisturbance` give the same bits and the same metadata
     (no ``disturbance`` key), and the record is the nominal :class:`PairSystem`."""
     options = SolverOptions(n_points=(21, 21, 21))
     reference = solve_value_grid(SPEED, DANGER_RADIUS, max_turn_rate=W_MAX, options=options,
                                  threads=1)
-    for disturbance in (None, {"turn_rate": 0.0}, Disturbance(0.0), Disturbance(-0.0)):
+    for disturbance in (None, {"turn_rate": 0.0}, GridDisturbance(0.0), GridDisturbance(-0.0)):
         grid = solve_value_grid(SPEED, DANGER_RADIUS, max_turn_rate=W_MAX, options=options,
                                 disturbance=disturbance, threads=1)
         assert grid.values.tobytes() == reference.values.tobytes()
@@ -86,7 +86,7 @@ def test_params_of_a_config_without_a_disturbance_have_no_disturbance_key():
     params = robust.to_params()
     assert params["disturbance"] == {"turn_rate": 0.2}
     assert GridSpec.from_params(params) == robust
-    assert robust.solve_kwargs()["disturbance"] == Disturbance(0.2)
+    assert robust.solve_kwargs()["disturbance"] == GridDisturbance(0.2)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -153,7 +153,7 @@ def test_grid_file_records_its_disturbance_and_is_refused_for_another(tmp_path, 
         load_value_grid(robust_path, expected=nominal)
     with pytest.raises(DataFileError, match=r"robust.npz: .*disturbance: file has "
                                             r"\{'turn_rate': 0.15\}, spec has \{'turn_rate': 0.3\}"):
-        load_value_grid(robust_path, expected=robust.replace(disturbance=Disturbance(0.3)))
+        load_value_grid(robust_path, expected=robust.replace(disturbance=GridDisturbance(0.3)))
     with pytest.raises(DataFileError, match=r"nominal.npz: .*disturbance: file has None, spec "
                                             r"has \{'turn_rate': 0.15\}"):
         load_value_grid(nominal_path, expected=robust)

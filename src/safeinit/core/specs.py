@@ -22,6 +22,7 @@ import json
 import math
 from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
+from safeinit.core.mismatch import Disturbance, disturbance_from_config
 from safeinit.core.seeding import STAGE_TRAINING, integer_seed
 
 
@@ -44,7 +45,7 @@ def _frozen(value):
 
 
 def _plain(value):
-    if isinstance(value, Disturbance):
+    if isinstance(value, GridDisturbance):
         return value.as_dict()
     if isinstance(value, tuple):
         return [_plain(v) for v in value]
@@ -139,7 +140,7 @@ class SolverOptions:
 
 
 @dataclass(frozen=True)
-class Disturbance:
+class GridDisturbance:
     """Bounded disturbance on both cars of the pair (docs/method.md, "Robust grid"):
     ``turn_rate`` d_max (rad/s) bounds ``|d|`` added to each car's turn rate. 0 (the default):
     no disturbance, the nominal pair. [``value_grid.disturbance.turn_rate``]
@@ -152,11 +153,11 @@ class Disturbance:
     def __post_init__(self):
         _number(self, "turn_rate", positive=False)
         if self.turn_rate < 0.0:
-            raise SpecError(f"Disturbance.turn_rate must be >= 0, got {self.turn_rate!r}")
+            raise SpecError(f"GridDisturbance.turn_rate must be >= 0, got {self.turn_rate!r}")
 
     @classmethod
-    def of(cls, value) -> "Disturbance":
-        """``value`` as a :class:`Disturbance`: one already, ``None`` (none), or a mapping
+    def of(cls, value) -> "GridDisturbance":
+        """``value`` as a :class:`GridDisturbance`: one already, ``None`` (none), or a mapping
         ``{turn_rate: d_max}`` (the key optional)."""
         if value is None:
             return cls()
@@ -166,7 +167,7 @@ class Disturbance:
             raise SpecError(f"a disturbance must be a mapping {{turn_rate: d_max}}, got {value!r}")
         unknown = sorted(set(value) - {"turn_rate"})
         if unknown:
-            raise SpecError(f"Disturbance: unknown key(s) {unknown}")
+            raise SpecError(f"GridDisturbance: unknown key(s) {unknown}")
         return cls(**value)
 
     def as_dict(self) -> dict:
@@ -180,7 +181,7 @@ class Disturbance:
 
 
 #: the nominal pair: no disturbance
-NO_DISTURBANCE = Disturbance()
+NO_DISTURBANCE = GridDisturbance()
 
 
 @dataclass(frozen=True)
@@ -191,7 +192,7 @@ class GridSpec(StageSpec):
     ``vehicle.max_turn_rate``]; x_range, y_range (m), n_points (nodes in x, y, psi),
     spatial_scheme, time_scheme, cfl, tolerance (m), residual_window (s), time_limit (s of
     simulated time) [``value_grid.*`` but ``threads``, which never changes the grid];
-    disturbance, a :class:`Disturbance` [``value_grid.disturbance``]: left out of the params
+    disturbance, a :class:`GridDisturbance` [``value_grid.disturbance``]: left out of the params
     and the file's metadata while it is zero, so a nominal grid's params are the ones they were
     before the field existed.
 
@@ -211,7 +212,7 @@ class GridSpec(StageSpec):
     tolerance: float
     residual_window: float
     time_limit: float
-    disturbance: Disturbance = NO_DISTURBANCE
+    disturbance: GridDisturbance = NO_DISTURBANCE
 
     NOT_RECORDED = ("time_limit",)
     OMITTED_AT_DEFAULT = ("disturbance",)
@@ -229,7 +230,7 @@ class GridSpec(StageSpec):
         if len(points) != 3:
             raise SpecError(f"GridSpec.n_points must be three node counts, got {points}")
         object.__setattr__(self, "n_points", points)
-        object.__setattr__(self, "disturbance", Disturbance.of(self.disturbance))
+        object.__setattr__(self, "disturbance", GridDisturbance.of(self.disturbance))
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any], setting: str) -> "GridSpec":
@@ -282,7 +283,11 @@ class SimulationSpec(StageSpec):
 
     [``settings.<s>.speed/danger_radius``, ``vehicle.*``, ``simulation.dt/t_max``,
     ``safety.threshold`` (as ``thresholds``, sorted), ``safety.controller/objective_order/
-    prefer_positive_avoider``]
+    prefer_positive_avoider``, ``simulation.disturbance`` (a
+    :class:`~safeinit.core.mismatch.Disturbance`, None when nothing is disturbed)]
+
+    A rule's params leave ``disturbance`` out when it is None, so a config without model mismatch
+    gives the params it gave before the key existed (no result reruns).
     """
 
     speed: float
@@ -296,11 +301,20 @@ class SimulationSpec(StageSpec):
     controller: str
     objective_order: str
     prefer_positive_avoider: bool
+    disturbance: Disturbance | None = None
 
     def __post_init__(self):
         for name in ("speed", "danger_radius", "max_turn_rate", "goal_radius", "heading_gain",
                      "dt", "t_max"):
             _number(self, name)
+        disturbance = self.disturbance
+        if isinstance(disturbance, Mapping):
+            disturbance = Disturbance.from_params(disturbance)
+        if disturbance is not None and not isinstance(disturbance, Disturbance):
+            raise SpecError(f"SimulationSpec.disturbance must be a Disturbance or None, "
+                            f"got {disturbance!r}")
+        object.__setattr__(self, "disturbance",
+                           None if disturbance is None or disturbance.is_none else disturbance)
         levels = self.thresholds
         levels = (levels,) if isinstance(levels, (int, float)) else tuple(levels)
         if not levels:
@@ -319,10 +333,28 @@ class SimulationSpec(StageSpec):
                        heading_gain=vehicle["heading_gain"], dt=sim["dt"], t_max=sim["t_max"],
                        thresholds=safety["threshold"], controller=safety["controller"],
                        objective_order=safety["objective_order"],
-                       prefer_positive_avoider=safety["prefer_positive_avoider"])
+                       prefer_positive_avoider=safety["prefer_positive_avoider"],
+                       disturbance=disturbance_from_config(sim.get("disturbance"),
+                                                           vehicle["max_turn_rate"]))
         except KeyError as exc:
             raise SpecError(f"config lacks key {exc.args[0]!r} needed for the simulation of "
                             f"setting {setting!r}") from exc
+
+    def to_params(self) -> dict:
+        """:meth:`StageSpec.to_params`, ``disturbance`` as a dict and left out when None."""
+        params = {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+        if self.disturbance is None:
+            del params["disturbance"]
+        else:
+            params["disturbance"] = self.disturbance.to_params()
+        return canonical(params)
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> "SimulationSpec":
+        """:meth:`StageSpec.from_params`; a left-out ``disturbance`` is None."""
+        if isinstance(params, Mapping) and "disturbance" not in params:
+            params = {**params, "disturbance": None}
+        return super().from_params(params)
 
     def with_variant(self, variant: Mapping[str, Any]) -> "SimulationSpec":
         """A copy with a variant's ``safety.*`` and ``simulation.dt`` / ``t_max`` overrides

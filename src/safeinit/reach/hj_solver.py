@@ -33,7 +33,7 @@ from collections import namedtuple
 import numpy as np
 from numba import get_num_threads, njit, prange, set_num_threads
 
-from safeinit.core.specs import Disturbance, SolverOptions
+from safeinit.core.specs import GridDisturbance, SolverOptions
 from safeinit.reach.pair_system import dissipation_bounds, hamiltonian, pair_system
 from safeinit.reach.value_grid import ValueGrid
 
@@ -272,7 +272,7 @@ def solve_value_grid(speed, danger_radius, *, max_turn_rate=1.0, disturbance=Non
     """Solve the pairwise value function to convergence and return a :class:`ValueGrid`.
 
     The pair: ``speed`` (m/s), ``danger_radius`` R_c (m), ``max_turn_rate`` w_max (rad/s),
-    ``disturbance`` (a :class:`safeinit.core.specs.Disturbance` or its mapping; ``None`` or zero:
+    ``disturbance`` (a :class:`safeinit.core.specs.GridDisturbance` or its mapping; ``None`` or zero:
     the nominal pair, solved exactly as without the argument; else the robust pair of
     :func:`safeinit.reach.pair_system.pair_system`, recorded in the metadata); the
     domain, grid, schemes and stopping rule: ``options``
@@ -293,7 +293,7 @@ def solve_value_grid(speed, danger_radius, *, max_turn_rate=1.0, disturbance=Non
         raise ValueError(f"time_scheme must be one of {tuple(TIME_SCHEMES)}, got {time_scheme!r}")
     if min(int(n) for n in n_points) < 3:
         raise ValueError(f"n_points needs at least 3 nodes per axis, got {tuple(n_points)}")
-    disturbance = Disturbance.of(disturbance)
+    disturbance = GridDisturbance.of(disturbance)
     system = pair_system(speed, max_turn_rate, disturbance)
     previous_threads = get_num_threads()
     if threads:

@@ -55,7 +55,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from safeinit.core.specs import Disturbance
+from safeinit.core.specs import GridDisturbance
 
 PairSystem = namedtuple("PairSystem", ["speed", "max_turn_rate"])
 PairSystem.__doc__ = """Parameters of the pair: ``speed`` v of both cars (m/s), ``max_turn_rate``
@@ -71,10 +71,10 @@ RobustPairSystem.__doc__ = """The pair under a bounded disturbance on both cars'
 def pair_system(speed, max_turn_rate, disturbance=None):
     """The pair's record, fields as Python floats (one numba type for every call): a
     :class:`PairSystem`, or with a nonzero ``disturbance`` (a
-    :class:`safeinit.core.specs.Disturbance` or its mapping ``{turn_rate: d_max}``) a
+    :class:`safeinit.core.specs.GridDisturbance` or its mapping ``{turn_rate: d_max}``) a
     :class:`RobustPairSystem`. Raises ``ValueError`` for a turn disturbance that leaves car i no
     control authority (``d_max >= w_max``)."""
-    disturbance = Disturbance.of(disturbance)
+    disturbance = GridDisturbance.of(disturbance)
     if disturbance.is_zero:
         return PairSystem(float(speed), float(max_turn_rate))
     if disturbance.turn_rate >= max_turn_rate:
