@@ -64,3 +64,42 @@ def test_marker_or_switch_skips_the_compile(tmp_path, monkeypatch):
     assert compile_kernels.compile_kernels_once() == marker
     with pytest.raises(ValueError, match="group must be one of"):
         compile_kernels.compile_kernels("everything")
+
+
+def test_the_disturbed_kernels_compile_only_for_a_config_that_uses_them(tmp_path, monkeypatch):
+    """A nominal run compiles the two nominal groups; a config with a disturbance adds the
+    disturbed group, and a cache whose marker lists the nominal groups compiles only that one."""
+    from safeinit.core.codedeps import numba_cache_dir
+    from safeinit.pipeline.config import load_config, validate_config
+
+    config = load_config(compile_kernels.Path(__file__).resolve().parents[2] / "config.yaml")
+    assert not compile_kernels.uses_disturbance(config)
+    assert compile_kernels.uses_disturbance(validate_config(
+        {**config, "simulation": {**config["simulation"], "disturbance": {"level": "low"}}}))
+    assert compile_kernels.uses_disturbance(validate_config(
+        {**config, "value_grid": {**config["value_grid"], "disturbance": {"turn_rate": 0.1}}}))
+
+    started = []
+
+    class Worker:
+        returncode = 0
+
+        def __init__(self, cmd, **kwargs):
+            started.append(cmd[-1])
+
+        def communicate(self):
+            return json.dumps({"part": 1.0}), None
+
+    monkeypatch.setenv("SAFEINIT_NUMBA_CACHE_BASE", str(tmp_path))
+    monkeypatch.delenv(compile_kernels.SKIP_VARIABLE, raising=False)
+    monkeypatch.setattr(compile_kernels.subprocess, "Popen", Worker)
+    marker = compile_kernels.compile_kernels_once(log=lambda line: None)
+    assert started == list(compile_kernels.GROUPS) and marker == numba_cache_dir() / compile_kernels.MARKER
+    started.clear()
+    compile_kernels.compile_kernels_once(log=lambda line: None)
+    assert started == []  # warm
+    compile_kernels.compile_kernels_once(log=lambda line: None, disturbed=True)
+    assert started == [compile_kernels.DISTURBED_GROUP]
+    started.clear()
+    compile_kernels.compile_kernels_once(log=lambda line: None, disturbed=True)
+    assert started == []

@@ -22,11 +22,12 @@ config.update(_validated)
 
 # Before the first job: every numba kernel compiled once into the shared cache (a fresh clone's
 # jobs would otherwise compile the same kernels at once); a warm cache costs nothing, and
-# SAFEINIT_COMPILE_FIRST=0 skips it (safeinit.pipeline.compile_kernels). Dry runs do not run onstart.
+# SAFEINIT_COMPILE_FIRST=0 skips it (safeinit.pipeline.compile_kernels); the disturbed kernels
+# only for a config with a disturbance. Dry runs do not run onstart.
 onstart:
-    from safeinit.pipeline.compile_kernels import compile_before_jobs
+    from safeinit.pipeline.compile_kernels import compile_before_jobs, uses_disturbance
 
-    compile_before_jobs()
+    compile_before_jobs(disturbed=uses_disturbance(config))
 
 
 OUT = config["output_dir"]

@@ -10,7 +10,9 @@ its two :data:`GROUPS` side by side (one per core of a 2-core machine). Each gro
 kernels on a tiny problem through the same public functions and argument types as the pipeline:
 a 9^3 value grid, a few simulated runs with and without recording, one and two safety levels,
 the interaction and set features, the compiled set network and tree ensemble, the fixed-order
-linear layer forward and backward. Then :data:`MARKER` is written into the cache folder.
+linear layer forward and backward. A config with a disturbance adds the third group,
+:data:`DISTURBED_GROUP` (the disturbed simulation kernel and the robust solver). Then :data:`MARKER`,
+which lists the groups compiled, is written into the cache folder.
 
 A warm cache (the marker present) costs one interpreter start; a kernel edit names another
 cache folder (``codedeps``), so the next run compiles again. ``SAFEINIT_COMPILE_FIRST=0`` skips
@@ -37,6 +39,12 @@ SKIP_VARIABLE = "SAFEINIT_COMPILE_FIRST"
 
 
 GROUPS = ("grid_and_simulation", "features_and_networks")
+#: compiled only for a configuration that uses it (``simulation.disturbance`` or
+#: ``value_grid.disturbance``): the disturbed simulation kernel and the robust solver double the
+#: compile time of ``grid_and_simulation`` (measured: 36 s -> 69 s of CPU on an AMD EPYC), which
+#: a nominal run should not pay
+DISTURBED_GROUP = "disturbed"
+ALL_GROUPS = GROUPS + (DISTURBED_GROUP,)
 
 
 def _tiny_scene():
@@ -93,22 +101,36 @@ side by side."""
                 params = SimulationParams(6.0, 4.0, thresholds=levels, t_max=2.0)
                 simulate(states, goals, grid, params)
                 simulate(states, goals, grid, params, record=True)
-            # the disturbed kernel (simulation.disturbance), every model at once
-            disturbed = params.replace(disturbance=Disturbance(
-                "ou", 0.2, 1.0, 0.05, 0.1, 0.01, 1, False))
-            seeds = np.arange(len(states))
-            simulate(states, goals, grid, disturbed, run_seeds=seeds)
-            simulate(states, goals, grid, disturbed, record=True, run_seeds=seeds)
-            simulate(states, goals, grid, disturbed.replace(disturbance=Disturbance(
-                d_max=0.2, adversarial=True)), run_seeds=seeds)
             grid.lookup(np.zeros((2, 3)))
             for shape in ((), (2,), (2, 2), (2, 2, 2)):  # called from numpy code on arrays too
                 wrap_angle(np.zeros(shape) if shape else 0.0)
 
         timed("simulation", simulations)
         return seconds
+    if group == DISTURBED_GROUP:
+        from safeinit.core.mismatch import Disturbance
+        from safeinit.reach.hj_solver import solve_value_grid
+        from safeinit.sim.simulator import SimulationParams, simulate
+
+        grid = timed("robust_value_grid", lambda: solve_value_grid(
+            6.0, 4.0, disturbance={"turn_rate": 0.2}, threads=1,
+            options=SolverOptions(n_points=(9, 9, 9), tolerance=1.0, time_limit=40.0)))
+
+        def disturbed_simulations():
+            seeds = np.arange(len(states))
+            for levels in ((1.5,), (1.5, 3.0)):
+                params = SimulationParams(6.0, 4.0, thresholds=levels, t_max=2.0,
+                                          disturbance=Disturbance("ou", 0.2, 1.0, 0.05, 0.1,
+                                                                  0.01, 1, False))
+                simulate(states, goals, grid, params, run_seeds=seeds)
+                simulate(states, goals, grid, params, record=True, run_seeds=seeds)
+            simulate(states, goals, grid, params.replace(disturbance=Disturbance(
+                d_max=0.2, adversarial=True)), run_seeds=seeds)
+
+        timed("disturbed_simulation", disturbed_simulations)
+        return seconds
     if group != "features_and_networks":
-        raise ValueError(f"group must be one of {GROUPS}, got {group!r}")
+        raise ValueError(f"group must be one of {ALL_GROUPS}, got {group!r}")
     from safeinit.features.interaction import InteractionParams, interaction_features
     from safeinit.features.set_features import SetFeatureParams, set_feature_matrix
     from safeinit.models.set_network import SetNetworkRanker
@@ -161,34 +183,54 @@ def dispatcher_cache_counts() -> tuple[int, int]:
     return hits, misses
 
 
-def compile_before_jobs() -> None:
+def uses_disturbance(config) -> bool:
+    """Whether a validated config simulates or solves with a disturbance (then the
+    :data:`DISTURBED_GROUP` is compiled too)."""
+    return (config["simulation"].get("disturbance") is not None
+            or float(config["value_grid"]["disturbance"]["turn_rate"]) > 0.0)
+
+
+def compile_before_jobs(disturbed: bool = False) -> None:
     """The workflow's ``onstart:``: ``python -m safeinit.pipeline.compile_kernels`` in a fresh
     interpreter, which imports the safeinit (and so finds the cache folder) that the jobs import;
-    with a warm cache it returns at once. Skipped with ``SAFEINIT_COMPILE_FIRST=0``."""
+    with a warm cache it returns at once. ``disturbed``: also the :data:`DISTURBED_GROUP`.
+    Skipped with ``SAFEINIT_COMPILE_FIRST=0``."""
     if os.environ.get(SKIP_VARIABLE, "1") == "0":
         return
-    subprocess.run([sys.executable, "-m", "safeinit.pipeline.compile_kernels"], check=True)
+    subprocess.run([sys.executable, "-m", "safeinit.pipeline.compile_kernels"]
+                   + (["--disturbed"] if disturbed else []), check=True)
 
 
-def compile_kernels_once(force: bool = False, log=print) -> Path | None:
-    """Compile the kernels unless the cache folder has :data:`MARKER` (or
-    ``SAFEINIT_COMPILE_FIRST=0``): the two :data:`GROUPS` in two fresh interpreters side by side
-    (the pinned environment, not the caller's), then the marker. Returns the marker's path (None
-    when skipped)."""
+def compile_kernels_once(force: bool = False, log=print, disturbed: bool = False) -> Path | None:
+    """Compile the kernels unless the cache folder's :data:`MARKER` lists them (or
+    ``SAFEINIT_COMPILE_FIRST=0``): the :data:`GROUPS` (and with ``disturbed`` the
+    :data:`DISTURBED_GROUP`) that the marker does not list, each in a fresh interpreter, side by
+    side (the pinned environment, not the caller's), then the marker. Returns the marker's path
+    (None when skipped)."""
     from safeinit.core.codedeps import numba_cache_dir
-    from safeinit.core.io import write_json_atomic
+    from safeinit.core.io import read_json, write_json_atomic
 
     if os.environ.get(SKIP_VARIABLE, "1") == "0":
         return None
     marker = numba_cache_dir() / MARKER
+    wanted = GROUPS + ((DISTURBED_GROUP,) if disturbed else ())
+    done = {}
     if marker.exists() and not force:
+        # a marker covers the nominal groups (it is written after them) and the groups it lists
+        done = {group: {} for group in GROUPS}
+        try:
+            done.update(read_json(marker).get("seconds", {}))
+        except Exception:  # noqa: BLE001 - a marker without a readable list: the nominal groups
+            pass
+    groups = [group for group in wanted if group not in done]
+    if not groups:
         return marker
-    log(f"safeinit: compiling the numba kernels once into {marker.parent} (a fresh cache)")
+    log(f"safeinit: compiling the numba kernels once into {marker.parent} ({', '.join(groups)})")
     start = time.perf_counter()
     workers = [subprocess.Popen([sys.executable, "-m", "safeinit.pipeline.compile_kernels", "--group",
-                                 group], stdout=subprocess.PIPE, text=True) for group in GROUPS]
-    seconds = {}
-    for group, worker in zip(GROUPS, workers):
+                                 group], stdout=subprocess.PIPE, text=True) for group in groups]
+    seconds = dict(done)
+    for group, worker in zip(groups, workers):
         out, _ = worker.communicate()
         if worker.returncode != 0:
             raise RuntimeError(f"compiling the numba kernels ({group}) failed with exit code "
@@ -207,14 +249,17 @@ def main(argv=None) -> None:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--force", action="store_true",
                         help="compile (load, where cached) even when the marker exists")
-    parser.add_argument("--group", choices=GROUPS, default=None,
+    parser.add_argument("--group", choices=ALL_GROUPS, default=None,
                         help="compile one group here and print its seconds as JSON (default: "
-                             "both groups side by side, then the marker)")
+                             "the groups side by side, then the marker)")
+    parser.add_argument("--disturbed", action="store_true",
+                        help=f"also the group {DISTURBED_GROUP!r} (a config with a disturbance)")
     args = parser.parse_args(argv)
     if args.group is not None:
         print(json.dumps(compile_kernels(args.group)))
         return
-    marker = compile_kernels_once(force=args.force, log=lambda line: print(line, file=sys.stderr))
+    marker = compile_kernels_once(force=args.force, disturbed=args.disturbed,
+                                  log=lambda line: print(line, file=sys.stderr))
     if marker is None:
         print(f"{SKIP_VARIABLE}=0: nothing compiled", file=sys.stderr)
 
