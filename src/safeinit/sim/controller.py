@@ -132,26 +132,7 @@ def pair_values(states, flying, params, values, turns):
     conflict possible) and pairs off the grid get ``V = +inf`` and turn 0.  ``w*_ij`` is the
     pair system's :func:`~safeinit.reach.pair_system.optimal_control` at the interpolated gradient.
     """
-    table, axes_spec, system = params.table, axes_spec_of(params), system_of(params)
-    n = states.shape[0]
-    radius_sq = params.lookup_radius * params.lookup_radius
-    for i in range(n):
-        for j in range(n):
-            values[i, j] = np.inf
-            turns[i, j] = 0.0
-            if i == j or not flying[i] or not flying[j]:
-                continue
-            dx = states[j, 0] - states[i, 0]
-            dy = states[j, 1] - states[i, 1]
-            if dx * dx + dy * dy > radius_sq:
-                continue
-            x, y, psi = relative_state(
-                states[i, 0], states[i, 1], states[i, 2], states[j, 0], states[j, 1], states[j, 2]
-            )
-            v, p1, p2, p3 = interpolate(table, axes_spec, x, y, psi)
-            values[i, j] = v
-            if v < np.inf:
-                turns[i, j] = optimal_control(system, x, y, p1, p2, p3)
+    pair_values_seen(states, states, flying, params, values, turns)
 
 
 @njit(cache=True)
@@ -206,16 +187,13 @@ def compute_controls(params, states, goals, flying, previous, work):
             )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pair_values_seen(states, observed, flying, params, values, turns):
     """:func:`pair_values` with vehicle ``i`` at its own ``states[i]`` and the others as it
     sees them, ``observed[j]`` (sensing noise, docs/method.md "Model mismatch").
 
-    Deliberately a copy of :func:`pair_values`' loop, not called by it: the nominal kernel's
-    ``pair_values`` delegating here (with ``observed = states``) cost about 10% of the nominal
-    simulator's throughput (measured on an AMD EPYC), so the nominal path stays the code it was;
-    ``test_disturbance.py::test_kernel_agrees_with_reference_run_by_run`` and the nominal digest
-    keep the two in step."""
+    :func:`pair_values` is this with ``observed = states``, inlined into its callers
+    (``inline="always"``: a call instead cost about 10% of the nominal simulator's throughput)."""
     table, axes_spec, system = params.table, axes_spec_of(params), system_of(params)
     n = states.shape[0]
     radius_sq = params.lookup_radius * params.lookup_radius
