@@ -159,32 +159,7 @@ def compute_controls(params, states, goals, flying, previous, work):
     :class:`ControlWork` whose ``values``, ``turns`` (``[N, N]``) are filled with ``V_ij`` and
     ``w*_ij``.  Vehicles that are not flying get control 0 and partner -1.
     """
-    values, turns, controls, partners = work.values, work.turns, work.controls, work.partners
-    controller, levels = params.controller, params.levels
-    n = states.shape[0]
-    if controller == GOAL_ONLY:
-        for i in range(n):
-            partners[i] = NONE
-    else:
-        pair_values(states, flying, params, values, turns)
-        if controller == ASSIGNMENT:
-            assigned = assign_avoiders_nb(values, levels, previous, params.keep_first,
-                                          params.prefer_positive)
-            partners[:] = assigned
-        else:
-            lowest_value_partners(values, levels.max(), partners)
-    speed, max_turn_rate = params.speed, params.max_turn_rate
-    for i in range(n):
-        if not flying[i]:
-            controls[i] = 0.0
-            partners[i] = NONE
-        elif partners[i] >= 0:
-            controls[i] = turns[i, partners[i]]
-        else:
-            controls[i] = goal_turn(
-                states[i, 0], states[i, 1], states[i, 2], goals[i, 0], goals[i, 1],
-                speed, max_turn_rate, params.heading_gain,
-            )
+    compute_controls_seen(params, states, states, goals, flying, previous, work)
 
 
 @njit(cache=True, inline="always")
@@ -217,11 +192,12 @@ def pair_values_seen(states, observed, flying, params, values, turns):
                 turns[i, j] = optimal_control(system, x, y, p1, p2, p3)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def compute_controls_seen(params, states, observed, goals, flying, previous, work):
     """:func:`compute_controls` of a team whose pair values each vehicle computes from its own
     state ``states[i]`` and the others' ``observed[j]`` (:func:`pair_values_seen`); the goal
-    controller steers from the own state."""
+    controller steers from the own state. :func:`compute_controls` is this with
+    ``observed = states``, inlined."""
     values, turns, controls, partners = work.values, work.turns, work.controls, work.partners
     controller, levels = params.controller, params.levels
     n = states.shape[0]
