@@ -47,6 +47,8 @@ def _frozen(value):
 def _plain(value):
     if isinstance(value, GridDisturbance):
         return value.as_dict()
+    if isinstance(value, Disturbance):
+        return value.to_params()
     if isinstance(value, tuple):
         return [_plain(v) for v in value]
     if isinstance(value, Mapping):
@@ -303,6 +305,8 @@ class SimulationSpec(StageSpec):
     prefer_positive_avoider: bool
     disturbance: Disturbance | None = None
 
+    OMITTED_AT_DEFAULT = ("disturbance",)
+
     def __post_init__(self):
         for name in ("speed", "danger_radius", "max_turn_rate", "goal_radius", "heading_gain",
                      "dt", "t_max"):
@@ -339,22 +343,6 @@ class SimulationSpec(StageSpec):
         except KeyError as exc:
             raise SpecError(f"config lacks key {exc.args[0]!r} needed for the simulation of "
                             f"setting {setting!r}") from exc
-
-    def to_params(self) -> dict:
-        """:meth:`StageSpec.to_params`, ``disturbance`` as a dict and left out when None."""
-        params = {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
-        if self.disturbance is None:
-            del params["disturbance"]
-        else:
-            params["disturbance"] = self.disturbance.to_params()
-        return canonical(params)
-
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any]) -> "SimulationSpec":
-        """:meth:`StageSpec.from_params`; a left-out ``disturbance`` is None."""
-        if isinstance(params, Mapping) and "disturbance" not in params:
-            params = {**params, "disturbance": None}
-        return super().from_params(params)
 
     def with_variant(self, variant: Mapping[str, Any]) -> "SimulationSpec":
         """A copy with a variant's ``safety.*`` and ``simulation.dt`` / ``t_max`` overrides
