@@ -23,6 +23,10 @@ include: "workflow/rules/selectors.smk"
 include: "workflow/rules/learning_curve.smk"
 
 
+if ROBUST_ON:  # selectors under model mismatch: config/robust.yaml turns it on
+    include: "workflow/rules/robust.smk"
+
+
 rule all:
     input:
         all_targets(),

@@ -124,3 +124,4 @@ three_vehicle_check: null       # the controller's three-vehicle guarantee (conf
 l_sweep: null                   # p_s against the number of candidates L (config/studies.yaml)
 
 learning_curve: null            # the learning curves are the variant config/learning_curve.yaml
+robust: null                    # selectors under model mismatch are the variant config/robust.yaml

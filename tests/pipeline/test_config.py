@@ -71,7 +71,31 @@ BAD = [
      "selectors.hybrid_base"),
     ("no scenes for an N", _set(["selectors", "scenes", "runs"], {"4": 10, "5": 10}),
      "selectors.scenes.runs"),
+    ("unknown robust level", _set(["robust"], {"levels": ["none", "extreme"]}), "robust.levels[1]"),
+    ("robust grid for no turn disturbance", _set(["robust"], {"grid_level": "none"}),
+     "robust.grid_level"),
+    ("no Monte Carlo draws", _set(["robust"], {"mc_draws": 0}), "robust.mc_draws"),
+    ("robust selector not trained here", _set(["robust"], {"learned": ["mlp", "set_net"]}),
+     "robust.learned"),
+    ("robust hybrid base not learned", _set(["robust"], {"learned": ["paper_mlp"]}),
+     "robust.hybrid_base"),
 ]
+
+
+def test_a_robust_experiment_starts_from_the_nominal_world_with_its_selectors(good):
+    """Its levels set each world's disturbance, and the nominal experiment's rollout and
+    selectors are its reference: a disturbed base, a robust base grid or no selectors are
+    refused before any job, naming the key."""
+    robust = dict(copy.deepcopy(good), robust={})
+    assert validate_config(robust)["robust"]["levels"] == ["none", "low", "medium", "high"]
+    for override, key in (({"simulation": {"disturbance": {"level": "low"}}}, "simulation.disturbance"),
+                          ({"value_grid": {"disturbance": {"turn_rate": 0.2}}},
+                           "value_grid.disturbance.turn_rate"),
+                          ({"selectors": None}, "robust")):
+        with pytest.raises(ConfigError) as info:
+            validate_config(_merged(robust, override))
+        assert f"config key '{key}'" in str(info.value), str(info.value)
+    assert load_config(REPO / "config" / "robust.yaml")["robust"]["mc_draws"] == 8
 
 
 @pytest.mark.parametrize("label, mutate, key", BAD, ids=[b[0] for b in BAD])
@@ -270,11 +294,12 @@ def test_every_schema_key_has_a_description_and_config_yaml_is_the_schemas_defau
         for part in parents:
             target = target.setdefault(part, {})
         target[last] = copy.deepcopy(node["default"])
-    assert sorted(sections_on) == ["l_sweep", "learning_curve", "protocol_study", "three_vehicle_check"]
+    assert sorted(sections_on) == ["l_sweep", "learning_curve", "protocol_study", "robust",
+                                   "three_vehicle_check"]
     # the configuration made of the schema's defaults is config.yaml, key for key
     assert validate_config(from_defaults) == load_config(REPO / "config.yaml")
     # and config/studies.yaml is config.yaml with the three studies on at their keys' defaults
-    studies = {k: v for k, v in sections_on.items() if k != "learning_curve"}
+    studies = {k: v for k, v in sections_on.items() if k not in ("learning_curve", "robust")}
     assert load_config(REPO / "config" / "studies.yaml") == validate_config({**from_defaults, **studies})
     # a section given empty gets its keys' defaults (validate_config fills them from the schema)
     assert validate_config({**from_defaults, "learning_curve": {}})["learning_curve"] == \

@@ -1,5 +1,7 @@
 """The three-vehicle check (safeinit.studies.three_vehicle): draws, eligibility, exact bound, table rows."""
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -8,8 +10,10 @@ from scipy.stats import binom
 from safeinit.sim.scenarios import ScenarioParams, nominal_starts
 from safeinit.sim.simulator import SimulationParams
 from safeinit.core.specs import SimulationSpec, ThreeVehicleCheckSpec
-from safeinit.studies.three_vehicle import (COLUMNS, check_setting, clopper_pearson_upper, draw_hard_runs,
-                                    initial_min_value, passing_variants)
+from safeinit.core.mismatch import Disturbance, level_disturbance
+from safeinit.studies.three_vehicle import (COLUMNS, check_levels, check_setting,
+                                            clopper_pearson_upper, draw_hard_runs,
+                                            initial_min_value, passing_variants)
 
 BASE = {
     "settings": {"v6_r4": {"speed": 6.0, "danger_radius": 4.0}},
@@ -80,3 +84,20 @@ def test_check_rows_count_eligible_runs_and_violations(small_value_grid):
     assert passing_variants(table, max_violating_runs=10 ** 6) == ["default", "goal_only"]
     assert passing_variants(table, max_violating_runs=int(default["violating_runs"])) == \
         ["default"]
+
+
+def test_the_check_per_level_and_grid_is_the_check_of_each_world(small_value_grid):
+    check = ThreeVehicleCheckSpec(runs=300, start_value_above=1.5, confidence=0.95,
+                                  variants={"configured": {}})
+    base = SimulationSpec.from_config(BASE, "v6_r4")
+    high = Disturbance(**level_disturbance("high", 1.0))
+    worlds = {"none": base, "high": replace(base, disturbance=high)}
+    rows = check_levels("v6_r4", {"nominal": small_value_grid, "robust": small_value_grid}, worlds,
+                        check, 5, ScenarioParams())
+    assert [(r["level"], r["grid"]) for r in rows] == [("none", "nominal"), ("high", "nominal"),
+                                                       ("none", "robust"), ("high", "robust")]
+    plain = check_setting("v6_r4", small_value_grid, base, check, 5, ScenarioParams())[0]
+    assert {k: rows[0][k] for k in plain} == plain  # the nominal world is the plain check
+    assert rows[1]["eligible"] == plain["eligible"]  # eligibility by the grid, not the world
+    # "high" breaks the nominal controller clearly
+    assert rows[1]["violating_runs"] > plain["violating_runs"] + 5

@@ -30,8 +30,9 @@ def test_conda_environment_lists_exactly_environment_txt():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("configfile", [[], ["--configfile", str(REPO / "config" / "studies.yaml")]],
-                         ids=["config.yaml", "studies"])  # the studies' rules exist only there
+@pytest.mark.parametrize("configfile", [[], ["--configfile", str(REPO / "config" / "studies.yaml")],
+                                        ["--configfile", str(REPO / "config" / "robust.yaml")]],
+                         ids=["config.yaml", "studies", "robust"])  # their rules exist only there
 def test_snakemake_lint_is_clean(configfile):
     snakemake = SNAKEMAKE
     proc = subprocess.run([str(snakemake), "--lint", "-s", str(REPO / "Snakefile"), "-d", str(REPO),

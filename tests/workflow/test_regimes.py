@@ -40,13 +40,13 @@ def variant_keys(name):
 
 def test_variant_files_are_valid_and_write_apart():
     outputs, stores = set(), set()
-    for name in ("safe3", "large_n"):
+    for name in ("safe3", "large_n", "robust"):
         config = validate_config(read_config_file(REPO / "config" / f"{name}.yaml"))
         outputs.add(config["output_dir"])
         stores.add(config["mlflow"]["tracking_uri"])
         assert config["output_dir"].startswith("results/") and config["output_dir"] != "results"
         assert config["mlflow"]["tracking_uri"].startswith(f"sqlite:///{config['output_dir']}/")
-    assert len(outputs) == len(stores) == 2
+    assert len(outputs) == len(stores) == 3
     large = validate_config(read_config_file(REPO / "config" / "large_n.yaml"))
     assert large["n_vehicles"] == list(range(4, 11))
     assert [large["training"]["mlp"]["hidden_units"][str(n)] for n in range(4, 11)] == \

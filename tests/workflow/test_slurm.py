@@ -250,13 +250,15 @@ def test_ci_configuration_through_slurm_reproduces_the_expected_tables(slurm_clu
     workdir = tmp_path / "run"
     workdir.mkdir()
     started = time.monotonic()
-    # the profile as shipped; only the first status check after a job finishes comes sooner
-    # (2 s, not the profile's 10 s: a one-node test cluster answers at once, and the ~30 stages
-    # of the CI DAG would otherwise wait ~10 s each)
+    # the profile as shipped; only the status checks come sooner (the first 2 s after a
+    # submission, not the profile's 10 s, and then every 2 s, not Snakemake's 10 s: a one-node
+    # test cluster answers at once, and the ~30 stages of the CI DAG would otherwise wait ~10 s
+    # each)
     code, out = _run_snakemake(slurm_cluster, workdir, "--workflow-profile",
                                str(REPO / "profiles" / "slurm"), "--configfile",
                                str(REPO / "config" / "ci.yaml"),
-                               "--slurm-init-seconds-before-status-checks", "2")
+                               "--slurm-init-seconds-before-status-checks", "2",
+                               "--seconds-between-status-checks", "2")
     wall = time.monotonic() - started
     assert code == 0, f"snakemake through SLURM failed ({code}):\n{out[-8000:]}"
     print(f"\nCI configuration through SLURM: {wall:.0f} s wall time")

@@ -52,6 +52,7 @@ wildcard_constraints:
     shard=r"\d+",
     fixed=r"\d+",
     model=r"mlp|logistic|gbm",
+    level=r"none|low|medium|high",
 
 
 def script_code(script):
@@ -112,6 +113,8 @@ def all_targets():
         targets += [f"{OUT}/tables/protocol_study.csv", f"{OUT}/figures/protocol_study.png"]
     if SELECTORS_ON:
         targets += selector_targets()
+    if ROBUST_ON:
+        targets += robust_targets()
     return targets
 
 
@@ -263,3 +266,91 @@ def curve_run_shards(w):
         return []
     count = _lc.shards_for(int(w.multiple) * config["data"]["runs"][w.n], _LC_PER)
     return [f"{OUT}/curve_data/{w.setting}/N{w.n}/shard{k:03d}.parquet" for k in range(count)]
+
+
+# robust.smk (config/robust.yaml): its globals exist whatever the config, so the Snakefile's
+# `if ROBUST_ON` and the helpers below read the same section
+from safeinit.core.mismatch import level_disturbance
+
+ROBUST = config.get("robust")
+ROBUST_ON = ROBUST is not None
+ROBUST_LEVELS = list(ROBUST["levels"]) if ROBUST_ON else []
+ROBUST_LEARNED = list(ROBUST["learned"]) if ROBUST_ON else []
+
+
+def level_config(level):
+    """The configuration of the world of one disturbance level (``simulation.disturbance``
+    the level; ``none``: the nominal configuration itself)."""
+    if level == "none":
+        return config
+    return dict(config, simulation=dict(config["simulation"], disturbance={"level": level}))
+
+
+def level_simulation_params(setting, level):
+    return SimulationSpec.from_config(level_config(level), setting).to_params()
+
+
+def robust_grid_params(setting):
+    """The robust grid's GridSpec: the nominal grid's, solved with the turn-rate bound of
+    robust.grid_level on both cars (value_grid.disturbance.turn_rate)."""
+    bound = level_disturbance(ROBUST["grid_level"], config["vehicle"]["max_turn_rate"])["d_max"]
+    grid = dict(config["value_grid"], disturbance={"turn_rate": bound})
+    return GridSpec.from_config(dict(config, value_grid=grid), setting).to_params()
+
+
+def robust_three_vehicle_params():
+    """The check's spec: robust.three_vehicle_runs runs, the configured controller only, the
+    eligibility threshold and confidence of three_vehicle_check's defaults."""
+    from safeinit.core.schema import section_defaults
+
+    check = section_defaults("three_vehicle_check")
+    return ThreeVehicleCheckSpec(runs=ROBUST["three_vehicle_runs"],
+                                 start_value_above=check["start_value_above"],
+                                 confidence=check["confidence"],
+                                 variants={"configured": {}}).to_params()
+
+
+def robust_shard_files(level, setting, n):
+    if level == "none":
+        return shard_files(setting, n)
+    return [f"{OUT}/robust/{level}/data/{setting}/N{n}/shard{k:03d}.parquet"
+            for k in range(n_shards(int(n)))]
+
+
+def robust_scene_files(level, setting, n):
+    if level == "none":
+        return scene_files(setting, n)
+    return [f"{OUT}/robust/{level}/scenes/{setting}/N{n}/scenes{k:03d}.npz"
+            for k in range(n_scene_shards(int(n)))]
+
+
+def robust_cell_file(level, setting, n, f):
+    return f"{OUT}/robust/{level}/cells/{setting}/N{n}/fixed{f}.npz"
+
+
+def robust_selector_files(level, setting, n, name):
+    """{key: path} of selector ``name`` trained in the world of ``level`` (the nominal
+    experiment's files for ``none``)."""
+    if level == "none":
+        return selector_files(setting, n, name)
+    return {f"{name}_N{n}": f"{OUT}/robust/{level}/selectors/{setting}/N{n}/{name}"
+                            f"{SELECTOR_SUFFIX[name]}",
+            f"{name}_N{n}_report": f"{OUT}/robust/{level}/selectors/{setting}/N{n}/{name}.json"}
+
+
+def robust_score_inputs(wildcards):
+    """The grid, every robust cell of (level, setting), and per N each learned selector twice:
+    trained in the level's world and (key prefix ``nominal_``) in the nominal one."""
+    level, setting = wildcards.level, wildcards.setting
+    files = {"grid": f"{OUT}/value_grids/{setting}.npz"}
+    for n in NS:
+        for name in ROBUST_LEARNED:
+            files.update(robust_selector_files(level, setting, n, name))
+            files.update({f"nominal_{k}": v for k, v in selector_files(setting, n, name).items()})
+        for f in range(n):
+            files[f"cell_N{n}_f{f}"] = robust_cell_file(level, setting, n, f)
+    return files
+
+
+def robust_targets():
+    return [f"{OUT}/tables/robust_selectors.csv", f"{OUT}/tables/robust_three_vehicle_check.csv"]

@@ -736,6 +736,74 @@ properties:
         type: integer
         minimum: 1
         default: 200
+  robust:
+    description: >-
+      Selectors under model mismatch and the robust value grid (safeinit.evaluation.robust_cells,
+      safeinit.evaluation.robust_tables; config/robust.yaml, docs/method.md "Selectors under
+      uncertainty"): the evaluation cells simulated again in every world of `levels`, the learned
+      selectors trained on data simulated there, nominal and Monte Carlo rollout, a robust grid
+      per setting, the three-vehicle check per level; writes tables/robust_selectors.csv,
+      tables/robust_online_timing.csv, tables/robust_grid.csv,
+      tables/robust_three_vehicle_check.csv and figures/robust_levels.png. Needs the nominal
+      experiment's selectors (`selectors` on) and a nominal world (no `simulation.disturbance`,
+      `value_grid.disturbance.turn_rate` 0). Null (the default experiment): not run.
+    type: [object, "null"]
+    default: null
+    additionalProperties: false
+    properties:
+      levels:
+        description: >-
+          the disturbance levels (`simulation.disturbance.level`, numbers in docs/method.md
+          "Model mismatch"), in the order of the tables and the figure's x axis; `none` is the
+          nominal world
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [none, low, medium, high]}
+        default: [none, low, medium, high]
+      grid_level:
+        description: >-
+          the robust value grid of every setting is solved for this level's turn-rate bound
+          (d_max, on both cars); a level with a turn-rate disturbance. medium's bound does not
+          converge on a 101^3 grid within value_grid.time_limit 40 s (docs/method.md section 15)
+        enum: [low, medium, high]
+        default: low
+      mc_draws:
+        description: m of mc_rollout_m, fresh disturbance draws per candidate (never the scoring draw)
+        type: integer
+        minimum: 1
+        default: 8
+      learned:
+        description: >-
+          learned selectors trained under every level (and, as <name>_nominal, the nominal
+          experiment's), each trained by a rule train_selector_<name> and in selectors.learned
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: string}
+        default: [paper_mlp, interaction_gbm, set_net]
+      hybrid_base:
+        description: hybrid_k takes the top k of this selector (trained under the level), rolled out nominally; one of learned
+        type: string
+        default: set_net
+      hybrid_k:
+        description: candidates rolled out by hybrid_k
+        type: array
+        uniqueItems: true
+        items: {type: integer, minimum: 1}
+        default: [2, 3]
+      timing_runs:
+        description: runs per cell simulated once more to time the rollouts
+        type: integer
+        minimum: 1
+        default: 5
+      three_vehicle_runs:
+        description: >-
+          hard three-vehicle runs per setting of the check per level and grid (the configured
+          controller; eligible by the values of the grid flown)
+        type: integer
+        minimum: 1
+        default: 32000
   learning_curve:
     description: >-
       Learning curves (safeinit.studies.learning_curve, config/learning_curve.yaml; target rule

@@ -47,9 +47,17 @@ def integer_seed(seed, stage, setting, *key):
     return int(seed_sequence(seed, stage, setting, *key).generate_state(1, np.uint32)[0] >> 1)
 
 
-def disturbance_seeds(seed, stage, setting, n_vehicles, run_indices):
+def disturbance_seeds(seed, stage, setting, n_vehicles, run_indices, draw=0):
     """The disturbance seed (uint64) of each run of ``run_indices``: the 64-bit integer of the
     seed sequence ``(seed, stage, setting, N, run index, DISTURBANCE_STREAM)``. It does not depend
-    on the run's candidate or N_fixed, so every candidate of a run sees the same disturbance."""
-    return np.array([run_seed_value(seed, stage, setting, n_vehicles, int(r), DISTURBANCE_STREAM)
+    on the run's candidate or N_fixed, so every candidate of a run sees the same disturbance.
+
+    ``draw`` > 0 gives the run's further, independent draws (key ``(..., DISTURBANCE_STREAM,
+    draw)``): the fresh draws a Monte Carlo rollout simulates, never the draw 0 a run is scored
+    on (``evaluation.robust_cells``)."""
+    draw = int(draw)
+    if draw < 0:
+        raise ValueError(f"draw must be >= 0, got {draw}")
+    extra = (DISTURBANCE_STREAM,) if draw == 0 else (DISTURBANCE_STREAM, draw)
+    return np.array([run_seed_value(seed, stage, setting, n_vehicles, int(r), *extra)
                      for r in np.atleast_1d(run_indices)], dtype=np.uint64)

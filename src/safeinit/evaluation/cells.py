@@ -52,15 +52,16 @@ class Cell:
         return draw_cell(self.seed, self.setting, self.n, self.n_fixed, n_runs, n_candidates,
                          self.scenario_params)
 
-    def simulate_candidates(self, goals, candidates):
+    def simulate_candidates(self, goals, candidates, draw=0):
         """Simulate every candidate ``candidates[R, L, N, 3]`` towards its run's ``goals[R, N, 2]``;
         the :class:`~safeinit.sim.simulator.SimulationResult` of the ``R L`` runs, run-major.
         The runs are the cell's first ``R``; under a disturbance every candidate of run ``r``
-        gets run ``r``'s disturbance seed (the same for every N_fixed: paired)."""
+        gets run ``r``'s disturbance seed of draw ``draw`` (the same for every N_fixed: paired;
+        draw 0 is the one a cell is scored on, ``core.seeding.disturbance_seeds``)."""
         n_runs, n_candidates, n = candidates.shape[:3]
         rep_goals = np.broadcast_to(goals[:, None], (n_runs, n_candidates, n, 2)).reshape(-1, n, 2)
         seeds = disturbance_run_seeds(self.sim_params, self.seed, STAGE_EVALUATION, self.setting,
-                                      self.n, np.arange(n_runs), per_run=n_candidates)
+                                      self.n, np.arange(n_runs), per_run=n_candidates, draw=draw)
         return simulate(candidates.reshape(-1, n, 3), np.ascontiguousarray(rep_goals), self.grid,
                         self.sim_params, threads=self.threads, run_seeds=seeds)
 

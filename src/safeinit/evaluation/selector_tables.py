@@ -81,28 +81,35 @@ def cell_choices(cell: Mapping[str, np.ndarray], learned_scores: Mapping[str, np
 
 
 def selector_rows(setting: str, n: int, n_fixed: int, cell: Mapping[str, np.ndarray],
-                  choices: Mapping[str, np.ndarray], confidence: float) -> list[dict]:
+                  choices: Mapping[str, np.ndarray], confidence: float, *,
+                  reference: str = REFERENCE_SELECTOR, gap_top: str | None = None) -> list[dict]:
     """One row per selector of one cell: ``p_s`` with its Wilson interval, violations per run,
     the expected-random and oracle ``p_s``, ``gap_closed`` (the definition of ``*_cells.csv``),
-    and McNemar against ``paper_mlp`` (``b``: selector succeeds and paper_mlp fails, ``c``: the
-    reverse, exact two-sided p; empty when paper_mlp is not among the choices)."""
+    and McNemar against ``reference`` (``b``: selector succeeds and the reference fails, ``c``:
+    the reverse, exact two-sided p; empty when the reference is not among the choices).
+
+    ``gap_top``: the selector whose ``p_s`` tops the gap (column ``top_p_s``) in place of the
+    oracle."""
     success = np.asarray(cell["success"], dtype=bool)
     violations = np.asarray(cell["violations"], dtype=float)
     runs = np.arange(success.shape[0])
     expected = 100.0 * success.mean()
     oracle = 100.0 * success[runs, oracle_choice(success, cell["violations"])].mean()
-    reference = choices.get(REFERENCE_SELECTOR)
+    top = oracle if gap_top is None else 100.0 * success[runs, choices[gap_top]].mean()
+    reference = choices.get(reference)
     rows = []
     for name, choice in choices.items():
         ok = success[runs, choice]
         k = int(ok.sum())
         low, high = wilson_interval(k, len(ok), confidence)
-        row = {"setting": setting, "selector": name, "n_vehicles": str(n), "n_fixed": str(n_fixed),
-               "n_runs": len(ok), "n_success": k, "p_s": 100.0 * k / len(ok),
-               "p_s_low": 100.0 * low, "p_s_high": 100.0 * high,
+        row = {"setting": setting, "selector": name, "n_vehicles": str(n),
+               "n_fixed": str(n_fixed), "n_runs": len(ok), "n_success": k,
+               "p_s": 100.0 * k / len(ok), "p_s_low": 100.0 * low, "p_s_high": 100.0 * high,
                "violations_per_run": float(violations[runs, choice].mean()),
-               "expected_random_p_s": expected, "oracle_p_s": oracle,
-               "gap_closed": gap_closed(100.0 * k / len(ok), expected, oracle)}
+               "expected_random_p_s": expected, "oracle_p_s": oracle}
+        if gap_top is not None:
+            row["top_p_s"] = top
+        row["gap_closed"] = gap_closed(100.0 * k / len(ok), expected, top)
         if reference is not None:
             ref = success[runs, reference]
             b, c = int(np.count_nonzero(ok & ~ref)), int(np.count_nonzero(ref & ~ok))
@@ -111,24 +118,31 @@ def selector_rows(setting: str, n: int, n_fixed: int, cell: Mapping[str, np.ndar
     return rows
 
 
-def pooled_rows(cell_rows: pd.DataFrame, confidence: float) -> list[dict]:
-    """A pooled row per (setting, selector) over its cells (``n_vehicles = n_fixed = all``):
-    ``p_s`` and violations per run over all runs, Wilson interval of the pooled count,
-    ``gap_closed`` the **mean over the cells** of the per-cell share (cells with NaN left out),
-    McNemar exact on the discordant counts summed over the cells."""
+def pooled_rows(cell_rows: pd.DataFrame, confidence: float,
+                keys: Sequence[str] = ("setting",)) -> list[dict]:
+    """A pooled row per (``keys``, selector) over its cells (``n_vehicles = n_fixed = all``):
+    ``p_s`` and violations per run over all runs, Wilson interval of the pooled count, the
+    run-weighted means of the reference ``p_s`` columns, ``gap_closed`` the **mean over the
+    cells** of the per-cell share (cells with NaN left out), McNemar exact on the discordant
+    counts summed over the cells."""
     out = []
-    for (setting, name), group in cell_rows.groupby(["setting", "selector"], sort=False):
+    keys = list(keys)
+    for values, group in cell_rows.groupby([*keys, "selector"], sort=False):
         n_runs, k = int(group["n_runs"].sum()), int(group["n_success"].sum())
         low, high = wilson_interval(k, n_runs, confidence)
         runs = group["n_runs"].to_numpy(dtype=float)
-        row = {"setting": setting, "selector": name, "n_vehicles": "all", "n_fixed": "all",
-               "n_runs": n_runs, "n_success": k, "p_s": 100.0 * k / n_runs,
-               "p_s_low": 100.0 * low, "p_s_high": 100.0 * high,
-               "violations_per_run": float((group["violations_per_run"] * runs).sum() / runs.sum()),
-               "expected_random_p_s": float((group["expected_random_p_s"] * runs).sum() / runs.sum()),
-               "oracle_p_s": float((group["oracle_p_s"] * runs).sum() / runs.sum()),
-               "gap_closed": float(np.nanmean(group["gap_closed"].to_numpy(dtype=float)))
-               if group["gap_closed"].notna().any() else float("nan")}
+
+        def weighted(column):
+            return float((group[column] * runs).sum() / runs.sum())
+
+        row = {**dict(zip(keys, values[:-1])), "selector": values[-1], "n_vehicles": "all",
+               "n_fixed": "all", "n_runs": n_runs, "n_success": k, "p_s": 100.0 * k / n_runs,
+               "p_s_low": 100.0 * low, "p_s_high": 100.0 * high}
+        for column in ("violations_per_run", "expected_random_p_s", "oracle_p_s", "top_p_s"):
+            if column in group:
+                row[column] = weighted(column)
+        row["gap_closed"] = (float(np.nanmean(group["gap_closed"].to_numpy(dtype=float)))
+                             if group["gap_closed"].notna().any() else float("nan"))
         if "mcnemar_b" in group:
             b, c = int(group["mcnemar_b"].sum()), int(group["mcnemar_c"].sum())
             row.update(mcnemar_b=b, mcnemar_c=c, mcnemar_p=mcnemar_exact(b, c))
@@ -136,11 +150,13 @@ def pooled_rows(cell_rows: pd.DataFrame, confidence: float) -> list[dict]:
     return out
 
 
-def selectors_table(cell_rows: Sequence[dict], confidence: float) -> pd.DataFrame:
-    """The per-cell rows and then the pooled rows, rounded to 6 decimals (p-values not: they are
-    written with 6 significant digits, so a tiny one stays readable)."""
+def selectors_table(cell_rows: Sequence[dict], confidence: float,
+                    keys: Sequence[str] = ("setting",)) -> pd.DataFrame:
+    """The per-cell rows and then the pooled rows (:func:`pooled_rows` over ``keys``), rounded to
+    6 decimals (p-values not: they are written with 6 significant digits, so a tiny one stays
+    readable)."""
     df = pd.DataFrame(list(cell_rows))
-    df = pd.concat([df, pd.DataFrame(pooled_rows(df, confidence))], ignore_index=True)
+    df = pd.concat([df, pd.DataFrame(pooled_rows(df, confidence, keys))], ignore_index=True)
     for col in ("mcnemar_b", "mcnemar_c"):
         if col in df:
             df[col] = df[col].astype("Int64")
@@ -195,6 +211,16 @@ def simulation_seconds_per_candidate(cell, grid, sim_params, timing_runs: int) -
     return (time.perf_counter() - started) / flat.shape[0]
 
 
+def cell_scores(selectors: Mapping, cell: Mapping[str, np.ndarray]) -> tuple[dict, dict]:
+    """``({name: scores[R, L]}, {name: online seconds})`` of every fitted selector on one cell
+    (:func:`safeinit.selection.selectors.timed_choice`)."""
+    scores, seconds = {}, {}
+    for name, selector in selectors.items():
+        _, scores[name], seconds[name] = timed_choice(selector, cell["candidates"], cell["goals"],
+                                                      cell["fixed_mask"])
+    return scores, seconds
+
+
 def score_setting(setting, cell_paths, selectors, grid, sim_params, selectors_config,
                   confidence, progress=None):
     """Score every selector on every stored cell of one setting.
@@ -206,10 +232,7 @@ def score_setting(setting, cell_paths, selectors, grid, sim_params, selectors_co
     rows, times = [], []
     for (n, n_fixed), path in sorted(cell_paths.items()):
         cell = read_cell(path)
-        scores, seconds = {}, {}
-        for name, selector in selectors[n].items():
-            _, scores[name], seconds[name] = timed_choice(selector, cell["candidates"],
-                                                          cell["goals"], cell["fixed_mask"])
+        scores, seconds = cell_scores(selectors[n], cell)
         choices = cell_choices(cell, scores, hybrid_base, hybrid_k)
         rows += selector_rows(setting, n, n_fixed, cell, choices, confidence)
         per_candidate = simulation_seconds_per_candidate(cell, grid, sim_params,

@@ -185,9 +185,11 @@ def dispatcher_cache_counts() -> tuple[int, int]:
 
 def uses_disturbance(config) -> bool:
     """Whether a validated config simulates or solves with a disturbance (then the
-    :data:`DISTURBED_GROUP` is compiled too)."""
+    :data:`DISTURBED_GROUP` is compiled too): its own, or the worlds and robust grid of a
+    ``robust`` section."""
     return (config["simulation"].get("disturbance") is not None
-            or float(config["value_grid"]["disturbance"]["turn_rate"]) > 0.0)
+            or float(config["value_grid"]["disturbance"]["turn_rate"]) > 0.0
+            or config.get("robust") is not None)
 
 
 def compile_before_jobs(disturbed: bool = False) -> None:

@@ -13,7 +13,8 @@ from pathlib import Path
 import yaml
 from safeinit.core.mismatch import disturbance_from_config
 from safeinit.core.schema import SCHEMA_PATH, read_schema, schema_node, with_defaults
-from safeinit.selection.registry import LEARNED_SELECTORS, MODEL_SELECTORS, selector_config
+from safeinit.selection.registry import (LEARNED_SELECTORS, MODEL_SELECTORS, TRAINED_SELECTORS,
+                                        selector_config)
 from safeinit.sim.scenarios import ScenarioParams
 
 # The workflow folder: the Snakefile, config.yaml and config/ (this package lives in its src/).
@@ -151,6 +152,7 @@ def _check_consistency(config):
     _check_splits(config)
     _check_output_dir(config["output_dir"])
     _check_selectors(config)
+    _check_robust(config)
 
 
 def _check_selectors(config):
@@ -176,6 +178,42 @@ def _check_selectors(config):
     if no_scenes:
         raise ConfigError(f"config key 'selectors.scenes.runs' has no entry for N = {no_scenes} "
                           f"(one per n_vehicles)")
+
+
+def _check_robust(config):
+    """The robust section (when on): a nominal world to start from, the nominal experiment's
+    selectors to compare with, its selectors trained here, a grid level with a turn bound."""
+    robust = config.get("robust")
+    if robust is None:
+        return
+    if config["simulation"].get("disturbance") is not None:
+        raise ConfigError("config key 'simulation.disturbance': must be null (left out) with "
+                          "`robust` on, whose levels set the disturbance of each world (the "
+                          "nominal experiment is its reference)")
+    if config["value_grid"]["disturbance"]["turn_rate"] != 0:
+        raise ConfigError("config key 'value_grid.disturbance.turn_rate': must be 0 with `robust` "
+                          "on (the robust grid's bound is robust.grid_level's; the nominal grid "
+                          "is the reference)")
+    if config.get("selectors") is None:
+        raise ConfigError("config key 'robust': needs the `selectors` section on (its nominal "
+                          "rollout and nominally trained selectors are the reference)")
+    learned = selector_config(config)["learned"]
+    wrong = [s for s in robust["learned"] if s not in TRAINED_SELECTORS or s not in learned]
+    if wrong:
+        raise ConfigError(f"config key 'robust.learned': {wrong} must be selectors trained by "
+                          f"train_selector ({list(TRAINED_SELECTORS)}) and in selectors.learned "
+                          f"{learned}")
+    if robust["hybrid_base"] not in robust["learned"]:
+        raise ConfigError(f"config key 'robust.hybrid_base': {robust['hybrid_base']!r} is not in "
+                          f"robust.learned {robust['learned']}")
+    w_max, sim = config["vehicle"]["max_turn_rate"], config["simulation"]
+    steps = round(sim["t_max"] / sim["dt"])
+    for level in robust["levels"]:
+        disturbance = disturbance_from_config({"level": level}, w_max)
+        if disturbance.delay_steps >= steps:
+            raise ConfigError(f"config key 'robust.levels': level {level!r} delays commands "
+                              f"{disturbance.delay_steps} steps, not below the {steps} steps of "
+                              f"simulation.t_max")
 
 
 def _check_seed(seed):

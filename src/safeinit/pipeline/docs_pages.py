@@ -563,6 +563,104 @@ def learning_curve_section(results: Path) -> str:
     return "\n".join(out)
 
 
+def robust_section(results: Path) -> str:
+    """The robust experiment (config/robust.yaml): pooled selectors per level, the robust grid
+    against the nominal one, the three-vehicle check per level and grid."""
+    tables = results / "robust" / "tables"
+    if not (tables / "robust_selectors.csv").exists():
+        return ""
+    df = _read(tables / "robust_selectors.csv", dtype={"n_vehicles": str, "n_fixed": str})
+    timing = _read(tables / "robust_online_timing.csv")
+    pooled = df[df["n_vehicles"] == "all"]
+    cells = df[df["n_vehicles"] != "all"]
+    levels = list(dict.fromkeys(df["level"]))
+    settings = _settings([df])
+    mc = [c for c in dict.fromkeys(df["selector"]) if c.startswith("mc_rollout_")][0]
+    rows = []
+    for level in levels:
+        for name in dict.fromkeys(df["selector"]):
+            p = pooled[(pooled["level"] == level) & (pooled["selector"] == name)]
+            c = cells[(cells["level"] == level) & (cells["selector"] == name)]
+            if p.empty:
+                continue
+            b, k = int(c["mcnemar_b"].sum()), int(c["mcnemar_c"].sum())
+            t = timing[(timing["level"] == level) & (timing["selector"] == name)]
+            est = " (est.)" if len(t) and str(t["how"].iloc[0]).startswith("estimated") else ""
+            rows.append([level, name] + [
+                f"{float(p[p['setting'] == st]['p_s'].iloc[0]):.1f}" for st in settings] + [
+                f"{c['gap_closed'].mean():.2f}",
+                "-" if name == "nominal_rollout" else f"{b} / {k}",
+                "-" if name == "nominal_rollout" else _p_text(mcnemar_exact(b, k)),
+                f"{1000.0 * t['online_time_s'].mean():.1f}{est}" if len(t) else "-"])
+    out = ["## Model mismatch (`robust`)", "",
+           "The experiment of `config/robust.yaml` ([method](method.md#15-selectors-under-uncertainty-evaluationrobust_cells-evaluationrobust_tables-key-robust)): "
+           "the `safe3` controller, every evaluation cell of N = "
+           + ", ".join(sorted(set(cells["n_vehicles"]), key=int)) + " simulated again in the "
+           "worlds " + ", ".join(f"`{lv}`" for lv in levels) + " (numbers in "
+           "[method](method.md#14-model-mismatch-coremismatch-simmismatch-key-simulationdisturbance)); every selector judged on a draw none of them "
+           f"saw. `<name>` is trained on data simulated in the level's world, `<name>_nominal` on "
+           f"nominal data; `{mc}` is the reference (the top of the gap). Pooled `p_s` (%) per "
+           "setting, mean share of the expected-random -> "
+           f"`{mc}` gap closed over the cells of both settings, McNemar against "
+           "`nominal_rollout` pooled over all cells (wins / losses, exact p), mean online time per "
+           "cell (`results/robust/tables/robust_selectors.csv`, `robust_online_timing.csv`):", "",
+           _table(["level", "selector"] + [f"{st} p_s" for st in settings]
+                  + ["gap closed", "vs nominal_rollout", "McNemar p", "online ms per cell"], rows),
+           ""]
+    learned = [n for n in dict.fromkeys(df["selector"])
+               if n not in ("random", "nominal_rollout", mc) and not n.startswith("hybrid_")]
+    sentences = []
+    for level in levels:
+        mine = cells[cells["level"] == level]
+        closure = {n: mine[mine["selector"] == n]["gap_closed"].mean() for n in learned}
+        best = max(closure, key=lambda n: (closure[n], not n.endswith("_nominal")))
+        b = int(mine[mine["selector"] == best]["mcnemar_b"].sum())
+        k = int(mine[mine["selector"] == best]["mcnemar_c"].sum())
+        t = timing[timing["level"] == level].groupby("selector")["online_time_s"].mean()
+        ratio = t[best] / t["nominal_rollout"] if t["nominal_rollout"] > 0 else float("nan")
+        sentences.append(f"`{level}`: `{best}` closes {closure[best]:.2f} of the gap, "
+                         f"{b} wins / {k} losses against `nominal_rollout` (p "
+                         f"{_p_text(mcnemar_exact(b, k))}) at {ratio:.3f} of its online time")
+    out += ["The best learned selector per level (the highest mean share of the gap over the "
+            "cells): " + "; ".join(sentences) + ".", "",
+            "![p_s against the disturbance level](../results/robust/figures/robust_levels.png)",
+            ""]
+    grid_path = tables / "robust_grid.csv"
+    if grid_path.exists():
+        g = _read(grid_path, dtype={"n_vehicles": str})
+        g = g[g["n_vehicles"] == "all"]
+        rows = []
+        for level in levels:
+            for st in settings:
+                mine = g[(g["level"] == level) & (g["setting"] == st)].set_index("grid")
+                if mine.empty:
+                    continue
+                nom, rob = mine.loc["nominal"], mine.loc["robust"]
+                rows.append([level, st, f"{nom['p_s']:.1f}", f"{rob['p_s']:.1f}",
+                             f"{nom['violations_per_run']:.3f}", f"{rob['violations_per_run']:.3f}",
+                             f"{rob['violations_ratio']:.2f}", f"{nom['mean_arrival_time_s']:.2f}",
+                             f"{rob['mean_arrival_time_s']:.2f}", f"{rob['arrival_time_ratio']:.3f}"])
+        out += ["**The robust value grid** against the nominal one, the controller alone: every "
+                "candidate of every cell (`results/robust/tables/robust_grid.csv`): success (%), "
+                "violations per run, their ratio, mean arrival time of the arrived vehicles (s) "
+                "and its ratio:", "",
+                _table(["level", "setting", "p_s nominal grid", "p_s robust grid",
+                        "violations nominal", "violations robust", "ratio",
+                        "arrival s nominal", "arrival s robust", "ratio"], rows), ""]
+    check_path = tables / "robust_three_vehicle_check.csv"
+    if check_path.exists():
+        t = _read(check_path)
+        rows = [[r["level"], r["grid"], r["setting"], int(r["eligible"]), int(r["violating_runs"]),
+                 f"{r['violation_rate_upper']:.2e}", f"{r['mean_arrival_time_s']:.2f}"]
+                for _, r in t.iterrows()]
+        out += ["**The three-vehicle check per level and grid** (the `safe3` controller; hard "
+                "three-vehicle runs, eligible by the values of the grid flown; "
+                "`results/robust/tables/robust_three_vehicle_check.csv`):", "",
+                _table(["level", "grid", "setting", "eligible runs", "violating runs",
+                        "95% upper bound", "mean arrival s"], rows), ""]
+    return "\n".join(out)
+
+
 def results_page(root: Path) -> str:
     results = Path(root) / "results"
     parts = [
@@ -591,6 +689,7 @@ def results_page(root: Path) -> str:
                         "`prefer_positive_avoider` (`config/safe3.yaml`), the controller that "
                         "passes the three-vehicle check."),
         large_n_section(results),
+        robust_section(results),
     ]
     return "\n".join(p for p in parts if p is not None).rstrip("\n") + "\n"
 
@@ -692,6 +791,7 @@ mappings with free names (`settings`, and the per-N tables `data.runs` and
 | `config/prefer_positive.yaml` | the experiment with `safety.prefer_positive_avoider: true` | `results/prefer_positive/` |
 | `config/safe3.yaml` | the experiment with safety levels (1.5, 3.0) and `prefer_positive_avoider` | `results/safe3/` |
 | `config/large_n.yaml` | the experiment for N = 4 to 10 | `results/large_n/` |
+| `config/robust.yaml` | selectors under model mismatch, the robust value grid (the `safe3` controller) | `results/robust/` |
 | `config/learning_curve.yaml` | learning curves of the selectors | `results/learning_curve/` |
 | `config/ci.yaml` | a tiny configuration of every rule, for CI and the reproduction check | `results/ci/` |
 

@@ -227,6 +227,19 @@ def success_by_cell(long_df, path, title):
 SELECTOR_MARKERS = "osD^vP*Xh<>"
 
 
+def _finish_panels(fig, axes, ylabel, title, path, *, columns, below, bottom):
+    """A row of panels finished alike: the y label on the first, one legend of the first panel's
+    lines under the row (at most ``columns`` per line, ``below`` of the figure's height under its
+    bottom edge, the panels kept above ``bottom``), the title, the file."""
+    axes[0][0].set_ylabel(ylabel)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), columns), fontsize=8,
+               bbox_to_anchor=(0.5, -below))
+    fig.suptitle(title)
+    fig.tight_layout(rect=(0, bottom, 1, 1))
+    _save(fig, path)
+
+
 def selector_closure(tables, path, title="Share of the expected-random -> oracle gap closed per cell"):
     """One panel per setting (``tables``: ``{setting: tables/<setting>_selectors.csv as a
     DataFrame}``): x the cells (N, N_fixed), y the share of the gap closed (``gap_closed``; 0 =
@@ -252,13 +265,8 @@ def selector_closure(tables, path, title="Share of the expected-random -> oracle
         ax.set_xticks(x, [f"N={n}\nfix {f}" for n, f in keys], fontsize=7)
         ax.set_xlabel("cell: number of vehicles N, fixed vehicles N_fixed")
         ax.set_title(setting)
-    axes[0][0].set_ylabel("share of the gap closed (0 random, 1 oracle)")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 9), fontsize=8,
-               bbox_to_anchor=(0.5, -0.04))
-    fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    _save(fig, path)
+    _finish_panels(fig, axes, "share of the gap closed (0 random, 1 oracle)", title, path,
+                   columns=9, below=0.04, bottom=0.06)
 
 
 def showcase_runs(runs, count, random_failure="violation"):
@@ -292,3 +300,33 @@ def timeout_runs(runs, strategy="random"):
     choice = runs[f"{strategy}_choice"]
     failed = ~runs["success"][r, choice].astype(bool)
     return [int(i) for i in r[failed & (runs["violations"][r, choice] == 0)]]
+
+
+def robust_levels(table, levels, path, title="Success under model mismatch (pooled over the cells)"):
+    """One panel per setting (``table``: tables/robust_selectors.csv as a DataFrame): x the
+    disturbance levels in the order ``levels``, y the pooled ``p_s`` (%) with its Wilson interval
+    as error bars, one line per selector in table order; a selector trained on nominal data
+    (``<name>_nominal``) dashed, in the colour of ``<name>``."""
+    pooled = table[table["n_vehicles"].astype(str) == "all"]
+    settings = list(dict.fromkeys(pooled["setting"]))
+    fig, axes = plt.subplots(1, len(settings), figsize=(6.0 * len(settings), 4.6), sharey=True,
+                             squeeze=False)
+    x = np.arange(len(levels))
+    for ax, setting in zip(axes[0], settings):
+        mine = pooled[pooled["setting"] == setting]
+        bases = list(dict.fromkeys(n.removesuffix("_nominal") for n in mine["selector"]))
+        for k, (name, group) in enumerate(mine.groupby("selector", sort=False)):
+            g = group.set_index("level").reindex(list(levels))
+            p = g["p_s"].to_numpy(dtype=float)
+            err = np.vstack([p - g["p_s_low"].to_numpy(dtype=float),
+                             g["p_s_high"].to_numpy(dtype=float) - p])
+            c = bases.index(name.removesuffix("_nominal"))
+            ax.errorbar(x + 0.03 * (k - 4), p, yerr=err, capsize=2, lw=1.3, markersize=4,
+                        marker=SELECTOR_MARKERS[c % len(SELECTOR_MARKERS)],
+                        color=COLORS[c % len(COLORS)], label=name,
+                        linestyle="--" if name.endswith("_nominal") else "-")
+        ax.set_xticks(x, list(levels))
+        ax.set_xlabel("disturbance level")
+        ax.set_title(setting)
+    _finish_panels(fig, axes, "p_s (%), scoring draw", title, path, columns=6, below=0.0,
+                   bottom=0.12)

@@ -505,13 +505,14 @@ def kernel_params(grid, params, record=False):
                       bool(record)))
 
 
-def disturbance_run_seeds(params, seed, stage, setting, n, run_indices, *, per_run=1):
+def disturbance_run_seeds(params, seed, stage, setting, n, run_indices, *, per_run=1, draw=0):
     """The ``run_seeds`` of :func:`simulate` for the runs ``run_indices`` of (stage, setting, N)
-    (:func:`safeinit.core.seeding.disturbance_seeds`), each repeated for its ``per_run``
-    candidates (run-major); None when ``params`` has no disturbance (no seed is derived)."""
+    (:func:`safeinit.core.seeding.disturbance_seeds`, its ``draw``), each repeated for its
+    ``per_run`` candidates (run-major); None when ``params`` has no disturbance (no seed is
+    derived)."""
     if params.disturbance is None:
         return None
-    return np.repeat(disturbance_seeds(seed, stage, setting, n, run_indices), per_run)
+    return np.repeat(disturbance_seeds(seed, stage, setting, n, run_indices, draw), per_run)
 
 
 def _run_seeds(params, run_seeds, n_runs):

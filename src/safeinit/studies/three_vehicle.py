@@ -22,6 +22,8 @@ mean goal-arrival time of the successful eligible runs (what the safety costs). 
 
 from __future__ import annotations
 
+from typing import Any, Mapping
+
 import numpy as np
 from scipy.stats import beta
 
@@ -151,3 +153,20 @@ def passing_variants(table, max_violating_runs: int = 0, min_eligible: int = 1) 
     ok = (table["violating_runs"] <= max_violating_runs) & (table["eligible"] >= min_eligible)
     per_variant = ok.groupby(table["variant"]).all()
     return sorted(per_variant.index[per_variant])
+
+
+def check_levels(setting: str, grids: Mapping[str, Any], worlds: Mapping[str, Any],
+                 check: ThreeVehicleCheckSpec, seed: int, scenario_params: ScenarioParams,
+                 threads: int | None = None, progress=None) -> list[dict]:
+    """The three-vehicle check of one setting in every world of ``worlds`` (level name: the
+    setting's :class:`safeinit.core.specs.SimulationSpec` in that world) on every value grid of
+    ``grids`` (name: grid, e.g. ``nominal`` and ``robust``): :func:`check_setting`'s rows with
+    the columns ``level`` and ``grid`` first. A run is eligible by the values of the grid it
+    flies on."""
+    rows = []
+    for grid_name, grid in grids.items():
+        for level, spec in worlds.items():
+            for row in check_setting(setting, grid, spec, check, seed, scenario_params,
+                                     threads=threads, progress=progress):
+                rows.append({"level": level, "grid": grid_name, **row})
+    return rows
