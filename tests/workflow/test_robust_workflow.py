@@ -39,8 +39,9 @@ def test_the_robust_section_adds_its_jobs_and_agrees_with_the_nominal_experiment
     nominal = pd.read_csv(tables / "v6_r4_selectors.csv", dtype={"n_vehicles": str,
                                                                  "n_fixed": str})
     nominal = nominal[nominal["n_vehicles"] != "all"].set_index(["selector", "n_vehicles",
-                                                                 "n_fixed"])
-    none = cells[cells["level"] == "none"].set_index(["selector", "n_vehicles", "n_fixed"])
+                                                                 "n_fixed"]).sort_index()
+    key = ["selector", "n_vehicles", "n_fixed"]
+    none = cells[cells["level"] == "none"].set_index(key).sort_index()
     for mine, theirs in (("nominal_rollout", "rollout"), ("mc_rollout_2", "rollout"),
                          ("set_net", "set_net"), ("set_net_nominal", "set_net"),
                          ("random", "random"), ("hybrid_2", "hybrid_2")):
@@ -48,18 +49,20 @@ def test_the_robust_section_adds_its_jobs_and_agrees_with_the_nominal_experiment
         right = nominal.loc[theirs, ["p_s", "violations_per_run", "expected_random_p_s"]]
         pd.testing.assert_frame_equal(left, right, check_names=False)
     # the high world: its own outcomes and its own selectors
-    high = cells[cells["level"] == "high"].set_index(["selector", "n_vehicles", "n_fixed"])
+    high = cells[cells["level"] == "high"].set_index(key).sort_index()
     assert (high.loc["random", "expected_random_p_s"]
             != none.loc["random", "expected_random_p_s"]).any()
     trained_there = tmp_path / "results" / "robust" / "high" / "selectors" / "v6_r4" / "N4"
-    assert (trained_there / "set_net.json").exists() and (trained_there / "paper_mlp.json").exists()
+    assert (trained_there / "set_net.json").exists()
+    assert (trained_there / "paper_mlp.json").exists()
     timing = pd.read_csv(tables / "robust_online_timing.csv")
     mean = timing.groupby(["level", "selector"])["online_time_s"].mean()
     assert mean[("high", "mc_rollout_2")] > mean[("high", "nominal_rollout")] > 0
     grid = pd.read_csv(tables / "robust_grid.csv", dtype={"n_vehicles": str})
     assert set(grid["grid"]) == {"nominal", "robust"}
     pooled = grid[grid["n_vehicles"] == "all"]
-    assert len(pooled) == 2 * 2 and (pooled[pooled["grid"] == "nominal"]["violations_ratio"] == 1).all()
+    assert len(pooled) == 2 * 2
+    assert (pooled[pooled["grid"] == "nominal"]["violations_ratio"] == 1).all()
     check = pd.read_csv(tables / "robust_three_vehicle_check.csv")
     assert sorted(zip(check["level"], check["grid"])) == sorted(
         (lv, g) for lv in ("none", "high") for g in ("nominal", "robust"))
