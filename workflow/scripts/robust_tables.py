@@ -7,7 +7,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
-from safeinit.report.tables import write_robust_tables  # noqa: E402
+from safeinit.report.robust_outputs import write_robust_tables  # noqa: E402
 
 
 def main(logger):

@@ -1,6 +1,7 @@
 """Evaluation of the selectors: cells of simulated candidates (``cells``, ``cell_files``), the
 statistics (``statistics``), the paper's tables (``paper_tables``), selector tables
-(``selector_tables``) and the checks of a finished run (``checks``).
+(``selector_tables``), the cells and tables under model mismatch (``robust_cells``,
+``robust_tables``) and the checks of a finished run (``checks``).
 
 Imports: every subpackage below ``studies`` (``core`` ... ``selection``).
 """
@@ -16,5 +17,9 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "long_table": "paper_tables", "load_paper_tables": "paper_tables",
     "write_csv_atomic": "paper_tables",
     "score_setting": "selector_tables", "selector_rows": "selector_tables",
+    "simulate_robust_cell": "robust_cells", "read_robust_cell": "robust_cells",
+    "write_robust_cell": "robust_cells",
+    "score_level": "robust_tables", "combine_scores": "robust_tables",
+    "RobustWorld": "robust_tables",
     "check_cells": "checks",
 })

@@ -1,4 +1,4 @@
-"""Figures and report tables (``figures``, ``showcase``, ``tables``).
+"""Figures and report tables (``figures``, ``showcase``, ``tables``, ``robust_outputs``).
 
 Imports: ``core`` ... ``studies``.
 """
@@ -10,4 +10,5 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "roc_curves": "figures", "success_by_cell": "figures", "selector_closure": "figures",
     "chosen_start_runs": "showcase", "snapshot_showcase": "showcase",
     "paper_layout_html": "tables", "read_layout": "tables",
+    "robust_levels": "figures", "write_robust_tables": "robust_outputs",
 })

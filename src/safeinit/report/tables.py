@@ -11,8 +11,8 @@ import re
 
 import pandas as pd
 
-from safeinit.core.io import read_json, write_text_atomic
-from safeinit.evaluation.paper_tables import load_paper_tables, write_csv_atomic
+from safeinit.core.io import write_text_atomic
+from safeinit.evaluation.paper_tables import load_paper_tables
 
 # N_col_per_run (violations per run) is compared with the paper's printed N_col, which is that unit
 COLUMN = re.compile(r"^N_fixed=(\d+) (p_s|N_col_per_run|N_col)$")
@@ -79,21 +79,6 @@ def paper_layout_markdown(layout, paper_df, setting):
     lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
     lines += ["| " + " | ".join(row) + " |" for row in table.itertuples(index=False)]
     return "\n".join(lines) + "\n"
-
-
-def write_robust_tables(score_paths, levels, confidence, paths):
-    """Read the (level, setting) score files (rule ``robust_score``), write the robust selector,
-    timing and grid tables (``paths['table']``, ``['timing']``, ``['grid']``, CSV) and the figure
-    of p_s against the level (``paths['figure']``); return the selector table."""
-    from safeinit.evaluation.robust_tables import combine_scores  # lazy: reaches numba and scipy
-    from safeinit.report.figures import robust_levels  # lazy: matplotlib, only to draw the figure
-
-    table, timing, grid = combine_scores([read_json(p) for p in score_paths], levels, confidence)
-    write_csv_atomic(table, paths["table"])
-    write_csv_atomic(timing, paths["timing"])
-    write_csv_atomic(grid, paths["grid"])
-    robust_levels(table, levels, paths["figure"])
-    return table
 
 
 def main(argv=None):
