@@ -311,15 +311,11 @@ def robust_three_vehicle_params():
 
 
 def robust_shard_files(level, setting, n):
-    if level == "none":
-        return shard_files(setting, n)
     return [f"{OUT}/robust/{level}/data/{setting}/N{n}/shard{k:03d}.parquet"
             for k in range(n_shards(int(n)))]
 
 
 def robust_scene_files(level, setting, n):
-    if level == "none":
-        return scene_files(setting, n)
     return [f"{OUT}/robust/{level}/scenes/{setting}/N{n}/scenes{k:03d}.npz"
             for k in range(n_scene_shards(int(n)))]
 

@@ -127,7 +127,7 @@ for _n in NS:
         params:
             n_vehicles=_n,
             seed=config["seed"],
-            mc_draws=ROBUST["mc_draws"] if ROBUST_ON else None,
+            mc_draws=ROBUST["mc_draws"],
             simulation=lambda w: level_simulation_params(w.setting, w.level),
             scenario=scenario_params(),
             grid=lambda w: grid_params(w.setting),
