@@ -8,6 +8,7 @@ express). Both raise :class:`ConfigError` whose message starts with the dotted k
 import copy
 import math
 import os
+import sys
 from pathlib import Path
 
 import yaml
@@ -67,14 +68,35 @@ def _schema_error_message(error):
         return f"config key '{key}': {error.message}{hint}"
     message = error.message
     if error.validator == "type" and isinstance(error.instance, str):
-        try:
-            float(error.instance)
-            message += " (YAML reads 1e-3 as text: write 1.0e-3)"
-        except ValueError:
-            pass
+        message += _text_number_hint(error.instance)
     if error.validator == "required":
         return f"config key '{key}': {message}"
     return f"config key '{key}': {message}"
+
+
+def _text_number_hint(text):
+    """Why a number arrived as text ``text``, and the remedy (empty if it is no number)."""
+    try:
+        float(text)
+    except ValueError:
+        return ""
+    if isinstance(yaml.safe_load(text), str):  # 1e-3: YAML 1.1 wants a dot in the mantissa
+        return f" (YAML reads {text} as text: write it with a decimal point, e.g. 1.0e-3)"
+    return f" (a number in quotes: write {text} without quotes)"
+
+
+def _check_finite(node, path=()):
+    """NaN and infinity pass every ``minimum`` of the schema (each comparison with NaN is false)
+    and reach numpy deep inside a job: refuse them by key first."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            _check_finite(value, path + (key,))
+    elif isinstance(node, list):
+        for index, value in enumerate(node):
+            _check_finite(value, path + (index,))
+    elif isinstance(node, float) and not math.isfinite(node):
+        raise ConfigError(f"config key '{_key_path(path)}': {node} is not a finite number; write "
+                          f"a finite value (YAML's .nan and .inf, --config's nan and inf are refused)")
 
 
 def _check_dotted_keys(config):
@@ -101,6 +123,7 @@ def validate_config(config, schema_path=SCHEMA_PATH):
         raise ConfigError("config: the top level must be a mapping of keys to values")
     _check_dotted_keys(config)
     config = _normalise(config)
+    _check_finite(config)
     schema = read_schema(schema_path)
     validator = jsonschema.Draft202012Validator(schema)
     errors = sorted(validator.iter_errors(config), key=lambda e: (len(e.absolute_path), str(e.absolute_path)))
@@ -127,6 +150,7 @@ def _check_consistency(config):
             raise ConfigError(
                 f"config key 'value_grid.{axis}': {[lo, hi]} does not contain the danger disk "
                 f"(radius {largest_radius})")
+    _check_grid_spacing(config)
     turn_disturbance = config["value_grid"]["disturbance"]["turn_rate"]
     if turn_disturbance >= config["vehicle"]["max_turn_rate"]:
         raise ConfigError(
@@ -155,6 +179,41 @@ def _check_consistency(config):
     _check_robust(config)
 
 
+#: the danger radius must span at least this many grid spacings (docs/method.md, section 2,
+#: "Grid spacing"): ENO2's one-sided stencil reaches two nodes from the node it differentiates
+GRID_SPACINGS_PER_DANGER_RADIUS = 2
+
+
+def _check_grid_spacing(config):
+    """The value grid resolves every setting's danger disk: spacing ``<= R_c / 2`` in x and y."""
+    grid = config["value_grid"]
+    spacings = [(hi - lo) / (n - 1) for (lo, hi), n in
+                zip((grid["x_range"], grid["y_range"]), grid["n_points"][:2])]
+    name, setting = min(config["settings"].items(), key=lambda item: item[1]["danger_radius"])
+    radius = setting["danger_radius"]
+    bound = radius / GRID_SPACINGS_PER_DANGER_RADIUS
+    if max(spacings) > bound:
+        width = max(hi - lo for lo, hi in (grid["x_range"], grid["y_range"]))
+        needed = math.ceil(width / bound) + 1
+        raise ConfigError(
+            f"config key 'value_grid.n_points': {grid['n_points']} over value_grid.x_range "
+            f"{grid['x_range']} and y_range {grid['y_range']} gives a spacing of "
+            f"{max(spacings):.3g} m, above danger_radius / {GRID_SPACINGS_PER_DANGER_RADIUS} = "
+            f"{bound:.3g} m of setting {name} (danger_radius {radius:g} m): the grid cannot "
+            f"resolve the danger disk (docs/method.md, section 2). Use at least {needed} points "
+            f"in x and y (e.g. [{needed}, {needed}, {grid['n_points'][2]}]) or a smaller domain")
+
+
+def _check_hybrid_k(ks, key, n_candidates):
+    """``hybrid_k`` rolls out the top ``k`` of the ``L`` candidates: ``k >= L`` is rollout."""
+    wide = [k for k in ks if k >= n_candidates]
+    if wide:
+        raise ConfigError(
+            f"config key '{key}': {wide} not below evaluation.n_candidates = {n_candidates}; "
+            f"hybrid_k rolls out the top k of the L candidates, so k >= L is rollout itself (a row "
+            f"equal to rollout's): use values from 1 to {n_candidates - 1}")
+
+
 def _check_selectors(config):
     """The selectors section (when on): its model selectors are models trained here, the
     hybrid's base is one of the learned selectors scored, and every N has its scene count."""
@@ -174,6 +233,7 @@ def _check_selectors(config):
     if selectors["hybrid_base"] not in selectors["learned"]:
         raise ConfigError(f"config key 'selectors.hybrid_base': {selectors['hybrid_base']!r} is "
                           f"not in selectors.learned {selectors['learned']}")
+    _check_hybrid_k(selectors["hybrid_k"], "selectors.hybrid_k", config["evaluation"]["n_candidates"])
     no_scenes = [n for n in config["n_vehicles"] if str(n) not in selectors["scenes"]["runs"]]
     if no_scenes:
         raise ConfigError(f"config key 'selectors.scenes.runs' has no entry for N = {no_scenes} "
@@ -206,6 +266,7 @@ def _check_robust(config):
     if robust["hybrid_base"] not in robust["learned"]:
         raise ConfigError(f"config key 'robust.hybrid_base': {robust['hybrid_base']!r} is not in "
                           f"robust.learned {robust['learned']}")
+    _check_hybrid_k(robust["hybrid_k"], "robust.hybrid_k", config["evaluation"]["n_candidates"])
     w_max, sim = config["vehicle"]["max_turn_rate"], config["simulation"]
     steps = round(sim["t_max"] / sim["dt"])
     for level in robust["levels"]:
@@ -319,18 +380,56 @@ def _check_splits(config):
                 f"data.runs[{n}] or change validation_fraction")
 
 
-def _check_output_dir(output_dir):
-    """``output_dir`` relative inside the working directory, or absolute by choice; never ``/``."""
+#: folders of the workflow folder that hold its sources (an output there would mix with them)
+SOURCE_FOLDERS = ("src", "workflow", "tests", "docs", "config", "benchmarks", "tools", "profiles",
+                  "experiments", ".git")
+
+
+def _environment_of(path):
+    """The Python environment folder ``path`` lies in (this interpreter's ``sys.prefix``, or a
+    folder with a ``pyvenv.cfg`` or ``conda-meta``), else None."""
+    prefixes = {Path(os.path.realpath(p)) for p in (sys.prefix, sys.base_prefix,
+                                                    os.environ.get("VIRTUAL_ENV")) if p}
+    for folder in (path, *path.parents):
+        if folder in prefixes or (folder / "pyvenv.cfg").is_file() or (folder / "conda-meta").is_dir():
+            return folder
+    return None
+
+
+def _check_output_dir(output_dir, root=WORKFLOW_ROOT):
+    """``output_dir`` relative inside the working directory, or absolute by choice; never ``/``,
+    the workflow folder ``root`` itself or one of its source folders, a Python environment, or a
+    path through an existing file (relative paths are read from the working directory, which
+    Snakemake's ``--directory`` sets)."""
     path = Path(output_dir)
     if path.is_absolute():
         if Path(os.path.abspath(path)) == Path(path.anchor):
             raise ConfigError(f"config key 'output_dir': {output_dir!r} is the filesystem root; "
                               f"choose a folder such as results")
-        return
-    normal = os.path.normpath(output_dir)
-    if normal == ".." or normal.startswith(".." + os.sep):
-        raise ConfigError(f"config key 'output_dir': {output_dir!r} leaves the working directory; "
-                          f"write a path inside it (e.g. results) or an explicit absolute path")
+    else:
+        normal = os.path.normpath(output_dir)
+        if normal == ".." or normal.startswith(".." + os.sep):
+            raise ConfigError(f"config key 'output_dir': {output_dir!r} leaves the working "
+                              f"directory; write a path inside it (e.g. results) or an explicit "
+                              f"absolute path")
+    resolved, workflow = Path(os.path.realpath(path)), Path(os.path.realpath(root))
+    remedy = "choose a folder of its own, such as results or results/<name>"
+    if resolved == workflow:
+        raise ConfigError(f"config key 'output_dir': {output_dir!r} is the workflow folder "
+                          f"{workflow} itself, whose sources `verify --delete` would judge; "
+                          f"{remedy}")
+    for folder in SOURCE_FOLDERS:
+        if resolved == workflow / folder or workflow / folder in resolved.parents:
+            raise ConfigError(f"config key 'output_dir': {output_dir!r} lies in the workflow's "
+                              f"source folder {folder}/ ({workflow / folder}); {remedy}")
+    environment = _environment_of(resolved)
+    if environment is not None:
+        raise ConfigError(f"config key 'output_dir': {output_dir!r} lies in the Python "
+                          f"environment {environment}; {remedy}")
+    for folder in (resolved, *resolved.parents):
+        if folder.exists() and not folder.is_dir():
+            raise ConfigError(f"config key 'output_dir': {output_dir!r} goes through the existing "
+                              f"file {folder}, not a folder; {remedy}")
 
 
 def _merge(base, override, schema=None, _node=None):
@@ -391,7 +490,13 @@ def load_yaml_text(text, origin):
         hint = ""
         if "\t" in str(exc) or "\t" in text:
             hint = "; YAML does not allow tabs for indentation: indent with spaces"
-        raise ConfigError(f"{origin}: not valid YAML ({exc}){hint}") from None
+        elif isinstance(exc, yaml.constructor.ConstructorError) and "tag" in str(exc):
+            hint = ("; a config file is plain YAML: tags such as !!python/... (which would run "
+                    "code) are refused, write the value itself")
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(f"{origin}: not valid YAML ({where}{problem}){hint}") from None
 
 
 def _over_base(given, root, origin, seen):
@@ -415,7 +520,14 @@ def _read_mapping(path):
     """The top-level mapping of the YAML config file ``path``; errors name the file."""
     if not path.exists():
         raise ConfigError(f"{path}: config file not found")
-    raw = load_yaml_text(path.read_text(), path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: not a file; name a YAML config file")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a text file (byte {exc.start} is not UTF-8); a config file "
+                          f"is YAML text such as config.yaml") from None
+    raw = load_yaml_text(text, path)
     if raw is None:
         raise ConfigError(f"{path}: the config file is empty; it must hold a mapping of keys to "
                           f"values (see config.yaml), or name a base with 'base: config.yaml'")
@@ -442,6 +554,50 @@ def read_config_file(path, root=WORKFLOW_ROOT, _seen=()):
     return _over_base(raw, root, path, _seen + (path,))
 
 
+def _schema_types(node, schema):
+    """The JSON types the schema ``node`` admits (those of its alternatives, its enum's values)."""
+    node = schema_node(schema, node)
+    kinds = node.get("type", [])
+    kinds = set([kinds] if isinstance(kinds, str) else kinds)
+    for value in node.get("enum", ()):
+        kinds.add("string" if isinstance(value, str) else "other")
+    for alternative in node.get("oneOf", []) + node.get("anyOf", []):
+        kinds |= _schema_types(alternative, schema)
+    return kinds
+
+
+def _typed_text(value, node, schema):
+    """``value`` with every text scalar where ``node`` (the schema) admits no text read as YAML
+    reads it in a file (``"3"`` -> 3, ``"null"`` -> None); other values unchanged.
+
+    Snakemake's ``--config key=VALUE`` types a top-level number or boolean but reads a list or
+    mapping with YAML's BaseLoader, which keeps every scalar inside as text: ``n_vehicles=[3,4]``
+    arrives as ``["3", "4"]``, ``protocol_study=null`` as ``"null"``.
+    """
+    node = schema_node(schema, node)
+    for alternative in node.get("oneOf", []) + node.get("anyOf", []):
+        alternative = schema_node(schema, alternative)
+        if ("items" in alternative and isinstance(value, list)) or \
+                ("properties" in alternative and isinstance(value, dict)):
+            node = alternative  # the alternative of the value's shape says what is inside
+    if isinstance(value, dict):
+        fields, others = node.get("properties", {}), node.get("additionalProperties")
+        return {key: _typed_text(item, fields.get(key, others if isinstance(others, dict) else {}),
+                                 schema) for key, item in value.items()}
+    if isinstance(value, list):
+        items = node.get("items")
+        return [_typed_text(item, items if isinstance(items, dict) else {}, schema) for item in value]
+    kinds = _schema_types(node, schema)
+    if isinstance(value, str) and kinds and "string" not in kinds:
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError:
+            return value
+        if parsed is None or isinstance(parsed, (bool, int, float)):
+            return parsed
+    return value
+
+
 def run_config(given, root=WORKFLOW_ROOT):
     """The configuration of a run, before validation, from the mapping Snakemake hands the workflow.
 
@@ -451,8 +607,12 @@ def run_config(given, root=WORKFLOW_ROOT):
     it names none (:func:`read_config_file`): a run without ``--configfile`` is ``config.yaml``, a
     file with ``base: config/studies.yaml`` changes only the keys it gives.  Every job Snakemake
     spawns (cluster jobs included) gets the same files and entries, so the same configuration.
+    A value that ``--config`` hands over as text where the schema wants no text (a list such as
+    ``n_vehicles=[3,4]``, ``protocol_study=null``) is read as a config file would give it
+    (:func:`_typed_text`).
     """
-    return _over_base(given or {}, root, "the run's configuration", ())
+    schema = read_schema()
+    return _over_base(_typed_text(given or {}, schema, schema), root, "the run's configuration", ())
 
 
 def load_config(path, root=WORKFLOW_ROOT):
