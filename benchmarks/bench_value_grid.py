@@ -18,6 +18,12 @@ nodes (the reference interpolated there, exact at shared nodes):
 * ``max_dv_band``: max |V - V_ref| (m) over nodes in the band |V_ref| < 2 m (the threshold 1.5
   lies inside it).
 
+``reference_dir`` (a folder of solved grids ``<setting>.npz``, e.g. a finished run's
+``value_grids/``, the pipeline's 101^3 default-scheme grids) is the reference instead of a solve:
+``python benchmarks/run.py value_grid --repeat 1 --set value_grid.sizes=[9,13,21,26,31,41]
+--set value_grid.reference_dir=results/value_grids`` measures how the coarse grids of the grid
+spacing bound (``safeinit.pipeline.config``, docs/method.md section 2) agree with it.
+
 ``save_dir`` keeps every solved grid (``<setting>_<n>_<spatial>_<temporal>.npz``).
 """
 
@@ -29,13 +35,13 @@ import numpy as np
 
 from safeinit.core.specs import SolverOptions
 from safeinit.reach.hj_solver import solve_value_grid
-from safeinit.reach.value_grid import save_value_grid
+from safeinit.reach.value_grid import load_value_grid, save_value_grid
 
 from _common import SETTINGS, Case, Workload
 
 DOMAIN = (-25.0, 25.0)
 PARAMETERS = {"settings": ["v6_r4", "v5_r5"], "sizes": [51, 101], "reference": False,
-              "reference_size": 101, "threads": 2, "save_dir": None}
+              "reference_size": 101, "reference_dir": None, "threads": 2, "save_dir": None}
 QUICK = {"settings": ["v6_r4"], "sizes": [31]}
 WARM_UP_POINTS = 11
 #: solves at or above this many points per axis take about a minute: timed once
@@ -102,7 +108,11 @@ def cases(params: dict) -> list[Case]:
 
     found = []
     for setting in params["settings"]:
-        if params["reference"]:
+        if params["reference_dir"]:
+            _references[setting] = load_value_grid(Path(params["reference_dir"]) / f"{setting}.npz")
+            if tuple(_references[setting].metadata["x_range"]) != DOMAIN:
+                raise ValueError(f"value_grid: the reference grid of {setting} is not on {DOMAIN}")
+        elif params["reference"]:
             found.append(case(setting, params["reference_size"], "weno5", "tvd_rk3", True))
         found += [case(setting, n, "eno2", "tvd_rk2", False) for n in params["sizes"]]
     return found

@@ -1,6 +1,9 @@
 """Config validation: every kind of bad input is rejected with a message naming the key."""
 
 import copy
+import re
+import sys
+from pathlib import Path
 
 import pytest
 import yaml
@@ -79,6 +82,25 @@ BAD = [
      "robust.learned"),
     ("robust hybrid base not learned", _set(["robust"], {"learned": ["paper_mlp"]}),
      "robust.hybrid_base"),
+    # degenerate values (issue 24, item 7): each names its key
+    ("grid too coarse for the danger radius", _set(["value_grid", "n_points"], [3, 3, 3]),
+     "value_grid.n_points"),
+    ("grid spacing just above R_c / 2 in y", _set(["value_grid", "n_points"], [101, 25, 101]),
+     "value_grid.n_points"),
+    ("NaN speed", _set(["settings", "v6_r4", "speed"], float("nan")), "settings.v6_r4.speed"),
+    ("infinite danger radius", _set(["settings", "v5_r5", "danger_radius"], float("inf")),
+     "settings.v5_r5.danger_radius"),
+    ("NaN tolerance", _set(["value_grid", "tolerance"], float("nan")), "value_grid.tolerance"),
+    ("infinite dt", _set(["simulation", "dt"], float("inf")), "simulation.dt"),
+    ("infinite t_max", _set(["simulation", "t_max"], float("inf")), "simulation.t_max"),
+    ("negative infinite range", _set(["value_grid", "x_range"], [float("-inf"), 25.0]),
+     "value_grid.x_range[0]"),
+    ("NaN in a threshold list", _set(["safety", "threshold"], [1.5, float("nan")]),
+     "safety.threshold[1]"),
+    ("NaN seed (--config seed=nan)", _set(["seed"], float("nan")), "seed"),
+    ("hybrid_k above L", _set(["selectors", "hybrid_k"], [2, 12]), "selectors.hybrid_k"),
+    ("hybrid_k equal to L (rollout)", _set(["selectors", "hybrid_k"], [10]), "selectors.hybrid_k"),
+    ("robust hybrid_k above L", _set(["robust"], {"hybrid_k": [2, 11]}), "robust.hybrid_k"),
 ]
 
 
@@ -455,3 +477,193 @@ def test_empty_and_tabbed_config_files_name_the_file_and_the_remedy(tmp_path):
     tabbed.write_text("seed: 7\nvehicle:\n\tgoal_radius: 1.0\n")
     with pytest.raises(ConfigError, match=r"(?s)tabbed\.yaml: not valid YAML.*indent with spaces"):
         load_config(tabbed)
+
+
+# --- degenerate values (issue 24, item 7): refused before any job, naming the key and remedy --
+
+def test_grid_spacing_bound_is_half_the_danger_radius(good):
+    """With [-25, 25] and the smallest R_c of 4 m the bound is 2 m: 26 points (2.0 m) pass, 25
+    (2.08 m) fail naming the points needed; config/ci.yaml's 31 points (1.67 m) pass."""
+    from safeinit.pipeline.config import GRID_SPACINGS_PER_DANGER_RADIUS
+
+    assert GRID_SPACINGS_PER_DANGER_RADIUS == 2
+    assert validate_config(_merged(good, {"value_grid": {"n_points": [26, 26, 101]}}))
+    with pytest.raises(ConfigError, match=r"'value_grid.n_points': \[25, 25, 101\] .* spacing of "
+                                          r"2.08 m, above danger_radius / 2 = 2 m of setting "
+                                          r"v6_r4 .* at least 26 points"):
+        validate_config(_merged(good, {"value_grid": {"n_points": [25, 25, 101]}}))
+    # the bound follows the danger radius: R_c = 5 m alone takes 21 points (2.5 m)
+    one = {"v5_r5": good["settings"]["v5_r5"]}
+    assert validate_config(dict(copy.deepcopy(good), settings=one,
+                                value_grid=dict(good["value_grid"], n_points=[21, 21, 41])))
+    assert load_config(REPO / "config" / "ci.yaml")["value_grid"]["n_points"] == [31, 31, 31]
+
+
+def test_nan_message_names_the_key_and_the_remedy(good):
+    config = copy.deepcopy(good)
+    config["settings"]["v6_r4"]["speed"] = float("nan")
+    with pytest.raises(ConfigError, match=r"^config key 'settings.v6_r4.speed': nan is not a "
+                                          r"finite number; write a finite value"):
+        validate_config(config)
+
+
+def test_hybrid_k_message_says_it_would_be_rollout(good):
+    with pytest.raises(ConfigError, match=r"'selectors.hybrid_k': \[10\] not below "
+                                          r"evaluation.n_candidates = 10; .*k >= L is rollout "
+                                          r"itself.*from 1 to 9"):
+        validate_config(_merged(good, {"selectors": {"hybrid_k": [10]}}))
+    # off sections are not checked: the robust section's own hybrid_k only when it is on
+    assert validate_config(_merged(good, {"selectors": {"hybrid_k": [9]}}))
+
+
+def _environment(tmp_path):
+    venv = tmp_path / "venv"
+    venv.mkdir()
+    (venv / "pyvenv.cfg").write_text("home = /usr/bin\n")
+    return venv
+
+
+OUTPUT_DIRS = [
+    ("the workflow folder itself", ".", "is the workflow folder"),
+    ("the workflow folder, absolute", str(REPO), "is the workflow folder"),
+    ("the package sources", "src", "source folder src/"),
+    ("inside the package sources", "src/safeinit/out", "source folder src/"),
+    ("the rules", "workflow/out", "source folder workflow/"),
+    ("the tests", str(REPO / "tests" / "out"), "source folder tests/"),
+    ("the docs", "docs", "source folder docs/"),
+    ("this interpreter's environment", str(Path(sys.prefix) / "results"), "Python environment"),
+    ("an environment with pyvenv.cfg", lambda tmp: str(_environment(tmp) / "results"),
+     "Python environment"),
+    ("an existing file", "README.md", "goes through the existing file"),
+    ("below an existing file", "README.md/results", "goes through the existing file"),
+]
+
+
+@pytest.mark.parametrize("label, output_dir, message", OUTPUT_DIRS, ids=[o[0] for o in OUTPUT_DIRS])
+def test_output_dir_among_sources_environment_or_files_is_refused(good, monkeypatch, tmp_path,
+                                                                   label, output_dir, message):
+    monkeypatch.chdir(REPO)  # relative output folders are read from the working directory
+    output_dir = output_dir(tmp_path) if callable(output_dir) else output_dir
+    with pytest.raises(ConfigError, match=r"^config key 'output_dir': .*" + message +
+                                          r".*choose a folder of its own, such as results"):
+        validate_config(dict(good, output_dir=output_dir))
+
+
+def test_output_dirs_of_their_own_are_accepted(good, monkeypatch, tmp_path):
+    monkeypatch.chdir(REPO)
+    for output_dir in ("results", "results/ci", "results/src", "my_results", str(tmp_path / "out")):
+        assert validate_config(dict(good, output_dir=output_dir))["output_dir"] == output_dir
+
+
+UNREADABLE = [
+    ("binary", b"\x89PNG\r\n\x1a\n\x00\x00", r"not a text file \(byte 0 is not UTF-8\)"),
+    ("NUL byte", b"seed: 7\x00\n", r"not valid YAML \(character 8: unacceptable character #x0000"),
+    ("python tag", b"seed: !!python/object/apply:os.system ['true']\n",
+     r"not valid YAML \(line 1, column 7: .*python/object/apply.*tags such as !!python"),
+    ("tab indent", b"vehicle:\n\tgoal_radius: 1.0\n",
+     r"not valid YAML \(line 2, column 1: .*indent with spaces"),
+    ("a list", b"- 1\n- 2\n", r"the top level must be a mapping"),
+    ("only a comment", b"# nothing\n", r"the config file is empty"),
+]
+
+
+@pytest.mark.parametrize("label, content, message", UNREADABLE, ids=[u[0] for u in UNREADABLE])
+def test_unreadable_config_file_names_the_file_in_one_line(tmp_path, label, content, message):
+    """Read as --configfile-like files by load_config, and as `--config base=FILE` by
+    run_config (which Snakemake's own parser of --configfile never sees: docs/operations.md)."""
+    from safeinit.pipeline.config import run_config
+
+    path = tmp_path / "mine.yaml"
+    path.write_bytes(content)
+    for read in (lambda: load_config(path), lambda: run_config({"base": str(path)})):
+        with pytest.raises(ConfigError) as info:
+            read()
+        text = str(info.value)
+        assert text.startswith(f"{path}: ") and "\n" not in text, text
+        assert re.search(message, text), text
+
+
+def test_command_line_lists_and_nulls_are_read_as_a_file_gives_them():
+    """Snakemake's --config reads a list or mapping with YAML's BaseLoader (every scalar text);
+    run_config reads those scalars as a config file would where the schema wants no text, so
+    `n_vehicles=[3,4]` means [3, 4]; text stays text where the schema wants text."""
+    from snakemake.cli import parse_config
+
+    from safeinit.pipeline.config import run_config
+
+    given = parse_config(["base=config/ci.yaml", "n_vehicles=[3]", "protocol_study=null",
+                          "safety={threshold: [1.5, 3.0]}",
+                          "settings={v6_r4: {speed: 6.0, danger_radius: 4}}",
+                          "mlflow={experiment: 2021}"])
+    assert given["n_vehicles"] == ["3"] and given["protocol_study"] == "null"  # as Snakemake hands them
+    config = validate_config(run_config(given))
+    assert config["n_vehicles"] == [3] and config["protocol_study"] is None
+    assert config["safety"]["threshold"] == [1.5, 3.0]
+    assert config["settings"] == {"v6_r4": {"speed": 6.0, "danger_radius": 4}}
+    assert config["mlflow"]["experiment"] == "2021"  # a name stays text
+    with pytest.raises(ConfigError, match=r"config key 'value_grid.n_points'"):
+        validate_config(run_config(parse_config(["base=config/ci.yaml",
+                                                 "value_grid={n_points: [3, 3, 3]}"])))
+    # what a YAML file reads as text stays text, with the remedy
+    with pytest.raises(ConfigError, match=r"'value_grid.tolerance': '1e-3' .*write it with a "
+                                          r"decimal point"):
+        validate_config(run_config(parse_config(["base=config/ci.yaml",
+                                                 "value_grid={tolerance: 1e-3}"])))
+
+
+def test_a_quoted_number_in_a_file_is_refused_with_the_remedy(good):
+    with pytest.raises(ConfigError, match=r"'evaluation.n_runs': '200' is not of type 'integer' "
+                                          r"\(a number in quotes: write 200 without quotes\)"):
+        validate_config(_merged(good, {"evaluation": {"n_runs": "200"}}))
+
+
+# --- changing N (issue 23, item 6): one command writes the variant -------------------------
+
+def test_n_vehicles_variant_extends_every_per_n_table(tmp_path):
+    """The variant of config.yaml for N = 4..10 keeps the listed entries, gives a new N the entry
+    of the largest listed N below it, validates, and loads back as a variant file; its data.runs
+    are config/large_n.yaml's (hidden units there grow by hand)."""
+    from safeinit.pipeline.config import n_vehicles_variant
+
+    text = n_vehicles_variant(REPO / "config.yaml", range(4, 11), output_dir="results/n4_10")
+    path = tmp_path / "n4_10.yaml"
+    path.write_text(text)
+    variant, full = load_config(path), load_config(REPO / "config.yaml")
+    large_n = load_config(REPO / "config" / "large_n.yaml")
+    assert variant["n_vehicles"] == list(range(4, 11))
+    assert variant["data"]["runs"] == large_n["data"]["runs"]
+    assert variant["training"]["mlp"]["hidden_units"] == \
+        {**full["training"]["mlp"]["hidden_units"], **{str(n): 20 for n in range(7, 11)}}
+    assert variant["selectors"]["scenes"]["runs"] == {str(n): 2000 for n in range(4, 11)}
+    assert variant["output_dir"] == "results/n4_10"
+    assert variant["mlflow"]["tracking_uri"] == "sqlite:///results/n4_10/mlflow/mlflow.db"
+    # everything else is the base's
+    own = ("n_vehicles", "data", "training", "selectors", "output_dir", "mlflow")
+    assert {k: v for k, v in variant.items() if k not in own} == \
+        {k: v for k, v in full.items() if k not in own}
+    assert variant["training"]["gbm"] == full["training"]["gbm"]
+    # a smaller N takes the smallest listed entry; an off section (selectors: null) is left out
+    small = yaml.safe_load(n_vehicles_variant(REPO / "config" / "large_n.yaml", [3, 4]))
+    assert small["data"]["runs"] == {"3": 5000, "4": 5000} and "selectors" not in small
+    assert small["base"] == "config/large_n.yaml"
+
+
+def test_n_vehicles_variant_refuses_an_n_the_configuration_cannot_take():
+    from safeinit.pipeline.config import n_vehicles_variant
+
+    with pytest.raises(ConfigError, match=r"config key 'n_vehicles\[0\]': 1 is less than"):
+        n_vehicles_variant(REPO / "config.yaml", [1, 4])
+
+
+def test_config_command_checks_a_file_and_prints_a_variant(tmp_path, capsys):
+    from safeinit.pipeline.config import main
+
+    assert main([str(REPO / "config" / "ci.yaml")]) == 0
+    assert "valid (output_dir results/ci, settings v6_r4, N = [3, 4])" in capsys.readouterr().out
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("value_grid: {n_points: [3, 3, 3]}\n")
+    assert main([str(bad)]) == 1
+    assert "Invalid configuration: " in capsys.readouterr().err
+    assert main([str(REPO / "config" / "ci.yaml"), "--n-vehicles", "3", "4", "5"]) == 0
+    out = yaml.safe_load(capsys.readouterr().out)
+    assert out["n_vehicles"] == [3, 4, 5] and out["data"]["runs"]["5"] == 300

@@ -164,7 +164,9 @@ def _check_consistency(config):
         for key, mapping in (("data.runs", config["data"]["runs"]),
                              ("training.mlp.hidden_units", config["training"]["mlp"]["hidden_units"])):
             if str(n) not in mapping:
-                raise ConfigError(f"config key '{key}': no entry for N = {n} (listed in n_vehicles)")
+                raise ConfigError(f"config key '{key}': no entry for N = {n} (listed in "
+                                  f"n_vehicles); add one, or write the variant with "
+                                  f"`python -m safeinit.pipeline.config --n-vehicles ...`")
     model = config["evaluation"]["model"]
     if model not in config["training"]["models"]:
         raise ConfigError(f"config key 'evaluation.model': {model!r} is not in training.models "
@@ -237,7 +239,8 @@ def _check_selectors(config):
     no_scenes = [n for n in config["n_vehicles"] if str(n) not in selectors["scenes"]["runs"]]
     if no_scenes:
         raise ConfigError(f"config key 'selectors.scenes.runs' has no entry for N = {no_scenes} "
-                          f"(one per n_vehicles)")
+                          f"(one per n_vehicles); add one, or write the variant with "
+                          f"`python -m safeinit.pipeline.config --n-vehicles ...`")
 
 
 def _check_robust(config):
@@ -496,6 +499,10 @@ def load_yaml_text(text, origin):
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
+        if isinstance(exc, yaml.reader.ReaderError):  # a control character: no line mark
+            code = exc.character if isinstance(exc.character, int) else ord(exc.character)
+            where, problem = (f"character {exc.position + 1}: ",
+                              f"unacceptable character #x{code:04x}: {exc.reason}")
         raise ConfigError(f"{origin}: not valid YAML ({where}{problem}){hint}") from None
 
 
@@ -626,8 +633,93 @@ def load_config(path, root=WORKFLOW_ROOT):
         raise ConfigError(f"{path}: {exc}") from None
 
 
+#: the tables keyed by N (as text), one entry per N of ``n_vehicles``; the selectors' only while
+#: that section is on
+N_KEYED_TABLES = (("data", "runs"), ("training", "mlp", "hidden_units"),
+                  ("selectors", "scenes", "runs"))
+
+
+def _nearest_entry(table, n):
+    """The entry of ``table`` (keyed by N as text) for ``n``: its own, else that of the largest
+    listed N below it, else that of the smallest listed N."""
+    listed = sorted(int(key) for key in table)
+    below = [m for m in listed if m <= n]
+    return table[str(below[-1] if below else listed[0])]
+
+
+def n_vehicles_variant(config_file, n_vehicles, root=WORKFLOW_ROOT, output_dir=None):
+    """The text of a variant config file: ``config_file`` (its path as ``base:``) for the N of
+    ``n_vehicles``, every table of :data:`N_KEYED_TABLES` given one entry per N (a new N takes
+    the entry of the largest listed N below it, else of the smallest: edit them as you like);
+    with ``output_dir`` also the output folder and an MLflow store inside it. The variant is
+    validated first: an N the configuration cannot take (its start geometry, the schema's
+    range) raises :class:`ConfigError`."""
+    n_vehicles = sorted({int(n) for n in n_vehicles})
+    base = read_config_file(config_file, root)
+    overrides = {"n_vehicles": n_vehicles}
+    for keys in N_KEYED_TABLES:
+        node = base
+        for key in keys:
+            node = node.get(key) if isinstance(node, dict) else None
+        if not isinstance(node, dict) or not node:
+            continue  # a section that is off (selectors: null) has no table to extend
+        table = {str(int(k)): v for k, v in node.items()}
+        target = overrides
+        for key in keys[:-1]:
+            target = target.setdefault(key, {})
+        target[keys[-1]] = {str(n): _nearest_entry(table, n) for n in n_vehicles}
+    if output_dir is not None:
+        overrides["output_dir"] = str(output_dir)
+        overrides["mlflow"] = {"tracking_uri": f"sqlite:///{output_dir}/mlflow/mlflow.db"}
+    given = Path(config_file)
+    base_name = os.path.relpath(given.resolve(), Path(root).resolve()) \
+        if Path(root).resolve() in given.resolve().parents else str(given.resolve())
+    variant = {"base": base_name, **overrides}
+    validate_config(run_config(copy.deepcopy(variant), root))
+    header = (f"# {base_name} for N = {', '.join(map(str, n_vehicles))}: every table keyed by N "
+              f"has one entry per N\n# (a new N took the entry of the largest listed N below "
+              f"it; edit as you like). Written by\n#   python -m safeinit.pipeline.config "
+              f"{config_file} --n-vehicles {' '.join(map(str, n_vehicles))}\n")
+    return header + yaml.safe_dump(variant, sort_keys=False, default_flow_style=None, width=100)
+
+
+def main(argv=None):
+    """``python -m safeinit.pipeline.config FILE``: check a config file as the workflow does
+    (exit 1 with the message naming the file and key); with ``--n-vehicles N ...``: print the
+    variant of FILE for those N (:func:`n_vehicles_variant`)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m safeinit.pipeline.config",
+        description="Check a config file as the workflow does, or print its variant for other N.")
+    parser.add_argument("config_file", nargs="?", default=DEFAULT_CONFIG_FILE,
+                        help="the config file (default: %(default)s)")
+    parser.add_argument("--n-vehicles", type=int, nargs="+", metavar="N",
+                        help="print a variant config file of CONFIG_FILE for these N (every "
+                             "per-N table extended) instead of checking it")
+    parser.add_argument("--output-dir", help="with --n-vehicles: the variant's output_dir (and "
+                                             "its MLflow store inside it); default: the base's")
+    args = parser.parse_args(argv)
+    try:
+        if args.n_vehicles:
+            sys.stdout.write(n_vehicles_variant(args.config_file, args.n_vehicles,
+                                                output_dir=args.output_dir))
+            return 0
+        config = load_config(args.config_file)
+    except ConfigError as exc:
+        print(f"Invalid configuration: {exc}", file=sys.stderr)
+        return 1
+    print(f"{args.config_file}: valid (output_dir {config['output_dir']}, settings "
+          f"{', '.join(sorted(config['settings']))}, N = {config['n_vehicles']})")
+    return 0
+
+
 # canonical (a param value in a form independent of dict key order) lives in safeinit.core.specs, which
 # must not import this module (its cross-checks reach the selectors and the scenarios: a rule
 # that reads a spec would otherwise depend on their code, safeinit.core.codedeps); re-exported here.
 from safeinit.core.specs import canonical  # noqa: E402
 
+
+
+if __name__ == "__main__":
+    sys.exit(main())
