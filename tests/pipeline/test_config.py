@@ -379,6 +379,24 @@ def test_a_configfile_plans_only_its_settings_and_config_overrides(tmp_path):
 
 
 @pytest.mark.slow
+def test_config_list_values_plan_those_n(tmp_path):
+    """Against the pinned Snakemake (which reads `--config` lists as text): `n_vehicles=[3]` and
+    `protocol_study=null` over config/ci.yaml plan N = 3 only and no protocol study."""
+    import os
+    import subprocess
+
+    cmd = [str(SNAKEMAKE), "-s", str(REPO / "Snakefile"), "-d", str(tmp_path), "--cores", "1",
+           "--configfile", str(REPO / "config" / "ci.yaml"), "--dry-run",
+           "--config", "n_vehicles=[3]", "protocol_study=null"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    plan = proc.stdout + proc.stderr
+    assert "evaluate_cells_N3" in plan and "/N3/" in plan, plan[-3000:]
+    assert "/N4/" not in plan and "protocol_study/" not in plan and "protocol_study.csv" not in plan
+
+
+@pytest.mark.slow
 def test_a_spawned_job_sees_the_configuration_of_the_main_process(tmp_path):
     """The reason for run_config over Snakemake's `--replace-workflow-config`: a job Snakemake
     spawns (here a `run:` job; on a cluster every job) parses the workflow again with the

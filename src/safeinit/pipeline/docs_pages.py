@@ -768,12 +768,39 @@ message that names the key, for example `Invalid configuration: config key
 | `snakemake --cores 2` | runs `config.yaml` |
 | `snakemake --cores 2 --configfile my.yaml` | runs `my.yaml`: its keys over the file its `base:` names, `config.yaml` when it names none |
 | `snakemake --cores 2 --config seed=7` | overrides single keys on top of whichever file is used |
+| `snakemake --cores 2 --config 'n_vehicles=[4,5]' 'protocol_study=null'` | a list, a mapping or `null` on the command line: read as a config file would give it |
+| `snakemake --cores 2 --config base=my.yaml` | runs `my.yaml` read by safeinit itself, whose errors name the file, the line and the remedy |
+| `python -m safeinit.pipeline.config my.yaml` | checks `my.yaml` as the workflow does, without Snakemake: `valid (...)` or the message naming the file and key |
 
 The workflow declares no `configfile:`; it takes Snakemake's `config` as Snakemake documents it
 (the `--configfile` files merged in order, then `--config`) and merges it over its base
 (`safeinit.pipeline.config.run_config`). Every job Snakemake spawns, on a cluster too, gets the
 same files and so the same configuration. `--config` does not nest dotted keys: write
-`--config 'mlflow={tracking_uri: sqlite:///other.db}'` or use a file.
+`--config 'mlflow={tracking_uri: sqlite:///other.db}'` or use a file. Snakemake hands a list or
+mapping given to `--config` over as text (`n_vehicles=[4,5]` as `["4", "5"]`); where the schema
+wants a number, a boolean or `null`, the workflow reads that text as a config file would.
+
+Snakemake parses a `--configfile` itself before the workflow starts, and an unreadable one (empty,
+binary, tab-indented, YAML tags such as `!!python/...`) stops it with a message of its own that
+names no file (`Config file is not valid JSON or YAML`, `Config file must be given as JSON or YAML
+with keys at top level`, a `UnicodeDecodeError`). `python -m safeinit.pipeline.config FILE` (or
+running it as `--config base=FILE`) names the file, the line and the remedy.
+
+## Changing N
+
+The vehicle counts are `n_vehicles`, and three tables hold one entry per N: `data.runs`,
+`training.mlp.hidden_units` and `selectors.scenes.runs` (while the selectors are on). One command
+writes a variant with all four changed; a new N takes the entry of the largest listed N below it
+(edit the file to choose others), and the variant is checked before it is printed:
+
+```bash
+python -m safeinit.pipeline.config config.yaml --n-vehicles 4 5 6 7 --output-dir results/n4_7 > config/n4_7.yaml
+snakemake --cores 2 --configfile config/n4_7.yaml
+```
+
+`--output-dir` gives the variant its own output folder and MLflow store (without it, the base's:
+its tables would then hold the new N). The same works from any config file, e.g.
+`python -m safeinit.pipeline.config config/ci.yaml --n-vehicles 3 4 5`.
 
 ## Variants: `base:`
 
