@@ -685,3 +685,21 @@ def test_config_command_checks_a_file_and_prints_a_variant(tmp_path, capsys):
     assert main([str(REPO / "config" / "ci.yaml"), "--n-vehicles", "3", "4", "5"]) == 0
     out = yaml.safe_load(capsys.readouterr().out)
     assert out["n_vehicles"] == [3, 4, 5] and out["data"]["runs"]["5"] == 300
+
+
+def test_an_environment_that_holds_the_workflow_folder_does_not_refuse_its_outputs(tmp_path):
+    """A checkout under a system prefix (/usr/src/app under /usr): its outputs are allowed; an
+    environment beside the workflow folder, or inside it, is refused."""
+    from safeinit.pipeline.config import _check_output_dir
+
+    outer = _environment(tmp_path)  # tmp/venv with pyvenv.cfg
+    workflow = outer / "app"
+    (workflow / ".venv").mkdir(parents=True)
+    (workflow / ".venv" / "pyvenv.cfg").write_text("home = /usr/bin\n")
+    beside = tmp_path / "other"
+    beside.mkdir()
+    (beside / "pyvenv.cfg").write_text("home = /usr/bin\n")
+    _check_output_dir(str(workflow / "results"), root=workflow)
+    for refused in (workflow / ".venv" / "results", beside / "results"):
+        with pytest.raises(ConfigError, match="lies in the Python environment"):
+            _check_output_dir(str(refused), root=workflow)

@@ -388,12 +388,16 @@ SOURCE_FOLDERS = ("src", "workflow", "tests", "docs", "config", "benchmarks", "t
                   "experiments", ".git")
 
 
-def _environment_of(path):
+def _environment_of(path, workflow):
     """The Python environment folder ``path`` lies in (this interpreter's ``sys.prefix``, or a
-    folder with a ``pyvenv.cfg`` or ``conda-meta``), else None."""
+    folder with a ``pyvenv.cfg`` or ``conda-meta``), else None. An environment that holds the
+    workflow folder ``workflow`` itself (a checkout under a system prefix such as /usr) does not
+    count: its outputs are the workflow's."""
     prefixes = {Path(os.path.realpath(p)) for p in (sys.prefix, sys.base_prefix,
                                                     os.environ.get("VIRTUAL_ENV")) if p}
     for folder in (path, *path.parents):
+        if folder == workflow or folder in workflow.parents:
+            return None
         if folder in prefixes or (folder / "pyvenv.cfg").is_file() or (folder / "conda-meta").is_dir():
             return folder
     return None
@@ -425,7 +429,7 @@ def _check_output_dir(output_dir, root=WORKFLOW_ROOT):
         if resolved == workflow / folder or workflow / folder in resolved.parents:
             raise ConfigError(f"config key 'output_dir': {output_dir!r} lies in the workflow's "
                               f"source folder {folder}/ ({workflow / folder}); {remedy}")
-    environment = _environment_of(resolved)
+    environment = _environment_of(resolved, workflow)
     if environment is not None:
         raise ConfigError(f"config key 'output_dir': {output_dir!r} lies in the Python "
                           f"environment {environment}; {remedy}")
