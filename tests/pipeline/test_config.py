@@ -622,6 +622,14 @@ def test_command_line_lists_and_nulls_are_read_as_a_file_gives_them():
     with pytest.raises(ConfigError, match=r"config key 'value_grid.n_points'"):
         validate_config(run_config(parse_config(["base=config/ci.yaml",
                                                  "value_grid={n_points: [3, 3, 3]}"])))
+    # non-finite numbers are refused by key, whichever way they are written
+    for entry, message in (("seed=nan", r"config key 'seed': nan is not a finite number"),
+                           ("settings={v6_r4: {speed: .inf, danger_radius: 4}}",
+                            r"'settings.v6_r4.speed': inf is not a finite number"),
+                           ("settings={v6_r4: {speed: nan, danger_radius: 4}}",
+                            r"'settings.v6_r4.speed': 'nan' is not of type 'number' \(not a finite")):
+        with pytest.raises(ConfigError, match=message):
+            validate_config(run_config(parse_config(["base=config/ci.yaml", entry])))
     # what a YAML file reads as text stays text, with the remedy
     with pytest.raises(ConfigError, match=r"'value_grid.tolerance': '1e-3' .*write it with a "
                                           r"decimal point"):

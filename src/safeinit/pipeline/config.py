@@ -77,9 +77,11 @@ def _schema_error_message(error):
 def _text_number_hint(text):
     """Why a number arrived as text ``text``, and the remedy (empty if it is no number)."""
     try:
-        float(text)
+        number = float(text)
     except ValueError:
         return ""
+    if not math.isfinite(number):
+        return " (not a finite number: write a finite value)"
     if isinstance(yaml.safe_load(text), str):  # 1e-3: YAML 1.1 wants a dot in the mantissa
         return f" (YAML reads {text} as text: write it with a decimal point, e.g. 1.0e-3)"
     return f" (a number in quotes: write {text} without quotes)"
