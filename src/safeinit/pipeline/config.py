@@ -140,6 +140,20 @@ def validate_config(config, schema_path=SCHEMA_PATH):
     return config
 
 
+#: the tables keyed by N (as text), one entry per N of ``n_vehicles``; the selectors' only while
+#: that section is on
+N_KEYED_TABLES = (("data", "runs"), ("training", "mlp", "hidden_units"),
+                  ("selectors", "scenes", "runs"))
+
+
+def _table_at(config, keys):
+    """The value at the key path ``keys`` of ``config``; None where a section on it is off."""
+    node = config
+    for key in keys:
+        node = node.get(key) if isinstance(node, dict) else None
+    return node
+
+
 def _check_consistency(config):
     for axis in ("x_range", "y_range"):
         lo, hi = config["value_grid"][axis]
@@ -163,11 +177,10 @@ def _check_consistency(config):
     if sim["dt"] >= sim["t_max"]:
         raise ConfigError(f"config key 'simulation.dt': {sim['dt']} must be below simulation.t_max")
     for n in config["n_vehicles"]:
-        for key, mapping in (("data.runs", config["data"]["runs"]),
-                             ("training.mlp.hidden_units", config["training"]["mlp"]["hidden_units"])):
-            if str(n) not in mapping:
-                raise ConfigError(f"config key '{key}': no entry for N = {n} (listed in "
-                                  f"n_vehicles); add one, or write the variant with "
+        for keys in N_KEYED_TABLES[:2]:  # the selectors' table: _check_selectors, when it is on
+            if str(n) not in _table_at(config, keys):
+                raise ConfigError(f"config key '{'.'.join(keys)}': no entry for N = {n} (listed "
+                                  f"in n_vehicles); add one, or write the variant with "
                                   f"`python -m safeinit.pipeline.config --n-vehicles ...`")
     model = config["evaluation"]["model"]
     if model not in config["training"]["models"]:
@@ -639,12 +652,6 @@ def load_config(path, root=WORKFLOW_ROOT):
         raise ConfigError(f"{path}: {exc}") from None
 
 
-#: the tables keyed by N (as text), one entry per N of ``n_vehicles``; the selectors' only while
-#: that section is on
-N_KEYED_TABLES = (("data", "runs"), ("training", "mlp", "hidden_units"),
-                  ("selectors", "scenes", "runs"))
-
-
 def _nearest_entry(table, n):
     """The entry of ``table`` (keyed by N as text) for ``n``: its own, else that of the largest
     listed N below it, else that of the smallest listed N."""
@@ -661,15 +668,12 @@ def n_vehicles_variant(config_file, n_vehicles, root=WORKFLOW_ROOT, output_dir=N
     validated first: an N the configuration cannot take (its start geometry, the schema's
     range) raises :class:`ConfigError`."""
     n_vehicles = sorted({int(n) for n in n_vehicles})
-    base = read_config_file(config_file, root)
+    base = load_config(config_file, root)  # its tables with the schema's defaults filled in
     overrides = {"n_vehicles": n_vehicles}
     for keys in N_KEYED_TABLES:
-        node = base
-        for key in keys:
-            node = node.get(key) if isinstance(node, dict) else None
-        if not isinstance(node, dict) or not node:
+        table = _table_at(base, keys)
+        if not table:
             continue  # a section that is off (selectors: null) has no table to extend
-        table = {str(int(k)): v for k, v in node.items()}
         target = overrides
         for key in keys[:-1]:
             target = target.setdefault(key, {})
