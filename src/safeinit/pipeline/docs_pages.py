@@ -769,7 +769,7 @@ message that names the key, for example `Invalid configuration: config key
 | `snakemake --cores 2 --configfile my.yaml` | runs `my.yaml`: its keys over the file its `base:` names, `config.yaml` when it names none |
 | `snakemake --cores 2 --config seed=7` | overrides single keys on top of whichever file is used |
 | `snakemake --cores 2 --config 'n_vehicles=[4,5]' 'protocol_study=null'` | a list, a mapping or `null` on the command line: read as a config file would give it |
-| `snakemake --cores 2 --config base=my.yaml` | runs `my.yaml` read by safeinit itself, whose errors name the file, the line and the remedy |
+| `snakemake --cores 2 --config base=my.yaml` | runs `my.yaml` (relative to the workflow folder, or absolute) read by safeinit itself, whose errors name the file, the line and the remedy |
 | `python -m safeinit.pipeline.config my.yaml` | checks `my.yaml` as the workflow does, without Snakemake: `valid (...)` or the message naming the file and key |
 
 The workflow declares no `configfile:`; it takes Snakemake's `config` as Snakemake documents it
@@ -793,7 +793,8 @@ last of silently.
 The vehicle counts are `n_vehicles`, and three tables hold one entry per N: `data.runs`,
 `training.mlp.hidden_units` and `selectors.scenes.runs` (while the selectors are on). One command
 writes a variant with all four changed; a new N takes the entry of the largest listed N below it
-(edit the file to choose others), and the variant is checked before it is printed:
+(edit the file to choose others), and the variant is checked before it is printed. (Fewer of
+the listed N is one key: `--config 'n_vehicles=[4,5]'`.)
 
 ```bash
 python -m safeinit.pipeline.config config.yaml --n-vehicles 4 5 6 7 --output-dir results/n4_7 > config/n4_7.yaml
