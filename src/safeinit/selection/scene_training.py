@@ -69,7 +69,7 @@ def within_scene_report(selector, scenes) -> dict:
 def fit_set_selector(selector, train_scenes, val_scenes) -> dict:
     """Fit a ``set_net`` selector on the training scenes (rows grouped by scene), with the
     held-out scenes as its validation set; return its report: pointwise validation metrics of the
-    held-out candidates, within-scene metrics, data sizes and training time (s)."""
+    held-out candidates and their ROC curve, within-scene metrics, data sizes and training time (s)."""
     states, goals, y, groups = scene_rows(train_scenes)
     v_states, v_goals, v_y, v_groups = scene_rows(val_scenes)
     X, X_val = selector.features(states, goals), selector.features(v_states, v_goals)
@@ -77,6 +77,8 @@ def fit_set_selector(selector, train_scenes, val_scenes) -> dict:
     selector.model.fit(X, y, groups, X_val, v_y, v_groups)
     train_time = time.perf_counter() - started
     p_val = selector.model.predict_proba(X_val)[:, 1]
+    from safeinit.models.training import roc_points  # lazy: the online path never trains
+
     return {"selector": selector.name, "feature_map": selector.feature_map,
             "n_features": int(X.shape[1]), "random_state": int(selector.model.random_state),
             "model": selector.model.params(),
@@ -89,4 +91,5 @@ def fit_set_selector(selector, train_scenes, val_scenes) -> dict:
                         "validation_scenes": int(len(val_scenes["scene_index"])),
                         "candidates_per_scene": int(train_scenes["success"].shape[1]),
                         "candidate_success_rate": float(np.mean(train_scenes["success"]))},
-            "history": selector.model.history_, "train_time_s": train_time}
+            "history": selector.model.history_, "train_time_s": train_time,
+            "validation_roc": roc_points(v_y, p_val)}

@@ -193,7 +193,8 @@ def fit_selector(selector: FeatureModelSelector, states, goals, labels, validati
     """Fit on training runs ``states[M, N, 3]``, ``goals[M, N, 2]``, ``labels[M]`` with a held-out
     split (:func:`safeinit.models.validation_split`, fitted by
     :func:`safeinit.models.fit_on_split`); return a report with the validation metrics, data size
-    and training time (s). The per-epoch loss history goes to ``selector.history`` (the model
+    and training time (s) and the validation ROC curve (:func:`safeinit.models.training.roc_points`).
+    The per-epoch loss history goes to ``selector.history`` (the model
     file keeps it). ``augment`` (transforms of :mod:`safeinit.datasets.augmentation`,
     ``selectors.<name>.augment``) adds the images of the training part under the group they
     generate; the validation part stays as drawn."""
@@ -222,13 +223,15 @@ def fit_selector(selector: FeatureModelSelector, states, goals, labels, validati
     train_time = time.perf_counter() - started
     selector.compile()
     p_val = selector.predict_p1(X_val)
+    from safeinit.models.training import roc_points  # lazy: the online path never trains
+
     return {"selector": selector.name, "feature_map": selector.feature_map,
             "n_features": int(X_train.shape[1]), "random_state": int(random_state),
             "augment": augment, "augmented_train_size": int(len(y_train)),
             "validation": classification_metrics(y[val_idx], p_val),
             "dataset": {"size": int(len(y)), "success_rate": float(y.mean()),
                         "train_size": int(len(train_idx)), "validation_size": int(len(val_idx))},
-            "train_time_s": train_time}
+            "train_time_s": train_time, "validation_roc": roc_points(y[val_idx], p_val)}
 
 
 def save_selector(selector: FeatureModelSelector, model_path, report: Mapping[str, Any],
