@@ -48,6 +48,8 @@ def lines_with_marker(ax, marker):
 
 def points(lines):
     """The (x, y) points of ``lines``, as a sorted ``(n, 2)`` array (for set comparisons)."""
+    if not lines:
+        return np.empty((0, 2))
     xy = np.concatenate([np.column_stack([np.atleast_1d(line.get_xdata()),
                                           np.atleast_1d(line.get_ydata())]) for line in lines])
     return xy[np.lexsort(xy.T[::-1])]

@@ -193,20 +193,62 @@ def test_chosen_starts_draws_both_choices_of_every_run(tmp_path, saved_figures):
     assert fig.axes[1].get_legend() is None
 
 
-def _recorded(states, flying, steps):
+def _number_boxes(ax):
+    """The display boxes of the vehicle numbers of ``ax`` and of what they must not cover: every
+    marker, points along every arrow shaft, every arrow head."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Annotation
+
+    renderer = FigureCanvasAgg(ax.figure).get_renderer()  # (the closed figure lost its canvas)
+    numbers = [t.get_window_extent(renderer) for t in ax.texts
+               if isinstance(t, Annotation) and t.arrow_patch is None]
+    heads = [t.arrow_patch.get_window_extent(renderer) for t in arrows(ax)]
+    spots = []
+    for line in ax.get_lines():
+        xy = ax.transData.transform(line.get_xydata())
+        if len(xy) == 2 and line.get_marker() in ("None", ""):
+            xy = xy[0] + np.linspace(0, 1, 9)[:, None] * (xy[1] - xy[0])
+        spots += list(xy)
+    return numbers, heads, np.array(spots)
+
+
+def test_chosen_starts_numbers_cover_no_marker_arrow_or_other_number(tmp_path, saved_figures):
+    # crowded runs: four vehicles within 6 m, two candidates, goals near the starts
+    rng = np.random.default_rng(3)
+    runs = _runs([(OK, VIOL), (OK, TIMEOUT), (TIMEOUT, OK)])
+    runs["candidates"] = np.concatenate([rng.uniform(-6, 6, size=(3, 2, 4, 2)),
+                                         rng.uniform(-np.pi, np.pi, size=(3, 2, 4, 1))], axis=-1)
+    runs["goals"] = rng.uniform(-6, 6, size=(3, 4, 2))
+    fig = figures.chosen_starts(runs, [0, 1, 2], tmp_path / "starts.png", "v6_r4", arena=15.0)
+    assert fig is only(saved_figures)
+    for ax in fig.axes:
+        assert ax.get_xlim() == (-15.0, 15.0)
+        numbers, heads, spots = _number_boxes(ax)
+        assert len(numbers) == 3 * 4
+        for k, box in enumerate(numbers):
+            assert not any(box.overlaps(h) for h in heads)
+            assert not ((spots[:, 0] >= box.x0) & (spots[:, 0] <= box.x1)
+                        & (spots[:, 1] >= box.y0) & (spots[:, 1] <= box.y1)).any()
+            assert not any(box.overlaps(other) for other in numbers[k + 1:])
+
+
+def _recorded(states, flying, steps, violations=0):
     """A :class:`SimulationResult` of one recorded run (``states[T+1, N, 3]``)."""
     n = states.shape[1]
     return SimulationResult(
-        success=np.array([False]), violations=np.array([0]), arrived=np.zeros((1, n), bool),
-        arrival_time=np.full((1, n), np.nan), timeout=np.array([False]),
-        min_distance=np.array([np.inf]), steps=np.array([steps]), vehicle_steps=np.array([0]),
-        states=states[None], flying=flying[None])
+        success=np.array([False]), violations=np.array([violations]),
+        arrived=np.zeros((1, n), bool), arrival_time=np.full((1, n), np.nan),
+        timeout=np.array([False]), min_distance=np.array([np.inf]), steps=np.array([steps]),
+        vehicle_steps=np.array([0]), states=states[None], flying=flying[None])
 
 
-def _straight_run(y0, T=6, land=None):
+def _straight_run(y0, T=6, land=None, end=None):
     """Three vehicles along +x from x = -6 m at 1 m per step, at heights ``y0``; vehicle k stops
-    flying (and stays put) from step ``land[k]``."""
-    land = land or {}
+    flying (and stays put) from step ``land[k]``; with ``end``, the run ends at that step (every
+    vehicle put down, the states kept from then on, as the simulator records them)."""
+    land = dict(land or {})
+    if end is not None:
+        land = {k: min(land.get(k, end), end) for k in range(len(y0))}
     states = np.zeros((T + 1, 3, 3))
     flying = np.ones((T + 1, 3), dtype=bool)
     for k, y in enumerate(y0):
@@ -217,64 +259,145 @@ def _straight_run(y0, T=6, land=None):
     return states, flying
 
 
-def test_snapshots_draw_one_arrow_and_one_danger_circle_per_flying_vehicle(tmp_path,
-                                                                           saved_figures):
-    goals = np.array([[0.0, -3.0], [2.0, 0.0], [-3.0, 8.0]])
-    learned = _straight_run([-4.0, 0.0, 4.0], land={2: 3})
-    random = _straight_run([-7.0, 1.0, 5.0])
-    convoy = _straight_run([-2.0, 0.0, 2.0])
+SIM = SimulationParams(speed=6.0, danger_radius=4.0, dt=0.5)
+GOALS = np.array([[0.0, -3.0], [2.0, 0.0], [-3.0, 8.0]])
+# R_c = 4 m and vehicles 4 m apart: a violation at every step both fly.
+# learned: 0-1 at steps 0..6 (7), 1-2 at steps 0..2 (vehicle 3 lands at step 3): 10 violations
+LEARNED = _straight_run([-4.0, 0.0, 4.0], land={2: 3})
+# random, ended at step 4 (nobody flying from then on): 2-3 at steps 0..3: 4 violations
+RANDOM = _straight_run([-7.0, 1.0, 5.0], end=4)
+# the convoy, another run: 1-2 (2 m) and 2-3 (2 m) and 1-3 (4 m) at steps 0..6: 21 violations
+CONVOY = _straight_run([-2.0, 0.0, 2.0])
+CONVOY_GOALS = np.array([[6.0, -2.0], [6.0, 0.0], [6.0, 2.0]])
+
+
+def _snapshot_rows(fixed_mask=None):
+    return [figures.Replay("learned", _recorded(*LEARNED, 6, violations=10), GOALS, fixed_mask),
+            figures.Replay("random", _recorded(*RANDOM, 4, violations=4), GOALS, fixed_mask)]
+
+
+def _inside(ax):
+    """Every trail point and danger circle of ``ax`` lies within its axis limits."""
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    xy = np.concatenate([line.get_xydata() for line in ax.get_lines()])
+    inside = ((xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)).all()
+    return inside and all(x0 <= c.center[0] - c.radius and c.center[0] + c.radius <= x1
+                          and y0 <= c.center[1] - c.radius and c.center[1] + c.radius <= y1
+                          for c in circles(ax))
+
+
+def test_snapshots_draw_both_rows_at_the_same_times_with_every_violation(tmp_path,
+                                                                         saved_figures):
     path = tmp_path / "snapshots.png"
-    figures.snapshots([("learned", _recorded(*learned, 6)), ("random", _recorded(*random, 6))],
-                      goals, SimulationParams(speed=6.0, danger_radius=4.0, dt=0.5), path,
-                      "v6_r4, N = 3", n_times=4,
-                      convoy=("random, timeout", _recorded(*convoy, 6), goals[:2]))
+    convoy = figures.Replay("run 7, random choice", _recorded(*CONVOY, 6, violations=21),
+                            CONVOY_GOALS)
+    returned = figures.snapshots(_snapshot_rows(), SIM, path, "v6_r4, N = 3", n_times=4,
+                                 convoy=convoy)
     fig = only(saved_figures)
-    assert is_png(path)
+    assert returned is fig and is_png(path)
     assert fig.get_suptitle() == "v6_r4, N = 3"
     # two rows of four times, and the convoy's single panel (its other three removed)
     assert len(fig.axes) == 2 * 4 + 1
-    times = [0, 2, 4, 6]
-    # starts and goals within 8 m, plus R_c = 4 m and one turning radius of 6 m: 18 -> 20 m
-    for i, (label, (states, flying)) in enumerate((("learned", learned), ("random", random))):
+    times = [0, 2, 4, 6]  # both rows: 0 to the longer row's end (6 steps), dt = 0.5 s
+    # the arena holds every trajectory and goal (starts at x = -6 m, the convoy's goals at x = 6 m,
+    # heights to 8 m) plus R_c = 4 m: 12 m, up to the next 5 m
+    for i, (label, (states, flying), count) in enumerate((("learned", LEARNED, 10),
+                                                          ("random", RANDOM, 4))):
         row = fig.axes[4 * i:4 * i + 4]
-        assert [ax.get_title() for ax in row] == [f"{label}: t = {0.5 * t:.1f} s" for t in times]
+        titles = [f"{label}: t = {0.5 * t:.1f} s" for t in times]
+        titles[-1] += f"\n{count} violations marked"
+        assert [ax.get_title() for ax in row] == titles
         assert [ax.get_ylabel() for ax in row] == ["y (m)", "", "", ""]
+        events = figures.violation_events(states, flying, 6 if label == "learned" else 4, 4.0)
+        assert len(events) == count
         for ax, t in zip(row, times):
-            assert ax.get_xlim() == (-20.0, 20.0) and ax.get_ylim() == (-20.0, 20.0)
-            assert ax.get_xlabel() == "x (m)"
+            assert ax.get_xlim() == (-15.0, 15.0) and ax.get_ylim() == (-15.0, 15.0)
+            assert _inside(ax)
             up = flying[t]
             assert len(arrows(ax)) == len(circles(ax)) == up.sum()
             np.testing.assert_allclose(sorted_points([c.center for c in circles(ax)]),
                                        sorted_points(states[t, up, :2]))
-            assert {c.radius for c in circles(ax)} == {4.0}
+            assert {c.radius for c in circles(ax)} <= {4.0}
             np.testing.assert_allclose(points(lines_with_marker(ax, "o")),
                                        sorted_points(states[t, up, :2]))
-            np.testing.assert_allclose(points(lines_with_marker(ax, "*")), sorted_points(goals))
+            np.testing.assert_allclose(points(lines_with_marker(ax, "*")), sorted_points(GOALS))
             # a thin trail per vehicle, flying or not: its path up to t
             trails = [line for line in ax.get_lines() if line.get_linewidth() == 0.8]
             assert len(trails) == 3
             for k, trail in enumerate(trails):
                 np.testing.assert_allclose(trail.get_xydata(), states[:t + 1, k, :2])
-    assert [len(circles(ax)) for ax in fig.axes[:8]] == [3, 3, 2, 2, 3, 3, 3, 3]
+            # an X at the midpoint of every violation so far
+            marks = lines_with_marker(ax, "X")
+            seen = events[events[:, 0] <= t]
+            assert sum(len(m.get_xdata()) for m in marks) == len(seen)
+            if len(seen):
+                np.testing.assert_allclose(points(marks), sorted_points(seen[:, 3:5]))
+        # the row's last panel names every episode: pair and time span
+        assert sorted(plain_texts(row[-1])) == sorted(
+            {"learned": ["1-2, 0.0-3.0 s", "2-3, 0.0-1.0 s"], "random": ["2-3, 0.0-1.5 s"]}[label])
+    assert [len(circles(ax)) for ax in fig.axes[:8]] == [3, 3, 2, 2, 3, 3, 0, 0]
     last = fig.axes[-1]
-    assert last.get_title() == "random, timeout: t = 3.0 s (timeout)"
+    assert last.get_title(loc="left") == ("run 7, random choice (another run): the whole run to "
+                                          "t = 3.0 s, timeout; 21 violations marked")
+    assert last.get_xlim() == (-15.0, 15.0) and _inside(last)
     assert len(arrows(last)) == len(circles(last)) == 3
-    np.testing.assert_allclose(sorted_points([c.center for c in circles(last)]),
-                               sorted_points(convoy[0][6, :, :2]))
-    np.testing.assert_allclose(points(lines_with_marker(last, "*")), sorted_points(goals[:2]))
+    assert sum(len(m.get_xdata()) for m in lines_with_marker(last, "X")) == 21
+    np.testing.assert_allclose(points(lines_with_marker(last, "*")), sorted_points(CONVOY_GOALS))
+    legend, = fig.legends
+    assert legend_labels(legend) == [
+        "vehicle 1", "vehicle 2", "vehicle 3", "vehicle, arrow along its heading", "trail",
+        "danger circle, R_c = 4 m", "goal", "violation (pair within R_c)"]
 
 
-def test_snapshots_without_convoy_have_one_row_per_start_set(tmp_path, saved_figures):
-    goals = np.array([[0.0, -3.0], [2.0, 0.0], [-3.0, 3.0]])
-    run = _straight_run([-4.0, 0.0, 4.0])
-    figures.snapshots([("learned", _recorded(*run, 6))], goals,
-                      SimulationParams(speed=6.0, danger_radius=4.0, max_turn_rate=3.0, dt=0.5),
-                      tmp_path / "s.png", "t", n_times=3)
+def test_snapshots_draw_fixed_vehicles_with_a_square_and_say_so(tmp_path, saved_figures):
+    fixed = np.array([True, False, False])
+    figures.snapshots(_snapshot_rows(fixed), SIM, tmp_path / "s.png", "t", n_times=3, arena=25.0)
     fig = only(saved_figures)
-    assert [ax.get_title() for ax in fig.axes] == ["learned: t = 0.0 s", "learned: t = 1.5 s",
-                                                   "learned: t = 3.0 s"]
-    # 6 m + R_c + one turning radius (v / w_max = 2 m) = 12 m, up to the next 5 m: 15 m
-    assert {ax.get_xlim() for ax in fig.axes} == {(-15.0, 15.0)}
+    assert len(fig.axes) == 2 * 3
+    for ax in fig.axes:
+        assert ax.get_xlim() == (-25.0, 25.0) and ax.get_ylim() == (-25.0, 25.0)
+    for ax, (states, flying), t in zip(fig.axes, [LEARNED] * 3 + [RANDOM] * 3, [0, 3, 6] * 2):
+        up = flying[t]
+        np.testing.assert_allclose(points(lines_with_marker(ax, "s")),
+                                   sorted_points(states[t, up & fixed, :2]))
+        np.testing.assert_allclose(points(lines_with_marker(ax, "o")),
+                                   sorted_points(states[t, up & ~fixed, :2]))
+    assert legend_labels(fig.legends[0])[-1] == "fixed vehicle (start given, not chosen)"
+
+
+def test_snapshots_refuse_a_run_whose_violations_the_states_do_not_show(tmp_path):
+    rows = [figures.Replay("learned", _recorded(*LEARNED, 6, violations=9), GOALS)]
+    with pytest.raises(ValueError, match="learned: 10 violations in the recorded states, the run "
+                                         "counted 9"):
+        figures.snapshots(rows, SIM, tmp_path / "s.png", "t")
+    assert not (tmp_path / "s.png").exists()
+
+
+def test_violation_events_count_as_the_simulator_does(small_value_grid):
+    from safeinit.sim.simulator import simulate
+
+    # four vehicles crossing through the centre from the four sides: the controller cannot keep
+    # every pair apart, so the run has violations
+    starts = np.array([[[-14.0, 0.5, 0.0], [14.0, -0.5, np.pi], [0.5, -14.0, np.pi / 2],
+                        [-0.5, 14.0, -np.pi / 2]]])
+    goals = -starts[..., :2]
+    sim = SimulationParams(speed=6.0, danger_radius=4.0, max_turn_rate=1.0, dt=0.1)
+    result = simulate(starts, goals, small_value_grid, sim, record=True)
+    assert result.violations[0] > 0
+    events = figures.violation_events(result.states[0], result.flying[0], int(result.steps[0]), 4.0)
+    assert len(events) == result.violations[0]
+    assert (events[:, 1] < events[:, 2]).all() and (np.diff(events[:, 0]) >= 0).all()
+    episodes = figures.violation_episodes(events)
+    assert sum(last - first + 1 for _, _, first, last, _, _ in episodes) == len(events)
+
+
+def test_violation_episodes_split_a_pair_at_a_gap():
+    events = np.array([[2, 0, 1, 0.0, 0.0], [3, 0, 1, 1.0, 0.0], [5, 0, 1, 2.0, 0.0],
+                       [3, 1, 2, 4.0, 4.0]], dtype=float)
+    episodes = figures.violation_episodes(events)
+    assert [e[:4] for e in episodes] == [(0, 1, 2, 3), (1, 2, 3, 3), (0, 1, 5, 5)]
+    assert [figures.episode_text(e, 0.5) for e in episodes] == [
+        "1-2, 1.0-1.5 s", "2-3, 1.5 s", "1-2, 2.5 s"]
 
 
 def _report(kind, auc, fpr, tpr):
@@ -297,6 +420,30 @@ def test_roc_curves_draw_one_curve_per_model_and_the_diagonal(tmp_path, saved_fi
     assert diagonal.get_linestyle() == ":"
     assert legend_labels(ax.get_legend()) == ["mlp (AUC 0.812)", "logistic (AUC 0.700)"]
 
+
+
+def test_roc_curves_put_the_selectors_beside_the_models(tmp_path, saved_figures):
+    reports = [_report("mlp", 0.8125, [0.0, 0.1, 0.5, 1.0], [0.0, 0.6, 0.9, 1.0])]
+    selectors = [{"selector": "set_net", "validation": {"auc": 0.75},
+                  "within_scene": {"within_scene_auc": 0.625},
+                  "validation_roc": {"fpr": [0.0, 0.4, 1.0], "tpr": [0.0, 0.7, 1.0]}},
+                 {"selector": "paper_mlp", "validation": {"auc": 0.7},
+                  "validation_roc": {"fpr": [0.0, 1.0], "tpr": [0.0, 1.0]}}]
+    fig = figures.roc_curves(reports, tmp_path / "roc.png", "v6_r4 N=4", selectors)
+    assert fig is only(saved_figures)
+    models, chosen = fig.axes
+    assert fig.get_suptitle() == "v6_r4 N=4"
+    assert [ax.get_title() for ax in fig.axes] == ["models, validation split",
+                                                   "selectors, held-out validation"]
+    assert [ax.get_ylabel() for ax in fig.axes] == ["true positive rate", ""]
+    for ax in fig.axes:
+        assert ax.get_xlim() == (0.0, 1.0) and ax.get_ylim() == (0.0, 1.0)
+    assert legend_labels(models.get_legend()) == ["mlp (AUC 0.812)"]
+    assert legend_labels(chosen.get_legend()) == ["set_net (AUC 0.750, within-scene 0.625)",
+                                                  "paper_mlp (AUC 0.700)"]
+    set_net, paper_mlp, diagonal = chosen.get_lines()
+    np.testing.assert_allclose(set_net.get_xydata(), [[0, 0], [0.4, 0.7], [1, 1]])
+    np.testing.assert_allclose(diagonal.get_xydata(), [[0, 0], [1, 1]])
 
 STRATEGIES = ("learned", "random", "expected_random", "oracle")
 
@@ -381,3 +528,24 @@ def test_selector_closure_draws_one_line_per_selector_in_every_setting(tmp_path,
         assert sorted(line.get_ydata()[0] for line in references) == [0.0, 1.0]
     legend, = fig.legends
     assert legend_labels(legend) == ["mlp", "set_net"]
+
+
+def test_report_table_pages_scroll_sideways_and_keep_every_cell(tmp_path):
+    from safeinit.report.tables import report_table_page
+
+    columns = ["setting", "n_vehicles"] + [f"metric_{k}" for k in range(40)]
+    table = pd.DataFrame([["v6_r4", "3"] + [f"{k}.5" for k in range(40)],
+                          ["v6_r4", "all"] + ["<b>"] * 40], columns=columns)
+    path = tmp_path / "cells.html"
+    report_table_page("cells", table, "v6_r4", path)
+    page = path.read_text()
+    assert "<title>v6_r4: every cell (N, N_fixed), all strategies</title>" in page
+    assert "tables/v6_r4_cells.csv" in page
+    # the table inside a box that scrolls sideways
+    assert ".scroll { overflow-x: auto;" in page
+    assert page.index('<div class="scroll"><table>') < page.index("</table></div>")
+    assert page.count("<th>") == len(columns) and page.count("<td>") == 2 * len(columns)
+    assert "<td>39.5</td>" in page and "<td>&lt;b&gt;</td>" in page  # as written, escaped
+    with pytest.raises(ValueError, match="no report page for table 'other'"):
+        report_table_page("other", table, "v6_r4", tmp_path / "x.html")
+    assert not (tmp_path / "x.html").exists()

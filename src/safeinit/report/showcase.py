@@ -9,17 +9,28 @@ from dataclasses import dataclass
 CHOSEN_STARTS_RUNS = 3  # runs drawn in the chosen-starts figure
 
 
+def snapshot_fixed_count(n):
+    """N_fixed of the snapshots figure with fixed vehicles for N vehicles: half of them (at
+    least one, and one vehicle still chosen)."""
+    return max(1, min(n - 1, n // 2))
+
+
 @dataclass
 class SnapshotShowcase:
-    """What the snapshots figure draws: run ``run`` of a cell replayed with its learned and its
-    random choice (``rows``: ``[(label, SimulationResult)]``, recorded), the random choice's
-    ``outcome`` in words, and ``convoy``: ``(label, result, goals)`` of the first run whose random
-    choice timed out, or None."""
+    """What a snapshots figure draws: run ``run`` of a cell replayed with its learned and its
+    random choice (``rows``: two :class:`~safeinit.report.figures.Replay`), the random choice's
+    ``outcome`` in words, and ``convoy``: the :class:`~safeinit.report.figures.Replay` of the
+    first run whose random choice timed out, or None."""
 
     run: int
     rows: list
     outcome: str
-    convoy: tuple | None
+    convoy: object | None
+
+    def point_sets(self):
+        """Every goal and recorded state the figure draws (for the arena's extent)."""
+        replays = [*self.rows, *([self.convoy] if self.convoy is not None else [])]
+        return [r.goals for r in replays] + [r.states[:r.last + 1] for r in replays]
 
 
 def chosen_start_runs(runs, count=CHOSEN_STARTS_RUNS):
@@ -29,28 +40,30 @@ def chosen_start_runs(runs, count=CHOSEN_STARTS_RUNS):
     return showcase_runs(runs, count)
 
 
-def snapshot_showcase(runs, grid, sim_params) -> SnapshotShowcase:
+def snapshot_showcase(runs, grid, sim_params, convoy=True) -> SnapshotShowcase:
     """Choose and replay the runs of the snapshots figure from a cell's ``runs`` arrays
-    (:mod:`safeinit.evaluation.cell_files`), on ``grid`` under ``sim_params`` (SimulationParams)."""
-    from safeinit.report.figures import outcome_text, showcase_runs, timeout_runs  # lazy: matplotlib
+    (:mod:`safeinit.evaluation.cell_files`), on ``grid`` under ``sim_params`` (SimulationParams);
+    with ``convoy``, also the first run whose random choice timed out."""
+    from safeinit.report.figures import Replay, outcome_text, showcase_runs, timeout_runs  # lazy: matplotlib
 
     from safeinit.sim.simulator import simulate  # lazy: numba (the table jobs import this module)
 
     r = showcase_runs(runs, 1, random_failure="violation")[0]
 
-    def replay(run, choice):
+    def replay(label, run, choice):
         start = runs["candidates"][run, choice][None]
         if sim_params.disturbance is not None:  # the cell's seeds are not in its runs arrays
             raise NotImplementedError("snapshot replays under a disturbance need the run's seed")
-        return simulate(start, runs["goals"][run][None], grid, sim_params, record=True)
+        result = simulate(start, runs["goals"][run][None], grid, sim_params, record=True)
+        fixed = runs["fixed_mask"][run] if "fixed_mask" in runs else None
+        return Replay(label, result, runs["goals"][run], fixed)
 
-    rows = [(f"{name} choice", replay(r, runs[f"{name}_choice"][r]))
-            for name in ("learned", "random")]
-    timeouts = timeout_runs(runs, "random")
-    convoy = None
+    rows = [replay(f"{name} choice", r, runs[f"{name}_choice"][r]) for name in ("learned", "random")]
+    timeouts = timeout_runs(runs, "random") if convoy else []
+    convoy_replay = None
     if timeouts:
         t = timeouts[0]
-        convoy = (f"run {t}, random choice", replay(t, runs["random_choice"][t]), runs["goals"][t])
+        convoy_replay = replay(f"run {t}, random choice", t, runs["random_choice"][t])
     chosen = runs["random_choice"][r]
     return SnapshotShowcase(r, rows, outcome_text(runs["success"][r, chosen],
-                                                  runs["violations"][r, chosen]), convoy)
+                                                  runs["violations"][r, chosen]), convoy_replay)
