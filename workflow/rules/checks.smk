@@ -67,7 +67,8 @@ rule l_sweep_table:
     output:
         table=f"{OUT}/tables/{{setting}}_l_sweep.csv",
         figure=report(f"{OUT}/figures/{{setting}}/l_sweep.png", caption="../report/l_sweep.rst",
-                      category="L sweep", subcategory="{setting}"),
+                      category="L sweep", subcategory="{setting}",
+                      labels={"setting": "{setting}", "N": "all", "kind": "L sweep"}),
     log:
         f"{OUT}/logs/l_sweep/{{setting}}/table.log",
     benchmark:

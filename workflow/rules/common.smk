@@ -155,10 +155,11 @@ def figure_targets():
     targets = []
     for setting in SETTINGS:
         targets += [f"{OUT}/figures/{setting}/value_grid.png", f"{OUT}/figures/{setting}/success.png",
-                    f"{OUT}/report/{setting}_paper_layout.html"]
+                    f"{OUT}/report/{setting}_paper_layout.html", f"{OUT}/report/{setting}_cells.html"]
         for n in NS:
             targets += [f"{OUT}/figures/{setting}/N{n}/chosen_starts.png",
                         f"{OUT}/figures/{setting}/N{n}/snapshots.png",
+                        f"{OUT}/figures/{setting}/N{n}/snapshots_fixed.png",
                         f"{OUT}/figures/{setting}/N{n}/roc.png"]
     return targets
 
@@ -227,6 +228,7 @@ def tracked_selector_inputs(wildcards):
 
 def selector_targets():
     return [f"{OUT}/tables/{s}_selectors.csv" for s in SETTINGS] + [
+        f"{OUT}/report/{s}_selectors.html" for s in SETTINGS] + [
         f"{OUT}/figures/selector_closure.png"]
 
 

@@ -1,5 +1,5 @@
 # Figures and report tables, gathered by `snakemake --report report.html`.
-from safeinit.report.showcase import CHOSEN_STARTS_RUNS
+from safeinit.report.showcase import CHOSEN_STARTS_RUNS, snapshot_fixed_count
 
 
 report: "../report/workflow.rst"
@@ -8,28 +8,40 @@ report: "../report/workflow.rst"
 # Figures are cheap: they run on the submitting node, not as cluster jobs.
 localrules:
     report_table,
+    report_table_cells,
+    report_table_selectors,
     fig_value_grid,
     fig_success,
     figures_n,
     fig_selector_closure,
 
 
-rule report_table:
-    input:
-        paper_layout=f"{OUT}/tables/{{setting}}_paper_layout.csv",
-    output:
-        report(f"{OUT}/report/{{setting}}_paper_layout.html", caption="../report/paper_layout.rst",
-               category="Tables", subcategory="{setting}"),
-    log:
-        f"{OUT}/logs/report/{{setting}}_paper_layout.log",
-    benchmark:
-        f"{OUT}/benchmarks/report_table/{{setting}}.tsv"
-    params:
-        code=script_code("report_table.py"),
-    conda:
-        CONDA_ENV
-    script:
-        "../scripts/report_table.py"
+# The tables of the report as HTML pages (wide ones scroll): the paper's layout beside the paper,
+# the cells with intervals and tests, the selectors (where the section is on).
+REPORT_TABLES = ("paper_layout", "cells", "selectors")
+
+for _table in REPORT_TABLES:
+
+    rule:
+        name:
+            f"report_table_{_table}" if _table != "paper_layout" else "report_table"
+        input:
+            table=f"{OUT}/tables/{{setting}}_{_table}.csv",
+        output:
+            report(f"{OUT}/report/{{setting}}_{_table}.html", caption=f"../report/{_table}.rst",
+                   category="Tables", subcategory="{setting}",
+                   labels={"setting": "{setting}", "N": "all", "kind": f"{_table} table"}),
+        log:
+            f"{OUT}/logs/report/{{setting}}_{_table}.log",
+        benchmark:
+            f"{OUT}/benchmarks/report_table/{{setting}}_{_table}.tsv"
+        params:
+            table=_table,
+            code=script_code("report_table.py"),
+        conda:
+            CONDA_ENV
+        script:
+            "../scripts/report_table.py"
 
 
 rule fig_value_grid:
@@ -37,7 +49,8 @@ rule fig_value_grid:
         grid=f"{OUT}/value_grids/{{setting}}.npz",
     output:
         report(f"{OUT}/figures/{{setting}}/value_grid.png", caption="../report/value_grid.rst",
-               category="Value grid", subcategory="{setting}"),
+               category="Value grid", subcategory="{setting}",
+               labels={"setting": "{setting}", "N": "all", "kind": "value grid slices"}),
     log:
         f"{OUT}/logs/figures/{{setting}}/value_grid.log",
     benchmark:
@@ -56,7 +69,8 @@ rule fig_success:
         cells=f"{OUT}/tables/{{setting}}_cells.csv",
     output:
         report(f"{OUT}/figures/{{setting}}/success.png", caption="../report/success.rst",
-               category="Evaluation", subcategory="{setting}"),
+               category="Evaluation", subcategory="{setting}",
+               labels={"setting": "{setting}", "N": "all", "kind": "success per cell"}),
     log:
         f"{OUT}/logs/figures/{{setting}}/success.log",
     benchmark:
@@ -69,28 +83,41 @@ rule fig_success:
         "../scripts/figures.py"
 
 
-# the three figures of one (setting, N) in one job: each alone is mostly its start-up
+# the four figures of one (setting, N) in one job (one arena for the three that draw vehicles):
+# each alone is mostly its start-up
 rule figures_n:
     input:
         runs=f"{OUT}/evaluation/{{setting}}/N{{n}}/fixed0.npz",
+        runs_fixed=lambda w: cell_file(w.setting, int(w.n), snapshot_fixed_count(int(w.n)), "npz"),
         grid=f"{OUT}/value_grids/{{setting}}.npz",
         reports=lambda w: [f"{OUT}/models/{w.setting}/N{w.n}/{m}.json"
                            for m in config["training"]["models"]],
+        selector_reports=lambda w: [selector_files(w.setting, w.n, s)[f"{s}_N{w.n}_report"]
+                                    for s in TRACKED_SELECTORS],
     output:
         chosen_starts=report(f"{OUT}/figures/{{setting}}/N{{n}}/chosen_starts.png",
                              caption="../report/chosen_starts.rst", category="Evaluation",
-                             subcategory="{setting}"),
+                             subcategory="{setting}",
+                             labels={"setting": "{setting}", "N": "{n}", "kind": "chosen starts"}),
         snapshots=report(f"{OUT}/figures/{{setting}}/N{{n}}/snapshots.png",
                          caption="../report/snapshots.rst", category="Controller",
-                         subcategory="{setting}"),
+                         subcategory="{setting}",
+                         labels={"setting": "{setting}", "N": "{n}", "kind": "snapshots, N_fixed = 0"}),
+        snapshots_fixed=report(f"{OUT}/figures/{{setting}}/N{{n}}/snapshots_fixed.png",
+                               caption="../report/snapshots_fixed.rst", category="Controller",
+                               subcategory="{setting}",
+                               labels={"setting": "{setting}", "N": "{n}",
+                                       "kind": "snapshots, N_fixed > 0"}),
         roc=report(f"{OUT}/figures/{{setting}}/N{{n}}/roc.png", caption="../report/roc.rst",
-                   category="Classifier", subcategory="{setting}"),
+                   category="Classifier", subcategory="{setting}",
+                   labels={"setting": "{setting}", "N": "{n}", "kind": "ROC"}),
     log:
         f"{OUT}/logs/figures/{{setting}}/N{{n}}.log",
     benchmark:
         f"{OUT}/benchmarks/figures/{{setting}}/N{{n}}.tsv"
     params:
         n_runs=CHOSEN_STARTS_RUNS,
+        n_fixed=lambda w: snapshot_fixed_count(int(w.n)),
         simulation=lambda w: simulation_params(w.setting),
         grid=lambda w: grid_params(w.setting),
         code=script_code("figures.py"),
@@ -105,7 +132,8 @@ rule fig_selector_closure:
         tables=[f"{OUT}/tables/{s}_selectors.csv" for s in SETTINGS],
     output:
         report(f"{OUT}/figures/selector_closure.png", caption="../report/selector_closure.rst",
-               category="Selectors"),
+               category="Selectors",
+               labels={"setting": "all", "N": "all", "kind": "gap closed per cell"}),
     log:
         f"{OUT}/logs/figures/selector_closure.log",
     benchmark:

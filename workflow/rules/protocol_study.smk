@@ -61,7 +61,8 @@ rule fig_protocol_study:
         table=rules.protocol_study.output.table,
     output:
         report(f"{OUT}/figures/protocol_study.png", caption="../report/protocol_study.rst",
-               category="Evaluation", subcategory="protocol study"),
+               category="Evaluation", subcategory="protocol study",
+               labels={"setting": "all", "N": "all", "kind": "protocol study"}),
     log:
         f"{OUT}/logs/figures/protocol_study.log",
     benchmark:

@@ -1,4 +1,5 @@
-"""Rule report_table: the paper-layout table of one setting, ours beside the paper's, as HTML."""
+"""Rules report_table*: one table of one setting as an HTML page of the report (the paper-layout
+table ours beside the paper's, or the cells or selectors table as written)."""
 
 import sys
 from pathlib import Path
@@ -7,15 +8,18 @@ sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
 from safeinit.evaluation.paper_tables import load_paper_tables  # noqa: E402
-from safeinit.report.tables import paper_layout_html, read_layout  # noqa: E402
+from safeinit.report.tables import paper_layout_html, read_layout, report_table_page  # noqa: E402
 
 
 def main(logger):
-    setting = snakemake.wildcards.setting
-    paper_layout_html(read_layout(snakemake.input.paper_layout), load_paper_tables(), setting,
-                      f"{setting}: success rate p_s and N_col, ours / the paper's",
-                      snakemake.output[0])
+    setting, table = snakemake.wildcards.setting, snakemake.params.table
+    if table == "paper_layout":
+        paper_layout_html(read_layout(snakemake.input.table), load_paper_tables(), setting,
+                          f"{setting}: success rate p_s and N_col per run, ours / the paper's",
+                          snakemake.output[0])
+    else:
+        report_table_page(table, read_layout(snakemake.input.table), setting, snakemake.output[0])
     logger.info("wrote %s", snakemake.output[0])
 
 
-run_logged(snakemake, "report_table", main)
+run_logged(snakemake, snakemake.rule, main)

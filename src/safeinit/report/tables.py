@@ -45,27 +45,64 @@ def side_by_side(layout, paper_df, setting):
     return out
 
 
-def paper_layout_html(layout, paper_df, setting, title, path):
-    """Write the side-by-side table (:func:`side_by_side`) as a standalone HTML page."""
-    table = side_by_side(layout, paper_df, setting)
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in table.columns)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in row) + "</tr>"
+PAGE_STYLE = """
+body { font-family: sans-serif; font-size: 13px; }
+.scroll { overflow-x: auto; max-width: 100%; }
+table { border-collapse: collapse; }
+th, td { border: 1px solid #bbb; padding: 3px 6px; text-align: right; white-space: nowrap; }
+th { background: #eee; position: sticky; top: 0; }
+"""
+
+
+def table_html(table, title, note, path):
+    """Write ``table`` (a DataFrame, its cells written as they are) as a standalone HTML page:
+    ``title``, a paragraph ``note`` (HTML) and the table in a box that scrolls sideways, so a
+    table wider than the report's frame is never cut off."""
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in table.columns)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in row) + "</tr>"
                    for row in table.itertuples(index=False))
     page = f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>{html.escape(title)}</title>
-<style>
-body {{ font-family: sans-serif; font-size: 13px; }}
-table {{ border-collapse: collapse; }}
-th, td {{ border: 1px solid #bbb; padding: 3px 6px; text-align: right; white-space: nowrap; }}
-th {{ background: #eee; }}
-</style></head><body>
+<style>{PAGE_STYLE}</style></head><body>
 <h3>{html.escape(title)}</h3>
-<p>Each entry: ours / the paper's (where the paper has the cell). p_s in %; N_col_per_run =
-violations per run, the unit of the paper's printed N_col; - where N_fixed &ge; N.</p>
-<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>
+<p>{note}</p>
+<div class="scroll"><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>
 </body></html>
 """
     write_text_atomic(path, page)
+
+
+PAPER_LAYOUT_NOTE = """Each entry: ours / the paper's (where the paper has the cell). p_s in %;
+N_col_per_run = violations per run (the mean over the N_runs runs of a cell of the violations
+counted in a run), the unit of the paper's printed N_col; - where N_fixed &ge; N."""
+
+#: the tables of the report besides the paper's layout: title and note (HTML) of each page
+TABLE_PAGES = {
+    "cells": ("{setting}: every cell (N, N_fixed), all strategies",
+              "The rows of <code>tables/{setting}_cells.csv</code> as written: p_s (%) with its "
+              "interval (<code>_low</code>, <code>_high</code>), violations per run, N_col = "
+              "violations / (N x N_runs), timeouts, the learned - random differences with their "
+              "paired intervals and tests, and the share of the gap closed."),
+    "selectors": ("{setting}: every selector per cell and pooled",
+                  "The rows of <code>tables/{setting}_selectors.csv</code> as written: per "
+                  "selector and cell (and pooled over the cells: <code>all</code>), p_s (%) with "
+                  "its interval, violations per run, the expected-random and oracle p_s, the share "
+                  "of the gap between them closed (0 random, 1 oracle) and McNemar's test against "
+                  "the reference selector."),
+}
+
+
+def paper_layout_html(layout, paper_df, setting, title, path):
+    """Write the side-by-side table (:func:`side_by_side`) as a standalone HTML page."""
+    table_html(side_by_side(layout, paper_df, setting), title, PAPER_LAYOUT_NOTE, path)
+
+
+def report_table_page(name, table, setting, path):
+    """Write the report page of table ``name`` (a key of :data:`TABLE_PAGES`) of ``setting``."""
+    if name not in TABLE_PAGES:
+        raise ValueError(f"no report page for table {name!r}: one of {sorted(TABLE_PAGES)}")
+    title, note = TABLE_PAGES[name]
+    table_html(table, title.format(setting=setting), note.format(setting=setting), path)
 
 
 def read_layout(path):
