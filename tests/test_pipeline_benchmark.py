@@ -32,6 +32,8 @@ JOBS = [
     ("l_sweep/v6_r4/N3", "l_sweep/v6_r4/N3", "l_sweep_cells"),
     ("l_sweep_table/v6_r4", "l_sweep/v6_r4/table", "l_sweep_table"),
     ("report_table/v6_r4", "report/v6_r4_paper_layout", "report_table"),
+    ("report_table_cells/v6_r4", "report/v6_r4_cells", "report_table_cells"),
+    ("report_table_selectors/v6_r4", "report/v6_r4_selectors", "report_table_selectors"),
     ("train_selector/v6_r4/N3/paper_mlp", "train_selector/v6_r4/N3/paper_mlp", "train_selector"),
     ("mlflow_store", "mlflow_store", "mlflow_store"),
 ]

@@ -53,6 +53,8 @@ JOBS = [
     (r"[bl]:l_sweep/(?P<job>.+)", "l_sweep_cells"),
     (r"l:report/(?P<job>.+)_paper_layout", "report_table"),
     (r"b:report_table/(?P<job>.+)", "report_table"),
+    (r"l:report/(?P<job>.+)_(?P<table>cells|selectors)", "report_table_{table}"),
+    (r"b:report_table_(?P<table>cells|selectors)/(?P<job>.+)", "report_table_{table}"),
     (r"[bl]:(?P<rule>[a-z_]+)/(?P<job>.+)", "{rule}"),
     (r"[bl]:(?P<rule>[a-z_]+)", "{rule}"),
 ]

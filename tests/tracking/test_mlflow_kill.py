@@ -159,7 +159,8 @@ def test_kill_and_resume_at_every_stage_leaves_one_run_per_key(tmp_path):
     evaluation = yaml.safe_load((results / "evaluation/v6_r4/N4/mlflow.json").read_text())
     figures = {a.path for a in client.list_artifacts(evaluation["run_id"], "figures")}
     assert figures == {f"figures/{name}.png" for name in
-                       ("chosen_starts", "snapshots", "roc", "success", "value_grid")}
+                       ("chosen_starts", "snapshots", "snapshots_fixed", "roc", "success",
+                        "value_grid")}
     local = Path(client.download_artifacts(evaluation["run_id"], "figures/roc.png", str(tmp_path)))
     assert local.read_bytes() == (results / "figures/v6_r4/N4/roc.png").read_bytes()
     assert not list((results / "mlflow").glob(".*.building"))

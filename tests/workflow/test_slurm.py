@@ -46,6 +46,7 @@ REMOTE_RULES = {"value_grid", "data_shard", "train_mlp", "train_logistic", "trai
                 "train_selector_paper_mlp", "train_selector_interaction_gbm",
                 "train_selector_set_net", "scene_shard", "score_selectors"}
 LOCAL_RULES = {"all", "mlflow_store", "track_setting", "tables", "report_table",
+               "report_table_cells", "report_table_selectors",
                "fig_value_grid", "fig_success", "figures_n",
                "fig_selector_closure",
                "protocol_study", "fig_protocol_study", "l_sweep_table"}

@@ -111,7 +111,7 @@ def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
     assert sorted(p.relative_to(root).as_posix() for p in figures) == sorted(
         ["v6_r4/value_grid.png", "v6_r4/success.png"]
         + [f"v6_r4/N{n}/{name}.png" for n in (3, 4)
-           for name in ("chosen_starts", "snapshots", "roc")]
+           for name in ("chosen_starts", "snapshots", "snapshots_fixed", "roc")]
         + ["protocol_study.png", "v6_r4/l_sweep.png", "selector_closure.png"])
     for path in figures:
         data = path.read_bytes()
@@ -154,6 +154,7 @@ def test_changing_n_runs_plans_only_evaluation_and_tables(tiny_run):
     assert "evaluate_cells" in rules and "tables" in rules
     assert rules <= {"evaluate_cells", "tables", "track_setting", "fig_success",
                      "figures_n", "score_selectors", "report_table",
+                     "report_table_cells", "report_table_selectors",
                      "fig_selector_closure"}
 
 
@@ -169,6 +170,8 @@ def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_
     # (so do the per-setting L-sweep table and figure, and the report's table)
     per_n_files = [f for rule, f in plan if rule not in ("tables", "fig_success", "track_setting",
                                                                "score_selectors", "report_table",
+                                                               "report_table_cells",
+                                                               "report_table_selectors",
                                                                "l_sweep_table",
                                                                "fig_selector_closure")]
     # (the L sweep keeps one file per N: l_sweep/<setting>/N4.json)
@@ -261,11 +264,12 @@ def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_
                 expected |= {r for r in all_rules if r == pattern or not exact and r.startswith(pattern)}
         return expected
 
-    # by hand: only the report table's script imports report.tables, only the value grid's the
+    # by hand: only the report tables' script imports report.tables, only the value grid's the
     # solver
     undo = edit("report.tables")
-    assert {rule for rule, _ in planned(tiny_run, snakefile=snakefile)} == {"report_table"}
-    assert _code_changed(tiny_run, snakefile) == {"report_table"} == reaching("report.tables")
+    report_tables = {"report_table", "report_table_cells", "report_table_selectors"}
+    assert {rule for rule, _ in planned(tiny_run, snakefile=snakefile)} == report_tables
+    assert _code_changed(tiny_run, snakefile) == report_tables == reaching("report.tables")
     undo()
     undo = edit("reach.hj_solver")
     assert _code_changed(tiny_run, snakefile) == {"value_grid"} == reaching("reach.hj_solver")
@@ -277,7 +281,7 @@ def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_
     assert {"data_shard", "protocol_study_part", "three_vehicle_check"} <= changed
     assert changed <= reaching("sim.simulator")
     assert "value_grid" not in reaching("sim.simulator") and statuses["value_grid"] == {"ok"}
-    assert not reaching("sim.simulator") & {"tables", "report_table"}
+    assert not reaching("sim.simulator") & {"tables", "report_table", "report_table_cells"}
     assert "mlflow_store" not in changed  # no code param: an existing store is never made again
     assert {"evaluate_cells", "score_selectors", "figures_n"} <= {_family(r) for r in reaching("sim.simulator")}
 

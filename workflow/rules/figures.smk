@@ -21,10 +21,11 @@ localrules:
 REPORT_TABLES = ("paper_layout", "cells", "selectors")
 
 for _table in REPORT_TABLES:
+    _suffix = "" if _table == "paper_layout" else f"_{_table}"  # the paper layout: report_table
 
     rule:
         name:
-            f"report_table_{_table}" if _table != "paper_layout" else "report_table"
+            f"report_table{_suffix}"
         input:
             table=f"{OUT}/tables/{{setting}}_{_table}.csv",
         output:
@@ -34,7 +35,7 @@ for _table in REPORT_TABLES:
         log:
             f"{OUT}/logs/report/{{setting}}_{_table}.log",
         benchmark:
-            f"{OUT}/benchmarks/report_table/{{setting}}_{_table}.tsv"
+            f"{OUT}/benchmarks/report_table{_suffix}/{{setting}}.tsv"
         params:
             table=_table,
             code=script_code("report_table.py"),
