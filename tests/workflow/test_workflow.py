@@ -122,6 +122,41 @@ def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
     report = tiny_run / "report.html"
     snakemake(tiny_run, "--report", str(report))
     assert report.stat().st_size > 100_000
+    entries = _report_entries(report.read_text())
+    # every figure and the three table pages, each labelled (setting, N, kind)
+    assert set(entries) == {f"results/figures/{p.relative_to(root).as_posix()}" for p in figures} | {
+        f"results/report/v6_r4_{table}.html" for table in ("paper_layout", "cells", "selectors")}
+    assert all(set(entry["labels"]) == {"setting", "N", "kind"} for entry in entries.values())
+    assert entries["results/figures/v6_r4/N4/snapshots_fixed.png"]["labels"] == {
+        "setting": "v6_r4", "N": "4", "kind": "snapshots, N_fixed > 0"}
+    assert entries["results/report/v6_r4_cells.html"]["labels"]["kind"] == "cells table"
+    # the tables scroll sideways and hold every row of their CSV
+    for table in ("cells", "selectors"):
+        page = _data(entries[f"results/report/v6_r4_{table}.html"])
+        assert '<div class="scroll"><table>' in page and "overflow-x: auto" in page
+        rows = len(pd.read_csv(tiny_run / "results" / "tables" / f"v6_r4_{table}.csv"))
+        assert page.count("<tr>") == rows + 1
+    # the paper-layout caption says what its N_col column is; the main page names the selectors
+    assert "N_col_per_run</tt> (violations per run" in (
+        entries["results/report/v6_r4_paper_layout.html"]["caption"])
+    assert "set_net" in report.read_text().split('<script id="results">')[0]
+
+
+def _report_entries(page):
+    """``{path: entry}`` of the results a Snakemake 9 report embeds (its ``var results``)."""
+    import json
+    import re
+
+    found = re.search(r"var results = (\{.*?\});?\s*</script>", page, re.S)
+    assert found, "no results in the report"
+    return json.loads(found.group(1))
+
+
+def _data(entry):
+    """The text of an embedded report entry (its base64 ``data_uri``)."""
+    import base64
+
+    return base64.b64decode(entry["data_uri"].split(",", 1)[1]).decode()
 
 
 def _family(rule):

@@ -31,7 +31,8 @@ for _table in REPORT_TABLES:
         output:
             report(f"{OUT}/report/{{setting}}_{_table}.html", caption=f"../report/{_table}.rst",
                    category="Tables", subcategory="{setting}",
-                   labels={"setting": "{setting}", "N": "all", "kind": f"{_table} table"}),
+                   labels={"setting": "{setting}", "N": "all",
+                           "kind": f"{_table.replace('_', ' ')} table"}),
         log:
             f"{OUT}/logs/report/{{setting}}_{_table}.log",
         benchmark:
