@@ -305,7 +305,7 @@ def test_snapshots_draw_both_rows_at_the_same_times_with_every_violation(tmp_pat
                                                           ("random", RANDOM, 4))):
         row = fig.axes[4 * i:4 * i + 4]
         titles = [f"{label}: t = {0.5 * t:.1f} s" for t in times]
-        titles[-1] += f"\n{count} violations marked"
+        titles[-1] += f"; {count} violations marked"
         assert [ax.get_title() for ax in row] == titles
         assert [ax.get_ylabel() for ax in row] == ["y (m)", "", "", ""]
         events = figures.violation_events(states, flying, 6 if label == "learned" else 4, 4.0)

@@ -56,6 +56,7 @@ def value_grid_slices(grid, path, threshold=1.5, headings=SLICE_HEADINGS):
     fig.suptitle(f"Pairwise value of car j relative to car i, v = {meta.get('speed'):g} m/s, "
                  f"R_c = {meta.get('danger_radius'):g} m")
     _save(fig, path)
+    return fig
 
 
 ARROW_LENGTH = 3.0  # m: a vehicle's arrow along its heading
@@ -353,7 +354,7 @@ def snapshots(rows, sim_params, path, title, *, n_times=4, convoy=None, arena=No
                                 f"{convoy.last * dt:.1f} s, timeout; {marked}", fontsize=9,
                                 loc="left")
         else:
-            row[-1][0].set_title(f"{replay.label}: t = {row[-1][1] * dt:.1f} s\n{marked}",
+            row[-1][0].set_title(f"{replay.label}: t = {row[-1][1] * dt:.1f} s; {marked}",
                                  fontsize=9)
     _snapshot_legend(fig, replays[0].states.shape[1], danger_radius,
                      any(r.fixed().any() for r in replays))
@@ -427,6 +428,7 @@ def success_by_cell(long_df, path, title):
     ax.set_title(title)
     ax.legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     _save(fig, path)
+    return fig
 
 
 SELECTOR_MARKERS = "osD^vP*Xh<>"
@@ -435,7 +437,7 @@ SELECTOR_MARKERS = "osD^vP*Xh<>"
 def _finish_panels(fig, axes, ylabel, title, path, *, columns, below, bottom):
     """A row of panels finished alike: the y label on the first, one legend of the first panel's
     lines under the row (at most ``columns`` per line, ``below`` of the figure's height under its
-    bottom edge, the panels kept above ``bottom``), the title, the file."""
+    bottom edge, the panels kept above ``bottom``), the title, the file. Returns the figure."""
     axes[0][0].set_ylabel(ylabel)
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), columns), fontsize=8,
@@ -443,6 +445,7 @@ def _finish_panels(fig, axes, ylabel, title, path, *, columns, below, bottom):
     fig.suptitle(title)
     fig.tight_layout(rect=(0, bottom, 1, 1))
     _save(fig, path)
+    return fig
 
 
 def selector_closure(tables, path, title="Share of the expected-random -> oracle gap closed per cell"):
@@ -470,8 +473,8 @@ def selector_closure(tables, path, title="Share of the expected-random -> oracle
         ax.set_xticks(x, [f"N={n}\nfix {f}" for n, f in keys], fontsize=7)
         ax.set_xlabel("cell: number of vehicles N, fixed vehicles N_fixed")
         ax.set_title(setting)
-    _finish_panels(fig, axes, "share of the gap closed (0 random, 1 oracle)", title, path,
-                   columns=9, below=0.04, bottom=0.06)
+    return _finish_panels(fig, axes, "share of the gap closed (0 random, 1 oracle)", title, path,
+                          columns=9, below=0.04, bottom=0.06)
 
 
 def showcase_runs(runs, count, random_failure="violation"):
@@ -533,5 +536,5 @@ def robust_levels(table, levels, path, title="Success under model mismatch (pool
         ax.set_xticks(x, list(levels))
         ax.set_xlabel("disturbance level")
         ax.set_title(setting)
-    _finish_panels(fig, axes, "p_s (%), scoring draw", title, path, columns=6, below=0.0,
-                   bottom=0.12)
+    return _finish_panels(fig, axes, "p_s (%), scoring draw", title, path, columns=6, below=0.0,
+                          bottom=0.12)
