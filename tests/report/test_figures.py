@@ -549,3 +549,40 @@ def test_report_table_pages_scroll_sideways_and_keep_every_cell(tmp_path):
     with pytest.raises(ValueError, match="no report page for table 'other'"):
         report_table_page("other", table, "v6_r4", tmp_path / "x.html")
     assert not (tmp_path / "x.html").exists()
+
+
+def test_snapshot_showcase_replays_the_chosen_runs_with_their_fixed_vehicles(tmp_path,
+                                                                               saved_figures,
+                                                                               small_value_grid):
+    from safeinit.report.showcase import snapshot_fixed_count, snapshot_showcase
+
+    # three runs of four vehicles, two candidates each: a crossing through the centre (which
+    # violates) and a spread-out set; vehicle 1 is fixed (the same start in both candidates)
+    crossing = [[-14.0, 0.5, 0.0], [14.0, -0.5, np.pi], [0.5, -14.0, np.pi / 2],
+                [-0.5, 14.0, -np.pi / 2]]
+    spread = [[-14.0, 0.5, 0.0], [14.0, 12.0, np.pi], [12.0, -14.0, np.pi / 2],
+              [-12.0, 14.0, -np.pi / 2]]
+    runs = _runs([(OK, TIMEOUT), (OK, VIOL), (OK, TIMEOUT)])
+    runs["candidates"] = np.array([[spread, crossing]] * 3)
+    runs["goals"] = -np.array([[row[:2] for row in crossing]] * 3)
+    runs["fixed_mask"] = np.array([[True, False, False, False]] * 3)
+    sim = SimulationParams(speed=6.0, danger_radius=4.0, dt=0.1, t_max=20.0)
+    show = snapshot_showcase(runs, small_value_grid, sim)
+    assert show.run == 1 and show.outcome == "2 violations"  # learned ok, random violated
+    assert [r.label for r in show.rows] == ["learned choice", "random choice"]
+    for replay, choice in zip(show.rows, (0, 1)):
+        np.testing.assert_allclose(replay.states[0], runs["candidates"][1, choice])
+        assert list(replay.fixed()) == [True, False, False, False]
+    assert show.convoy.label == "run 0, random choice"  # the first run whose random choice timed out
+    assert snapshot_showcase(runs, small_value_grid, sim, convoy=False).convoy is None
+    # the replays draw: their recorded violations are the simulator's count, each marked
+    fig = figures.snapshots(show.rows, sim, tmp_path / "s.png", "t", n_times=2,
+                            convoy=show.convoy)
+    assert show.rows[1].result.violations[0] > 0  # the crossing does violate
+    for replay, panel in ((show.rows[0], fig.axes[1]), (show.rows[1], fig.axes[3]),
+                          (show.convoy, fig.axes[4])):
+        marks = sum(len(m.get_xdata()) for m in lines_with_marker(panel, "X"))
+        assert marks == replay.result.violations[0]
+        assert _inside(panel)
+    assert sum(len(m.get_xdata()) for m in lines_with_marker(fig.axes[0], "s")) == 1
+    assert [snapshot_fixed_count(n) for n in (2, 3, 4, 5, 10)] == [1, 1, 2, 2, 5]
