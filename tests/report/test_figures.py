@@ -339,6 +339,7 @@ def test_snapshots_draw_both_rows_at_the_same_times_with_every_violation(tmp_pat
     last = fig.axes[-1]
     assert last.get_title(loc="left") == ("run 7, random choice (another run): the whole run to "
                                           "t = 3.0 s, timeout; 21 violations marked")
+    assert last.get_title() == ""
     assert last.get_xlim() == (-15.0, 15.0) and _inside(last)
     assert len(arrows(last)) == len(circles(last)) == 3
     assert sum(len(m.get_xdata()) for m in lines_with_marker(last, "X")) == 21
@@ -347,6 +348,17 @@ def test_snapshots_draw_both_rows_at_the_same_times_with_every_violation(tmp_pat
     assert legend_labels(legend) == [
         "vehicle 1", "vehicle 2", "vehicle 3", "vehicle, arrow along its heading", "trail",
         "danger circle, R_c = 4 m", "goal", "violation (pair within R_c)"]
+
+
+def test_a_convoy_that_flies_off_the_arena_gets_its_own_named_one(tmp_path, saved_figures):
+    far = _straight_run([-2.0, 0.0, 2.0], T=40)  # x from -6 m to 34 m
+    convoy = figures.Replay("run 2, random choice", _recorded(*far, 40, violations=3 * 41), GOALS)
+    fig = figures.snapshots(_snapshot_rows(), SIM, tmp_path / "s.png", "t", n_times=2,
+                            convoy=convoy, arena=15.0)
+    *rows, last = fig.axes
+    assert {ax.get_xlim() for ax in rows} == {(-15.0, 15.0)}
+    assert last.get_xlim() == last.get_ylim() == (-40.0, 40.0) and _inside(last)  # 34 + 4 m
+    assert last.get_title(loc="left").endswith("; 123 violations marked; its own arena, +-40 m")
 
 
 def test_snapshots_draw_fixed_vehicles_with_a_square_and_say_so(tmp_path, saved_figures):

@@ -224,6 +224,11 @@ class Replay:
         return np.zeros(n, bool) if self.fixed_mask is None else np.asarray(self.fixed_mask, bool)
 
 
+def replay_points(replays):
+    """The goals and recorded states (to each run's end) of ``replays``: what an arena holds."""
+    return [r.goals for r in replays] + [r.states[:r.last + 1] for r in replays]
+
+
 def violation_events(states, flying, last, danger_radius):
     """Every violation of a recorded run as the simulator counts them
     (:mod:`safeinit.sim.simulator`: each unordered pair of flying vehicles within
@@ -313,19 +318,22 @@ def snapshots(rows, sim_params, path, title, *, n_times=4, convoy=None, arena=No
     row's end: vehicles as arrows with their danger circles (radius ``sim_params.danger_radius``,
     m) and trails, goals as stars, fixed vehicles with a square, every violation up to that time
     an X (the row's last panel names each episode: pair, time), a legend of all of it; one fixed
-    square arena of half-width ``arena`` (m; by default :func:`setting_arena` of every recorded
-    state) in every panel. ``sim_params`` is the
+    square arena of half-width ``arena`` (m; by default :func:`setting_arena` of the rows' goals
+    and recorded states) in every panel. ``sim_params`` is the
     :class:`~safeinit.sim.simulator.SimulationParams` the runs were simulated with (its ``dt``,
     s, converts steps to times).
 
     ``convoy``, a :class:`Replay` of another run that timed out, is a last row of one panel
-    titled as that run, with its whole trajectories (vehicles that keep flying past their goals).
-    Returns the figure.
+    titled as that run, with its whole trajectories (vehicles that keep flying past their goals)
+    on the same arena, or on a larger one of its own (named in its title) where they leave it:
+    a convoy can fly far past its goals before t_max. Returns the figure.
     """
     danger_radius, dt = sim_params.danger_radius, sim_params.dt
     replays = [*rows, *([convoy] if convoy is not None else [])]
-    lim = arena if arena is not None else setting_arena(
-        [r.goals for r in replays] + [r.states[:r.last + 1] for r in replays], danger_radius)
+    lim = arena if arena is not None else setting_arena(replay_points(rows), danger_radius)
+    limits = {id(r): lim for r in rows}
+    if convoy is not None:
+        limits[id(convoy)] = max(lim, setting_arena(replay_points([convoy]), danger_radius))
     fig, axes = plt.subplots(len(replays), n_times, figsize=(3.6 * n_times, 3.6 * len(replays) + 0.8),
                              squeeze=False, layout="constrained")
     times = np.linspace(0, max(r.last for r in rows), n_times).round().astype(int)
@@ -344,14 +352,17 @@ def snapshots(rows, sim_params, path, title, *, n_times=4, convoy=None, arena=No
             _mark_violations(ax, events, t, dt, annotate=k == len(row) - 1)
             ax.set_title(f"{replay.label}: t = {t * dt:.1f} s", fontsize=9)
             ax.set_aspect("equal")
-            ax.set_xlim(-lim, lim)
-            ax.set_ylim(-lim, lim)
+            ax.set_xlim(-limits[id(replay)], limits[id(replay)])
+            ax.set_ylim(-limits[id(replay)], limits[id(replay)])
             ax.set_xlabel("x (m)", fontsize=8)
         row[0][0].set_ylabel("y (m)", fontsize=8)
         marked = f"{len(events)} violation{'s' if len(events) != 1 else ''} marked"
         if replay is convoy:
+            own = (f"; its own arena, +-{limits[id(convoy)]:g} m" if limits[id(convoy)] > lim
+                   else "")
+            row[0][0].set_title("")
             row[0][0].set_title(f"{convoy.label} (another run): the whole run to t = "
-                                f"{convoy.last * dt:.1f} s, timeout; {marked}", fontsize=9,
+                                f"{convoy.last * dt:.1f} s, timeout; {marked}{own}", fontsize=9,
                                 loc="left")
         else:
             row[-1][0].set_title(f"{replay.label}: t = {row[-1][1] * dt:.1f} s; {marked}",

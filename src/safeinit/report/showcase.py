@@ -28,9 +28,11 @@ class SnapshotShowcase:
     convoy: object | None
 
     def point_sets(self):
-        """Every goal and recorded state the figure draws (for the arena's extent)."""
-        replays = [*self.rows, *([self.convoy] if self.convoy is not None else [])]
-        return [r.goals for r in replays] + [r.states[:r.last + 1] for r in replays]
+        """The goals and recorded states of the rows (the arena the figures of a (setting, N)
+        share; the convoy, another run, may take a larger one of its own)."""
+        from safeinit.report.figures import replay_points  # lazy: matplotlib
+
+        return replay_points(self.rows)
 
 
 def chosen_start_runs(runs, count=CHOSEN_STARTS_RUNS):
