@@ -111,7 +111,7 @@ def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
     assert sorted(p.relative_to(root).as_posix() for p in figures) == sorted(
         ["v6_r4/value_grid.png", "v6_r4/success.png"]
         + [f"v6_r4/N{n}/{name}.png" for n in (3, 4)
-           for name in ("chosen_starts", "snapshots", "roc")]
+           for name in ("chosen_starts", "snapshots", "snapshots_fixed", "roc")]
         + ["protocol_study.png", "v6_r4/l_sweep.png", "selector_closure.png"])
     for path in figures:
         data = path.read_bytes()
@@ -122,6 +122,41 @@ def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
     report = tiny_run / "report.html"
     snakemake(tiny_run, "--report", str(report))
     assert report.stat().st_size > 100_000
+    entries = _report_entries(report.read_text())
+    # every figure and the three table pages, each labelled (setting, N, kind)
+    assert set(entries) == {f"results/figures/{p.relative_to(root).as_posix()}" for p in figures} | {
+        f"results/report/v6_r4_{table}.html" for table in ("paper_layout", "cells", "selectors")}
+    assert all(set(entry["labels"]) == {"setting", "N", "kind"} for entry in entries.values())
+    assert entries["results/figures/v6_r4/N4/snapshots_fixed.png"]["labels"] == {
+        "setting": "v6_r4", "N": "4", "kind": "snapshots, N_fixed > 0"}
+    assert entries["results/report/v6_r4_cells.html"]["labels"]["kind"] == "cells table"
+    # the tables scroll sideways and hold every row of their CSV
+    for table in ("cells", "selectors"):
+        page = _data(entries[f"results/report/v6_r4_{table}.html"])
+        assert '<div class="scroll"><table>' in page and "overflow-x: auto" in page
+        rows = len(pd.read_csv(tiny_run / "results" / "tables" / f"v6_r4_{table}.csv"))
+        assert page.count("<tr>") == rows + 1
+    # the paper-layout caption says what its N_col column is; the main page names the selectors
+    assert "N_col_per_run</tt> (violations per run" in (
+        entries["results/report/v6_r4_paper_layout.html"]["caption"])
+    assert "set_net" in report.read_text().split('<script id="results">')[0]
+
+
+def _report_entries(page):
+    """``{path: entry}`` of the results a Snakemake 9 report embeds (its ``var results``)."""
+    import json
+    import re
+
+    found = re.search(r"var results = (\{.*?\});?\s*</script>", page, re.S)
+    assert found, "no results in the report"
+    return json.loads(found.group(1))
+
+
+def _data(entry):
+    """The text of an embedded report entry (its base64 ``data_uri``)."""
+    import base64
+
+    return base64.b64decode(entry["data_uri"].split(",", 1)[1]).decode()
 
 
 def _family(rule):
@@ -154,6 +189,7 @@ def test_changing_n_runs_plans_only_evaluation_and_tables(tiny_run):
     assert "evaluate_cells" in rules and "tables" in rules
     assert rules <= {"evaluate_cells", "tables", "track_setting", "fig_success",
                      "figures_n", "score_selectors", "report_table",
+                     "report_table_cells", "report_table_selectors",
                      "fig_selector_closure"}
 
 
@@ -169,6 +205,8 @@ def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_
     # (so do the per-setting L-sweep table and figure, and the report's table)
     per_n_files = [f for rule, f in plan if rule not in ("tables", "fig_success", "track_setting",
                                                                "score_selectors", "report_table",
+                                                               "report_table_cells",
+                                                               "report_table_selectors",
                                                                "l_sweep_table",
                                                                "fig_selector_closure")]
     # (the L sweep keeps one file per N: l_sweep/<setting>/N4.json)
@@ -261,11 +299,12 @@ def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_
                 expected |= {r for r in all_rules if r == pattern or not exact and r.startswith(pattern)}
         return expected
 
-    # by hand: only the report table's script imports report.tables, only the value grid's the
+    # by hand: only the report tables' script imports report.tables, only the value grid's the
     # solver
     undo = edit("report.tables")
-    assert {rule for rule, _ in planned(tiny_run, snakefile=snakefile)} == {"report_table"}
-    assert _code_changed(tiny_run, snakefile) == {"report_table"} == reaching("report.tables")
+    report_tables = {"report_table", "report_table_cells", "report_table_selectors"}
+    assert {rule for rule, _ in planned(tiny_run, snakefile=snakefile)} == report_tables
+    assert _code_changed(tiny_run, snakefile) == report_tables == reaching("report.tables")
     undo()
     undo = edit("reach.hj_solver")
     assert _code_changed(tiny_run, snakefile) == {"value_grid"} == reaching("reach.hj_solver")
@@ -277,7 +316,7 @@ def test_editing_a_module_reruns_exactly_the_rules_whose_scripts_import_it(tiny_
     assert {"data_shard", "protocol_study_part", "three_vehicle_check"} <= changed
     assert changed <= reaching("sim.simulator")
     assert "value_grid" not in reaching("sim.simulator") and statuses["value_grid"] == {"ok"}
-    assert not reaching("sim.simulator") & {"tables", "report_table"}
+    assert not reaching("sim.simulator") & {"tables", "report_table", "report_table_cells"}
     assert "mlflow_store" not in changed  # no code param: an existing store is never made again
     assert {"evaluate_cells", "score_selectors", "figures_n"} <= {_family(r) for r in reaching("sim.simulator")}
 
