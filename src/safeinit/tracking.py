@@ -56,6 +56,7 @@ import sqlite3
 import subprocess
 import time
 import uuid
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -77,6 +78,8 @@ MODEL_FILE_ARTIFACT_DIR = "model_file"
 LOADER_MODULE = "safeinit.tracking"
 RUN_KEY_TAG = "safeinit.run_key"
 MODEL_SHA_TAG = "safeinit.model_sha256"
+OWNER_TAG = "safeinit.output_dir"  # experiment tag: the output folder the store belongs to
+OWNER_CONFIG_TAG = "safeinit.owner_config_sha256"  # the config it was claimed with
 KERNELS_TAG = "safeinit.kernels"  # portable | native (SAFEINIT_NATIVE_KERNELS=1)
 # The UI opens a "model training" experiment on its runs table (not the GenAI traces page).
 EXPERIMENT_TAGS = {
@@ -86,10 +89,13 @@ EXPERIMENT_TAGS = {
                            "with the git commit and the config digest.",
 }
 _SQLITE_PREFIX = "sqlite:///"
+_SIDECAR_SUFFIXES = ("-journal", "-wal", "-shm", ".lock")
 _BATCH_LIMITS = {"params": 100, "tags": 100, "metrics": 1000}
 _UNSAFE_KEY_CHARACTERS = re.compile(r"[^0-9A-Za-z_\-. /:]")
-_REQUIREMENTS = {".pt": ("torch", "numpy", "mlflow"),
-                 ".skops": ("scikit-learn", "skops", "numpy", "mlflow")}
+# What a registered model declares: mlflow, the libraries its file needs and those that
+# ``safeinit.tracking`` (its loader module, shipped as the model's code path) imports
+_LOADER_REQUIREMENTS = ("mlflow", "numpy", "pandas", "pyarrow", "scipy", "scikit-learn", "skops")
+_REQUIREMENTS = {".pt": (*_LOADER_REQUIREMENTS, "torch"), ".skops": _LOADER_REQUIREMENTS}
 
 
 class TrackingStoreError(RuntimeError):
@@ -104,20 +110,81 @@ class UnsafeModelError(TrackingStoreError):
 # Provenance: git commit, config digest, run keys
 # --------------------------------------------------------------------------------------------
 
+def store_files(path) -> list[Path]:
+    """Every file that belongs to the SQLite store ``path``: the database, its rollback journal
+    (``-journal``), write-ahead log and shared memory (``-wal``, ``-shm``), its lock file
+    (``.lock``) and its marker ``store.json`` beside it. Deleting a store means deleting all of
+    them: a journal left beside a new database of the same name is "rolled back" into it and
+    corrupts it at creation."""
+    path = Path(path)
+    return [path, *(path.with_name(path.name + suffix) for suffix in _SIDECAR_SUFFIXES),
+            path.parent / "store.json"]
+
+
 def store_remedy(path):
     """What to do with a damaged MLflow store ``path`` (its marker is ``store.json`` beside it)."""
     path = Path(path)
-    return (f"delete {path} and its marker {path.parent / 'store.json'} (or run `python -m "
+    names = ", ".join(f.name for f in store_files(path)[1:])
+    return (f"delete {path} with its companions in {path.parent} ({names}; or run `python -m "
             f"safeinit.pipeline.verify OUTPUT_DIR --delete`), then run the pipeline again: it creates a new "
             f"store and logs every run again (the history in the damaged store is lost)")
+
+
+@contextmanager
+def store_lock(path, timeout_s: float = 60.0):
+    """An exclusive ``flock`` on ``<store>.lock`` beside the SQLite file ``path``, held while the
+    store is created or its hot journal rolled back (safeinit's own writers take it; MLflow's
+    connections rely on SQLite's locking, which already keeps a live writer's journal from being
+    rolled back). Raises :class:`TrackingStoreError` after ``timeout_s`` seconds."""
+    import fcntl
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "a+b") as handle:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise TrackingStoreError(f"MLflow store {path}: its lock {handle.name} is "
+                                             f"held by another process for over {timeout_s:g} s")
+                time.sleep(0.05)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def roll_back_hot_journal(path) -> bool:
+    """Roll back the journal a killed writer left beside the SQLite file ``path`` (a "hot
+    journal": SIGKILL during a write transaction). SQLite does that on the first read-write open;
+    a read-only open cannot and fails with "attempt to write a readonly database", which is not
+    damage. Done under :func:`store_lock`. Returns whether a journal was there. The store keeps
+    every transaction committed before the kill."""
+    path = Path(path)
+    journal = path.with_name(path.name + "-journal")
+    if not journal.exists() or not path.is_file():
+        return False
+    with store_lock(path):
+        connection = sqlite3.connect(str(path), timeout=5.0)
+        try:
+            connection.execute("SELECT count(*) FROM sqlite_master").fetchone()
+        finally:
+            connection.close()
+    return True
 
 
 def check_sqlite_store(path):
     """Raise :class:`DataFileError` naming ``path`` and the remedy when the SQLite file ``path``
     is damaged (e.g. truncated: SQLite says "database disk image is malformed"). A store that is
-    busy (locked by a writer) is not reported. Cost: one read of the file (``quick_check``)."""
+    busy (locked by a writer) is not reported. A hot journal left by a killed writer is rolled
+    back first (:func:`roll_back_hot_journal`), so it is never taken for damage. Cost: one read
+    of the file (``quick_check``)."""
     path = Path(path)
     try:
+        roll_back_hot_journal(path)
         uri = f"{path.resolve().as_uri()}?mode=ro"
         connection = sqlite3.connect(uri, uri=True, timeout=5.0)
         try:
@@ -193,7 +260,8 @@ def default_artifact_location(tracking_uri: str) -> str:
     return (sqlite_database_path(tracking_uri).parent.resolve() / "artifacts").as_uri()
 
 
-def init_store(tracking_uri: str, experiment: str, artifact_location: str | None = None) -> str:
+def init_store(tracking_uri: str, experiment: str, artifact_location: str | None = None, *,
+               output_dir=None, config_digest: str | None = None) -> str:
     """Create the sqlite store (schema migration) and the experiment if they do not exist, and
     return the experiment id. Safe to call from several processes at once: exactly one store is
     created and every caller uses it.
@@ -201,7 +269,14 @@ def init_store(tracking_uri: str, experiment: str, artifact_location: str | None
     A new store is built under a temporary name beside the final one (migration, experiment,
     ``Default`` experiment deleted) and hard-linked into place with ``os.link``, which fails if a
     store already exists: a job killed half-way leaves no half-migrated database, and a second
-    creator never replaces a store the first one has already logged to.
+    creator never replaces a store the first one has already logged to. A journal, WAL or
+    shared-memory file left beside a store that no longer exists is deleted first (it would be
+    replayed into the new database and corrupt it).
+
+    output_dir: the output folder the store belongs to (see :func:`claim_store`); a store that
+    another output folder claimed is refused with :class:`TrackingStoreError`. config_digest:
+    :func:`config_digest` of that folder's config, recorded with it (shown, not checked: a config
+    edit in the same folder is no other owner).
     """
     from mlflow import MlflowClient
 
@@ -210,6 +285,10 @@ def init_store(tracking_uri: str, experiment: str, artifact_location: str | None
     location = artifact_location or default_artifact_location(tracking_uri)
     _remove_stale_builds(database)
     if not _store_exists(database):
+        with store_lock(database):
+            if not _store_exists(database):
+                for orphan in store_files(database)[1:4]:  # -journal, -wal, -shm
+                    orphan.unlink(missing_ok=True)
         # a name never used before: mlflow caches its store per URI, so a reused name would
         # reach a cached connection to an earlier (already linked) file
         building = database.with_name(f".{database.name}.{os.getpid()}.{uuid.uuid4().hex}.building")
@@ -224,11 +303,54 @@ def init_store(tracking_uri: str, experiment: str, artifact_location: str | None
                 pass  # another process won: use its store
         finally:
             building.unlink(missing_ok=True)
+    check_sqlite_store(database)  # rolls back a killed writer's journal
     client = MlflowClient(tracking_uri=tracking_uri, registry_uri=tracking_uri)
     experiment_id = _get_or_create_experiment(client, experiment, location)
     for key, value in EXPERIMENT_TAGS.items():
         client.set_experiment_tag(experiment_id, key, value)
+    if output_dir is not None:
+        claim_store(tracking_uri, experiment, output_dir, config_digest)
     return experiment_id
+
+
+def _owner_label(database: Path, output_dir) -> str:
+    """The output folder relative to the store's folder (``..`` for ``OUT/mlflow/mlflow.db``),
+    so that a copy of the whole output folder still belongs to its store copy."""
+    return Path(os.path.relpath(Path(output_dir).resolve(), database.parent.resolve())).as_posix()
+
+
+def claim_store(tracking_uri: str, experiment: str, output_dir,
+                config_digest: str | None = None) -> None:
+    """Record in experiment tags that the store of ``tracking_uri`` belongs to output folder
+    ``output_dir`` (tag ``safeinit.output_dir``, relative to the store's folder) with the SHA-256
+    of the config that claimed it (``safeinit.owner_config_sha256``), or, when another output folder claimed it
+    first, raise :class:`TrackingStoreError` saying how to give this folder its own store.
+
+    Why refuse instead of sharing: the registered names (``safeinit-<setting>-N<n>-<model>``)
+    and their alias ``newest`` would be shared too, so a second folder's registration would move
+    the first folder's alias away from the version its ``*.mlflow.json`` names."""
+    database = sqlite_database_path(tracking_uri)
+    mine = _owner_label(database, output_dir)
+    client = _client(tracking_uri)
+    experiment_id = _experiment_id(client, experiment)
+    with store_lock(database):
+        tags = client.get_experiment(experiment_id).tags
+        owner = tags.get(OWNER_TAG)
+        if owner is None:
+            client.set_experiment_tag(experiment_id, OWNER_TAG, mine)
+            client.set_experiment_tag(experiment_id, OWNER_CONFIG_TAG, str(config_digest or "?"))
+            return
+    if owner != mine:
+        owner_dir = os.path.normpath(database.parent.resolve() / owner)
+        own = Path(output_dir).as_posix().rstrip("/")
+        raise TrackingStoreError(
+            f"MLflow store {database} belongs to the output folder {owner_dir} (config "
+            f"SHA-256 {tags.get(OWNER_CONFIG_TAG, '?')[:12]}), not to {Path(output_dir).resolve()}: two output "
+            f"folders on one store would share registered names and move each other's alias "
+            f"{DEFAULT_ALIAS!r}. Give this folder its own store: set `mlflow: {{tracking_uri: "
+            f"sqlite:///{own}/mlflow/mlflow.db}}` in its config file (or --config "
+            f"'mlflow={{tracking_uri: sqlite:///{own}/mlflow/mlflow.db, experiment: "
+            f"{experiment}}}')")
 
 
 def _remove_stale_builds(database: Path) -> None:
@@ -392,6 +514,15 @@ def _history_metrics(history: Iterable[Mapping[str, Any]]) -> list:
     return metrics
 
 
+def _log_table(rows, artifact_file: str) -> None:
+    """Log a per-cell table (DataFrame or list of dicts) with ``mlflow.log_table``."""
+    import mlflow
+    import pandas as pd
+
+    frame = rows if isinstance(rows, pd.DataFrame) else pd.DataFrame(list(rows))
+    mlflow.log_table(frame, artifact_file=artifact_file)
+
+
 def _log_artifacts(client, run_id: str, artifacts: Mapping[str, Iterable]) -> None:
     """``{artifact folder: [files]}`` -> the run's artifacts."""
     for folder, paths in dict(artifacts).items():
@@ -418,6 +549,30 @@ class SafeinitPyfunc:
     def predict(self, model_input, params=None) -> np.ndarray:  # noqa: ARG002 - pyfunc API
         values = model_input.to_numpy() if hasattr(model_input, "to_numpy") else model_input
         return self.model.predict_proba(np.asarray(values, dtype=float))[:, 1]
+
+
+def _size_and_time_params(run) -> dict[str, Any]:
+    """``train_time_s`` (s, as the training job measured it) and ``data.<key>`` (sizes)."""
+    out = {f"data.{k}": v for k, v in flatten(run.dataset_info).items() if _is_number(v)}
+    if _is_number(run.metrics.get("train_time_s")):
+        out["train_time_s"] = f"{float(run.metrics['train_time_s']):.3f}"
+    return out
+
+
+@contextmanager
+def _code_snapshot():
+    """A temporary copy of the safeinit package (source and package data, no caches), the code
+    path of a logged model: ``mlflow.pyfunc.load_model`` puts it on ``sys.path`` before it
+    imports the loader module."""
+    import shutil
+    import tempfile
+
+    package = Path(__file__).resolve().parent
+    with tempfile.TemporaryDirectory(prefix="safeinit-code-") as folder:
+        target = Path(folder) / package.name
+        shutil.copytree(package, target, ignore=shutil.ignore_patterns(
+            "__pycache__", "*.pyc", "*.so", "*.nbi", "*.nbc"))
+        yield str(target)
 
 
 def _load_pyfunc(data_path: str) -> SafeinitPyfunc:
@@ -455,7 +610,8 @@ def _version_with_checksum(client, name: str, sha: str):
 
 
 def _register_once(client, name: str, model_uri: str, sha: str, run_name: str,
-                   description: str, model_tags: Mapping[str, Any]):
+                   description: str, model_tags: Mapping[str, Any],
+                   version_tags: Mapping[str, Any] = ()):
     """The version of ``name`` whose model file has checksum ``sha``; registered only if none
     exists. Returns ``(version: int, newly_registered: bool)``."""
     import mlflow
@@ -463,7 +619,9 @@ def _register_once(client, name: str, model_uri: str, sha: str, run_name: str,
     found = _version_with_checksum(client, name, sha)
     if found:
         return int(found[0].version), False
-    mlflow.register_model(model_uri, name, tags={MODEL_SHA_TAG: sha, "safeinit.run_name": run_name})
+    tags = {**{k: str(v) for k, v in dict(version_tags).items()}, MODEL_SHA_TAG: sha,
+            "safeinit.run_name": run_name}
+    mlflow.register_model(model_uri, name, tags=tags)
     client.update_registered_model(name, description=description)
     for key, value in dict(model_tags).items():
         client.set_registered_model_tag(name, key, str(value))
@@ -486,7 +644,13 @@ class TrainingRunRecord:
     step 0). dataset_info: numeric entries become metrics ``dataset.<key>``, the others params.
     model_file: the ``.pt`` / ``.skops`` of ``models.save_model`` (path); feature_names: the
     names of the features it expects, in order. artifacts: ``{folder: [files]}`` (figures,
-    metrics JSON). tags: extra run tags (e.g. :func:`provenance_tags`).
+    metrics JSON). tags: extra run tags (e.g. :func:`provenance_tags`). dataset: the training
+    data as an MLflow dataset input (:class:`DatasetRecord`: name, source, digest; not the data
+    itself). input_example: a few feature rows ``[k, d]`` saved with the logged model.
+
+    Besides, ``metrics["train_time_s"]`` (s, measured by the training job) and the numeric
+    ``dataset_info`` entries are logged as params ``train_time_s`` and ``data.<key>`` too, so
+    that the runs table can show them as columns next to the config params.
     """
 
     run_name: str
@@ -499,12 +663,50 @@ class TrainingRunRecord:
     feature_names: list[str]
     artifacts: Mapping[str, Iterable] | None = None
     tags: Mapping[str, Any] | None = None
+    dataset: DatasetRecord | None = None
+    input_example: Any = None
+
+
+@dataclass(frozen=True)
+class DatasetRecord:
+    """A training data set as an MLflow dataset input: ``name`` (e.g. ``runs v6_r4 N4``),
+    ``source`` (the folder or files it was read from), ``digest`` (SHA-256 of its files, hex;
+    MLflow shows its first characters), ``rows`` (number of records) and ``context``
+    (``training``). Only this description is logged, never the data."""
+
+    name: str
+    source: str
+    digest: str
+    rows: int
+    context: str = "training"
+
+
+def files_digest(paths: Iterable) -> str:
+    """SHA-256 over the names and SHA-256 of ``paths`` (in the given order), hex."""
+    record = [[Path(p).name, file_sha256(p)] for p in paths]
+    return hashlib.sha256(json.dumps(record, separators=(",", ":")).encode()).hexdigest()
+
+
+def _log_dataset(dataset: DatasetRecord) -> None:
+    import mlflow
+    from mlflow.data.artifact_dataset_sources import _create_dataset_source_for_artifact_repo
+    from mlflow.data.meta_dataset import MetaDataset
+
+    # MetaDataset: source, name and digest only; the UI shows it under the run's datasets. The
+    # local-file source class is made at run time by mlflow (resolving a path by guessing
+    # warns: it matches two registered classes), so it is built directly here.
+    local_source = _create_dataset_source_for_artifact_repo("file", "LocalArtifactDatasetSource")
+    source = local_source(Path(dataset.source).resolve().as_uri())
+    meta = MetaDataset(source=source, name=dataset.name, digest=dataset.digest[:20])
+    mlflow.log_input(meta, context=dataset.context,
+                     tags={"sha256": dataset.digest, "rows": str(int(dataset.rows))})
 
 
 
 def log_training_run(tracking_uri: str, experiment: str, run: TrainingRunRecord,
                      registered_name: str, *, description: str = "",
                      model_tags: Mapping[str, Any] | None = None,
+                     version_tags: Mapping[str, Any] | None = None,
                      alias: str = DEFAULT_ALIAS) -> dict:
     """Record one training job and register its model file, at most once per ``run.key``.
 
@@ -515,7 +717,12 @@ def log_training_run(tracking_uri: str, experiment: str, run: TrainingRunRecord,
     ``registered_name`` (pyfunc over the file, signature with the feature names), then
     registered as a version of ``registered_name`` unless a version with the same file checksum
     exists. description / model_tags: of the registered model. ``alias`` then points at the
-    highest version of that name.
+    highest version of that name. version_tags: tags of the version registered here (setting, N,
+    git commit, ...), besides ``safeinit.model_sha256``.
+
+    The logged model declares its ``requirements.txt`` (pinned: mlflow, the libraries of its file
+    and of the loader) and ships the safeinit package as its code path, so that
+    ``mlflow.pyfunc.load_model`` loads it in an environment with only those requirements.
 
     Returns ``{"run_id", "experiment_id", "registered_name", "model_version" (int), "model_uri",
     "model_sha256", "reused"}``.
@@ -549,18 +756,28 @@ def log_training_run(tracking_uri: str, experiment: str, run: TrainingRunRecord,
         _log_batched(
             client, run_id,
             params={**flatten(run.params),
-                    **{k: v for k, v in dataset.items() if not _is_number(v)}},
+                    **{k: v for k, v in dataset.items() if not _is_number(v)},
+                    **_size_and_time_params(run)},
             metrics=_history_metrics(run.history)
             + [_metric(k, v) for k, v in flatten(run.metrics).items() if _is_number(v)]
             + [_metric(k, v) for k, v in dataset.items() if _is_number(v)])
         _log_artifacts(client, run_id, {MODEL_FILE_ARTIFACT_DIR: [model_file],
                                         **dict(run.artifacts or {})})
-        info = mlflow.pyfunc.log_model(
-            name=registered_name, loader_module=LOADER_MODULE, data_path=str(model_file),
-            signature=_signature(list(feature_names)),
-            pip_requirements=_pinned(*_REQUIREMENTS[model_file.suffix]))
+        if run.dataset is not None:
+            _log_dataset(run.dataset)
+        example = None
+        if run.input_example is not None:
+            import pandas as pd
+
+            example = pd.DataFrame(np.asarray(run.input_example, dtype=float),
+                                   columns=list(feature_names))
+        with _code_snapshot() as code:
+            info = mlflow.pyfunc.log_model(
+                name=registered_name, loader_module=LOADER_MODULE, data_path=str(model_file),
+                signature=_signature(list(feature_names)), input_example=example,
+                code_paths=[code], pip_requirements=_pinned(*_REQUIREMENTS[model_file.suffix]))
         version, _ = _register_once(client, registered_name, info.model_uri, sha, run_name,
-                                    description, model_tags or {})
+                                    description, model_tags or {}, version_tags or {})
         _point_alias_at_highest_version(client, registered_name, alias)
         client.set_tag(run_id, "safeinit.model_version", str(version))
         client.set_tag(run_id, "safeinit.model_uri", f"models:/{registered_name}/{version}")
@@ -660,18 +877,61 @@ def model_description(kind: str, setting: str, setting_values: Mapping[str, Any]
 # --------------------------------------------------------------------------------------------
 
 CELL_IDENTITY_KEYS = ("setting", "n_vehicles", "n_fixed")
+#: the strategies of an evaluation cell (``<strategy>_p_s``, ``<strategy>_n_success``, ...)
+STRATEGIES = ("learned", "random", "expected_random", "oracle")
+#: step metrics of an evaluation run, ``by_N_fixed.<metric>`` with step = N_fixed
+EVALUATION_SERIES = ("learned_p_s", "random_p_s", "oracle_p_s", "gap_closed")
 
 
-def evaluation_metrics(cells: Iterable[Mapping[str, Any]], constants: Iterable[str] = ()) -> dict:
-    """``{"fixed<f>": {metric: value}}`` of the cells of one (setting, N): the numeric entries of
-    each cell, without its identity (setting, N, N_fixed) and without the config constants it
-    echoes (``constants``: e.g. the keys of the evaluation config, ``n_runs``, ``confidence``)."""
-    drop = set(CELL_IDENTITY_KEYS) | set(constants)
-    out = {}
-    for cell in cells:
-        out[f"fixed{int(cell['n_fixed'])}"] = {k: v for k, v in cell.items()
-                                              if k not in drop and _is_number(v)}
-    return dict(sorted(out.items(), key=lambda item: int(item[0][5:])))
+def evaluation_summary(cells: Iterable[Mapping[str, Any]]) -> tuple[dict, dict, list[dict]]:
+    """``(metrics, series, rows)`` of the evaluation cells of one (setting, N).
+
+    metrics: pooled over the cells (every cell has its own runs): per strategy (learned, random,
+    expected_random, oracle) ``<s>_p_s`` (%, 100 x summed successes / summed runs),
+    ``<s>_n_success`` and ``<s>_timeout_runs`` (sums), ``<s>_violations_per_run`` and
+    ``<s>_N_col`` (run-weighted means); ``gap_closed`` (the share of the random-to-oracle gap
+    the learned choice closes, of the pooled p_s), ``diff_p_s`` (learned - random, points),
+    ``mcnemar_b`` / ``mcnemar_c`` / ``same_choice_runs`` / ``n_runs`` (sums) and ``n_cells``:
+    at most 30 metrics whatever the number of cells. series: ``{"by_N_fixed.<m>": {N_fixed:
+    value}}`` for :data:`EVALUATION_SERIES`, which the chart view draws against N_fixed. rows:
+    the cells' numeric entries, one dict per cell in N_fixed order (the per-cell table)."""
+    cells = sorted((dict(c) for c in cells), key=lambda c: int(c["n_fixed"]))
+    if not cells:
+        raise ValueError("no evaluation cells to summarise")
+    runs = np.array([float(c.get("n_runs", math.nan)) for c in cells])
+    total_runs = float(runs.sum())
+    metrics: dict[str, float] = {"n_cells": float(len(cells)), "n_runs": total_runs}
+
+    def column(key):
+        values = [c.get(key) for c in cells]
+        return np.array(values, dtype=float) if all(_is_number(v) for v in values) else None
+
+    for strategy in STRATEGIES:
+        for total in ("n_success", "timeout_runs"):
+            values = column(f"{strategy}_{total}")
+            if values is not None:
+                metrics[f"{strategy}_{total}"] = float(values.sum())
+        if f"{strategy}_n_success" in metrics and total_runs > 0:
+            metrics[f"{strategy}_p_s"] = 100.0 * metrics[f"{strategy}_n_success"] / total_runs
+        for mean in ("violations_per_run", "N_col"):
+            values = column(f"{strategy}_{mean}")
+            if values is not None and total_runs > 0:
+                metrics[f"{strategy}_{mean}"] = float((values * runs).sum() / total_runs)
+    if {"learned_p_s", "expected_random_p_s", "oracle_p_s"} <= set(metrics):
+        gap = metrics["oracle_p_s"] - metrics["expected_random_p_s"]
+        metrics["gap_closed"] = ((metrics["learned_p_s"] - metrics["expected_random_p_s"]) / gap
+                                 if gap > 0 else math.nan)
+    if {"learned_p_s", "random_p_s"} <= set(metrics):
+        metrics["diff_p_s"] = metrics["learned_p_s"] - metrics["random_p_s"]
+    for total in ("mcnemar_b", "mcnemar_c", "same_choice_runs"):
+        values = column(total)
+        if values is not None:
+            metrics[total] = float(values.sum())
+    series = {f"by_N_fixed.{key}": {int(c["n_fixed"]): float(c[key]) for c in cells
+                                    if _is_number(c.get(key))} for key in EVALUATION_SERIES}
+    rows = [{k: v for k, v in c.items() if _is_number(v) or k in CELL_IDENTITY_KEYS}
+            for c in cells]
+    return metrics, {k: v for k, v in series.items() if v}, rows
 
 
 @dataclass(frozen=True)
@@ -681,9 +941,11 @@ class EvaluationRunRecord:
     run_name: the run's name in the UI. key: ``run_key(...)`` of the job. metrics: nested dict,
     flattened to keys such as ``fixed2.learned_p_s``; non-numeric and infinite entries are
     skipped, NaN is kept. params: nested dict, flattened, logged as params. artifacts:
-    ``{folder: [files]}`` (tables, figures). series: ``{metric: [value per step]}``, logged as
-    step metrics (step 0, 1, ...; non-finite values skipped), e.g. the share of the gap closed
-    per cell, which the UI charts as a line. tags: extra run tags.
+    ``{folder: [files]}`` (tables, figures). series: ``{metric: {step: value}}`` (or a list:
+    steps 0, 1, ...), logged as step metrics (non-finite values skipped), e.g. p_s against N,
+    which the UI's chart view draws as a line. tags: extra run tags. tables: ``{name: rows}``
+    (a list of dicts or a DataFrame), logged with ``mlflow.log_table`` as ``tables/<name>.json``
+    (the per-cell detail, viewable in the UI's artifact and evaluation views).
     """
 
     run_name: str
@@ -691,8 +953,9 @@ class EvaluationRunRecord:
     metrics: Mapping[str, Any]
     params: Mapping[str, Any] | None = None
     artifacts: Mapping[str, Iterable] | None = None
-    series: Mapping[str, Iterable] | None = None
+    series: Mapping[str, Any] | None = None
     tags: Mapping[str, Any] | None = None
+    tables: Mapping[str, Any] | None = None
 
 
 def log_evaluation_run(tracking_uri: str, experiment: str, run: EvaluationRunRecord, *,
@@ -724,12 +987,15 @@ def log_evaluation_run(tracking_uri: str, experiment: str, run: EvaluationRunRec
                     if _is_number(v) and not math.isinf(float(v))]
     stamp = int(time.time() * 1000)
     for name, values in dict(series or {}).items():
-        cell_metrics += [_metric(name, v, step, stamp) for step, v in enumerate(values)
+        steps = values.items() if isinstance(values, Mapping) else enumerate(values)
+        cell_metrics += [_metric(name, v, step, stamp) for step, v in steps
                          if _is_number(v) and math.isfinite(float(v))]
     with mlflow.start_run(experiment_id=experiment_id, run_name=run.run_name,
                           tags={k: str(v) for k, v in all_tags.items()}) as active:
         _log_batched(client, active.info.run_id, params=all_params, metrics=cell_metrics)
         _log_artifacts(client, active.info.run_id, run.artifacts or {})
+        for name, rows in dict(run.tables or {}).items():
+            _log_table(rows, f"tables/{name}.json")
     run_id = _keep_one_finished(client, experiment_id, key, active.info.run_id)
     return {"run_id": run_id, "experiment_id": experiment_id, "reused": False}
 
@@ -738,60 +1004,58 @@ def log_evaluation_run(tracking_uri: str, experiment: str, run: EvaluationRunRec
 # Selectors: one evaluation run per (setting, selector)
 # --------------------------------------------------------------------------------------------
 
-#: the metrics every selector's evaluation run carries, pooled over the setting's cells and per
-#: cell (``N<n>.fixed<f>.<metric>``), so that the UI's compare view lines the selectors up
+#: the metrics every selector's evaluation run carries, pooled over the setting's cells, so that
+#: the UI's compare view lines the selectors up
 SELECTOR_METRICS = ("p_s", "p_s_low", "p_s_high", "violations_per_run", "gap_closed",
                     "expected_random_p_s", "oracle_p_s", "mcnemar_b", "mcnemar_c", "mcnemar_p",
                     "online_time_ms")
-#: step metrics of a selector's evaluation run: one value per cell (step = the cell's index in
-#: the (N, N_fixed) order of ``cells``)
-SELECTOR_SERIES = ("gap_closed", "p_s")
+#: step metrics of a selector's run, ``by_N.<metric>`` with step = N (pooled over the cells of
+#: that N), which the chart view draws against N: one line per selector
+SELECTOR_SERIES = ("p_s", "gap_closed", "violations_per_run")
 
 
-def selector_evaluation_metrics(table, timing, selector: str) -> tuple[dict, dict, list[str]]:
+def selector_evaluation_metrics(table, timing, selector: str) -> tuple[dict, dict, Any]:
     """``(metrics, series, cells)`` of one selector from ``tables/<setting>_selectors.csv``
     (``table``, a DataFrame) and its online timing CSV (``timing``).
 
     ``metrics``: the pooled row's :data:`SELECTOR_METRICS` (``gap_closed`` the mean over the cells,
     McNemar against ``paper_mlp`` on the summed discordant counts; ``online_time_ms`` the mean
     online time per cell, ms: measured for learned selectors, estimated for ``rollout`` and
-    ``hybrid_k``) and the same names per cell under ``N<n>.fixed<f>``; entries missing from the
-    table (no ``paper_mlp``, so no McNemar) are left out. ``series``: ``{"cell.<metric>": [value
-    per cell]}`` for :data:`SELECTOR_SERIES`. ``cells``: the cells' labels ``N<n>.fixed<f>`` in
-    step order."""
+    ``hybrid_k``); entries missing from the table (no ``paper_mlp``, so no McNemar) are left out.
+    ``series``: ``{"by_N.<metric>": {N: value}}`` for :data:`SELECTOR_SERIES`, pooled over the
+    cells of each N (``p_s``: 100 x summed successes / summed runs; ``gap_closed``: mean over the
+    cells, as in the pooled row; ``violations_per_run``: run-weighted mean). ``cells``: the
+    selector's per-cell rows (a DataFrame in (N, N_fixed) order with ``online_time_ms``), the
+    per-cell detail that the run logs as a table instead of one metric per cell."""
     mine = table[table["selector"] == selector]
     if mine.empty:
         raise ValueError(f"selector {selector!r} has no rows in the selectors table")
     pooled = mine[mine["n_vehicles"].astype(str) == "all"]
     cells = mine[mine["n_vehicles"].astype(str) != "all"].copy()
-    cells["_n"] = cells["n_vehicles"].astype(int)
-    cells["_f"] = cells["n_fixed"].astype(int)
-    cells = cells.sort_values(["_n", "_f"])
-    times = timing[timing["selector"] == selector].copy()
-    times["online_time_ms"] = 1000.0 * times["online_time_s"].astype(float)
-    times = {(int(r.n_vehicles), int(r.n_fixed)): float(r.online_time_ms)
+    cells["n_vehicles"] = cells["n_vehicles"].astype(int)
+    cells["n_fixed"] = cells["n_fixed"].astype(int)
+    cells = cells.sort_values(["n_vehicles", "n_fixed"]).reset_index(drop=True)
+    times = timing[timing["selector"] == selector]
+    times = {(int(r.n_vehicles), int(r.n_fixed)): 1000.0 * float(r.online_time_s)
              for r in times.itertuples()}
-
-    def pick(row, extra=None):
-        out = {k: float(row[k]) for k in SELECTOR_METRICS
-               if k in row.index and _is_number(row[k]) and not _is_missing(row[k])}
-        if extra is not None:
-            out["online_time_ms"] = extra
-        return out
-
+    cells["online_time_ms"] = [times.get((n, f), math.nan)
+                               for n, f in zip(cells["n_vehicles"], cells["n_fixed"])]
     metrics = {}
     if len(pooled):
-        metrics.update(pick(pooled.iloc[0], float(np.mean(list(times.values())))
-                            if times else None))
-    labels = []
-    series = {f"cell.{k}": [] for k in SELECTOR_SERIES}
-    for _, row in cells.iterrows():
-        label = f"N{row['_n']}.fixed{row['_f']}"
-        labels.append(label)
-        metrics[label] = pick(row, times.get((row["_n"], row["_f"])))
-        for k in SELECTOR_SERIES:
-            series[f"cell.{k}"].append(float(row[k]))
-    return metrics, series, labels
+        row = pooled.iloc[0]
+        metrics = {k: float(row[k]) for k in SELECTOR_METRICS
+                   if k in row.index and _is_number(row[k]) and not _is_missing(row[k])}
+        if times:
+            metrics["online_time_ms"] = float(np.mean(list(times.values())))
+    series = {f"by_N.{k}": {} for k in SELECTOR_SERIES}
+    for n, group in cells.groupby("n_vehicles"):
+        runs = group["n_runs"].astype(float)
+        series["by_N.p_s"][int(n)] = float(100.0 * group["n_success"].astype(float).sum()
+                                           / runs.sum())
+        series["by_N.gap_closed"][int(n)] = float(group["gap_closed"].astype(float).mean())
+        series["by_N.violations_per_run"][int(n)] = float(
+            (group["violations_per_run"].astype(float) * runs).sum() / runs.sum())
+    return metrics, series, cells
 
 
 def _is_missing(value) -> bool:

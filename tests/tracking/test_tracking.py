@@ -75,15 +75,19 @@ def log_mlp(store, name, model_file, key, history=(), figure=None, report=None, 
     run = tracking.TrainingRunRecord(
         f"train {name}", key,
         params={"setting": "v6_r4", "n_vehicles": 2, "training": {"mlp": {"hidden_units": 4}}},
-        history=history, metrics={"val": {"auc": 0.75}},
+        history=history, metrics={"val": {"auc": 0.75}, "train_time_s": 1.25},
         dataset_info={"size": 400, "success_rate": 0.5, "sha256": "abc123"},
         model_file=model_file, feature_names=NAMES,
         artifacts={"figures": [figure] if figure else [], "metrics": [report] if report else []},
         tags={**tracking.provenance_tags("0" * 40, "d" * 64, "workflow/scripts/track_setting.py"),
-              "safeinit.setting": "v6_r4"})
+              "safeinit.setting": "v6_r4"},
+        dataset=tracking.DatasetRecord("runs v6_r4 N2", str(store["root"]), "ab" * 32, 400),
+        input_example=small_data()[0][:2])
     return tracking.log_training_run(store["uri"], EXPERIMENT, run, name,
                                      description="an MLP of the test",
-                                     model_tags={"setting": "v6_r4"}, **extra)
+                                     model_tags={"setting": "v6_r4"},
+                                     version_tags={"setting": "v6_r4", "n_vehicles": 2,
+                                                   "git_commit": "0" * 40}, **extra)
 
 
 @pytest.fixture(scope="module")
@@ -136,6 +140,13 @@ def test_training_run_is_recorded_and_registered_without_pickle(store, training_
     assert tags[tracking.KERNELS_TAG] == "portable"
     assert tags["safeinit.model_uri"] == "models:/safeinit-test-N2-mlp/1"
     assert {"val.auc", "dataset.size", "dataset.success_rate"} <= set(run.data.metrics)
+    # training time (s, as the training job measured it) and data size also as params
+    assert run.data.params["train_time_s"] == "1.250" and run.data.params["data.size"] == "400"
+    # the training data as a dataset input: name, digest, source (not the data)
+    [data] = run.inputs.dataset_inputs
+    assert data.dataset.name == "runs v6_r4 N2" and data.dataset.digest == ("ab" * 32)[:20]
+    assert json.loads(data.dataset.source)["uri"] == store["root"].resolve().as_uri()
+    assert {t.key: t.value for t in data.tags}["mlflow.data.context"] == "training"
     losses = client.get_metric_history(result["run_id"], "train_loss")
     assert sorted(m.step for m in losses) == [1, 2, 3]
     artifacts = {a.path for folder in ("model_file", "figures", "metrics")
@@ -146,6 +157,8 @@ def test_training_run_is_recorded_and_registered_without_pickle(store, training_
     version = client.get_model_version_by_alias(result["registered_name"], tracking.DEFAULT_ALIAS)
     assert int(version.version) == 1 and version.run_id == result["run_id"]
     assert version.tags[tracking.MODEL_SHA_TAG] == tracking.file_sha256(mlp_file["path"])
+    assert (version.tags["setting"], version.tags["n_vehicles"], version.tags["git_commit"]) == \
+        ("v6_r4", "2", "0" * 40)
     # the logged model: a pyfunc over the weights file, feature names in the signature, no pickle
     import mlflow
 
@@ -155,6 +168,15 @@ def test_training_run_is_recorded_and_registered_without_pickle(store, training_
     assert mlmodel.flavors["python_function"]["loader_module"] == "safeinit.tracking"
     assert mlmodel.signature.inputs.input_names() == NAMES
     assert not [p for p in local.rglob("*") if p.suffix in (".pkl", ".pth", ".pickle")]
+    # what a clean environment needs: pinned requirements (the loader's imports included) and
+    # the safeinit package as the model's code path; an input example of two feature rows
+    required = {line.split("==")[0] for line in (local / "requirements.txt").read_text().split()}
+    assert {"mlflow", "torch", "numpy", "pandas", "pyarrow", "scipy", "scikit-learn",
+            "skops"} <= required
+    assert (local / "code" / "safeinit" / "tracking.py").is_file()
+    assert not list((local / "code").rglob("__pycache__"))
+    example = json.loads((local / "input_example.json").read_text())
+    assert example["columns"] == NAMES and len(example["data"]) == 2
     assert mlflow.get_logged_model(mlmodel.model_id).name == "safeinit-test-N2-mlp"
 
     loaded = tracking.load_registered_model(store["uri"], result["registered_name"])
@@ -207,37 +229,67 @@ def test_a_leftover_running_run_of_the_key_becomes_killed(store, mlp_file):
     assert [r.info.run_id for r in runs if r.info.status == "FINISHED"] == [result["run_id"]]
 
 
+def evaluation_cells():
+    """Two evaluation cells of one (setting, N): N_fixed 1 and 0, 20 runs each."""
+    def cell(n_fixed, learned, random, oracle):
+        return {"setting": "v6_r4", "n_vehicles": 2, "n_fixed": n_fixed, "n_runs": 20,
+                "confidence": 0.95, "learned_n_success": learned, "learned_p_s": 5.0 * learned,
+                "random_n_success": random, "random_p_s": 5.0 * random,
+                "expected_random_n_success": random, "oracle_n_success": oracle,
+                "learned_violations_per_run": 0.1 * n_fixed, "gap_closed": 0.5,
+                "mcnemar_b": 2 + n_fixed, "mcnemar_c": 1}
+    return [cell(1, 10, 8, 14), cell(0, 12, 11, 20)]
+
+
+def test_evaluation_metrics_are_pooled_over_the_cells():
+    metrics, series, rows = tracking.evaluation_summary(evaluation_cells())
+    assert metrics["n_runs"] == 40 and metrics["n_cells"] == 2
+    assert metrics["learned_p_s"] == pytest.approx(100 * 22 / 40)  # summed successes / runs
+    assert metrics["oracle_p_s"] == pytest.approx(100 * 34 / 40)
+    # the gap closed of the pooled p_s, not the mean of the cells' values (0.5)
+    assert metrics["gap_closed"] == pytest.approx((22 - 19) / (34 - 19))
+    assert metrics["diff_p_s"] == pytest.approx(100 * (22 - 19) / 40)
+    assert metrics["learned_violations_per_run"] == pytest.approx(0.05)  # run-weighted mean
+    assert metrics["mcnemar_b"] == 5 and "confidence" not in metrics
+    assert "random_violations_per_run" not in metrics  # not in the cells: not invented
+    assert series["by_N_fixed.learned_p_s"] == {0: 60.0, 1: 50.0}
+    assert [r["n_fixed"] for r in rows] == [0, 1]
+    # a full experiment's N has up to N cells of ~60 entries: still <= 40 metrics
+    many = [dict(evaluation_cells()[0], n_fixed=f, **{f"x{i}": 1.0 for i in range(60)})
+            for f in range(8)]
+    metrics, series, _ = tracking.evaluation_summary(many)
+    assert len(metrics) + len(series) <= 40
+    with pytest.raises(ValueError, match="no evaluation cells"):
+        tracking.evaluation_summary([])
+
+
 @pytest.mark.slow  # an MLflow store (schema migration, several seconds)
 def test_evaluation_run_links_the_model_and_is_idempotent(store, training_run, tmp_path):
     table = tmp_path / "table.csv"
     table.write_text("N,p_s\n4,50.0\n")
-    cells = [{"setting": "v6_r4", "n_vehicles": 2, "n_fixed": 1, "n_runs": 20, "confidence": 0.95,
-              "learned_p_s": 50.0, "random_p_s": float("nan"), "mcnemar_b": 3},
-             {"setting": "v6_r4", "n_vehicles": 2, "n_fixed": 0, "n_runs": 20, "confidence": 0.95,
-              "learned_p_s": 60.0, "random_p_s": 55.0, "mcnemar_b": 2}]
-    metrics = tracking.evaluation_metrics(cells, constants={"n_runs": 20, "confidence": 0.95})
-    assert list(metrics) == ["fixed0", "fixed1"]
-    assert set(metrics["fixed0"]) == {"learned_p_s", "random_p_s", "mcnemar_b"}
+    cells = evaluation_cells()
+    metrics, series, rows = tracking.evaluation_summary(cells)
     key = tracking.run_key(EXPERIMENT, "track_setting", {"n": 2}, [table])
 
     def log():
-        run = tracking.EvaluationRunRecord("evaluate N2", key, metrics=metrics,
+        run = tracking.EvaluationRunRecord("evaluate N2", key, metrics=metrics, series=series,
                                            params={"setting": "v6_r4", "n_vehicles": 2},
-                                           artifacts={"tables": [table]})
+                                           artifacts={"tables": [table]}, tables={"cells": rows})
         return tracking.log_evaluation_run(store["uri"], EXPERIMENT, run,
                                            model_name="safeinit-test-N2-mlp", model_version=1)
 
     result = log()
     run = client_of(store).get_run(result["run_id"])
-    assert run.data.metrics["fixed1.learned_p_s"] == 50.0
-    assert np.isnan(run.data.metrics["fixed1.random_p_s"])
-    assert not any("n_runs" in k or "confidence" in k for k in run.data.metrics)
+    assert run.data.metrics["learned_p_s"] == pytest.approx(100 * 22 / 40)
+    assert run.data.metrics["n_cells"] == 2 and len(run.data.metrics) <= 40
+    history = client_of(store).get_metric_history(result["run_id"], "by_N_fixed.learned_p_s")
+    assert sorted((m.step, m.value) for m in history) == [(0, 60.0), (1, 50.0)]  # step = N_fixed
+    assert [a.path for a in client_of(store).list_artifacts(result["run_id"], "tables")] == \
+        ["tables/cells.json", "tables/table.csv"]
     assert run.data.params["model_uri"] == "models:/safeinit-test-N2-mlp/1"
     assert run.data.params["setting"] == "v6_r4" and run.data.params["n_vehicles"] == "2"
     assert run.data.tags["safeinit.model_version"] == "1"
     assert run.data.tags[tracking.KERNELS_TAG] == "portable"  # SAFEINIT_NATIVE_KERNELS unset
-    assert [a.path for a in client_of(store).list_artifacts(result["run_id"], "tables")] == \
-        ["tables/table.csv"]
     again = log()
     assert again["reused"] is True and again["run_id"] == result["run_id"]
 
@@ -426,7 +478,9 @@ def _selector_tables():
     for name, base in (("paper_mlp", 50.0), ("interaction_gbm", 70.0), ("rollout", 100.0)):
         for n, f in ((3, 0), (3, 1), (4, 0)):
             rows.append({"setting": "v6_r4", "selector": name, "n_vehicles": str(n),
-                         "n_fixed": str(f), "p_s": base + f, "p_s_low": base - 5, "p_s_high": base + 5,
+                         "n_fixed": str(f), "n_runs": 20, "n_success": int((base + 5 * f) / 5),
+                         "p_s": (base + 5 * f) * 20 / 100 * 5, "p_s_low": base - 5,
+                         "p_s_high": base + 5,
                          "violations_per_run": 0.1, "gap_closed": base / 100 + 0.01 * n,
                          "expected_random_p_s": 40.0, "oracle_p_s": 100.0, "mcnemar_b": 2,
                          "mcnemar_c": 1, "mcnemar_p": 0.5})
@@ -442,16 +496,22 @@ def test_selector_metrics_have_the_same_names_for_every_selector():
     seen = []
     for name in ("paper_mlp", "interaction_gbm", "rollout"):
         metrics, series, cells = tracking.selector_evaluation_metrics(table, timing, name)
-        assert cells == ["N3.fixed0", "N3.fixed1", "N4.fixed0"]
-        assert set(metrics) == set(tracking.SELECTOR_METRICS) | set(cells)
-        assert set(metrics["N3.fixed1"]) == set(tracking.SELECTOR_METRICS)
-        assert series["cell.gap_closed"] == [float(metrics[c]["gap_closed"]) for c in cells]
-        seen.append(sorted(tracking.flatten(metrics)))
+        # pooled metrics only; the cells are a table, the N dependence a step series
+        assert set(metrics) == set(tracking.SELECTOR_METRICS)
+        assert set(series) == {f"by_N.{k}" for k in tracking.SELECTOR_SERIES}
+        assert all(sorted(v) == [3, 4] for v in series.values())  # step = N
+        assert [(n, f) for n, f in zip(cells["n_vehicles"], cells["n_fixed"])] == \
+            [(3, 0), (3, 1), (4, 0)]
+        seen.append(sorted(metrics))
     assert seen[0] == seen[1] == seen[2]
-    metrics, _, _ = tracking.selector_evaluation_metrics(table, timing, "interaction_gbm")
-    assert metrics["gap_closed"] == 0.7 and metrics["N4.fixed0"]["p_s"] == 70.0
+    metrics, series, cells = tracking.selector_evaluation_metrics(table, timing, "interaction_gbm")
+    assert metrics["gap_closed"] == 0.7
+    # N = 3 pools its two cells: (14 + 15) successes of 40 runs; gap closed: their mean
+    assert series["by_N.p_s"] == {3: pytest.approx(100 * 29 / 40), 4: pytest.approx(70.0)}
+    assert series["by_N.gap_closed"] == {3: pytest.approx(0.73), 4: pytest.approx(0.74)}
     own = timing[timing["selector"] == "interaction_gbm"]["online_time_s"]
     assert metrics["online_time_ms"] == pytest.approx(1000 * own.mean())
+    assert list(cells["online_time_ms"]) == pytest.approx(list(1000 * own))
     with pytest.raises(ValueError, match="no rows"):
         tracking.selector_evaluation_metrics(table, timing, "hybrid_2")
 
@@ -469,8 +529,9 @@ def test_selector_evaluation_runs_chart_the_cells_and_are_idempotent(store, tmp_
         def log():
             run = tracking.EvaluationRunRecord(
                 f"select v6_r4 {name}", key, metrics=metrics,
-                params={"selector": name, "cells": cells}, artifacts={"tables": [path]},
-                series=series, tags={"safeinit.stage": "selector_evaluation"})
+                params={"selector": name}, artifacts={"tables": [path]},
+                series=series, tags={"safeinit.stage": "selector_evaluation"},
+                tables={"cells": cells})
             return tracking.log_evaluation_run(store["uri"], EXPERIMENT, run)
 
         first = log()
@@ -480,6 +541,11 @@ def test_selector_evaluation_runs_chart_the_cells_and_are_idempotent(store, tmp_
     runs = {n: client.get_run(i) for n, i in ids.items()}
     assert set(runs["paper_mlp"].data.metrics) == set(runs["interaction_gbm"].data.metrics)
     assert runs["interaction_gbm"].data.tags["safeinit.stage"] == "selector_evaluation"
-    history = client.get_metric_history(ids["interaction_gbm"], "cell.gap_closed")
+    assert len(runs["paper_mlp"].data.metrics) <= 40
+    history = client.get_metric_history(ids["interaction_gbm"], "by_N.gap_closed")
     assert [(m.step, m.value) for m in sorted(history, key=lambda m: m.step)] == \
-        [(0, 0.73), (1, 0.73), (2, 0.74)]
+        [(3, pytest.approx(0.73)), (4, pytest.approx(0.74))]
+    # the per-cell detail is a logged table (mlflow.log_table), one row per cell
+    local = client.download_artifacts(ids["interaction_gbm"], "tables/cells.json", str(tmp_path))
+    table_json = json.loads(Path(local).read_text())
+    assert len(table_json["data"]) == 3 and "gap_closed" in table_json["columns"]

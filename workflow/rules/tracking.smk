@@ -20,6 +20,10 @@ rule track_setting:
         cells=lambda w: [cell_file(w.setting, n, f) for n, f in cells(w.setting)],
         tables=rules.tables.output,
         figures=lambda w: [p for p in figure_targets() if p.startswith(f"{OUT}/figures/{w.setting}/")],
+        # the training data, for the digest of each run's dataset input
+        shards=lambda w: [s for n in NS for s in shard_files(w.setting, n)],
+        scenes=lambda w: [s for n in NS for s in scene_files(w.setting, n)] if SELECTORS_ON else [],
+        selector_figures=[f"{OUT}/figures/selector_closure.png"] if SELECTORS_ON else [],
     output:
         training=[f"{OUT}/models/{{setting}}/N{n}/{m}.mlflow.json" for n in NS
                   for m in TRACKED_MODELS],
@@ -34,6 +38,7 @@ rule track_setting:
     params:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],
+        output_dir=OUT,
         n_vehicles=NS,
         models=list(TRACKED_MODELS),
         chooser=config["evaluation"]["model"],

@@ -16,6 +16,7 @@ rule mlflow_store:
     params:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],
+        output_dir=OUT,
     conda:
         CONDA_ENV
     script:

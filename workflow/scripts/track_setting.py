@@ -1,5 +1,6 @@
 """Rule track_setting: every MLflow training run (with its registered version) and evaluation run
-of one setting, each identified by its run key so that a rerun adds nothing it logged before."""
+of one setting, each identified by its run key so that a rerun adds nothing it logged before. The
+store must belong to this output folder (tracking.claim_store)."""
 
 import sys
 from pathlib import Path
@@ -12,6 +13,8 @@ from safeinit.features.paper_map import feature_names  # noqa: E402
 from safeinit.core.io import read_json, write_json_atomic  # noqa: E402
 from safeinit.selection.selectors import selector_feature_names, selector_model_description  # noqa: E402
 from safeinit.core.specs import registered_model_name  # noqa: E402
+from safeinit.datasets.run_shards import read_dataset  # noqa: E402
+from safeinit.models.training import training_matrix  # noqa: E402
 
 RULE = "track_setting"
 SOURCE = "workflow/scripts/track_setting.py"
@@ -24,13 +27,32 @@ def figures_of(setting, n=None):
             if folder in p and "/" not in p.split(folder, 1)[1]]
 
 
+def files_of(files, setting, n):
+    """The files of ``files`` in the folder of (setting, N)."""
+    return sorted(f for f in files if f"/{setting}/N{n}/" in f)
+
+
+def dataset_record(name, files, rows):
+    """The MLflow dataset input of training data ``files`` (their folder and digest)."""
+    return tracking.DatasetRecord(name=name, source=str(Path(files[0]).parent),
+                                  digest=tracking.files_digest(files), rows=int(rows))
+
+
+def input_example(shards, n, report, rows=2):
+    """The first ``rows`` feature rows of the training data, as the model sees them."""
+    df = read_dataset(shards, n).head(rows)
+    return training_matrix(df, n, report["heading_encoding"], report["reference"])[0]
+
+
 def main(logger):
     w, p = snakemake.wildcards, snakemake.params
     setting, encoding = w.setting, p.heading_encoding
+    tracking.claim_store(p.tracking_uri, p.experiment, p.output_dir,
+                         tracking.config_digest(snakemake.config))
     # Provenance tags, deliberately not params: a new commit or an unrelated config edit must not
     # rerun (and re-log) this job. The digest is of the whole validated config.
-    provenance = tracking.provenance_tags(tracking.git_commit(snakemake.scriptdir),
-                                          tracking.config_digest(snakemake.config), SOURCE)
+    commit = tracking.git_commit(snakemake.scriptdir)
+    provenance = tracking.provenance_tags(commit, tracking.config_digest(snakemake.config), SOURCE)
     chosen = {}
     for n in p.n_vehicles:
         names = feature_names(n, encoding)
@@ -44,6 +66,7 @@ def main(logger):
                                    [model_file, report_file, *roc], {"logged": logged, "code": p.code})
             report = read_json(report_file)
             dataset = report["dataset"]
+            shards = files_of(snakemake.input.shards, setting, n)
             name = registered_model_name(setting, n, kind)
             description = tracking.model_description(kind, setting, p.setting_values, n, names,
                                                      encoding, dataset)
@@ -54,12 +77,16 @@ def main(logger):
                 dataset_info=dataset, model_file=model_file, feature_names=names,
                 artifacts={"figures": roc, "metrics": [report_file]},
                 tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
-                      "safeinit.model_kind": kind})
+                      "safeinit.model_kind": kind},
+                dataset=dataset_record(f"runs {setting} N{n}", shards, dataset["size"]),
+                input_example=input_example(shards, n, report))
             info = tracking.log_training_run(
                 p.tracking_uri, p.experiment, run, name, description=description,
                 model_tags={"setting": setting, "n_vehicles": n, "model": kind,
                             "heading_encoding": encoding, "n_features": len(names),
-                            "data.size": dataset["size"]})
+                            "data.size": dataset["size"]},
+                version_tags={"setting": setting, "n_vehicles": n, "model": kind,
+                              "git_commit": commit, "data.size": dataset["size"]})
             info["validation"] = report["validation"]
             reused = info.pop("reused")  # not in the file: it says the same either way
             write_json_atomic(next(o for o in snakemake.output.training
@@ -81,10 +108,10 @@ def main(logger):
         key = tracking.run_key(p.experiment, RULE, {"setting": setting, "n": n},
                                [f for files in artifacts.values() for f in files],
                                {"params": params, "model_uri": model["model_uri"], "code": p.code})
+        metrics, series, rows = tracking.evaluation_summary([c for _, c in cells_by_n[n]])
         run = tracking.EvaluationRunRecord(
-            run_name=f"evaluate {setting} N{n}", key=key,
-            metrics=tracking.evaluation_metrics([c for _, c in cells_by_n[n]], p.evaluation),
-            params=params, artifacts=artifacts,
+            run_name=f"evaluate {setting} N{n}", key=key, metrics=metrics, series=series,
+            tables={"cells": rows}, params=params, artifacts=artifacts,
             tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
                   "safeinit.training_run_id": model["run_id"]})
         info = tracking.log_evaluation_run(p.tracking_uri, p.experiment, run,
@@ -96,10 +123,10 @@ def main(logger):
                     "reused" if reused else "logged", info["run_id"],
                     model["registered_name"], model["model_version"])
     if p.selectors is not None:
-        track_selectors(logger, setting, p, provenance, chosen)
+        track_selectors(logger, setting, p, provenance, chosen, commit)
 
 
-def track_selectors(logger, setting, p, provenance, chosen):
+def track_selectors(logger, setting, p, provenance, chosen, commit):
     """A training run with its registered version per trained selector and (setting, N) (the
     models of training.models are already logged above: their runs serve as the selectors mlp /
     logistic / gbm), then one evaluation run per (setting, selector) of the selectors table, all
@@ -120,6 +147,10 @@ def track_selectors(logger, setting, p, provenance, chosen):
                                    [model_file, report_file], {"logged": logged, "code": p.code})
             registered = f"safeinit-{setting}-N{n}-{name}"
             dataset = report["dataset"]
+            size = dataset.get("size", dataset.get("scenes"))
+            scenes = "scenes" in dataset  # scene-grouped data, else the run shards
+            data = dataset_record(f"{'scenes' if scenes else 'runs'} {setting} N{n}", files_of(
+                snakemake.input.scenes if scenes else snakemake.input.shards, setting, n), size)
             run = tracking.TrainingRunRecord(
                 run_name=f"train {setting} N{n} {name}", key=key, params=logged,
                 history=report.get("history", []),
@@ -127,15 +158,17 @@ def track_selectors(logger, setting, p, provenance, chosen):
                 dataset_info=dataset, model_file=model_file, feature_names=names,
                 artifacts={"metrics": [report_file]},
                 tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
-                      "safeinit.model_kind": name, "safeinit.selector": name})
+                      "safeinit.model_kind": name, "safeinit.selector": name},
+                dataset=data)
             info = tracking.log_training_run(
                 p.tracking_uri, p.experiment, run, registered,
                 description=selector_model_description(name, report["feature_map"], setting,
                                                        p.setting_values, n, len(names), dataset),
                 model_tags={"setting": setting, "n_vehicles": n, "selector": name,
                             "feature_map": report["feature_map"]["map"],
-                            "n_features": len(names),
-                            "data.size": dataset.get("size", dataset.get("scenes"))})
+                            "n_features": len(names), "data.size": size},
+                version_tags={"setting": setting, "n_vehicles": n, "selector": name,
+                              "git_commit": commit, "data.size": size})
             info["validation"] = report["validation"]
             reused = info.pop("reused")
             write_json_atomic(next(o for o in snakemake.output.selector_training
@@ -146,20 +179,23 @@ def track_selectors(logger, setting, p, provenance, chosen):
     table = pd.read_csv(snakemake.input.selector_table, dtype={"n_vehicles": str, "n_fixed": str})
     timing = pd.read_csv(snakemake.input.selector_timing)
     files = [snakemake.input.selector_table, snakemake.input.selector_timing]
+    figures = list(snakemake.input.selector_figures)
     runs = {}
     for name in dict.fromkeys(table["selector"]):
         metrics, series, cells = tracking.selector_evaluation_metrics(table, timing, name)
         learned = name in p.selectors["learned"]
         models = {f"N{n}": chosen[n][name]["model_uri"] for n in p.n_vehicles} if learned else {}
         params = {"setting": setting, "selector": name, "n_vehicles": list(p.n_vehicles),
-                  "kind": "learned" if learned else "reference", "cells": cells,
+                  "kind": "learned" if learned else "reference",
+                  "cells": [f"N{n}.fixed{f}" for n, f in zip(cells["n_vehicles"], cells["n_fixed"])],
                   "reference": p.selectors["reference"], "evaluation": p.evaluation,
                   "model_uri": models}
-        key = tracking.run_key(p.experiment, RULE, {"setting": setting, "selector": name}, files,
-                               {"params": params, "code": p.code})
+        key = tracking.run_key(p.experiment, RULE, {"setting": setting, "selector": name},
+                               files + figures, {"params": params, "code": p.code})
         run = tracking.EvaluationRunRecord(
             run_name=f"select {setting} {name}", key=key, metrics=metrics, params=params,
-            artifacts={"tables": files}, series=series,
+            artifacts={"tables": files, "figures": figures}, series=series,
+            tables={"cells": cells},
             tags={**provenance, "safeinit.stage": "selector_evaluation",
                   "safeinit.setting": setting, "safeinit.selector": name,
                   **({f"safeinit.model_uri.N{n}": chosen[n][name]["model_uri"]
