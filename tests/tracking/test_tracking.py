@@ -549,3 +549,110 @@ def test_selector_evaluation_runs_chart_the_cells_and_are_idempotent(store, tmp_
     local = client.download_artifacts(ids["interaction_gbm"], "tables/cells.json", str(tmp_path))
     table_json = json.loads(Path(local).read_text())
     assert len(table_json["data"]) == 3 and "gap_closed" in table_json["columns"]
+
+
+# --------------------------------------------------------------------------------------------
+# The store after a crash, and one store per output folder
+# --------------------------------------------------------------------------------------------
+
+HOT_WRITER = textwrap.dedent("""
+    import sqlite3, sys, time
+    db = sqlite3.connect(sys.argv[1], isolation_level=None)
+    db.execute("PRAGMA cache_size = 5")  # a small cache: the transaction spills into the file
+    db.execute("BEGIN IMMEDIATE")
+    db.execute("CREATE TABLE half_written (k INTEGER, v TEXT)")
+    for k in range(20000):
+        db.execute("INSERT INTO half_written VALUES (?, ?)", (k, "x" * 200))
+    print("ready", flush=True)
+    time.sleep(120)
+""")
+
+
+def leave_hot_journal(database):
+    """SIGKILL a writer in the middle of a transaction on ``database``: its journal stays."""
+    import signal
+
+    writer = subprocess.Popen([sys.executable, "-c", HOT_WRITER, str(database)],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert writer.stdout.readline().strip() == "ready"
+    finally:
+        writer.send_signal(signal.SIGKILL)
+        writer.wait(timeout=30)
+    journal = database.with_name(database.name + "-journal")
+    assert journal.is_file() and journal.stat().st_size > 0
+    return journal
+
+
+def run_names(database):
+    import sqlite3
+
+    with sqlite3.connect(str(database)) as db:
+        return sorted(name for (name,) in db.execute("SELECT name FROM runs"))
+
+
+@pytest.mark.slow  # an MLflow store
+def test_a_hot_journal_is_rolled_back_and_the_store_keeps_its_history(store, training_run,
+                                                                       tmp_path):
+    import shutil
+    import sqlite3
+
+    from safeinit.core.io import DataFileError
+
+    database = tmp_path / "mlflow" / "mlflow.db"
+    database.parent.mkdir()
+    shutil.copy(Path(store["root"]) / "mlflow.db", database)  # a store with history
+    before = run_names(database)
+    assert before
+    journal = leave_hot_journal(database)
+    hot = journal.read_bytes()
+    # what a read-only check saw before: SQLite cannot roll back without writing
+    with pytest.raises(sqlite3.OperationalError, match="readonly"):
+        with sqlite3.connect(f"{database.resolve().as_uri()}?mode=ro", uri=True) as db:
+            db.execute("PRAGMA quick_check").fetchone()
+    tracking.check_sqlite_store(database)  # not damage: rolled back under the store's lock
+    assert not journal.exists()
+    assert run_names(database) == before  # every committed run kept
+    with sqlite3.connect(str(database)) as db:
+        tables = {name for (name,) in db.execute("SELECT name FROM sqlite_master")}
+    assert "half_written" not in tables  # the killed transaction is gone
+    # the resumed writer logs into it
+    uri = f"sqlite:///{database}"
+    run = tracking.EvaluationRunRecord("evaluate after the kill", "key-after-kill", {"p_s": 1.0})
+    assert tracking.log_evaluation_run(uri, EXPERIMENT, run)["reused"] is False
+    assert run_names(database) == sorted(before + ["evaluate after the kill"])
+    # a damaged store is still reported, and the remedy names the journal with the database
+    database.write_bytes(database.read_bytes()[:5000])
+    with pytest.raises(DataFileError, match="damaged SQLite database") as caught:
+        tracking.check_sqlite_store(database)
+    assert "mlflow.db-journal" in str(caught.value) and "store.json" in str(caught.value)
+    assert [p.name for p in tracking.store_files(database)] == [
+        "mlflow.db", "mlflow.db-journal", "mlflow.db-wal", "mlflow.db-shm", "mlflow.db.lock",
+        "store.json"]
+    # a journal left beside a deleted store would be replayed into the new one: init_store
+    # deletes it first, and the new store is sound (another folder: mlflow caches the
+    # connections of a URI for the life of the process)
+    fresh = tmp_path / "fresh" / "mlflow.db"
+    fresh.parent.mkdir()
+    orphan = fresh.with_name("mlflow.db-journal")
+    orphan.write_bytes(hot)
+    tracking.init_store(f"sqlite:///{fresh}", "after-the-remedy")
+    assert not orphan.exists()
+    tracking.check_sqlite_store(fresh)
+
+
+@pytest.mark.slow  # an MLflow store
+def test_a_store_belongs_to_one_output_folder(store, tmp_path):
+    first, second = tmp_path / "results", tmp_path / "other"
+    tracking.init_store(store["uri"], "owned", output_dir=first, config_digest="c" * 64)
+    tracking.claim_store(store["uri"], "owned", first)  # its own folder: accepted again
+    tags = client_of(store).get_experiment_by_name("owned").tags
+    assert tags[tracking.OWNER_TAG] == os.path.relpath(first, store["root"])
+    assert tags[tracking.OWNER_CONFIG_TAG] == "c" * 64
+    with pytest.raises(tracking.TrackingStoreError) as refused:
+        tracking.claim_store(store["uri"], "owned", second)
+    message = str(refused.value)
+    assert f"belongs to the output folder {first}" in message and str(second) in message
+    assert f"tracking_uri: sqlite:///{second}/mlflow/mlflow.db" in message  # how to fix it
+    with pytest.raises(tracking.TrackingStoreError, match="belongs to the output folder"):
+        tracking.init_store(store["uri"], "owned", output_dir=second)
