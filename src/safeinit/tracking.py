@@ -33,11 +33,21 @@ Facts this module is built on (measured with MLflow 3.18):
 - Telemetry is on by default; this module sets ``MLFLOW_DISABLE_TELEMETRY=true`` before mlflow is
   imported. mlflow itself is imported inside the functions (the import takes ~2 s).
 
-Training runs log params such as ``training.mlp.hidden_units``, per-epoch step metrics
-``train_loss`` / ``val_loss``, validation metrics ``val.auc``, ``val.accuracy``, ``val.brier``,
-``val.log_loss``, ``train_time_s`` and ``dataset.size`` / ``dataset.success_rate`` /
-``dataset.train_size`` / ``dataset.validation_size``. Evaluation runs log one metric per cell
-number, e.g. ``fixed2.learned_p_s`` (see ``workflow/scripts/track_setting.py``).
+- **The store after a crash.** A writer killed inside a transaction leaves a hot journal
+  (``mlflow.db-journal``); :func:`check_sqlite_store` rolls it back (a read-write open under
+  :func:`store_lock`) instead of calling the store damaged, and ``init_store`` deletes a journal
+  left beside a store that no longer exists. :func:`store_files` lists what a store consists of.
+- **One store per output folder.** :func:`claim_store` records the output folder in an
+  experiment tag; a writer from another folder is refused (shared registered names would move
+  each other's alias).
+
+Training runs log params such as ``training.mlp.hidden_units``, ``train_time_s`` and
+``data.size``, per-epoch step metrics ``train_loss`` / ``val_loss``, validation metrics
+``val.auc``, ``val.accuracy``, ``val.brier``, ``val.log_loss`` and ``dataset.*``, and the
+training data as a dataset input (:class:`DatasetRecord`). Evaluation runs log metrics pooled
+over the cells of one N (:func:`evaluation_summary`), step metrics ``by_N_fixed.*`` and the
+per-cell table; selector runs the pooled :data:`SELECTOR_METRICS`, step metrics ``by_N.*``
+(step = N) and the per-cell table (see ``workflow/scripts/track_setting.py``).
 
 These functions point mlflow's process-wide tracking and registry URIs at the given store.
 
@@ -85,8 +95,11 @@ KERNELS_TAG = "safeinit.kernels"  # portable | native (SAFEINIT_NATIVE_KERNELS=1
 EXPERIMENT_TAGS = {
     "mlflow.experimentKind": "custom_model_development",
     "mlflow.note.content": "safeinit: one training run per (setting, N, model) with its registered "
-                           "model version, one evaluation run per (setting, N). Runs are tagged "
-                           "with the git commit and the config digest.",
+                           "model version, one evaluation run per (setting, N) and one summary "
+                           "run per (setting, selector) whose by_N.* metrics chart p_s and the gap "
+                           "closed against N (search tags.safeinit.stage = "
+                           "'selector_evaluation', then the chart view). Runs are tagged with the "
+                           "git commit and the config digest.",
 }
 _SQLITE_PREFIX = "sqlite:///"
 _SIDECAR_SUFFIXES = ("-journal", "-wal", "-shm", ".lock")
@@ -889,8 +902,9 @@ def evaluation_summary(cells: Iterable[Mapping[str, Any]]) -> tuple[dict, dict, 
     metrics: pooled over the cells (every cell has its own runs): per strategy (learned, random,
     expected_random, oracle) ``<s>_p_s`` (%, 100 x summed successes / summed runs),
     ``<s>_n_success`` and ``<s>_timeout_runs`` (sums), ``<s>_violations_per_run`` and
-    ``<s>_N_col`` (run-weighted means); ``gap_closed`` (the share of the random-to-oracle gap
-    the learned choice closes, of the pooled p_s), ``diff_p_s`` (learned - random, points),
+    ``<s>_N_col`` (run-weighted means); ``gap_closed`` (the mean over the cells of the share of
+    the random-to-oracle gap the learned choice closes, as the selectors table pools it; cells
+    without a gap are skipped), ``diff_p_s`` (learned - random, points),
     ``mcnemar_b`` / ``mcnemar_c`` / ``same_choice_runs`` / ``n_runs`` (sums) and ``n_cells``:
     at most 30 metrics whatever the number of cells. series: ``{"by_N_fixed.<m>": {N_fixed:
     value}}`` for :data:`EVALUATION_SERIES`, which the chart view draws against N_fixed. rows:
@@ -917,10 +931,9 @@ def evaluation_summary(cells: Iterable[Mapping[str, Any]]) -> tuple[dict, dict, 
             values = column(f"{strategy}_{mean}")
             if values is not None and total_runs > 0:
                 metrics[f"{strategy}_{mean}"] = float((values * runs).sum() / total_runs)
-    if {"learned_p_s", "expected_random_p_s", "oracle_p_s"} <= set(metrics):
-        gap = metrics["oracle_p_s"] - metrics["expected_random_p_s"]
-        metrics["gap_closed"] = ((metrics["learned_p_s"] - metrics["expected_random_p_s"]) / gap
-                                 if gap > 0 else math.nan)
+    gaps = column("gap_closed")
+    if gaps is not None and np.isfinite(gaps).any():
+        metrics["gap_closed"] = float(np.nanmean(gaps))  # as the selectors table pools it
     if {"learned_p_s", "random_p_s"} <= set(metrics):
         metrics["diff_p_s"] = metrics["learned_p_s"] - metrics["random_p_s"]
     for total in ("mcnemar_b", "mcnemar_c", "same_choice_runs"):

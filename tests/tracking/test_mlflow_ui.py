@@ -73,12 +73,29 @@ def store(tmp_path_factory):
             {"size": 300}, path, names)
         logged[kind] = tracking.log_training_run(uri, EXPERIMENT, run, name,
                                                  description=f"{kind} of the UI test")
-    run = tracking.EvaluationRunRecord("evaluate v6_r4 N3", "key-eval",
-                                       {"fixed0": {"learned_p_s": 80.0, "random_p_s": 60.0}},
-                                       params={"setting": "v6_r4", "n_vehicles": 3})
+    cells = [{"setting": "v6_r4", "n_vehicles": 3, "n_fixed": f, "n_runs": 20,
+              "learned_n_success": 16 - f, "random_n_success": 12 - f,
+              "expected_random_n_success": 12.5 - f, "oracle_n_success": 19 - f}
+             for f in range(3)]
+    metrics, series, rows = tracking.evaluation_summary(cells)
+    run = tracking.EvaluationRunRecord("evaluate v6_r4 N3", "key-eval", metrics, series=series,
+                                       params={"setting": "v6_r4", "n_vehicles": 3},
+                                       tables={"cells": rows})
     tracking.log_evaluation_run(uri, EXPERIMENT, run, model_name=logged["mlp"]["registered_name"],
                                 model_version=logged["mlp"]["model_version"])
-    return {"root": root, "uri": uri, "experiment_id": experiment_id, "logged": logged}
+    # one summary run per selector: pooled metrics, p_s and gap closed against N (step = N)
+    selectors = {}
+    for name, level in (("paper_mlp", 70.0), ("interaction_gbm", 80.0), ("rollout", 95.0)):
+        by_n = {n: level - 4.0 * (n - 3) for n in (3, 4, 5, 6)}
+        run = tracking.EvaluationRunRecord(
+            f"select v6_r4 {name}", f"key-select-{name}",
+            {"p_s": level - 6.0, "gap_closed": level / 100 - 0.3, "violations_per_run": 0.2},
+            params={"setting": "v6_r4", "selector": name},
+            series={"by_N.p_s": by_n, "by_N.gap_closed": {n: v / 100 - 0.3 for n, v in by_n.items()}},
+            tags={"safeinit.stage": "selector_evaluation", "safeinit.selector": name})
+        selectors[name] = tracking.log_evaluation_run(uri, EXPERIMENT, run)["run_id"]
+    return {"root": root, "uri": uri, "experiment_id": experiment_id, "logged": logged,
+            "selectors": selectors}
 
 
 @pytest.fixture(scope="module")
@@ -165,8 +182,13 @@ def test_ui_shows_the_runs_a_training_run_and_the_registered_models(store, ui, t
     browser = chromium()
     experiment = store["experiment_id"]
     render(browser, f"{ui}/#/experiments/{experiment}/runs", tmp_path,
-           ["train v6_r4 N3 mlp", "train v6_r4 N3 logistic", "evaluate v6_r4 N3"],
-           tmp_path / "runs.png")
+           ["train v6_r4 N3 mlp", "train v6_r4 N3 logistic", "evaluate v6_r4 N3",
+            "select v6_r4 paper_mlp"], tmp_path / "runs.png")
+    # the chart view of the selector runs: p_s and gap closed against N, one line per selector
+    render(browser, f"{ui}/#/experiments/{experiment}/runs?compareRunsMode=CHART"
+                    f"&searchFilter=tags.%60safeinit.stage%60%20%3D%20%27selector_evaluation%27",
+           tmp_path, ["by_N.p_s", "by_N.gap_closed"]
+           + [f"select v6_r4 {name}" for name in store["selectors"]], tmp_path / "charts.png")
     mlp = store["logged"]["mlp"]
     # the training run page: its name, metrics and registered model
     render(browser, f"{ui}/#/experiments/{experiment}/runs/{mlp['run_id']}", tmp_path,
@@ -174,5 +196,5 @@ def test_ui_shows_the_runs_a_training_run_and_the_registered_models(store, ui, t
            tmp_path / "training_run.png")
     render(browser, f"{ui}/#/models", tmp_path,
            [f"safeinit-v6_r4-N3-{kind}" for kind in ("mlp", "logistic")], tmp_path / "models.png")
-    for name in ("runs.png", "training_run.png", "models.png"):
+    for name in ("runs.png", "charts.png", "training_run.png", "models.png"):
         assert is_rendered_png(tmp_path / name), name

@@ -236,7 +236,7 @@ def evaluation_cells():
                 "confidence": 0.95, "learned_n_success": learned, "learned_p_s": 5.0 * learned,
                 "random_n_success": random, "random_p_s": 5.0 * random,
                 "expected_random_n_success": random, "oracle_n_success": oracle,
-                "learned_violations_per_run": 0.1 * n_fixed, "gap_closed": 0.5,
+                "learned_violations_per_run": 0.1 * n_fixed, "gap_closed": 0.3 + 0.4 * n_fixed,
                 "mcnemar_b": 2 + n_fixed, "mcnemar_c": 1}
     return [cell(1, 10, 8, 14), cell(0, 12, 11, 20)]
 
@@ -246,8 +246,8 @@ def test_evaluation_metrics_are_pooled_over_the_cells():
     assert metrics["n_runs"] == 40 and metrics["n_cells"] == 2
     assert metrics["learned_p_s"] == pytest.approx(100 * 22 / 40)  # summed successes / runs
     assert metrics["oracle_p_s"] == pytest.approx(100 * 34 / 40)
-    # the gap closed of the pooled p_s, not the mean of the cells' values (0.5)
-    assert metrics["gap_closed"] == pytest.approx((22 - 19) / (34 - 19))
+    # the gap closed: the mean over the cells, as the selectors table pools it
+    assert metrics["gap_closed"] == pytest.approx(0.5)
     assert metrics["diff_p_s"] == pytest.approx(100 * (22 - 19) / 40)
     assert metrics["learned_violations_per_run"] == pytest.approx(0.05)  # run-weighted mean
     assert metrics["mcnemar_b"] == 5 and "confidence" not in metrics
