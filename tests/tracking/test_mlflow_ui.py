@@ -1,10 +1,12 @@
-"""The MLflow UI as a user sees it: headless Chromium screenshots of the runs table, one training
-run and the registered models page of a small store, and the rendered DOM lists the runs and the
-models.
+"""The MLflow UI as a user sees it: headless Chromium screenshots of the runs table, the chart
+view of the selectors' summary runs (p_s against N), one training run, the registered models page
+and one registered version of a small store, and the rendered DOM lists the runs, the charts, the
+models and the version's tags.
 
 Chromium is Debian's ``chromium`` (``.ci/run`` installs it; this test installs it with apt-get when
 it is missing and skips, saying why, only where apt itself is unavailable). Set
-``SAFEINIT_UI_SCREENSHOTS=DIR`` to keep the screenshots.
+``SAFEINIT_UI_SCREENSHOTS=DIR`` to keep the screenshots; ``SAFEINIT_UI_SCREENSHOTS=docs/img``
+renews the ones that docs/operations.md shows (``mlflow_<view>.png``).
 """
 
 import os
@@ -70,9 +72,13 @@ def store(tmp_path_factory):
         run = tracking.TrainingRunRecord(
             f"train v6_r4 N3 {kind}", f"key-{kind}", {"model": kind}, history,
             {"val": models.classification_metrics(y[val], model.predict_proba(X[val]))},
-            {"size": 300}, path, names)
-        logged[kind] = tracking.log_training_run(uri, EXPERIMENT, run, name,
-                                                 description=f"{kind} of the UI test")
+            {"size": 300}, path, names,
+            dataset=tracking.DatasetRecord("runs v6_r4 N3", str(root), "5e" * 32, 300),
+            input_example=X[:2])
+        logged[kind] = tracking.log_training_run(
+            uri, EXPERIMENT, run, name, description=f"{kind} of the UI test",
+            version_tags={"setting": "v6_r4", "n_vehicles": 3, "model": kind,
+                          "git_commit": "0123abcd" * 5, "data.size": 300})
     cells = [{"setting": "v6_r4", "n_vehicles": 3, "n_fixed": f, "n_runs": 20,
               "learned_n_success": 16 - f, "random_n_success": 12 - f,
               "expected_random_n_success": 12.5 - f, "oracle_n_success": 19 - f}
@@ -168,7 +174,7 @@ def render(browser, url, tmp_path, expect, screenshot):
         keep = os.environ.get("SAFEINIT_UI_SCREENSHOTS")
         if keep:
             Path(keep).mkdir(parents=True, exist_ok=True)
-            shutil.copy(screenshot, Path(keep) / screenshot.name)
+            shutil.copy(screenshot, Path(keep) / f"mlflow_{screenshot.name}")
         return done[1]
     raise AssertionError(f"{url} never showed {expect}: " + "; ".join(tried))
 
@@ -196,5 +202,9 @@ def test_ui_shows_the_runs_a_training_run_and_the_registered_models(store, ui, t
            tmp_path / "training_run.png")
     render(browser, f"{ui}/#/models", tmp_path,
            [f"safeinit-v6_r4-N3-{kind}" for kind in ("mlp", "logistic")], tmp_path / "models.png")
-    for name in ("runs.png", "charts.png", "training_run.png", "models.png"):
+    # a registered version: its tags (setting, N, commit) and its source run
+    render(browser, f"{ui}/#/models/{mlp['registered_name']}/versions/{mlp['model_version']}",
+           tmp_path, ["git_commit", "0123abcd" * 5, "n_vehicles", "train v6_r4 N3 mlp"],
+           tmp_path / "model_version.png")
+    for name in ("runs.png", "charts.png", "training_run.png", "models.png", "model_version.png"):
         assert is_rendered_png(tmp_path / name), name
