@@ -1,10 +1,12 @@
-"""The MLflow UI as a user sees it: headless Chromium screenshots of the runs table, one training
-run and the registered models page of a small store, and the rendered DOM lists the runs and the
-models.
+"""The MLflow UI as a user sees it: headless Chromium screenshots of the runs table, the chart
+view of the selectors' summary runs (p_s against N), one training run, the registered models page
+and one registered version of a small store, and the rendered DOM lists the runs, the charts, the
+models and the version's tags.
 
 Chromium is Debian's ``chromium`` (``.ci/run`` installs it; this test installs it with apt-get when
 it is missing and skips, saying why, only where apt itself is unavailable). Set
-``SAFEINIT_UI_SCREENSHOTS=DIR`` to keep the screenshots.
+``SAFEINIT_UI_SCREENSHOTS=DIR`` to keep the screenshots; ``SAFEINIT_UI_SCREENSHOTS=docs/img``
+renews the ones that docs/operations.md shows (``mlflow_<view>.png``).
 """
 
 import os
@@ -70,15 +72,36 @@ def store(tmp_path_factory):
         run = tracking.TrainingRunRecord(
             f"train v6_r4 N3 {kind}", f"key-{kind}", {"model": kind}, history,
             {"val": models.classification_metrics(y[val], model.predict_proba(X[val]))},
-            {"size": 300}, path, names)
-        logged[kind] = tracking.log_training_run(uri, EXPERIMENT, run, name,
-                                                 description=f"{kind} of the UI test")
-    run = tracking.EvaluationRunRecord("evaluate v6_r4 N3", "key-eval",
-                                       {"fixed0": {"learned_p_s": 80.0, "random_p_s": 60.0}},
-                                       params={"setting": "v6_r4", "n_vehicles": 3})
+            {"size": 300}, path, names,
+            dataset=tracking.DatasetRecord("runs v6_r4 N3", str(root), "5e" * 32, 300),
+            input_example=X[:2])
+        logged[kind] = tracking.log_training_run(
+            uri, EXPERIMENT, run, name, description=f"{kind} of the UI test",
+            version_tags={"setting": "v6_r4", "n_vehicles": 3, "model": kind,
+                          "git_commit": "0123abcd" * 5, "data.size": 300})
+    cells = [{"setting": "v6_r4", "n_vehicles": 3, "n_fixed": f, "n_runs": 20,
+              "learned_n_success": 16 - f, "random_n_success": 12 - f,
+              "expected_random_n_success": 12.5 - f, "oracle_n_success": 19 - f}
+             for f in range(3)]
+    metrics, series, rows = tracking.evaluation_summary(cells)
+    run = tracking.EvaluationRunRecord("evaluate v6_r4 N3", "key-eval", metrics, series=series,
+                                       params={"setting": "v6_r4", "n_vehicles": 3},
+                                       tables={"cells": rows})
     tracking.log_evaluation_run(uri, EXPERIMENT, run, model_name=logged["mlp"]["registered_name"],
                                 model_version=logged["mlp"]["model_version"])
-    return {"root": root, "uri": uri, "experiment_id": experiment_id, "logged": logged}
+    # one summary run per selector: pooled metrics, p_s and gap closed against N (step = N)
+    selectors = {}
+    for name, level in (("paper_mlp", 70.0), ("interaction_gbm", 80.0), ("rollout", 95.0)):
+        by_n = {n: level - 4.0 * (n - 3) for n in (3, 4, 5, 6)}
+        run = tracking.EvaluationRunRecord(
+            f"select v6_r4 {name}", f"key-select-{name}",
+            {"p_s": level - 6.0, "gap_closed": level / 100 - 0.3, "violations_per_run": 0.2},
+            params={"setting": "v6_r4", "selector": name},
+            series={"by_N.p_s": by_n, "by_N.gap_closed": {n: v / 100 - 0.3 for n, v in by_n.items()}},
+            tags={"safeinit.stage": "selector_evaluation", "safeinit.selector": name})
+        selectors[name] = tracking.log_evaluation_run(uri, EXPERIMENT, run)["run_id"]
+    return {"root": root, "uri": uri, "experiment_id": experiment_id, "logged": logged,
+            "selectors": selectors}
 
 
 @pytest.fixture(scope="module")
@@ -151,7 +174,7 @@ def render(browser, url, tmp_path, expect, screenshot):
         keep = os.environ.get("SAFEINIT_UI_SCREENSHOTS")
         if keep:
             Path(keep).mkdir(parents=True, exist_ok=True)
-            shutil.copy(screenshot, Path(keep) / screenshot.name)
+            shutil.copy(screenshot, Path(keep) / f"mlflow_{screenshot.name}")
         return done[1]
     raise AssertionError(f"{url} never showed {expect}: " + "; ".join(tried))
 
@@ -165,8 +188,13 @@ def test_ui_shows_the_runs_a_training_run_and_the_registered_models(store, ui, t
     browser = chromium()
     experiment = store["experiment_id"]
     render(browser, f"{ui}/#/experiments/{experiment}/runs", tmp_path,
-           ["train v6_r4 N3 mlp", "train v6_r4 N3 logistic", "evaluate v6_r4 N3"],
-           tmp_path / "runs.png")
+           ["train v6_r4 N3 mlp", "train v6_r4 N3 logistic", "evaluate v6_r4 N3",
+            "select v6_r4 paper_mlp"], tmp_path / "runs.png")
+    # the chart view of the selector runs: p_s and gap closed against N, one line per selector
+    render(browser, f"{ui}/#/experiments/{experiment}/runs?compareRunsMode=CHART"
+                    f"&searchFilter=tags.%60safeinit.stage%60%20%3D%20%27selector_evaluation%27",
+           tmp_path, ["by_N.p_s", "by_N.gap_closed"]
+           + [f"select v6_r4 {name}" for name in store["selectors"]], tmp_path / "charts.png")
     mlp = store["logged"]["mlp"]
     # the training run page: its name, metrics and registered model
     render(browser, f"{ui}/#/experiments/{experiment}/runs/{mlp['run_id']}", tmp_path,
@@ -174,5 +202,9 @@ def test_ui_shows_the_runs_a_training_run_and_the_registered_models(store, ui, t
            tmp_path / "training_run.png")
     render(browser, f"{ui}/#/models", tmp_path,
            [f"safeinit-v6_r4-N3-{kind}" for kind in ("mlp", "logistic")], tmp_path / "models.png")
-    for name in ("runs.png", "training_run.png", "models.png"):
+    # a registered version: its tags (setting, N, commit) and its source run
+    render(browser, f"{ui}/#/models/{mlp['registered_name']}/versions/{mlp['model_version']}",
+           tmp_path, ["git_commit", "0123abcd" * 5, "n_vehicles", "train v6_r4 N3 mlp"],
+           tmp_path / "model_version.png")
+    for name in ("runs.png", "charts.png", "training_run.png", "models.png", "model_version.png"):
         assert is_rendered_png(tmp_path / name), name
