@@ -27,6 +27,10 @@ if ROBUST_ON:  # selectors under model mismatch: config/robust.yaml turns it on
     include: "workflow/rules/robust.smk"
 
 
+if ANY_N_ON:  # one set network for any team size (section any_n)
+    include: "workflow/rules/any_n.smk"
+
+
 rule all:
     input:
         all_targets(),

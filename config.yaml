@@ -116,6 +116,13 @@ selectors:                      # other choices among the stored candidates (doc
   hybrid_k: [2, 3]
   timing_runs: 5                # runs per cell re-simulated to time rollout
 
+any_n:                          # one set network for any team size (docs/method.md, "One selector for any N")
+  train_n: [4, 5, 6]            # set_net_any trains on the pooled scenes of these N (selectors.scenes)
+  scenes: 2000                  # scenes of a train_n N that selectors.scenes.runs does not list
+  zero_shot_n: []               # zero-shot cells (N = 11, 12) are config/large_n.yaml's
+  compare: [set_net, paper_mlp, interaction_gbm]   # per-N selectors scored beside it
+  epochs: 8                     # passes over the pooled scenes (3 N: about 1.6x the updates of one set_net)
+
 mlflow:
   tracking_uri: sqlite:///results/mlflow/mlflow.db
   experiment: safeinit

@@ -26,3 +26,4 @@ mlflow:
 selectors:
   scenes: {runs: {"3": 50, "4": 50}, runs_per_shard: 50}
   set_net: {hidden_units: 8, epochs: 3}
+any_n: {train_n: [3, 4], zero_shot_n: [5], epochs: 2}

@@ -15,6 +15,12 @@ three_vehicle_check: null       # the same controller as config.yaml: its check 
 protocol_study: null            # the study compares protocols on the default experiment
 l_sweep: null                   # the L sweep belongs to the default experiment (N <= 6)
 selectors: null                 # the selector comparison belongs to the default experiment
+any_n:                          # set_net_any on N = 3..8, judged at N = 4..10 and zero-shot at 11, 12
+  train_n: [3, 4, 5, 6, 7, 8]
+  scenes: 2000
+  zero_shot_n: [11, 12]
+  compare: [mlp]                # the paper's network of every N (its evaluation cells' chooser)
+  epochs: 8
 mlflow:
   tracking_uri: sqlite:///results/large_n/mlflow/mlflow.db
   experiment: safeinit-large-n

@@ -23,3 +23,4 @@ learning_curve:
 mlflow:
   tracking_uri: sqlite:///results/learning_curve/mlflow/mlflow.db
   experiment: safeinit-learning-curve
+any_n: null                     # set_net_any belongs to the default experiment and large_n

@@ -14,3 +14,4 @@ selectors: null                 # the selector comparison belongs to the default
 mlflow:
   tracking_uri: sqlite:///results/prefer_positive/mlflow/mlflow.db
   experiment: safeinit-prefer-positive
+any_n: null                     # set_net_any belongs to the default experiment and large_n

@@ -24,3 +24,4 @@ robust:
 mlflow:
   tracking_uri: sqlite:///results/robust/mlflow/mlflow.db
   experiment: safeinit-robust
+any_n: null                     # set_net_any belongs to the default experiment and large_n

@@ -17,3 +17,4 @@ selectors: null                 # the selector comparison belongs to the default
 mlflow:
   tracking_uri: sqlite:///results/safe3/mlflow/mlflow.db
   experiment: safeinit-safe3
+any_n: null                     # set_net_any belongs to the default experiment and large_n

@@ -76,3 +76,5 @@ mlflow:
 selectors:
   scenes: {runs: {"3": 50, "4": 50}, runs_per_shard: 50}
   set_net: {hidden_units: 8, epochs: 3}
+# added with the any_n section (ci.yaml turns it on at tiny size)
+any_n: {train_n: [3, 4], scenes: 2000, zero_shot_n: [5], compare: [set_net, paper_mlp, interaction_gbm], epochs: 2}

@@ -32,7 +32,7 @@ def _random_network(n, hidden, edge_units=None, edge_layers=2, seed=0, X=None):
     model = SetNetworkRanker(hidden_units=hidden, edge_units=edge_units, edge_layers=edge_layers)
     X = np.random.default_rng(seed).normal(size=(20, n * 6 + n * n * 13)) if X is None else X
     vehicle, pair, _ = model._tensors(X)
-    net = model._initial_network(vehicle, pair, torch.Generator().manual_seed(seed))
+    net = model._initial_network([(vehicle, pair)], torch.Generator().manual_seed(seed))
     model.network_ = net.eval()
     model.n_vehicles_ = n
     model.classes_ = np.array([0, 1])

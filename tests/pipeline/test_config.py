@@ -79,6 +79,12 @@ BAD = [
      "robust.learned"),
     ("robust hybrid base not learned", _set(["robust"], {"learned": ["paper_mlp"]}),
      "robust.hybrid_base"),
+    ("zero-shot N trained on", _set(["any_n", "zero_shot_n"], [6, 7]), "any_n.zero_shot_n"),
+    ("zero-shot N evaluated", _set(["any_n", "zero_shot_n"], [5]), "any_n.zero_shot_n"),
+    ("any-N model beyond twice its N", _set(["any_n", "zero_shot_n"], [13]), "any_n.train_n"),
+    ("any-N comparison not trained", _set(["any_n", "compare"], ["nearest"]), "any_n.compare"),
+    ("any-N train N of one vehicle", _set(["any_n", "train_n"], [1, 4]), "any_n.train_n[0]"),
+    ("any-N no epochs", _set(["any_n", "epochs"], 0), "any_n.epochs"),
 ]
 
 
@@ -118,6 +124,10 @@ def test_selector_checks_name_the_model_and_skip_a_switched_off_section(good):
     config = copy.deepcopy(good)
     config["training"]["models"] = ["mlp"]
     config["selectors"] = None  # off: its defaults need no gbm
+    with pytest.raises(ConfigError, match=r"'any_n.compare': \['set_net', 'paper_mlp', "
+                                          r"'interaction_gbm'\] are neither in selectors.learned"):
+        validate_config(config)  # set_net_any's per-N comparison needs them
+    config["any_n"]["compare"] = ["mlp"]  # a model of training.models is compared without them
     assert validate_config(config)["selectors"] is None
 
 
@@ -149,13 +159,13 @@ def test_a_variant_file_starts_from_its_base(tmp_path):
     assert variant["safety"]["prefer_positive_avoider"] is True
     assert variant["output_dir"] == "results/prefer_positive"
     own = ("safety", "output_dir", "mlflow", "protocol_study", "three_vehicle_check", "l_sweep",
-           "selectors")
+           "selectors", "any_n")
     assert {k: v for k, v in variant.items() if k not in own} == \
         {k: v for k, v in full.items() if k not in own}
     # the studies are off in the variant (as in config.yaml, config/studies.yaml turns them on);
-    # the selectors are the default experiment's
+    # the selectors and set_net_any are the default experiment's
     assert all(variant[k] is None for k in own[3:]) and all(full[k] is None for k in own[3:6])
-    assert full["selectors"]
+    assert full["selectors"] and full["any_n"]
     loop = tmp_path / "loop.yaml"
     loop.write_text(f"base: {loop}\nseed: 1\n")
     with pytest.raises(ConfigError, match="cycle"):

@@ -115,6 +115,8 @@ def all_targets():
         targets += selector_targets()
     if ROBUST_ON:
         targets += robust_targets()
+    if ANY_N_ON:
+        targets += any_n_targets()
     return targets
 
 
@@ -233,9 +235,14 @@ def selector_targets():
 # scene-grouped selector data (rule scene_shard, safeinit.datasets.scene_shards)
 
 
+def scene_count(n):
+    """Scenes of N: selectors.scenes.runs[N], else any_n.scenes (an N that only trains set_net_any)."""
+    runs = SELECTORS["scenes"]["runs"]
+    return runs[str(n)] if str(n) in runs else ANY_N["scenes"]
+
+
 def n_scene_shards(n):
-    scenes = SELECTORS["scenes"]
-    return math.ceil(scenes["runs"][str(n)] / scenes["runs_per_shard"])
+    return math.ceil(scene_count(n) / SELECTORS["scenes"]["runs_per_shard"])
 
 
 def scene_files(setting, n):
@@ -245,7 +252,7 @@ def scene_files(setting, n):
 def scene_range(wildcards):
     scenes = SELECTORS["scenes"]
     start = int(wildcards.shard) * scenes["runs_per_shard"]
-    return [start, min(start + scenes["runs_per_shard"], scenes["runs"][wildcards.n])]
+    return [start, min(start + scenes["runs_per_shard"], scene_count(wildcards.n))]
 
 
 # learning curves (workflow/rules/learning_curve.smk; its globals _lc, _LC_* exist when the config
@@ -350,3 +357,39 @@ def robust_score_inputs(wildcards):
 
 def robust_targets():
     return [f"{OUT}/tables/robust_selectors.csv", f"{OUT}/tables/robust_three_vehicle_check.csv"]
+
+
+# any_n.smk: set_net_any, one set network per setting for any N (safeinit.evaluation.any_n); null
+# (the default): its rules are not defined (Snakefile)
+ANY_N = config.get("any_n")
+ANY_N_ON = ANY_N is not None
+
+
+def zero_shot_cell_file(setting, n, f):
+    return f"{OUT}/any_n/{setting}/N{n}/fixed{f}.npz"
+
+
+def any_n_training_inputs(wildcards):
+    files = {f"scenes_N{n}": scene_files(wildcards.setting, n) for n in ANY_N["train_n"]}
+    files["grid"] = f"{OUT}/value_grids/{wildcards.setting}.npz"
+    return files
+
+
+def any_n_table_inputs(wildcards):
+    setting = wildcards.setting
+    files = {"grid": f"{OUT}/value_grids/{setting}.npz",
+             "model": f"{OUT}/selectors/{setting}/set_net_any.pt",
+             "report": f"{OUT}/selectors/{setting}/set_net_any.json"}
+    for n in NS:
+        for name in ANY_N["compare"]:
+            files.update(selector_files(setting, n, name))
+        for f in range(n):
+            files[f"cell_N{n}_f{f}"] = cell_file(setting, n, f, "npz")
+    for n in ANY_N["zero_shot_n"]:
+        for f in range(n):
+            files[f"cell_N{n}_f{f}"] = zero_shot_cell_file(setting, n, f)
+    return files
+
+
+def any_n_targets():
+    return [f"{OUT}/tables/{s}_any_n.csv" for s in SETTINGS] + [f"{OUT}/figures/any_n_closure.png"]

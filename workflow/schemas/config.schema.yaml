@@ -804,6 +804,55 @@ properties:
         type: integer
         minimum: 1
         default: 32000
+  any_n:
+    description: >-
+      One selector for any team size (safeinit.evaluation.any_n; docs/method.md "One selector for
+      any N"): set_net_any, one set network per setting with scale-free features, trained on the
+      scene data of every N of `train_n` and scored on the evaluation cells of every N of
+      n_vehicles beside the per-N selectors of `compare`, and on zero-shot cells of `zero_shot_n`
+      (simulated, never trained on); writes tables/<setting>_any_n.csv,
+      tables/<setting>_any_n_online_timing.csv and figures/any_n_closure.png. The network and its
+      features are shaped by selectors.set_net and selectors.interaction (their schema defaults
+      when `selectors` is null). Null (a variant config turning it off): not part of `all`.
+    type: [object, "null"]
+    additionalProperties: false
+    properties:
+      train_n:
+        description: >-
+          the N whose scene data train set_net_any (selectors.scenes.runs scenes of an N it lists,
+          `scenes` scenes of any other N, drawn for training only)
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {type: integer, minimum: 2}
+        default: [4, 5, 6]
+      scenes:
+        description: scenes of each N of train_n that selectors.scenes.runs does not list
+        type: integer
+        minimum: 1
+        default: 2000
+      zero_shot_n:
+        description: >-
+          N of the zero-shot cells (every N_fixed, evaluation.n_runs runs of evaluation.n_candidates
+          candidates, drawn as evaluation cells of that N would be); none may be in train_n
+        type: array
+        uniqueItems: true
+        items: {type: integer, minimum: 2}
+        default: []
+      compare:
+        description: >-
+          per-N selectors scored beside set_net_any on the evaluation cells: of selectors.learned,
+          or models of training.models (mlp is the paper's network of the evaluation cells)
+        type: array
+        uniqueItems: true
+        items: {type: string}
+        default: [set_net, paper_mlp, interaction_gbm]
+      epochs:
+        description: >-
+          passes over the pooled training scenes (every other hyper-parameter is selectors.set_net's)
+        type: integer
+        minimum: 1
+        default: 8
   learning_curve:
     description: >-
       Learning curves (safeinit.studies.learning_curve, config/learning_curve.yaml; target rule

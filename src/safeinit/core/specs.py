@@ -408,6 +408,9 @@ class ScenarioSpec(StageSpec):
 MODEL_SEED_KEYS = {"mlp": 0, "logistic": 1, "gbm": 2}
 # selectors are keyed past the models' keys, so no selector shares a model's seed
 SELECTOR_SEED_OFFSET = 100
+#: an any-N set network (``any_n``) scores scenes of at most this many times the largest N it was
+#: trained on: beyond, its features lie far outside what it saw
+ANY_N_MAX_FACTOR = 2
 
 
 def training_seed(seed: int, setting: str, n: int, kind: str) -> int:

@@ -157,6 +157,12 @@ def selectors_table(cell_rows: Sequence[dict], confidence: float,
     readable)."""
     df = pd.DataFrame(list(cell_rows))
     df = pd.concat([df, pd.DataFrame(pooled_rows(df, confidence, keys))], ignore_index=True)
+    return rounded_table(df)
+
+
+def rounded_table(df: pd.DataFrame) -> pd.DataFrame:
+    """A selector table as written: rounded to 6 decimals, McNemar counts as integers (empty
+    where absent), p-values unrounded (6 significant digits in the CSV)."""
     for col in ("mcnemar_b", "mcnemar_c"):
         if col in df:
             df[col] = df[col].astype("Int64")

@@ -43,18 +43,21 @@ _FV, _FE = len(VEHICLE_FEATURES), len(PAIR_FEATURES)
 @dataclass(frozen=True)
 class SetFeatureParams:
     """speed v (m/s), danger_radius R_c (m), value_clip (m; off-grid values become this),
-    heading_horizon (s; length of the heading-directed path)."""
+    heading_horizon (s; length of the heading-directed path), scene_scale (the scale-free
+    features of any N: :func:`scale_free`; off for the per-N ``set_net``)."""
 
     speed: float
     danger_radius: float
     value_clip: float = 30.0
     heading_horizon: float = 3.0
+    scene_scale: bool = False
 
     @classmethod
-    def from_config(cls, section: Mapping[str, Any], speed, danger_radius) -> "SetFeatureParams":
+    def from_config(cls, section: Mapping[str, Any], speed, danger_radius,
+                    scene_scale: bool = False) -> "SetFeatureParams":
         """From the ``selectors.interaction`` section and the setting."""
         return cls(float(speed), float(danger_radius), float(section["value_clip"]),
-                   float(section["heading_horizon"]))
+                   float(section["heading_horizon"]), bool(scene_scale))
 
 
 SetFeatureRecord = namedtuple("SetFeatureRecord", ["speed", "value_clip", "heading_horizon"])
@@ -155,6 +158,9 @@ def set_features_numpy(states, goals, grid, params: SetFeatureParams):
                      sj * c - cj * sn, np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]),
                      goal_x, goal_y, gd, gt, hd, ht], axis=-1)
     pair[:, np.arange(n), np.arange(n)] = 0.0
+    if params.scene_scale:
+        for k in range(m):
+            _scale_free(vehicle[k], pair[k], params.speed)
     return vehicle, pair
 
 
@@ -281,20 +287,57 @@ def _scene_vehicles(s, g, trig, k, out):
         out[i, 5] = (cy * c - cx * sn) / e
 
 
+#: the features that grow with the team's start circle: divided by the scene scale (m, or the
+#: time to fly it) when ``scene_scale`` is on; the pair interactions stay in metres
+SCALED_VEHICLE_FEATURES = ("goal_range", "centre_range")
+SCALED_PAIR_FEATURES = ("goal_x", "goal_y")
+SCALED_PAIR_TIMES = ("goal_path_time",)
+_SV = np.array([VEHICLE_FEATURES.index(f) for f in SCALED_VEHICLE_FEATURES])
+_SP = np.array([PAIR_FEATURES.index(f) for f in SCALED_PAIR_FEATURES])
+_ST = np.array([PAIR_FEATURES.index(f) for f in SCALED_PAIR_TIMES])
+_CENTRE = VEHICLE_FEATURES.index("centre_range")
+MIN_SCENE_SCALE = 1.0  # m: a scene of vehicles all at the centre is not scaled up
+
+
 @njit(cache=True)
-def _features_kernel(s, g, trig, grid, record, vehicle, pair):
+def _scale_free(vehicle, pair, speed):
+    """Make one scene's features (``vehicle[N, Fv]``, ``pair[N, N, Fe]``) independent of the size
+    of its start circle: with ``rho`` the mean distance of the vehicles from the centre (m, at
+    least :data:`MIN_SCENE_SCALE`), the goal and centre ranges and ``j``'s goal in ``i``'s frame
+    are divided by ``rho`` and the goal-path approach time by ``rho / v``. The values, relative
+    states, distances and approach distances stay in metres: the danger radius and the turning
+    radius do not grow with N."""
+    n = vehicle.shape[0]
+    rho = 0.0
+    for i in range(n):
+        rho += vehicle[i, _CENTRE]
+    rho = max(rho / n, MIN_SCENE_SCALE)
+    for i in range(n):
+        for f in _SV:
+            vehicle[i, f] = vehicle[i, f] / rho
+        for j in range(n):
+            for f in _SP:
+                pair[i, j, f] = pair[i, j, f] / rho
+            for f in _ST:
+                pair[i, j, f] = pair[i, j, f] * speed / rho
+
+
+@njit(cache=True)
+def _features_kernel(s, g, trig, grid, record, scene_scale, vehicle, pair):
     """``vehicle[M, N, Fv]``, ``pair[M, N, N, Fe]``: the features of every scene."""
     motion = np.empty((s.shape[1], 5))
     for k in range(s.shape[0]):
         _scene_vehicles(s, g, trig, k, vehicle[k])
         _scene_pairs(s, g, trig, k, grid, record, motion, pair[k])
+        if scene_scale:
+            _scale_free(vehicle[k], pair[k], record[0])
 
 
 def features_into(states, goals, grid, params, vehicle, pair) -> None:
     """Fill ``vehicle[M, N, Fv]`` and ``pair[M, N, N, Fe]`` (float64) with the features of
     checked scenes ``states[M, N, 3]``, ``goals[M, N, 2]`` (contiguous float64)."""
     _features_kernel(states, goals, _trig(states), _grid_record(grid), feature_record(params),
-                     vehicle, pair)
+                     bool(params.scene_scale), vehicle, pair)
 
 
 def _trig(states):

@@ -200,7 +200,7 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
         if X.ndim != 2 or not np.all(np.isfinite(X)):
             raise ValueError("X must be a finite [n, d] array of set features")
         n = n_vehicles_of_width(X.shape[1])
-        if hasattr(self, "n_vehicles_") and n != self.n_vehicles_:
+        if getattr(self, "n_vehicles_", None) is not None and n != self.n_vehicles_:
             raise ValueError(f"X holds the features of N = {n}, the model was fitted on "
                              f"N = {self.n_vehicles_}")
         return X, n
@@ -212,7 +212,38 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
                 torch.as_tensor(pair, dtype=torch.float32), n)
 
     def fit(self, X, y, groups=None, X_val=None, y_val=None, groups_val=None):
+        """Fit on the rows of one N (class docstring)."""
         self._check_params()
+        self.n_vehicles_ = None  # a refit may change N
+        block = self._block(X, y, groups)
+        self.n_vehicles_ = block[-1]
+        self.n_features_in_ = int(np.asarray(X).shape[1])
+        validation = None if X_val is None else [(X_val, y_val, groups_val)]
+        return self._train([block], validation)
+
+    def fit_blocks(self, blocks, validation_blocks=None):
+        """Fit one network on the rows of several N: ``blocks`` is ``[(X_N, y_N, groups_N),
+        ...]``, one per team size (the flat set features of that N). The standardisation
+        statistics pool every N's vehicles and pairs; each batch holds the scenes of one N (its
+        tensors are ``[B, N, ...]``) and every epoch visits all batches of every N in one seeded
+        random order, so an N's share of the updates is its share of the scenes. The fitted
+        model scores scenes of any N (``n_vehicles_`` is None; ``train_n_`` lists the N it saw).
+        ``validation_blocks``: the same form (``within-scene`` metrics per block, averaged)."""
+        self._check_params()
+        if not blocks:
+            raise ValueError("fit_blocks needs at least one (X, y, groups) block")
+        self.n_vehicles_ = None
+        prepared = [self._block(X, y, g) for X, y, g in blocks]
+        ns = [b[-1] for b in prepared]
+        if len(set(ns)) != len(ns):
+            raise ValueError(f"fit_blocks: one block per N, got N = {ns}")
+        self.n_vehicles_ = None
+        self.train_n_ = sorted(ns)
+        self.n_features_in_ = None
+        return self._train(prepared, validation_blocks)
+
+    def _block(self, X, y, groups):
+        """``(vehicle, pair, targets, padded groups, N)`` tensors of one N's rows."""
         y = np.asarray(y)
         if y.ndim != 1 or y.shape[0] != np.asarray(X).shape[0] or not np.all((y == 0) | (y == 1)):
             raise ValueError("y must be [n] of 0/1 matching X")
@@ -220,47 +251,58 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
         if groups.shape != y.shape:
             raise ValueError("groups must be [n] matching y")
         vehicle, pair, n = self._tensors(X)
-        self.n_vehicles_ = n
+        return (vehicle, pair, torch.as_tensor(y, dtype=torch.float32),
+                torch.as_tensor(_padded_groups(groups)), n)
+
+    def _train(self, blocks, validation):
         self.classes_ = np.array([0, 1])
-        self.n_features_in_ = int(np.asarray(X).shape[1])
-        padded = torch.as_tensor(_padded_groups(groups))
-        targets = torch.as_tensor(y, dtype=torch.float32)
+        batch = int(self.batch_groups)
         with torch_determinism(int(self.torch_threads)):
             generator = torch.Generator().manual_seed(int(self.random_state))
-            net = self._initial_network(vehicle, pair, generator)
+            net = self._initial_network(blocks, generator)
             optimizer = torch.optim.Adam(net.parameters(), lr=float(self.learning_rate),
                                          weight_decay=float(self.weight_decay))
             history = []
             for epoch in range(1, int(self.epochs) + 1):
                 net.train()
-                order = torch.randperm(padded.shape[0], generator=generator)
-                total, batches = 0.0, 0
-                for start in range(0, len(order), int(self.batch_groups)):
-                    idx = padded[order[start:start + int(self.batch_groups)]]
+                batches = []
+                for b, (_, _, _, padded, _) in enumerate(blocks):
+                    order = torch.randperm(padded.shape[0], generator=generator)
+                    batches += [(b, order[start:start + batch])
+                                for start in range(0, len(order), batch)]
+                if len(blocks) > 1:  # one N per batch, the batches of every N interleaved
+                    batches = [batches[i] for i in torch.randperm(len(batches),
+                                                                   generator=generator).tolist()]
+                total = 0.0
+                for b, rows in batches:
+                    vehicle, pair, targets, padded, _ = blocks[b]
                     optimizer.zero_grad()
-                    loss = self._batch_loss(net, vehicle, pair, targets, idx)
+                    loss = self._batch_loss(net, vehicle, pair, targets, padded[rows])
                     loss.backward()
                     optimizer.step()
                     total += loss.item()
-                    batches += 1
-                record = {"epoch": epoch, "train_loss": total / batches}
+                record = {"epoch": epoch, "train_loss": total / len(batches)}
                 self.network_ = net.eval()
-                if X_val is not None:
-                    record.update(self._validation(X_val, y_val, groups_val))
+                if validation:
+                    parts = [self._validation(*v) for v in validation]
+                    record.update({k: float(np.mean([p[k] for p in parts])) for k in parts[0]})
                 history.append(record)
         self.network_ = net.eval()
         self.history_ = history
         return self
 
-    def _initial_network(self, vehicle, pair, generator):
+    def _initial_network(self, blocks, generator):
         net = self._network()
-        n = vehicle.shape[1]
-        off = ~torch.eye(n, dtype=torch.bool)
-        pairs = pair[:, off]                               # [M, N(N-1), Fe]
         with torch.no_grad():
-            for name, data in (("vehicle", vehicle.reshape(-1, _FV)), ("pair", pairs.reshape(-1, _FE))):
+            vehicles, pairs = [], []
+            for vehicle, pair, *_ in blocks:
+                n = vehicle.shape[1]
+                off = ~torch.eye(n, dtype=torch.bool)
+                vehicles.append(vehicle.reshape(-1, _FV))
+                pairs.append(pair[:, off].reshape(-1, _FE))    # [M N(N-1), Fe]
+            for name, parts in (("vehicle", vehicles), ("pair", pairs)):
                 # numpy sums row after row (no thread splits the rows, unlike torch's reduction)
-                rows = data.numpy().astype(np.float64)
+                rows = np.concatenate([p.numpy() for p in parts]).astype(np.float64)
                 mean, std = rows.mean(axis=0), rows.std(axis=0)
                 getattr(net, f"{name}_mean").copy_(torch.from_numpy(mean).float())
                 getattr(net, f"{name}_std").copy_(torch.from_numpy(np.where(std > 0, std, 1.0)).float())
@@ -316,7 +358,7 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
         the same bits as ``decision_function(set_feature_matrix(states, goals, grid, params))``."""
         self._check_fitted()
         n = np.shape(states)[-2] if np.ndim(states) == 3 else None
-        if n != self.n_vehicles_:
+        if n is None or (self.n_vehicles_ is not None and n != self.n_vehicles_):
             raise ValueError(f"scenes of N = {n} vehicles ([M, N, 3] expected), the model was "
                              f"fitted on N = {self.n_vehicles_}")
         return scene_scores(compile_set_network(self), states, goals, grid, params, threads)
@@ -382,6 +424,14 @@ def is_set_network_file(path) -> bool:
     return SET_NETWORK_FILE.holds(path)
 
 
+def _team_sizes(model: SetNetworkRanker) -> dict:
+    """The file's record of the N a model reads: ``n_vehicles`` (None for any N, then
+    ``train_n``, the N it was trained on)."""
+    if model.n_vehicles_ is None:
+        return {"n_vehicles": None, "train_n": [int(k) for k in model.train_n_]}
+    return {"n_vehicles": int(model.n_vehicles_)}
+
+
 def save_set_network(model: SetNetworkRanker, path) -> Path:
     """Write a fitted :class:`SetNetworkRanker` to ``path`` (``.pt``) atomically; equal models
     give equal bytes (saved through a buffer, so the archive name is fixed)."""
@@ -390,7 +440,7 @@ def save_set_network(model: SetNetworkRanker, path) -> Path:
     if path.suffix != ".pt":
         raise ModelFileError(path, "a set network is saved to a '.pt' file")
     payload = {"format": SET_NETWORK_FORMAT,
-               "config": dict(model.params(), n_vehicles=int(model.n_vehicles_)),
+               "config": dict(model.params(), **_team_sizes(model)),
                "state_dict": {k: v.detach().clone() for k, v in model.network_.state_dict().items()},
                "history": [dict(r) for r in model.history_]}
     return SET_NETWORK_FILE.write(payload, path)
@@ -402,7 +452,8 @@ def load_set_network(path) -> SetNetworkRanker:
     payload = SET_NETWORK_FILE.read(path)
     with content_checks(path):
         config = dict(payload["config"])
-        n = int(config.pop("n_vehicles"))
+        n = config.pop("n_vehicles")
+        train_n = config.pop("train_n", None)
         config.pop("kind")
         model = SetNetworkRanker(**config)
         net = model._network()
@@ -410,8 +461,12 @@ def load_set_network(path) -> SetNetworkRanker:
                       {name: tuple(t.shape) for name, t in net.state_dict().items()})
         net.load_state_dict(payload["state_dict"])
     model.network_ = net.eval()
-    model.n_vehicles_ = n
     model.classes_ = np.array([0, 1])
-    model.n_features_in_ = n * _FV + n * n * _FE
+    if n is None:  # one network for any N (fit_blocks)
+        model.n_vehicles_, model.n_features_in_ = None, None
+        model.train_n_ = [int(k) for k in train_n]
+    else:
+        model.n_vehicles_ = int(n)
+        model.n_features_in_ = model.n_vehicles_ * _FV + model.n_vehicles_ ** 2 * _FE
     model.history_ = [dict(r) for r in payload.get("history", [])]
     return model

@@ -34,8 +34,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from safeinit.features.set_features import (_grid_record, _scene_pairs, _scene_vehicles, _trig,
-                                            check_scenes, feature_record)
+from safeinit.features.set_features import (_grid_record, _scale_free, _scene_pairs,
+                                            _scene_vehicles, _trig, check_scenes, feature_record)
 
 CHUNK_SCENES = 64  # scenes per chunk: a chunk's work arrays stay in the CPU's L2 cache
 
@@ -289,7 +289,7 @@ def _standardise(x, mean, std, cols):
 
 
 @njit(cache=True, nogil=True)
-def _scene_scores_kernel(s, g, trig, grid, record, net, out):
+def _scene_scores_kernel(s, g, trig, grid, record, scene_scale, net, out):
     """``out[M]``: the scores of scenes ``s``, ``g`` from the features of
     :func:`_scene_vehicles` and :func:`_scene_pairs`, chunk by chunk. Every column of a chunk
     is computed on its own, so a scene's bits do not depend on its chunk."""
@@ -303,6 +303,8 @@ def _scene_scores_kernel(s, g, trig, grid, record, net, out):
         for column in range(scenes):
             _scene_vehicles(s, g, trig, start + column, vehicle)
             _scene_pairs(s, g, trig, start + column, grid, record, motion, pair)
+            if scene_scale:
+                _scale_free(vehicle, pair, record[0])
             _place_scene(vehicle, pair, work, column, scenes)
         _network_chunk(net, work, n, scenes, out, start)
 
@@ -366,5 +368,5 @@ def scene_scores(compiled: CompiledSetNetwork, states, goals, grid, params,
     grid_record, record = _grid_record(grid), feature_record(params)
     _in_parts(_scene_scores_kernel, s.shape[0], threads,
               lambda a, b: (s[a:b], g[a:b], (trig[0][a:b], trig[1][a:b]), grid_record, record,
-                            compiled, out[a:b]))
+                            bool(params.scene_scale), compiled, out[a:b]))
     return out.astype(np.float64)

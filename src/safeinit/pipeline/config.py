@@ -12,6 +12,7 @@ from pathlib import Path
 
 import yaml
 from safeinit.core.mismatch import disturbance_from_config
+from safeinit.core.specs import ANY_N_MAX_FACTOR
 from safeinit.core.schema import SCHEMA_PATH, read_schema, schema_node, with_defaults
 from safeinit.selection.registry import (LEARNED_SELECTORS, MODEL_SELECTORS, TRAINED_SELECTORS,
                                         selector_config)
@@ -153,6 +154,7 @@ def _check_consistency(config):
     _check_output_dir(config["output_dir"])
     _check_selectors(config)
     _check_robust(config)
+    _check_any_n(config)
 
 
 def _check_selectors(config):
@@ -214,6 +216,34 @@ def _check_robust(config):
             raise ConfigError(f"config key 'robust.levels': level {level!r} delays commands "
                               f"{disturbance.delay_steps} steps, not below the {steps} steps of "
                               f"simulation.t_max")
+
+
+def _check_any_n(config):
+    """The any_n section (when on): per-N selectors that are trained here, zero-shot N that no
+    training set holds, and no N beyond what set_net_any scores."""
+    any_n = config.get("any_n")
+    if any_n is None:
+        return
+    learned = selector_config(config)["learned"] if config.get("selectors") is not None else []
+    models = [m for m in config["training"]["models"] if m in MODEL_SELECTORS]
+    wrong = [s for s in any_n["compare"] if s not in learned and s not in models]
+    if wrong:
+        raise ConfigError(f"config key 'any_n.compare': {wrong} are neither in selectors.learned "
+                          f"{learned} nor models of training.models {models} (only selectors "
+                          f"trained here can be compared)")
+    overlap = sorted(set(any_n["zero_shot_n"]) & set(any_n["train_n"]))
+    if overlap:
+        raise ConfigError(f"config key 'any_n.zero_shot_n': N = {overlap} are also in "
+                          f"any_n.train_n; a zero-shot N is one no training set holds")
+    evaluated = sorted(set(any_n["zero_shot_n"]) & set(config["n_vehicles"]))
+    if evaluated:
+        raise ConfigError(f"config key 'any_n.zero_shot_n': N = {evaluated} are in n_vehicles "
+                          f"(their cells are evaluated, and their per-N selectors trained)")
+    limit = ANY_N_MAX_FACTOR * max(any_n["train_n"])
+    beyond = [n for n in list(any_n["zero_shot_n"]) + list(config["n_vehicles"]) if n > limit]
+    if beyond:
+        raise ConfigError(f"config key 'any_n.train_n': set_net_any scores N <= {ANY_N_MAX_FACTOR} x its largest "
+                          f"training N = {limit}; N = {beyond} would be beyond it")
 
 
 def _check_seed(seed):

@@ -14,8 +14,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from safeinit.datasets.scene_shards import scene_rows, within_scene_metrics
-from safeinit.core.seeding import STAGE_SCENES, integer_seed
+from safeinit.datasets.scene_shards import read_scenes, scene_rows, within_scene_metrics
+from safeinit.core.seeding import STAGE_SCENES, STAGE_TRAINING, integer_seed
+from safeinit.core.specs import SELECTOR_SEED_OFFSET
 from safeinit.models.base import classification_metrics, train_val_split
 from safeinit.selection.selectors import FeatureModelSelector
 
@@ -34,13 +35,17 @@ def take_scenes(scenes: Mapping[str, np.ndarray], idx) -> dict:
 
 
 def set_feature_map(params) -> dict:
-    """The ``set`` feature map of these :class:`~safeinit.features.set_features.SetFeatureParams`."""
-    return {"map": "set", **{k: float(v) for k, v in params.__dict__.items()}}
+    """The ``set`` feature map of these :class:`~safeinit.features.set_features.SetFeatureParams`
+    (``scene_scale`` only when on, so the per-N ``set_net``'s map is what it always was)."""
+    fields = {k: v for k, v in params.__dict__.items() if k != "scene_scale"}
+    scale = {"scene_scale": True} if params.scene_scale else {}
+    return {"map": "set", **{k: float(v) for k, v in fields.items()}, **scale}
 
 
 def make_set_selector(section: Mapping[str, Any], feature_params, grid, random_state,
-                      torch_threads=1):
-    """An unfitted ``set_net`` selector from ``selectors.set_net``."""
+                      torch_threads=1, name="set_net"):
+    """An unfitted ``set_net`` selector from ``selectors.set_net`` (``set_net_any``: the same
+    network, named so, with scale-free ``feature_params``)."""
     from safeinit.models.set_network import SetNetworkRanker  # lazy: torch
 
     model = SetNetworkRanker(hidden_units=int(section["hidden_units"]), loss=str(section["loss"]),
@@ -52,7 +57,7 @@ def make_set_selector(section: Mapping[str, Any], feature_params, grid, random_s
                              torch_threads=int(torch_threads), random_state=int(random_state),
                              edge_units=section["edge_units"],
                              edge_layers=int(section["edge_layers"]))
-    return FeatureModelSelector("set_net", model, set_feature_map(feature_params), grid=grid)
+    return FeatureModelSelector(name, model, set_feature_map(feature_params), grid=grid)
 
 
 def scene_scores(selector, scenes) -> np.ndarray:
@@ -64,6 +69,51 @@ def scene_scores(selector, scenes) -> np.ndarray:
 def within_scene_report(selector, scenes) -> dict:
     """:func:`safeinit.datasets.scene_shards.within_scene_metrics` of the selector on these scenes."""
     return within_scene_metrics(scene_scores(selector, scenes), scenes["success"])
+
+
+def _scene_blocks(selector, scenes_by_n):
+    """``[(X, y, groups), ...]``, one block of feature rows per N of ``{N: scenes}``."""
+    blocks = []
+    for n in sorted(scenes_by_n):
+        states, goals, y, groups = scene_rows(scenes_by_n[n])
+        blocks.append((selector.features(states, goals), y, groups))
+    return blocks
+
+
+def _dataset_size(train_scenes, val_scenes) -> dict:
+    return {"scenes": int(len(train_scenes["scene_index"]) + len(val_scenes["scene_index"])),
+            "train_scenes": int(len(train_scenes["scene_index"])),
+            "validation_scenes": int(len(val_scenes["scene_index"])),
+            "candidates_per_scene": int(train_scenes["success"].shape[1]),
+            "candidate_success_rate": float(np.mean(train_scenes["success"]))}
+
+
+def fit_any_n_selector(selector, train_by_n: Mapping[int, Mapping], val_by_n: Mapping[int, Mapping],
+                       progress=None) -> dict:
+    """Fit ``set_net_any`` on the training scenes of every N (``{N: scenes}``; one network,
+    :meth:`~safeinit.models.set_network.SetNetworkRanker.fit_blocks`), the held-out scenes of
+    every N its validation set; its report: within-scene metrics per N of the held-out scenes,
+    data sizes per N, training time (s)."""
+    blocks = _scene_blocks(selector, train_by_n)
+    validation = _scene_blocks(selector, val_by_n)
+    if progress is not None:
+        progress(f"features of {sum(len(b[1]) for b in blocks)} training candidates of "
+                 f"N = {sorted(train_by_n)} computed")
+    started = time.perf_counter()
+    selector.model.fit_blocks(blocks, validation)
+    train_time = time.perf_counter() - started
+    per_n = {}
+    for n, (X_val, y_val, _) in zip(sorted(val_by_n), validation):
+        p_val = selector.model.predict_proba(X_val)[:, 1]
+        success = val_by_n[n]["success"]
+        per_n[str(n)] = {"validation": classification_metrics(y_val, p_val),
+                         "within_scene": within_scene_metrics(p_val.reshape(success.shape),
+                                                              success),
+                         "dataset": _dataset_size(train_by_n[n], val_by_n[n])}
+    return {"selector": selector.name, "feature_map": selector.feature_map,
+            "random_state": int(selector.model.random_state), "model": selector.model.params(),
+            "n_vehicles": None, "train_n": [int(n) for n in sorted(train_by_n)],
+            "per_n": per_n, "history": selector.model.history_, "train_time_s": train_time}
 
 
 def fit_set_selector(selector, train_scenes, val_scenes) -> dict:
@@ -83,10 +133,46 @@ def fit_set_selector(selector, train_scenes, val_scenes) -> dict:
             "validation": classification_metrics(v_y, p_val),
             "within_scene": within_scene_metrics(p_val.reshape(val_scenes["success"].shape),
                                                  val_scenes["success"]),
-            "dataset": {"scenes": int(len(train_scenes["scene_index"]) +
-                                      len(val_scenes["scene_index"])),
-                        "train_scenes": int(len(train_scenes["scene_index"])),
-                        "validation_scenes": int(len(val_scenes["scene_index"])),
-                        "candidates_per_scene": int(train_scenes["success"].shape[1]),
-                        "candidate_success_rate": float(np.mean(train_scenes["success"]))},
+            "dataset": _dataset_size(train_scenes, val_scenes),
             "history": selector.model.history_, "train_time_s": train_time}
+
+
+#: the seed index of ``set_net_any`` (``(seed, training stage, setting, 0, 100 + it)``: N = 0, one
+#: network for every N; the registered selectors use 1..9)
+ANY_N_SEED_INDEX = 50
+
+
+def any_n_seed(seed: int, setting: str) -> int:
+    """The integer seed of ``set_net_any`` of a setting."""
+    return integer_seed(seed, STAGE_TRAINING, setting, 0, SELECTOR_SEED_OFFSET + ANY_N_SEED_INDEX)
+
+
+def make_any_n_selector(set_net: Mapping[str, Any], interaction: Mapping[str, Any], epochs: int,
+                        setting: Mapping[str, Any], grid, random_state, torch_threads=1):
+    """An unfitted ``set_net_any``: the network of ``selectors.set_net`` (``epochs`` passes) on the
+    scale-free set features (``selectors.interaction``'s clip and horizon, the setting's speed)."""
+    from safeinit.features.set_features import SetFeatureParams  # lazy: numba
+
+    features = SetFeatureParams.from_config(interaction, setting["speed"],
+                                            setting["danger_radius"], scene_scale=True)
+    return make_set_selector({**set_net, "epochs": int(epochs)}, features, grid, random_state,
+                             torch_threads=torch_threads, name="set_net_any")
+
+
+def train_any_n_selector(scene_paths: Mapping[int, Any], selector, validation_fraction: float,
+                         seed: int, setting: str, progress=None) -> dict:
+    """Fit ``selector`` (:func:`make_any_n_selector`) on the scene shards ``{N: paths}``: each N's
+    scenes split as every per-N selector of that N splits them (:func:`split_scenes`), its
+    training scenes pooled, its held-out ones the validation; the report of
+    :func:`fit_any_n_selector` with the setting."""
+    train, val = {}, {}
+    for n, paths in sorted(scene_paths.items()):
+        scenes = read_scenes(paths, int(n))
+        train_idx, val_idx = split_scenes(len(scenes["scene_index"]), validation_fraction, seed,
+                                          setting, int(n))
+        train[int(n)], val[int(n)] = take_scenes(scenes, train_idx), take_scenes(scenes, val_idx)
+        if progress is not None:
+            progress(f"N={n}: {len(train_idx)} training scenes, {len(val_idx)} held out")
+    report = fit_any_n_selector(selector, train, val, progress=progress)
+    report["setting"] = setting
+    return report
