@@ -94,7 +94,7 @@ def cases(params: dict) -> list[Case]:
                                      edge_layers=edge_layers)
             vehicle, pair, _ = model._tensors(set_feature_matrix(states[:500], goals[:500], grid,
                                                                  features))
-            model.network_ = model._initial_network(vehicle, pair,
+            model.network_ = model._initial_network([(vehicle, pair)],
                                                     torch.Generator().manual_seed(0)).eval()
             model.n_vehicles_ = n
             return Workload(functools.partial(model.scene_decision_function, states, goals, grid,

@@ -434,6 +434,33 @@ def test_a_selector_added_to_the_config_is_scored_and_nothing_else_reruns(tiny_r
     pd.testing.assert_frame_equal(same, before.reset_index(drop=True))
 
 
+def test_set_net_any_is_trained_once_and_scored_on_every_cell_and_zero_shot(tiny_run):
+    """config/ci.yaml's any_n: one set_net_any trained on the scenes of N = 3 and 4, scored on
+    their evaluation cells beside the per-N selectors and on zero-shot cells of N = 5 (simulated
+    there, no per-N selector); the per-N rows are those of the selector table."""
+    tables = tiny_run / "results" / "tables"
+    df = pd.read_csv(tables / "v6_r4_any_n.csv", dtype={"n_vehicles": str, "n_fixed": str})
+    cells = df[df["n_fixed"] != "all"]
+    assert sorted(set(cells["n_vehicles"])) == ["3", "4", "5"]
+    assert len(cells[cells["n_vehicles"] == "5"]) == 5 * 3  # set_net_any, random, rollout
+    assert set(cells.loc[cells["zero_shot"], "selector"]) == {"set_net_any", "random", "rollout"}
+    assert set(cells.loc[~cells["zero_shot"], "selector"]) == {
+        "set_net_any", "set_net", "paper_mlp", "interaction_gbm", "random", "rollout"}
+    selectors = pd.read_csv(tables / "v6_r4_selectors.csv", dtype={"n_vehicles": str,
+                                                                   "n_fixed": str})
+    key = ["selector", "n_vehicles", "n_fixed"]
+    mine = cells[cells["selector"].isin(["set_net", "random", "rollout"])].set_index(key)
+    theirs = selectors.set_index(key).loc[mine.index]
+    pd.testing.assert_frame_equal(mine[["p_s", "violations_per_run", "gap_closed"]],
+                                  theirs[["p_s", "violations_per_run", "gap_closed"]])
+    report = yaml.safe_load((tiny_run / "results/selectors/v6_r4/set_net_any.json").read_text())
+    assert report["train_n"] == [3, 4] and report["n_vehicles"] is None
+    assert report["feature_map"]["scene_scale"] is True
+    timing = pd.read_csv(tables / "v6_r4_any_n_online_timing.csv")
+    assert len(timing) == 3 + 4 + 5 and (timing["online_ms"] > 0).all()
+    assert (tiny_run / "results" / "figures" / "any_n_closure.png").stat().st_size > 10_000
+
+
 # The robust experiment's rules (workflow/rules/robust.smk, config/robust.yaml) on the tiny run
 ROBUST = {"levels": ["none", "high"], "mc_draws": 2, "three_vehicle_runs": 150}
 

@@ -1,7 +1,8 @@
 """Evaluation of the selectors: cells of simulated candidates (``cells``, ``cell_files``), the
 statistics (``statistics``), the paper's tables (``paper_tables``), selector tables
 (``selector_tables``), the cells and tables under model mismatch (``robust_cells``,
-``robust_tables``) and the checks of a finished run (``checks``).
+``robust_tables``), one selector for any N (``any_n``) and the checks of a finished run
+(``checks``).
 
 Imports: every subpackage below ``studies`` (``core`` ... ``selection``).
 """
@@ -21,5 +22,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "write_robust_cell": "robust_cells",
     "score_level": "robust_tables", "combine_scores": "robust_tables",
     "RobustWorld": "robust_tables",
+    "score_any_n": "any_n", "simulate_zero_shot_cell": "any_n", "load_any_n_selector": "any_n",
     "check_cells": "checks",
 })

@@ -26,11 +26,11 @@ from typing import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from safeinit.core.io import write_npz_atomic
+from safeinit.core.io import read_json, write_npz_atomic
 from safeinit.core.specs import ANY_N_MAX_FACTOR as MAX_N_FACTOR
 from safeinit.evaluation.cell_files import check_runs, read_cell_runs
 from safeinit.evaluation.cells import Cell
-from safeinit.selection.selectors import timed_choice
+from safeinit.selection.selectors import load_selector, timed_choice
 from safeinit.evaluation.selector_tables import (CELL_ARRAYS, cell_choices, pooled_rows,
                                                  rounded_table, selector_rows)
 
@@ -163,9 +163,6 @@ def load_any_n_selector(model_path, report_path, grid, setting: str | None = Non
     (the report says ``n_vehicles: null`` and lists ``train_n``) of ``setting`` (when given), whose
     speed and danger radius are the value grid's. :class:`AnyNModelError` naming the file and the
     settings otherwise."""
-    from safeinit.core.io import read_json
-    from safeinit.selection.selectors import load_selector
-
     report = read_json(report_path)
     if report.get("n_vehicles", 0) is not None or not report.get("train_n"):
         raise AnyNModelError(f"{report_path}: not an any-N selector (its report gives "

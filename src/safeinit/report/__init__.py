@@ -1,4 +1,5 @@
-"""Figures and report tables (``figures``, ``showcase``, ``tables``, ``robust_outputs``).
+"""Figures and report tables (``figures``, ``showcase``, ``tables``, ``robust_outputs``,
+``any_n_figure``).
 
 Imports: ``core`` ... ``studies``.
 """
@@ -11,4 +12,5 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "chosen_start_runs": "showcase", "snapshot_showcase": "showcase",
     "paper_layout_html": "tables", "read_layout": "tables",
     "robust_levels": "figures", "write_robust_tables": "robust_outputs",
+    "any_n_closure": "any_n_figure",
 })
