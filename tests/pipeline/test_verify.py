@@ -138,7 +138,10 @@ def _output_dir(root):
     return root
 
 
-def test_verify_lists_and_deletes_exactly_the_damaged_artefacts(tmp_path, capsys):
+def test_verify_without_a_manifest_lists_exactly_the_damaged_artefacts_and_deletes_none(
+        tmp_path, capsys):
+    """A folder of an older version (no manifest): the pipeline's readers find the damage by
+    file name; ``--repair`` deletes nothing (what is the pipeline's is not known)."""
     root = _output_dir(tmp_path / "results")
     assert verify.main([str(root)]) == 0
     damaged = {
@@ -162,11 +165,9 @@ def test_verify_lists_and_deletes_exactly_the_damaged_artefacts(tmp_path, capsys
     expected = {str(root / name) for name in damaged} | {
         str(root / "tables" / ".v6_r4_cells.csv.ab12_x.tmp.csv")}
     assert listed == expected
-    assert verify.main([str(root), "--delete"]) == 0
-    assert all(not (root / name).exists() for name in damaged)
-    assert not (root / "mlflow/store.json").exists()  # the marker goes with the store
-    assert (root / "mlflow/artifacts/MLmodel.json").exists()
-    assert verify.main([str(root)]) == 0
+    assert verify.main([str(root), "--delete"]) == 2
+    assert all((root / name).exists() for name in damaged)
+    assert (root / "mlflow/store.json").exists()
 
 
 def test_truncated_mlflow_store_is_named_with_its_marker_and_the_remedy(tmp_path):

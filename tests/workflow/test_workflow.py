@@ -372,7 +372,7 @@ def test_corrupted_grid_fails_the_consuming_rule_naming_the_file(tiny_run, tmp_p
     assert proc.returncode != 0
     output = proc.stdout + proc.stderr
     assert "DataFileError: results/value_grids/v6_r4.npz: not a readable value grid" in output
-    assert "python -m safeinit.pipeline.verify OUTPUT_DIR --delete" in output  # and says how to recover
+    assert "python -m safeinit.pipeline.verify OUTPUT_DIR --repair" in output  # and says how to recover
 
 
 def test_selectors_are_tracked_and_the_choose_command_uses_the_registry(tiny_run):
@@ -490,3 +490,125 @@ def test_the_robust_section_adds_its_jobs_and_agrees_with_the_nominal_experiment
     assert sorted(zip(check["level"], check["grid"])) == sorted(
         (lv, g) for lv in ("none", "high") for g in ("nominal", "robust"))
     assert (tmp_path / "results" / "figures" / "robust_levels.png").stat().st_size > 10_000
+
+
+# Recovery (issue 24.1-2): damage -> `verify --repair` -> run -> the same tables, verify clean.
+# One copy of the shared run takes every damage whose rebuild is cheap; the grid (everything is
+# built from it) is checked by the plan its repair leaves.
+
+def _copy_run(tiny_run, work):
+    shutil.copytree(tiny_run, work, symlinks=True, copy_function=shutil.copy2,
+                    ignore=shutil.ignore_patterns("locks", "incomplete", "shadow"))
+    return work
+
+
+def _damage_silently(path, damage):
+    """Damage ``path`` in place, its time stamp kept: Snakemake sees nothing."""
+    stat = path.stat()
+    path.write_bytes(damage(path.read_bytes()))
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+
+
+def _verify(*args):
+    cmd = [sys.executable, "-m", "safeinit.pipeline.verify", *map(str, args)]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
+
+def _flip(position):
+    return lambda data: data[:position] + bytes([data[position] ^ 0x10]) + data[position + 1:]
+
+
+REPAIRED_DAMAGES = {  # kind: (file under results/, damage)
+    "shard": ("data/v6_r4/N3/shard001.parquet", lambda b: b[:len(b) // 2]),
+    "model": ("models/v6_r4/N3/mlp.pt", _flip(-100)),
+    "selector": ("selectors/v6_r4/N4/set_net.pt", _flip(-100)),
+    "scene shard": ("scenes/v6_r4/N4/scenes000.npz", _flip(-300)),
+    "evaluation cell": ("evaluation/v6_r4/N4/fixed1.npz", _flip(-300)),
+    "study part": ("protocol_study/v6_r4/region.csv", None),  # one number edited, below
+    "metrics JSON": ("l_sweep/v6_r4/N4.json", lambda b: b.replace(b'"L": 4', b'"L": 5', 1)),
+    "store": ("mlflow/mlflow.db", lambda b: b[:len(b) // 3]),
+}
+
+
+def _edit_one_number(data):
+    """The first decimal number after the header of a CSV, its last digit changed."""
+    header, _, body = data.partition(b"\n")
+    for k in range(len(body) - 1):
+        if body[k:k + 1] == b"." and body[k + 1:k + 2].isdigit():
+            end = k + 1
+            while body[end + 1:end + 2].isdigit():
+                end += 1
+            digit = body[end:end + 1]
+            return header + b"\n" + body[:end] + (b"1" if digit != b"1" else b"2") + body[end + 1:]
+    raise AssertionError("no decimal number in the table")
+
+
+def test_repair_of_every_damaged_kind_rebuilds_the_same_tables(tiny_run, tmp_path):
+    from safeinit.pipeline.reproduce import compare_tables
+
+    work = _copy_run(tiny_run, tmp_path / "work")
+    results = work / "results"
+    damaged = set()
+    for kind, (name, damage) in REPAIRED_DAMAGES.items():
+        path = results / name
+        assert path.is_file(), kind
+        _damage_silently(path, damage or _edit_one_number)
+        damaged.add(str(path))
+    assert planned(work) == set()  # Snakemake sees no damage: the reason for the remedy
+    # found from the output folder and from a folder above it, every kind
+    for where in (results, work):
+        found = _verify(where)
+        assert found.returncode == 1, found.stdout + found.stderr
+        listed = {line.split()[1].rstrip(":") for line in found.stdout.splitlines()
+                  if line.startswith("DAMAGED")}
+        assert listed == damaged
+    (results / "x.json").write_text("{}")  # not the pipeline's: never deleted
+    repaired = _verify(work, "--repair")
+    assert repaired.returncode == 0, repaired.stdout + repaired.stderr
+    assert (results / "x.json").exists() and (results / "value_grids/v6_r4.npz").exists()
+    snakemake(work)
+    assert compare_tables(results / "tables", tiny_run / "results" / "tables") == []
+    clean = _verify(work)
+    assert clean.returncode == 0 and "none damaged" in clean.stdout, clean.stdout + clean.stderr
+    assert planned(work) == set()
+
+
+def test_repair_of_a_damaged_grid_plans_everything_built_from_it(tiny_run, tmp_path):
+    work = _copy_run(tiny_run, tmp_path / "work")
+    _damage_silently(work / "results/value_grids/v6_r4.npz", _flip(-1000))
+    assert planned(work) == set()  # "Nothing to be done" (issue 24.1)
+    assert _verify(work / "results", "--repair").returncode == 0
+    everything = {key for key in summary(work) if key[0] not in ("mlflow_store",)}
+    assert planned(work) == everything  # every job but the store's creation
+
+
+def test_a_hot_journal_of_a_killed_writer_is_no_damage_and_tracking_resumes(tiny_run, tmp_path):
+    """A writer of the store killed mid-transaction (SIGKILL) leaves ``mlflow.db-journal``: verify
+    rolls it back and calls the store intact; the tracking job rebuilt after a repair finds its
+    logged runs again (the history is kept: no run added)."""
+    import sqlite3
+
+    work = _copy_run(tiny_run, tmp_path / "work")
+    database = work / "results" / "mlflow" / "mlflow.db"
+    code = ("import os, signal, sqlite3, sys\n"
+            "c = sqlite3.connect(sys.argv[1], isolation_level=None)\n"
+            "c.execute('PRAGMA cache_size=1'); c.execute('BEGIN IMMEDIATE')\n"
+            "c.execute('UPDATE runs SET name = name || \"x\"')\n"
+            "os.kill(os.getpid(), signal.SIGKILL)\n")
+    assert subprocess.run([sys.executable, "-c", code, str(database)]).returncode == -9
+    assert Path(f"{database}-journal").stat().st_size > 0
+
+    def runs():
+        with sqlite3.connect(database) as connection:
+            return connection.execute("select count(*), count(distinct name) from runs").fetchone()
+
+    clean = _verify(work)
+    assert clean.returncode == 0, clean.stdout + clean.stderr
+    before = runs()
+    record = work / "results/models/v6_r4/N4/mlp.mlflow.json"
+    record.unlink()  # a tracking output lost: its job reruns against the intact store
+    assert _verify(work).returncode == 1
+    assert _verify(work, "--repair").returncode == 0
+    snakemake(work)
+    assert record.is_file() and runs() == before
+    assert _verify(work).returncode == 0

@@ -25,9 +25,11 @@ def rule_logger(snakemake, name):
 def run_logged(snakemake, name, body):
     """Run ``body(logger)``; log any exception (with its message naming the file) and re-raise.
 
-    The last line of a successful job's log says how long its process took to reach ``body``
-    (interpreter start, imports, Snakemake's script preamble) and how long ``body`` ran (s); the
-    start-up share of ``tools/pipeline.py`` comes from it.
+    After ``body``, the job's record goes into the output folder's manifest
+    (:func:`record_job`). The last line of a successful job's log says how long its process took
+    to reach ``body`` (interpreter start, imports, Snakemake's script preamble), how long ``body``
+    ran and how long the manifest took (s); the start-up share of ``tools/pipeline.py`` comes from
+    it.
     """
     from safeinit.core.portable import check_portable_kernels
 
@@ -36,11 +38,25 @@ def run_logged(snakemake, name, body):
     try:
         check_portable_kernels()  # before any work: a job on other kernels gives other bits
         body(logger)
+        recorded = time.time()
+        record_job(snakemake)
     except Exception as exc:
         logger.error("%s: %s", type(exc).__name__, exc)
         raise
-    logger.info("timing: start-up %.3f s, body %.3f s", reached - psutil.Process().create_time(),
-                time.time() - reached)
+    logger.info("timing: start-up %.3f s, body %.3f s, manifest %.3f s",
+                reached - psutil.Process().create_time(), recorded - reached,
+                time.time() - recorded)
+
+
+def record_job(snakemake):
+    """Write the finished job's record (rule, wildcards, inputs, outputs with their SHA-256; the
+    MLflow store of a rule with a ``tracking_uri`` param) into the manifest of the output folder
+    (safeinit.core.manifest), which ``python -m safeinit.pipeline.verify`` checks and repairs."""
+    from safeinit.core.manifest import write_job_manifest
+
+    write_job_manifest(snakemake.config["output_dir"], snakemake.rule, snakemake.wildcards,
+                       inputs=list(snakemake.input), outputs=list(snakemake.output),
+                       tracking_uri=getattr(snakemake.params, "tracking_uri", None))
 
 
 def simulation_setup(snakemake):

@@ -8,8 +8,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
-REMEDY = ("delete it, or run `python -m safeinit.pipeline.verify OUTPUT_DIR --delete`, and run the "
-          "pipeline again: it rebuilds the missing file")
+REMEDY = ("run `python -m safeinit.pipeline.verify OUTPUT_DIR --repair` (it deletes the damaged file "
+          "and every file built from it), then run the pipeline again: it rebuilds them")
 JSON_CHECKSUM_KEY = "_sha256"
 NPZ_CHECKSUM_KEY = "_sha256"
 
@@ -18,12 +18,14 @@ class DataFileError(RuntimeError):
     """A pipeline file is missing, truncated, corrupted or does not match what was expected.
 
     The message names the file and what is wrong; for a file that exists it ends with the remedy
-    (:data:`REMEDY`): a damaged output is deleted and rebuilt. Snakemake does not rebuild a
-    damaged file whose time stamp is unchanged ("Nothing to be done"), so deleting it is needed.
+    (:data:`REMEDY`): a damaged output is deleted with what was built from it, and rebuilt.
+    Snakemake does not rebuild a damaged file whose time stamp is unchanged ("Nothing to be
+    done"), nor a missing one whose downstream files exist, so both deletions are needed.
+    ``reason``: the message without the remedy.
     """
 
     def __init__(self, message, remedy=REMEDY):
-        message = str(message)
+        message = self.reason = str(message)
         if remedy and "not found" not in message and remedy not in message:
             message = f"{message}; {remedy}"
         super().__init__(message)

@@ -10,6 +10,6 @@ from safeinit.core.lazy import lazy_exports
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "ConfigError": "config", "load_config": "config", "run_config": "config",
     "read_config_file": "config", "validate_config": "config",
-    "find_damaged": "verify", "delete_damaged": "verify",
+    "find_damaged": "verify", "repair": "verify",
     "compare_tables": "reproduce",
 })
