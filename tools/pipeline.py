@@ -5,9 +5,10 @@ Reads what a finished run left under its ``output_dir``:
 * ``benchmarks/**.tsv`` -- Snakemake's per-job benchmark file (the ``benchmark:`` directive of
   every rule): ``s`` is the wall time of the job's process (s);
 * ``logs/**.log`` -- each job's log, whose last line (``workflow/scripts/_common.py``) reads
-  ``timing: start-up A s, body B s``: ``A`` from the process's start to the rule's body (the
-  interpreter, the imports, Snakemake's script preamble), ``B`` the body itself (reading inputs,
-  the science, writing outputs).
+  ``timing: start-up A s, body B s, manifest M s``: ``A`` from the process's start to the rule's
+  body (the interpreter, the imports, Snakemake's script preamble), ``B`` the body itself (reading
+  inputs, the science, writing outputs), ``M`` the job's record in the output folder's manifest
+  (a SHA-256 of each output; counted in ``after s`` below).
 
 The start-up share of a rule is ``sum(A) / sum(s)``: the part of its job-seconds spent before any
 work; ``after s`` is what is left, ``sum(s - A - B)``: the process's exit (interpreter shutdown,

@@ -519,8 +519,8 @@ def _flip(position):
 
 
 REPAIRED_DAMAGES = {  # kind: (file under results/, damage)
-    "shard": ("data/v6_r4/N3/shard001.parquet", lambda b: b[:len(b) // 2]),
-    "model": ("models/v6_r4/N3/mlp.pt", _flip(-100)),
+    "shard": ("data/v6_r4/N4/shard001.parquet", lambda b: b[:len(b) // 2]),
+    "model": ("models/v6_r4/N4/mlp.pt", _flip(-100)),
     "selector": ("selectors/v6_r4/N4/set_net.pt", _flip(-100)),
     "scene shard": ("scenes/v6_r4/N4/scenes000.npz", _flip(-300)),
     "evaluation cell": ("evaluation/v6_r4/N4/fixed1.npz", _flip(-300)),
@@ -593,7 +593,7 @@ def test_a_hot_journal_of_a_killed_writer_is_no_damage_and_tracking_resumes(tiny
     code = ("import os, signal, sqlite3, sys\n"
             "c = sqlite3.connect(sys.argv[1], isolation_level=None)\n"
             "c.execute('PRAGMA cache_size=1'); c.execute('BEGIN IMMEDIATE')\n"
-            "c.execute('UPDATE runs SET name = name || \"x\"')\n"
+            "c.execute(\"UPDATE runs SET name = name || 'x'\")\n"
             "os.kill(os.getpid(), signal.SIGKILL)\n")
     assert subprocess.run([sys.executable, "-c", code, str(database)]).returncode == -9
     assert Path(f"{database}-journal").stat().st_size > 0
