@@ -518,14 +518,14 @@ def _flip(position):
     return lambda data: data[:position] + bytes([data[position] ^ 0x10]) + data[position + 1:]
 
 
-REPAIRED_DAMAGES = {  # kind: (file under results/, damage)
-    "shard": ("data/v6_r4/N4/shard001.parquet", lambda b: b[:len(b) // 2]),
-    "model": ("models/v6_r4/N4/mlp.pt", _flip(-100)),
-    "selector": ("selectors/v6_r4/N4/set_net.pt", _flip(-100)),
-    "scene shard": ("scenes/v6_r4/N4/scenes000.npz", _flip(-300)),
-    "evaluation cell": ("evaluation/v6_r4/N4/fixed1.npz", _flip(-300)),
+REPAIRED_DAMAGES = {  # kind: (file under results/, damage); all of N = 3, the cheaper rebuild
+    "shard": ("data/v6_r4/N3/shard001.parquet", lambda b: b[:len(b) // 2]),
+    "model": ("models/v6_r4/N3/mlp.pt", _flip(-100)),
+    "selector": ("selectors/v6_r4/N3/set_net.pt", _flip(-100)),
+    "scene shard": ("scenes/v6_r4/N3/scenes000.npz", _flip(-300)),
+    "evaluation cell": ("evaluation/v6_r4/N3/fixed1.npz", _flip(-300)),
     "study part": ("protocol_study/v6_r4/region.csv", None),  # one number edited, below
-    "metrics JSON": ("l_sweep/v6_r4/N4.json", lambda b: b.replace(b'"L": 4', b'"L": 5', 1)),
+    "metrics JSON": ("l_sweep/v6_r4/N3.json", lambda b: b.replace(b'"L": 4', b'"L": 5', 1)),
     "store": ("mlflow/mlflow.db", lambda b: b[:len(b) // 3]),
 }
 
