@@ -159,6 +159,7 @@ def test_damage_is_found_and_repair_deletes_it_with_its_downstream_files_only(fo
                                                                                capsys):
     relative, damage, rules = DAMAGES[name]
     path = folder / relative
+    (folder / "mlflow" / "mlflow.db-journal").write_bytes(b"")  # an empty journal: not hot
     if damage is None:
         path.unlink()
     else:
@@ -173,8 +174,8 @@ def test_damage_is_found_and_repair_deletes_it_with_its_downstream_files_only(fo
     assert verify.main([str(folder.parent), "--repair"]) == 0
     after = {p for p in folder.rglob("*") if p.is_file()}
     expected = _closure(*rules)
-    if "mlflow_store" in rules:
-        expected |= {"mlflow/mlflow.db", "mlflow/artifacts/1/MLmodel"}
+    if "mlflow_store" in rules:  # the whole store: database, its journal, artifacts, marker
+        expected |= {"mlflow/mlflow.db", "mlflow/mlflow.db-journal", "mlflow/artifacts/1/MLmodel"}
     gone = {p.relative_to(folder).as_posix() for p in before - after
             if MANIFEST_DIR not in p.parts}
     assert gone == expected - ({relative} if damage is None else set())

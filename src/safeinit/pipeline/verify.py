@@ -45,7 +45,10 @@ from safeinit.models.kinds import load_model
 from safeinit.reach.value_grid import load_value_grid
 
 TEMP_FILE = re.compile(r"^\.(?P<target>.+)\.[A-Za-z0-9_]+\.tmp(\..*)?$")  # see io.atomic_path
-JOURNAL_SUFFIXES = ("-journal", "-wal", "-shm")  # SQLite's files beside a database
+# the files beside a store's database: SQLite's journal, write-ahead log and shared memory, and
+# the lock file of safeinit.tracking's writers (a journal left beside a new database of the same
+# name would be "rolled back" into it)
+STORE_COMPANIONS = ("-journal", "-wal", "-shm", ".lock")
 
 
 def _reason(exc):
@@ -170,7 +173,7 @@ class _Folder:
         targets = [self.root / p for job in jobs for p in job.outputs] + [job.file for job in jobs]
         for database, store in self.damaged_stores.items():
             targets += [self.root / database] + [self.root / f"{database}{suffix}"
-                                                 for suffix in JOURNAL_SUFFIXES]
+                                                 for suffix in STORE_COMPANIONS]
             if store.get("artifacts"):
                 targets.append(self.root / store["artifacts"])
         targets += self.leftovers
