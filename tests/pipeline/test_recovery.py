@@ -251,3 +251,10 @@ def test_a_folder_without_a_manifest_is_checked_by_its_readers_and_never_changed
     assert verify.main([str(root), "--repair"]) == 2
     assert "no pipeline manifest" in capsys.readouterr().err
     assert edited.exists()
+
+
+def test_a_folder_that_is_no_output_folder_is_refused_naming_it(tmp_path, capsys):
+    (tmp_path / "benchmarks").mkdir()
+    (tmp_path / "benchmarks" / "record.json").write_text("{}")  # no checksum, not the pipeline's
+    assert verify.main([str(tmp_path)]) == 2
+    assert f"{tmp_path}: no pipeline output folder" in capsys.readouterr().err

@@ -24,8 +24,9 @@ The next run of the pipeline (``snakemake``) then rebuilds exactly those files, 
 them is missing; without deleting what lies downstream, Snakemake would say "Nothing to be done".
 Nothing outside the manifest is ever deleted.
 
-A folder without a manifest (written by a safeinit version before it) is checked with the
-pipeline's readers, by file name, and never changed.
+An output folder without a manifest (written by a safeinit version before it: one with
+``value_grids/``, ``data/``, ``models/``, ``evaluation/`` or ``mlflow/``) is checked with the
+pipeline's readers, by file name, and never changed; any other folder without one is refused.
 """
 
 import argparse
@@ -220,6 +221,10 @@ def _checker(path, root):
     return None
 
 
+#: the folders of an output folder written before the manifest (one of them marks it as one)
+LEGACY_FOLDERS = ("value_grids", "data", "models", "evaluation", "mlflow")
+
+
 def _legacy_damaged(root):
     damaged, checked = [], 0
     for folder, subfolders, files in os.walk(root):
@@ -254,6 +259,10 @@ def find_damaged(root):
     pipeline's readers recognise by name."""
     folders = _folders(root)
     if not folders:
+        if not any((Path(root) / name).is_dir() for name in LEGACY_FOLDERS):
+            raise DataFileError(f"{root}: no pipeline output folder at or below it (none holds a "
+                                f"manifest, .manifest/, and {root} itself has none of the "
+                                f"folders {', '.join(LEGACY_FOLDERS)})", remedy=None)
         return _legacy_damaged(Path(root))
     return ([row for folder in folders for row in folder.report()],
             sum(folder.checked for folder in folders))
