@@ -258,3 +258,32 @@ def test_a_folder_that_is_no_output_folder_is_refused_naming_it(tmp_path, capsys
     (tmp_path / "benchmarks" / "record.json").write_text("{}")  # no checksum, not the pipeline's
     assert verify.main([str(tmp_path)]) == 2
     assert f"{tmp_path}: no pipeline output folder" in capsys.readouterr().err
+
+
+def test_a_rule_script_records_its_job_after_its_body(tmp_path, monkeypatch):
+    """workflow/scripts/_common.run_logged: the body's outputs, then the job's record (with the
+    store of a rule that has a ``tracking_uri`` param); a failing body records nothing."""
+    from types import SimpleNamespace
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[2] / "workflow" / "scripts"))
+    from _common import run_logged
+
+    def job(rule, **params):
+        return SimpleNamespace(rule=rule, wildcards={"setting": "v6_r4"},
+                               input=["out/value_grids/v6_r4.npz"], output=["out/tables/t.csv"],
+                               params=SimpleNamespace(**params), log=[f"out/logs/{rule}.log"],
+                               config={"output_dir": "out"})
+
+    def fails(logger):
+        raise ValueError("no")
+
+    with pytest.raises(ValueError):
+        run_logged(job("tables"), "tables", fails)
+    assert not (tmp_path / "out" / MANIFEST_DIR).exists()
+    run_logged(job("tables", tracking_uri="sqlite:///out/mlflow/mlflow.db"), "tables",
+               lambda logger: io.write_text_atomic("out/tables/t.csv", "a\n1\n"))
+    (record,) = read_job_records(tmp_path / "out")
+    assert record.record["inputs"] == ["value_grids/v6_r4.npz"] and record.outputs == ["tables/t.csv"]
+    assert record.record["store"] == {"database": "mlflow/mlflow.db", "artifacts": "mlflow/artifacts"}
+    assert "manifest" in (tmp_path / "out/logs/tables.log").read_text().splitlines()[-1]
