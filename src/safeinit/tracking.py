@@ -137,9 +137,10 @@ def store_files(path) -> list[Path]:
 def store_remedy(path):
     """What to do with a damaged MLflow store ``path`` (its marker is ``store.json`` beside it)."""
     path = Path(path)
-    names = ", ".join(f.name for f in store_files(path)[1:])
-    return (f"delete {path} with its companions in {path.parent} ({names}; or run `python -m "
-            f"safeinit.pipeline.verify OUTPUT_DIR --delete`), then run the pipeline again: it creates a new "
+    names = ", ".join(f.name for f in store_files(path)[1:-1])
+    return (f"delete {path} with its companions in {path.parent} ({names}) and its marker "
+            f"{path.parent / 'store.json'} (or run `python -m safeinit.pipeline.verify OUTPUT_DIR "
+            f"--repair`), then run the pipeline again: it creates a new "
             f"store and logs every run again (the history in the damaged store is lost)")
 
 
@@ -178,8 +179,8 @@ def roll_back_hot_journal(path) -> bool:
     every transaction committed before the kill."""
     path = Path(path)
     journal = path.with_name(path.name + "-journal")
-    if not journal.exists() or not path.is_file():
-        return False
+    if not journal.is_file() or journal.stat().st_size == 0 or not path.is_file():
+        return False  # an empty journal is not hot (SQLite leaves one in DELETE-less modes)
     with store_lock(path):
         connection = sqlite3.connect(str(path), timeout=5.0)
         try:
