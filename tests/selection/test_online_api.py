@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from safeinit.features.interaction import InteractionParams
-from safeinit.selection.online_api import (SceneError, check_scene, choose_starts, draw_scene_candidates,
-                                 load_file_selector)
+from safeinit.selection.online_api import (SceneError, TrainingArena, check_scene, choose_starts,
+                                          draw_scene_candidates, load_file_selector)
 from safeinit.sim.scenarios import ScenarioParams, draw_scenarios
 from safeinit.selection.selectors import FeatureModelSelector, fit_selector, interaction_feature_map, save_selector
 
@@ -82,6 +82,63 @@ def test_bad_scenes_are_refused_with_a_clear_error():
         check_scene(starts, goals, None, n_vehicles=5)
 
 
+class _FixedHeading:
+    """Scores a candidate by the heading of vehicle 1 as the candidates carry it."""
+
+    def score(self, candidates, goals, fixed_mask=None):
+        return np.asarray(candidates)[..., 1, 2].copy()
+
+
+def test_headings_are_wrapped_before_any_feature():
+    starts, goals = _scene()
+    fixed = np.array([False, True, False, False])
+    turned = starts.copy()
+    turned[1, 2] += 14.0 * np.pi  # the same physical heading
+    turned[2, 2] -= 6.0 * np.pi
+    same = choose_starts(starts, goals, fixed, _FixedHeading(), n_candidates=5, seed=2)
+    wrapped = choose_starts(turned, goals, fixed, _FixedHeading(), n_candidates=5, seed=2)
+    np.testing.assert_allclose(wrapped.scores, same.scores, atol=1e-12)
+    np.testing.assert_allclose(wrapped.candidates, same.candidates, atol=1e-12)
+    assert (np.abs(wrapped.candidates[..., 2]) <= np.pi).all()
+    # a heading already in [-pi, pi) is kept bit for bit (a fixed vehicle's start is its own)
+    checked, _, _ = check_scene(starts, goals, None)
+    np.testing.assert_array_equal(checked, starts)
+
+
+def test_the_training_arena_follows_the_scenario_geometry():
+    assert TrainingArena.of(4).radius == pytest.approx(10.0 + 2.0 * 1 + 2 * 3.0)
+    wide = TrainingArena.of(6, {"base_radius": 20.0, "box_xy": 1.0, "unknown": 3}, 4.0)
+    assert wide.radius == pytest.approx(20.0 + 2.0 * 3 + 2.0) and wide.danger_radius == 4.0
+    scen = draw_scenarios(np.random.default_rng(1), 4, 500, ScenarioParams())
+    assert np.hypot(*scen.original_states[..., :2].transpose(2, 0, 1)).max() <= TrainingArena.of(4).radius
+
+
+def test_scenes_the_selector_cannot_judge_are_refused():
+    starts, goals = _scene()
+    arena = TrainingArena.of(4, danger_radius=4.0)
+    check_scene(starts, goals, None, arena=arena)  # a training-like scene passes
+    far = starts.copy()
+    far[2, :2] = 1e5
+    with pytest.raises(SceneError, match=r"start of vehicle 2 lies 1\.414e\+05 m from the origin, "
+                                         r"outside the training arena \(radius 18 m\)"):
+        check_scene(far, goals, None, arena=arena)
+    with pytest.raises(SceneError, match="goal of vehicle 0 .* outside the training arena"):
+        check_scene(starts, np.where(np.arange(4)[:, None] == 0, 1e6, goals), None, arena=arena)
+    stacked = np.broadcast_to(starts[:1], (4, 3))  # four vehicles on one point
+    with pytest.raises(SceneError, match="vehicles 0 and 1 start 0 m apart, closer than the danger "
+                                         "radius 4 m"):
+        check_scene(stacked, goals, None, arena=arena)
+    with pytest.raises(SceneError, match="outside the training arena"):
+        choose_starts(far, goals, None, _WithArena(arena), n_candidates=3)
+
+
+class _WithArena:
+    """A loaded selector (the shape of online_api.LoadedSelector) of one arena."""
+
+    def __init__(self, arena):
+        self.selector, self.n_vehicles, self.arena = _Scores(np.ones(3)), 4, arena
+
+
 @pytest.fixture(scope="module")
 def interaction_files(small_value_grid, tmp_path_factory):
     """A small interaction_gbm (histogram boosting) of N = 4 with its report and value grid."""
@@ -134,3 +191,9 @@ def test_the_command_prints_json_and_names_bad_input(interaction_files, tmp_path
     scene.write_text(json.dumps({"starts": starts[:3].tolist(), "goals": goals[:3].tolist()}))
     assert main(["--scene", str(scene), *files]) == 2
     assert "N = 3 vehicles, the selector was trained for N = 4" in capsys.readouterr().err
+    far = starts.copy()
+    far[0, :2] = 1e5
+    scene.write_text(json.dumps({"starts": far.tolist(), "goals": goals.tolist()}))
+    assert main(["--scene", str(scene), *files]) == 2
+    err = capsys.readouterr().err
+    assert "outside the training arena" in err and len(err.strip().splitlines()) == 1

@@ -286,9 +286,12 @@ def readme_table(tables: Sequence[pd.DataFrame], timings: Sequence[pd.DataFrame]
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
+        prog="safeinit selectors", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="Print the README's pooled selector table from tables/<setting>_selectors.csv")
-    parser.add_argument("tables_dir", nargs="?", default="results/tables")
-    parser.add_argument("--settings", nargs="+", default=["v6_r4", "v5_r5"])
+    parser.add_argument("tables_dir", nargs="?", default="results/tables",
+                        help="the folder of <setting>_selectors.csv")
+    parser.add_argument("--settings", nargs="+", default=["v6_r4", "v5_r5"],
+                        help="the settings to pool")
     args = parser.parse_args(argv)
     base = Path(args.tables_dir)
     tables, timings = [], []

@@ -2,8 +2,9 @@
 which kind (``mlp``: :mod:`safeinit.models.mlp`; the set network:
 :mod:`safeinit.models.set_network`; the scikit-learn baselines: :mod:`safeinit.models.base`).
 
-The torch modules are imported on first use (a process that touches no network, such as the
-baselines' training or the tables, does not pay for importing torch).
+The torch modules and scikit-learn are imported on first use (a process that touches no network,
+such as the baselines' training or the tables, does not pay for importing torch; one that loads
+a model does not pay for scikit-learn's validation helpers).
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-from sklearn.utils.validation import check_is_fitted
 
 from safeinit.models.base import (MODEL_FILE_SUFFIXES, MODEL_KINDS, ModelFileError, SavedModel,
                                   _load_sklearn, _save_sklearn, _write_atomically,
@@ -60,6 +60,8 @@ def save_model(model, path, history=None) -> Path:
     expected = MODEL_FILE_SUFFIXES[kind]
     if path.suffix != expected:
         raise ValueError(f"a {kind} model is saved to a '{expected}' file, got {path}")
+    from sklearn.utils.validation import check_is_fitted  # lazy: scikit-learn (seconds)
+
     check_is_fitted(model)
     if [int(c) if isinstance(c, (int, np.integer)) else c for c in model.classes_] != [0, 1]:
         raise ValueError(f"only classifiers of 0/1 labels are saved, this one has classes "

@@ -247,8 +247,8 @@ def compile_kernels_once(force: bool = False, log=print, disturbed: bool = False
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m safeinit.pipeline.compile_kernels",
-                                     description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="safeinit compile-kernels", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--force", action="store_true",
                         help="compile (load, where cached) even when the marker exists")
     parser.add_argument("--group", choices=ALL_GROUPS, default=None,

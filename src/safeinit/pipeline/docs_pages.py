@@ -864,9 +864,10 @@ def stale_pages(root: Path) -> list:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
+        prog="safeinit docs", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="Write docs/results.md (from the tables under results/) and "
                     "docs/configuration.md (from the config schema).")
-    parser.add_argument("--root", default=".", help="repository root (default: .)")
+    parser.add_argument("--root", default=".", help="repository root")
     parser.add_argument("--check", action="store_true",
                         help="write nothing; exit 1 naming every page that is out of date")
     args = parser.parse_args(argv)

@@ -40,9 +40,10 @@ def compare_tables(result_dir, expected_dir):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("result_dir")
-    parser.add_argument("expected_dir")
+    parser = argparse.ArgumentParser(prog="safeinit reproduce", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("result_dir", help="the tables of the run, e.g. results/ci/tables")
+    parser.add_argument("expected_dir", help="the expected tables, e.g. tests/expected/ci_tables")
     args = parser.parse_args(argv)
     problems = compare_tables(args.result_dir, args.expected_dir)
     if problems:

@@ -102,8 +102,8 @@ def delete_damaged(damaged, output_dir):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m safeinit.pipeline.verify",
-                                     description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="safeinit verify", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("output_dir", help="the config's output_dir, e.g. results")
     parser.add_argument("--delete", action="store_true",
                         help="delete the damaged files so that the next run rebuilds them")

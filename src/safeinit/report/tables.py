@@ -88,9 +88,10 @@ def main(argv=None):
     from pathlib import Path
 
 
-    parser = argparse.ArgumentParser(description=main.__doc__)
-    parser.add_argument("tables_dir")
-    parser.add_argument("settings", nargs="+")
+    parser = argparse.ArgumentParser(prog="safeinit tables", description=main.__doc__,
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("tables_dir", help="the folder of <setting>_paper_layout.csv")
+    parser.add_argument("settings", nargs="+", help="the settings to print, e.g. v6_r4 v5_r5")
     args = parser.parse_args(argv)
     paper = load_paper_tables()
     for setting in args.settings:

@@ -13,24 +13,38 @@ A selector comes from the MLflow registry by name and alias or version
 (:func:`load_registered_selector`: the model file through
 :func:`safeinit.tracking.load_registered_model`, no pickle; its feature map from the training
 run's report artifact ``metrics/<name>.json``) or from a model file and its report
-(:func:`load_file_selector`). Selectors on the interaction features need the setting's value grid.
+(:func:`load_file_selector`). Selectors on the interaction or set features need the setting's
+value grid. Every kind loads the same way: its report's feature map says which features feed it
+(:func:`safeinit.selection.selectors.load_selector`), so a new kind needs nothing here.
+
+**What the call refuses** (:class:`SceneError`, the command's exit status 2 with one line): a
+scene the selector cannot judge. Headings are wrapped to ``[-pi, pi)`` before anything else (a
+heading of ``th + 14 pi`` is the heading ``th``). Starts and goals must be finite and lie inside
+the *training arena*: the disk about the origin of radius ``R_N + 2 box_xy``, where ``R_N =
+base_radius + radius_per_vehicle (N - 3)`` is the nominal circle of the training scenarios and
+``box_xy`` the half-width of their regions (every training start lies within ``R_N + sqrt(2)
+box_xy``, every goal on the circle); no two vehicles may start closer than the danger radius
+(they would be in conflict before the first step). The scenario geometry is the report's
+``scenario`` entry where it has one, else the defaults of
+:class:`safeinit.sim.scenarios.ScenarioParams` (the geometry of every shipped config); the danger
+radius is the feature map's, the registered run's parameter or the value grid's.
 """
 
 from __future__ import annotations
 
+import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from safeinit import tracking
 from safeinit.core.io import read_json
 from safeinit.features.paper_map import DEFAULT_REFERENCE
-from safeinit.models.kinds import load_model
-from safeinit.reach.value_grid import load_value_grid
-from safeinit.selection.selectors import FeatureModelSelector
-from safeinit.sim.scenarios import draw_in_box
+from safeinit.selection.selectors import FEATURE_MAPS_ON_GRID, FeatureModelSelector, load_selector
+from safeinit.sim.scenarios import ScenarioParams, draw_in_box, wrap_angle
 
 DEFAULT_CANDIDATES = 10
 
@@ -43,10 +57,30 @@ class SelectorNotFound(LookupError):
     """No registered model of that name, alias or version (the message says which)."""
 
 
+@dataclass(frozen=True)
+class TrainingArena:
+    """Where the training scenes of ``N`` vehicles lie: starts and goals within ``radius`` (m) of
+    the origin, no two starts closer than ``danger_radius`` (m; None: not checked)."""
+
+    radius: float
+    danger_radius: float | None = None
+
+    @classmethod
+    def of(cls, n: int, scenario=None, danger_radius=None) -> "TrainingArena":
+        """The arena of ``n`` vehicles under the scenario geometry ``scenario`` (a mapping of
+        :class:`ScenarioParams` fields; None: its defaults): radius ``R_N + 2 box_xy``."""
+        known = {f.name for f in fields(ScenarioParams)}
+        params = ScenarioParams(**{k: v for k, v in dict(scenario or {}).items() if k in known})
+        nominal = params.base_radius + params.radius_per_vehicle * (int(n) - 3)
+        return cls(radius=float(nominal + 2.0 * params.box_xy),
+                   danger_radius=None if danger_radius is None else float(danger_radius))
+
+
 @dataclass
 class LoadedSelector:
     """A fitted selector with where it came from: ``source`` (``models:/name/version`` or a file
-    path), ``n_vehicles`` (None if unknown) and the time it took to load (ms)."""
+    path), ``n_vehicles`` (None if unknown), the time it took to load (ms) and the
+    :class:`TrainingArena` of the scenes it can judge (None: unchecked)."""
 
     selector: Any
     source: str
@@ -54,6 +88,7 @@ class LoadedSelector:
     load_ms: float
     name: str | None = None
     version: int | None = None
+    arena: TrainingArena | None = None
 
 
 @dataclass
@@ -74,8 +109,10 @@ class Choice:
                 "candidates": self.candidates.tolist(), "online_ms": float(self.online_ms)}
 
 
-def check_scene(starts, goals, fixed, n_vehicles: int | None = None):
-    """``(starts[N, 3], goals[N, 2], fixed[N] bool)`` as arrays, or :class:`SceneError`."""
+def check_scene(starts, goals, fixed, n_vehicles: int | None = None,
+                arena: TrainingArena | None = None):
+    """``(starts[N, 3], goals[N, 2], fixed[N] bool)`` as arrays, headings wrapped to
+    ``[-pi, pi)``, or :class:`SceneError` (module docstring: what is refused)."""
     try:
         starts = np.asarray(starts, dtype=float)
         goals = np.asarray(goals, dtype=float)
@@ -94,7 +131,35 @@ def check_scene(starts, goals, fixed, n_vehicles: int | None = None):
     if n_vehicles is not None and n != n_vehicles:
         raise SceneError(f"the scene has N = {n} vehicles, the selector was trained for "
                          f"N = {n_vehicles}")
+    starts = starts.copy()
+    heading = starts[:, 2]
+    inside = (heading >= -np.pi) & (heading < np.pi)  # kept bit for bit: a fixed start stays
+    starts[:, 2] = np.where(inside, heading, wrap_angle(heading))  # th + 2 pi k: the same heading
+    if arena is not None:
+        _check_in_arena(starts, goals, arena)
     return starts, goals, fixed.astype(bool)
+
+
+def _check_in_arena(starts, goals, arena: TrainingArena) -> None:
+    """:class:`SceneError` for the first start or goal outside the arena, or the first pair of
+    starts closer than its danger radius."""
+    for what, points in (("start", starts[:, :2]), ("goal", goals)):
+        distance = np.hypot(points[:, 0], points[:, 1])
+        outside = np.flatnonzero(distance > arena.radius)
+        if outside.size:
+            k = int(outside[0])
+            raise SceneError(f"the {what} of vehicle {k} lies {distance[k]:.4g} m from the origin, "
+                             f"outside the training arena (radius {arena.radius:.4g} m): the "
+                             "selector cannot judge a scene unlike its training scenes")
+    if arena.danger_radius is not None and len(starts) > 1:
+        gaps = np.hypot(*(starts[:, None, :2] - starts[None, :, :2]).transpose(2, 0, 1))
+        i, j = np.triu_indices(len(starts), k=1)
+        close = np.flatnonzero(gaps[i, j] < arena.danger_radius)
+        if close.size:
+            a, b = int(i[close[0]]), int(j[close[0]])
+            raise SceneError(f"vehicles {a} and {b} start {gaps[a, b]:.4g} m apart, closer than "
+                             f"the danger radius {arena.danger_radius:.4g} m: they are in "
+                             "conflict before the first step")
 
 
 def draw_scene_candidates(starts, fixed, n_candidates: int = DEFAULT_CANDIDATES, seed: int = 0,
@@ -116,7 +181,8 @@ def choose_starts(starts, goals, fixed, selector, n_candidates: int = DEFAULT_CA
     fixed[R, N])``) and return the :class:`Choice`."""
     n_expected = getattr(selector, "n_vehicles", None)
     scorer = getattr(selector, "selector", selector)
-    starts, goals, fixed = check_scene(starts, goals, fixed, n_expected)
+    starts, goals, fixed = check_scene(starts, goals, fixed, n_expected,
+                                       getattr(selector, "arena", None))
     started = time.perf_counter()
     candidates = draw_scene_candidates(starts, fixed, n_candidates, seed, box_xy, box_heading)
     scores = np.asarray(scorer.score(candidates[None], goals[None], fixed[None]))[0]
@@ -140,17 +206,38 @@ def _feature_map_of_report(report: dict, source: str) -> dict:
 
 
 def _grid_for(feature_map: dict, grid, default_path: Path | None, source: str):
-    if feature_map.get("map") != "interaction":
+    if feature_map.get("map") not in FEATURE_MAPS_ON_GRID:
         return None
     if grid is not None and not isinstance(grid, (str, Path)):
         return grid
     path = Path(grid) if grid is not None else default_path
     if path is None or not path.is_file():
-        raise FileNotFoundError(f"{source} scores interaction features and needs the setting's "
-                                f"value grid: pass --grid (looked for {path})")
+        raise FileNotFoundError(f"{source} scores {feature_map.get('map')} features and needs the "
+                                f"setting's value grid: pass --grid (looked for {path})")
+    from safeinit.reach.value_grid import load_value_grid  # lazy: numba
 
     meta = {k: feature_map[k] for k in ("speed", "danger_radius") if k in feature_map}
     return load_value_grid(path, expected=meta)
+
+
+def _danger_radius(feature_map: dict, loaded_grid, grid, default_grid: Path | None,
+                   *recorded) -> float | None:
+    """The danger radius (m): the feature map's, else the first of ``recorded`` that is known
+    (an explicit value, the registered run's parameter), else the value grid's metadata (the
+    grid loaded, or only the metadata of the grid file given or beside the store)."""
+    for value in (feature_map.get("danger_radius"), *recorded):
+        if value is not None:
+            return float(value)
+    if loaded_grid is not None and "danger_radius" in loaded_grid.metadata:
+        return float(loaded_grid.metadata["danger_radius"])
+    path = Path(grid) if isinstance(grid, (str, Path)) else default_grid
+    if path is not None and path.is_file():
+        try:
+            with np.load(path) as data:  # the metadata entry only: no grid is read
+                return float(json.loads(str(data["metadata"]))["danger_radius"])
+        except (OSError, ValueError, KeyError):
+            return None
+    return None
 
 
 def _warm_up(selector, n) -> None:
@@ -163,34 +250,43 @@ def _warm_up(selector, n) -> None:
     selector.score(starts[None, None], -starts[None, :, :2], np.zeros((1, int(n)), dtype=bool))
 
 
-def load_file_selector(model_path, report_path, grid=None, name: str = "selector") -> LoadedSelector:
-    """A selector from its model file (``.pt`` / ``.skops``) and report JSON (the one
+def _arena(n, report: dict, danger_radius) -> TrainingArena | None:
+    return None if n is None else TrainingArena.of(int(n), report.get("scenario"), danger_radius)
+
+
+def load_file_selector(model_path, report_path, grid=None, name: str | None = None,
+                       danger_radius: float | None = None) -> LoadedSelector:
+    """A selector of any kind from its model file (``.pt`` / ``.skops``) and report JSON (the one
     ``train_selector`` or ``train_<model>`` wrote beside it), warmed up (``load_ms`` includes
-    loading its compiled kernels)."""
+    loading its compiled kernels). ``danger_radius`` (m) is for a model whose report records
+    none (module docstring)."""
     started = time.perf_counter()
     report = read_json(report_path)
     feature_map = _feature_map_of_report(report, str(report_path))
+    name = name or str(report.get("selector", "selector"))
     setting = report.get("setting")
-    default_grid = (Path(model_path).resolve().parents[3] / "value_grids" / f"{setting}.npz"
-                    if setting else None)
+    parents = Path(model_path).resolve().parents
+    default_grid = (parents[3] / "value_grids" / f"{setting}.npz"
+                    if setting and len(parents) > 3 else None)
     loaded_grid = _grid_for(feature_map, grid, default_grid, str(model_path))
-    selector = FeatureModelSelector(name, load_model(Path(model_path)), feature_map,
-                                    grid=loaded_grid)
+    selector = load_selector(name, Path(model_path), feature_map, grid=loaded_grid)
     n = report.get("n_vehicles")
     _warm_up(selector, n)
+    radius = _danger_radius(feature_map, loaded_grid, grid, default_grid, danger_radius)
     return LoadedSelector(selector=selector, source=str(model_path),
                           n_vehicles=int(n) if n is not None else None,
-                          load_ms=1000.0 * (time.perf_counter() - started), name=name)
+                          load_ms=1000.0 * (time.perf_counter() - started), name=name,
+                          arena=_arena(n, report, radius))
 
 
 def load_registered_selector(tracking_uri: str, name: str, alias: str | None = None,
-                             version: int | None = None, grid=None) -> LoadedSelector:
-    """A selector from the registry: version ``version`` of ``name``, else the one ``alias``
-    (default ``newest``) points at. The value grid (interaction features) defaults to
-    ``<folder above the store>/value_grids/<setting>.npz``."""
+                             version: int | None = None, grid=None,
+                             danger_radius: float | None = None) -> LoadedSelector:
+    """A selector of any kind from the registry: version ``version`` of ``name``, else the one
+    ``alias`` (default ``newest``) points at. The value grid (interaction and set features)
+    defaults to ``<folder above the store>/value_grids/<setting>.npz``."""
     import mlflow
     from mlflow.exceptions import MlflowException
-
 
     started = time.perf_counter()
     alias = alias or tracking.DEFAULT_ALIAS
@@ -223,10 +319,13 @@ def load_registered_selector(tracking_uri: str, name: str, alias: str | None = N
     selector = FeatureModelSelector(name, registered.model, feature_map, grid=loaded_grid)
     n = details.tags.get("n_vehicles", report.get("n_vehicles"))
     _warm_up(selector, n)
+    run_radius = client.get_run(registered.run_id).data.params.get("danger_radius")
+    radius = _danger_radius(feature_map, loaded_grid, grid, default_grid, danger_radius,
+                            run_radius)
     return LoadedSelector(selector=selector, source=f"models:/{name}/{registered.version}",
                           n_vehicles=int(n) if n is not None else None,
                           load_ms=1000.0 * (time.perf_counter() - started), name=name,
-                          version=registered.version)
+                          version=registered.version, arena=_arena(n, report, radius))
 
 
 def _known_models(tracking_uri: str) -> list[str]:

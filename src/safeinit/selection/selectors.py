@@ -49,6 +49,10 @@ from safeinit.selection.choice import choose_learned
 # numba, torch, scikit-learn and scipy are imported where used, so that the rule files can read
 # this module's names without paying for them
 
+#: the feature maps computed on the setting's value grid (a selector on one needs the grid)
+FEATURE_MAPS_ON_GRID = ("interaction", "set")
+
+
 def choose(scores) -> np.ndarray:
     """Index of the highest score per run ``[R]``, ties to the lowest index."""
     return choose_learned(scores)

@@ -293,8 +293,9 @@ def main(argv=None) -> int:
     import argparse
     from pathlib import Path
 
-    ap = argparse.ArgumentParser(description=main.__doc__)
-    ap.add_argument("tables")
+    ap = argparse.ArgumentParser(prog="safeinit learning-curve", description=main.__doc__,
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("tables", help="the folder of *_learning_curve.csv")
     args = ap.parse_args(argv)
     paths = sorted(Path(args.tables).glob("*_learning_curve.csv"))
     if not paths:
