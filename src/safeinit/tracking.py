@@ -65,8 +65,7 @@ import numpy as np
 
 from safeinit.core.io import DataFileError
 from safeinit.core.portable import kernels_pinned
-from safeinit.models.kinds import load_model
-from safeinit.models.base import model_kind
+from safeinit.models.kinds import load_model, loaded_kind
 
 os.environ["MLFLOW_DISABLE_TELEMETRY"] = "true"
 
@@ -586,7 +585,7 @@ class RegisteredModel:
     name: str
     version: int
     run_id: str
-    kind: str  # "mlp", "logistic" or "gbm"
+    kind: str  # "mlp", "logistic", "gbm", "hgb" or "set_net" (models.loaded_kind)
     model: Any  # the safeinit model object of ``models.load_model``
 
     def predict_proba(self, X) -> np.ndarray:
@@ -595,14 +594,15 @@ class RegisteredModel:
 
 
 def load_registered_model(tracking_uri: str, name: str, alias: str = DEFAULT_ALIAS,
-                          version: int | None = None) -> RegisteredModel:
+                          version: int | None = None, load=load_model) -> RegisteredModel:
     """Load version ``version`` of registered model ``name``, or (``version=None``) the version
     that ``alias`` points at, without unpickling anything.
 
     Raises ``UnsafeModelError`` (naming the model and version) if the version is not a safeinit
     weights file behind ``loader_module: safeinit.tracking`` (for example a model that an older
     safeinit logged with mlflow's pickle-based ``pytorch`` flavour: rebuild such a store), or if
-    the file's SHA-256 differs from the one recorded at registration.
+    the file's SHA-256 differs from the one recorded at registration. ``load`` reads the
+    verified weights file (``models.load_scoring_model``: for scoring only).
     """
     import mlflow
     from mlflow.models import Model
@@ -634,9 +634,9 @@ def load_registered_model(tracking_uri: str, name: str, alias: str = DEFAULT_ALI
     if not weights.is_file() or expected is None or file_sha256(weights) != expected:
         raise UnsafeModelError(f"{label}: its weights file {weights} is missing or differs from "
                                f"the one registered (SHA-256 {expected}); refused")
-    model = load_model(weights)
+    model = load(weights)
     return RegisteredModel(name=name, version=int(found.version), run_id=found.run_id,
-                           kind=model_kind(model), model=model)
+                           kind=loaded_kind(model), model=model)
 
 
 def model_description(kind: str, setting: str, setting_values: Mapping[str, Any], n: int,

@@ -14,6 +14,8 @@ from __future__ import annotations
 import importlib
 import sys
 
+from safeinit import __version__
+
 #: subcommand -> (module whose ``main(argv)`` runs it, one line of what it does)
 SUBCOMMANDS = {
     "choose": ("safeinit.cli.choose",
@@ -52,8 +54,6 @@ def main(argv=None) -> int:
         print(usage())
         return 0 if argv else 2
     if argv[0] == "--version":
-        from safeinit import __version__
-
         print(f"safeinit {__version__}")
         return 0
     name, rest = argv[0], argv[1:]

@@ -9,6 +9,7 @@ a model does not pay for scikit-learn's validation helpers).
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -18,6 +19,7 @@ from safeinit.models.base import (MODEL_FILE_SUFFIXES, MODEL_KINDS, ModelFileErr
                                   _load_sklearn, _save_sklearn, _write_atomically,
                                   gradient_boosting_baseline, logistic_baseline, loss_history,
                                   model_kind)
+from safeinit.models.tree_scoring import CompiledClassifier, read_ensemble_file
 
 
 def make_model(kind: str, n_vehicles: int, training_config: Mapping[str, Any], random_state: int):
@@ -93,6 +95,29 @@ def read_model_file(path) -> SavedModel:
     if path.suffix == ".skops":
         return _load_sklearn(path)
     raise ModelFileError(path, "unknown suffix (expected .pt or .skops)")
+
+
+def load_scoring_model(path):
+    """The model of a file for scoring only: a histogram-boosting ensemble as its compiled arrays
+    (:func:`safeinit.models.tree_scoring.read_ensemble_file`: numpy alone, the same scores), any
+    other model by :func:`load_model`. The online call loads through here."""
+    path = Path(path)
+    if path.suffix == ".skops" and path.is_file():
+        compiled = read_ensemble_file(path)
+        if compiled is not None:
+            return compiled
+    return load_model(path)
+
+
+def loaded_kind(model) -> str:
+    """The kind of a model :func:`load_scoring_model` returns: :func:`model_kind`'s, ``"hgb"``
+    of a compiled ensemble, ``"set_net"`` of a set network."""
+    if isinstance(model, CompiledClassifier):
+        return "hgb"
+    set_network = sys.modules.get(f"{__package__}.set_network")  # no instance unless imported
+    if set_network is not None and isinstance(model, set_network.SetNetworkRanker):
+        return "set_net"
+    return model_kind(model)
 
 
 def load_model(path):

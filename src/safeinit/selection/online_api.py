@@ -14,8 +14,10 @@ A selector comes from the MLflow registry by name and alias or version
 :func:`safeinit.tracking.load_registered_model`, no pickle; its feature map from the training
 run's report artifact ``metrics/<name>.json``) or from a model file and its report
 (:func:`load_file_selector`). Selectors on the interaction or set features need the setting's
-value grid. Every kind loads the same way: its report's feature map says which features feed it
-(:func:`safeinit.selection.selectors.load_selector`), so a new kind needs nothing here.
+value grid. Every kind loads the same way: the model file by
+:func:`safeinit.models.kinds.load_scoring_model` (a histogram-boosting ensemble as its compiled
+arrays, without scikit-learn), the features by the report's feature map, so a new kind needs
+nothing here.
 
 **What the call refuses** (:class:`SceneError`, the command's exit status 2 with one line): a
 scene the selector cannot judge. Headings are wrapped to ``[-pi, pi)`` before anything else (a
@@ -43,7 +45,8 @@ import numpy as np
 from safeinit import tracking
 from safeinit.core.io import read_json
 from safeinit.features.paper_map import DEFAULT_REFERENCE
-from safeinit.selection.selectors import FEATURE_MAPS_ON_GRID, FeatureModelSelector, load_selector
+from safeinit.models.kinds import load_scoring_model
+from safeinit.selection.selectors import FEATURE_MAPS_ON_GRID, FeatureModelSelector
 from safeinit.sim.scenarios import ScenarioParams, draw_in_box, wrap_angle
 
 DEFAULT_CANDIDATES = 10
@@ -269,7 +272,8 @@ def load_file_selector(model_path, report_path, grid=None, name: str | None = No
     default_grid = (parents[3] / "value_grids" / f"{setting}.npz"
                     if setting and len(parents) > 3 else None)
     loaded_grid = _grid_for(feature_map, grid, default_grid, str(model_path))
-    selector = load_selector(name, Path(model_path), feature_map, grid=loaded_grid)
+    selector = FeatureModelSelector(name, load_scoring_model(Path(model_path)), feature_map,
+                                    grid=loaded_grid)
     n = report.get("n_vehicles")
     _warm_up(selector, n)
     radius = _danger_radius(feature_map, loaded_grid, grid, default_grid, danger_radius)
@@ -294,7 +298,7 @@ def load_registered_selector(tracking_uri: str, name: str, alias: str | None = N
                                              else f"alias {alias!r}")
     try:
         registered = tracking.load_registered_model(tracking_uri, name, alias=alias,
-                                                    version=version)
+                                                    version=version, load=load_scoring_model)
     except MlflowException as error:
         known = _known_models(tracking_uri)
         raise SelectorNotFound(f"{label} not found in {tracking_uri}"

@@ -43,7 +43,7 @@ from safeinit.features.paper_map import feature_names, feature_vector
 from safeinit.models.base import (classification_metrics, fit_on_split, loss_history,
                                   validation_split)
 from safeinit.models.kinds import load_model, save_model
-from safeinit.models.tree_scoring import compile_ensemble, predict_p1
+from safeinit.models.tree_scoring import CompiledClassifier, compile_ensemble, predict_p1
 from safeinit.selection.choice import choose_learned
 
 # numba, torch, scikit-learn and scipy are imported where used, so that the rule files can read
@@ -96,7 +96,9 @@ class FeatureModelSelector:
         """Compile a fitted histogram-boosting model for online scoring (:mod:`safeinit.models.tree_scoring`);
         called on construction and after fitting."""
         self._compiled = None
-        if type(self.model).__name__ == "HistGradientBoostingClassifier" and \
+        if isinstance(self.model, CompiledClassifier):  # read as its arrays (online call)
+            self._compiled = self.model.ensemble
+        elif type(self.model).__name__ == "HistGradientBoostingClassifier" and \
                 hasattr(self.model, "_predictors"):  # fitted
 
             self._compiled = compile_ensemble(self.model)
