@@ -47,6 +47,7 @@ sqlite:///results/mlflow/mlflow.db --host 127.0.0.1 --port 5000 --workers 1``.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -60,8 +61,10 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable, Mapping
+from urllib.parse import unquote, urlparse
 
 import numpy as np
+import yaml
 
 from safeinit.core.io import DataFileError
 from safeinit.core.portable import kernels_pinned
@@ -616,7 +619,17 @@ def load_registered_model(tracking_uri: str, name: str, alias: str = DEFAULT_ALI
     label = f"registered model {name!r} version {found.version}"
     local = Path(mlflow.artifacts.download_artifacts(artifact_uri=f"models:/{name}/{found.version}"))
     mlmodel = Model.load(str(local / "MLmodel"))  # YAML, no code
-    flavors = dict(mlmodel.flavors)
+    weights = _verified_weights(local, dict(mlmodel.flavors), found.tags.get(MODEL_SHA_TAG), label)
+    model = load(weights)
+    return RegisteredModel(name=name, version=int(found.version), run_id=found.run_id,
+                           kind=loaded_kind(model), model=model)
+
+
+def _verified_weights(local: Path, flavors: Mapping[str, Any], expected: str | None,
+                      label: str) -> Path:
+    """The weights file of a registered model's folder ``local`` (its ``MLmodel`` flavours
+    ``flavors``), or ``UnsafeModelError``: not a safeinit weights file behind ``loader_module:
+    safeinit.tracking``, or a file whose SHA-256 is not ``expected`` (the registration's)."""
     pyfunc = flavors.get("python_function", {})
     data = pyfunc.get("data")
     if set(flavors) != {"python_function"} or pyfunc.get("loader_module") != LOADER_MODULE \
@@ -630,13 +643,95 @@ def load_registered_model(tracking_uri: str, name: str, alias: str = DEFAULT_ALI
     if weights.is_dir():
         files = [p for p in weights.iterdir() if p.suffix in _REQUIREMENTS]
         weights = files[0] if len(files) == 1 else weights
-    expected = found.tags.get(MODEL_SHA_TAG)
     if not weights.is_file() or expected is None or file_sha256(weights) != expected:
         raise UnsafeModelError(f"{label}: its weights file {weights} is missing or differs from "
                                f"the one registered (SHA-256 {expected}); refused")
-    model = load(weights)
-    return RegisteredModel(name=name, version=int(found.version), run_id=found.run_id,
-                           kind=loaded_kind(model), model=model)
+    return weights
+
+
+@dataclass
+class RegisteredFiles:
+    """Where a registered model version's files lie, read from the store's database:
+    ``weights`` (verified like :func:`load_registered_model`), the training run's artifact
+    folder ``run_artifacts``, the registered model's tags and the run's parameters."""
+
+    name: str
+    version: int
+    run_id: str
+    weights: Path
+    run_artifacts: Path
+    model_tags: dict
+    run_params: dict
+
+
+class NotReadableDirectly(LookupError):
+    """The store cannot be read without MLflow (not a local sqlite store of this schema, or
+    busy); the caller goes through MLflow instead."""
+
+
+def _local_folder(uri: str) -> Path:
+    parsed = urlparse(uri)
+    if parsed.scheme not in ("file", "") or parsed.netloc not in ("", "localhost"):
+        raise NotReadableDirectly(f"artifacts at {uri} are not local files")
+    return Path(unquote(parsed.path))
+
+
+def registered_files(tracking_uri: str, name: str, alias: str = DEFAULT_ALIAS,
+                     version: int | None = None) -> RegisteredFiles:
+    """The files of version ``version`` of registered model ``name`` (or the version ``alias``
+    points at), read from the sqlite database read-only with the standard library: no MLflow
+    import (seconds) for an online call. ``LookupError`` naming what is missing (the registered
+    names in the message); ``UnsafeModelError`` as :func:`load_registered_model`;
+    :class:`NotReadableDirectly` where only MLflow can read the store."""
+    try:
+        database = sqlite_database_path(tracking_uri).resolve()
+    except ValueError as error:
+        raise NotReadableDirectly(str(error)) from None
+    if not database.is_file():
+        raise NotReadableDirectly(f"{database}: no such store")
+    try:
+        with contextlib.closing(sqlite3.connect(f"{database.as_uri()}?mode=ro", uri=True,
+                                                timeout=1.0)) as db:
+            def rows(query, *args):
+                return db.execute(query, args).fetchall()
+
+            known = [r[0] for r in rows("SELECT name FROM registered_models ORDER BY name")]
+            label = f"registered model {name!r} " + (f"version {version}" if version is not None
+                                                     else f"alias {alias!r}")
+            missing = LookupError(f"{label} not found in {tracking_uri}"
+                                  + (f" (registered: {', '.join(known)})" if known else ""))
+            if version is None:
+                found = rows("SELECT version FROM registered_model_aliases WHERE name = ? AND "
+                             "alias = ?", name, alias)
+                if not found:
+                    raise missing
+                version = int(found[0][0])
+            found = rows("SELECT run_id, storage_location, status FROM model_versions WHERE "
+                         "name = ? AND version = ?", name, int(version))
+            if not found or found[0][2] != "READY":
+                raise missing
+            run_id, storage, _ = found[0]
+            sha = rows("SELECT value FROM model_version_tags WHERE name = ? AND version = ? AND "
+                       "key = ?", name, int(version), MODEL_SHA_TAG)
+            artifacts = rows("SELECT artifact_uri FROM runs WHERE run_uuid = ?", run_id)
+            model_tags = dict(rows("SELECT key, value FROM registered_model_tags WHERE name = ?",
+                                   name))
+            run_params = dict(rows("SELECT key, value FROM params WHERE run_uuid = ?", run_id))
+    except sqlite3.Error as error:  # busy, a hot journal, another schema: MLflow reads it
+        raise NotReadableDirectly(f"{database}: {error}") from None
+    if not artifacts or not storage:
+        raise NotReadableDirectly(f"{label}: no artifact locations recorded")
+    local = _local_folder(storage)
+    label = f"registered model {name!r} version {version}"
+    try:
+        flavors = dict(yaml.safe_load((local / "MLmodel").read_text(encoding="utf-8"))["flavors"])
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as error:
+        raise UnsafeModelError(f"{label}: its MLmodel file cannot be read "
+                               f"({type(error).__name__}); refused") from None
+    weights = _verified_weights(local, flavors, sha[0][0] if sha else None, label)
+    return RegisteredFiles(name=name, version=int(version), run_id=run_id, weights=weights,
+                           run_artifacts=_local_folder(artifacts[0][0]), model_tags=model_tags,
+                           run_params=run_params)
 
 
 def model_description(kind: str, setting: str, setting_values: Mapping[str, Any], n: int,

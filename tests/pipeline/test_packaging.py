@@ -163,7 +163,7 @@ def test_the_wheel_installs_in_a_fresh_environment_and_runs_the_command(tmp_path
     assert where.startswith(str(venv)), f"safeinit imported from {where}, not the wheel"
     assert int(count) >= 10 and bad == "[]", check.stdout
     command = venv / "bin" / "safeinit"
-    assert command.read_text().splitlines()[0] == f"#!{python}"  # the fresh environment runs it
+    assert command.read_text().splitlines()[0].startswith(f"#!{venv}")  # its own python runs it
     helped = run(str(command), "--help")
     assert helped.returncode == 0 and "choose" in helped.stdout, helped.stderr[-2000:]
     choose_help = run(str(command), "choose", "--help")

@@ -305,6 +305,39 @@ def _model_id(store, name):
     return version.source.removeprefix("models:/")
 
 
+@pytest.mark.slow  # an MLflow store (schema migration, several seconds)
+def test_the_store_read_directly_gives_what_mlflow_gives(store, training_run, mlp_file, tmp_path):
+    """registered_files (the online call's sqlite read, no MLflow import): the same version,
+    run, verified weights, tags and report folder as MLflow; a tampered file refused alike."""
+    import mlflow
+
+    result = training_run["result"]
+    name = result["registered_name"]
+    files = tracking.registered_files(store["uri"], name)
+    assert files.version == 1 and files.run_id == result["run_id"]
+    assert files.model_tags == {"setting": "v6_r4"}
+    assert files.run_params["training.mlp.hidden_units"] == "4"
+    assert tracking.file_sha256(files.weights) == tracking.file_sha256(mlp_file["path"])
+    assert (files.run_artifacts / "metrics" / "mlp.json").read_text() == \
+        training_run["report"].read_text()
+    assert tracking.registered_files(store["uri"], name, version=1) == files
+    with pytest.raises(LookupError, match=rf"alias 'nope' not found in .*registered: .*{name}"):
+        tracking.registered_files(store["uri"], name, alias="nope")
+    with pytest.raises(LookupError, match="version 7 not found"):
+        tracking.registered_files(store["uri"], name, version=7)
+    with pytest.raises(tracking.NotReadableDirectly):
+        tracking.registered_files(f"sqlite:///{tmp_path}/none.db", name)
+    # a weights file changed after registration: refused, its payload never read
+    path = models.save_model(mlp_file["model"], tmp_path / "mlp.pt")
+    planted = "safeinit-test-direct-planted"
+    log_mlp(store, planted, path, "key-direct-planted")
+    stored = Path(mlflow.get_logged_model(_model_id(store, planted))
+                  .artifact_location.removeprefix("file://"))
+    next(stored.rglob("mlp.pt")).write_bytes(b"not the registered weights")
+    with pytest.raises(tracking.UnsafeModelError, match="differs from the one registered"):
+        tracking.registered_files(store["uri"], planted)
+
+
 def test_payloads_in_pt_and_skops_files_never_run(tmp_path):
     import skops.io
 

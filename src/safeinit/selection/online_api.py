@@ -288,14 +288,51 @@ def load_registered_selector(tracking_uri: str, name: str, alias: str | None = N
                              danger_radius: float | None = None) -> LoadedSelector:
     """A selector of any kind from the registry: version ``version`` of ``name``, else the one
     ``alias`` (default ``newest``) points at. The value grid (interaction and set features)
-    defaults to ``<folder above the store>/value_grids/<setting>.npz``."""
-    import mlflow
-    from mlflow.exceptions import MlflowException
-
+    defaults to ``<folder above the store>/value_grids/<setting>.npz``. A local sqlite store is
+    read directly (:func:`safeinit.tracking.registered_files`: no MLflow import), any other
+    through MLflow; the weights are verified against the registration either way."""
     started = time.perf_counter()
     alias = alias or tracking.DEFAULT_ALIAS
     label = f"registered model {name!r} " + (f"version {version}" if version is not None
                                              else f"alias {alias!r}")
+    try:
+        files = tracking.registered_files(tracking_uri, name, alias=alias, version=version)
+    except tracking.NotReadableDirectly:
+        found = _through_mlflow(tracking_uri, name, alias, version, label)
+    except LookupError as error:
+        raise SelectorNotFound(str(error)) from None
+    else:
+        reports = sorted((files.run_artifacts / "metrics").glob("*.json"))
+        found = (files.version, files.run_id, load_scoring_model(files.weights),
+                 reports[0] if reports else None, files.model_tags, files.run_params)
+    registered_version, run_id, model, report_path, model_tags, run_params = found
+    if report_path is None:
+        raise SelectorNotFound(f"{label}: its training run {run_id} has no report "
+                               "artifact (metrics/*.json) naming the feature map")
+    report = read_json(report_path)
+    feature_map = _feature_map_of_report(report, label)
+    setting = model_tags.get("setting", report.get("setting"))
+    default_grid = (tracking.sqlite_database_path(tracking_uri).resolve().parents[1]
+                    / "value_grids" / f"{setting}.npz") if setting else None
+    loaded_grid = _grid_for(feature_map, grid, default_grid, label)
+    selector = FeatureModelSelector(name, model, feature_map, grid=loaded_grid)
+    n = model_tags.get("n_vehicles", report.get("n_vehicles"))
+    _warm_up(selector, n)
+    radius = _danger_radius(feature_map, loaded_grid, grid, default_grid, danger_radius,
+                            run_params.get("danger_radius"))
+    return LoadedSelector(selector=selector, source=f"models:/{name}/{registered_version}",
+                          n_vehicles=int(n) if n is not None else None,
+                          load_ms=1000.0 * (time.perf_counter() - started), name=name,
+                          version=registered_version, arena=_arena(n, report, radius))
+
+
+def _through_mlflow(tracking_uri: str, name: str, alias: str, version: int | None, label: str):
+    """``(version, run id, model, report path or None, model tags, run params)`` of a
+    registered selector, read through MLflow (a store :func:`safeinit.tracking.registered_files`
+    cannot read)."""
+    import mlflow
+    from mlflow.exceptions import MlflowException
+
     try:
         registered = tracking.load_registered_model(tracking_uri, name, alias=alias,
                                                     version=version, load=load_scoring_model)
@@ -308,28 +345,11 @@ def load_registered_selector(tracking_uri: str, name: str, alias: str | None = N
     client = mlflow.MlflowClient(tracking_uri=tracking_uri, registry_uri=tracking_uri)
     reports = [a.path for a in client.list_artifacts(registered.run_id, "metrics")
                if a.path.endswith(".json")]
-    if not reports:
-        raise SelectorNotFound(f"{label}: its training run {registered.run_id} has no report "
-                               "artifact (metrics/*.json) naming the feature map")
-    local = mlflow.artifacts.download_artifacts(run_id=registered.run_id,
-                                                artifact_path=reports[0])
-    report = read_json(local)
-    feature_map = _feature_map_of_report(report, label)
-    details = client.get_registered_model(name)
-    setting = details.tags.get("setting", report.get("setting"))
-    default_grid = (tracking.sqlite_database_path(tracking_uri).resolve().parents[1]
-                    / "value_grids" / f"{setting}.npz") if setting else None
-    loaded_grid = _grid_for(feature_map, grid, default_grid, label)
-    selector = FeatureModelSelector(name, registered.model, feature_map, grid=loaded_grid)
-    n = details.tags.get("n_vehicles", report.get("n_vehicles"))
-    _warm_up(selector, n)
-    run_radius = client.get_run(registered.run_id).data.params.get("danger_radius")
-    radius = _danger_radius(feature_map, loaded_grid, grid, default_grid, danger_radius,
-                            run_radius)
-    return LoadedSelector(selector=selector, source=f"models:/{name}/{registered.version}",
-                          n_vehicles=int(n) if n is not None else None,
-                          load_ms=1000.0 * (time.perf_counter() - started), name=name,
-                          version=registered.version, arena=_arena(n, report, radius))
+    local = (mlflow.artifacts.download_artifacts(run_id=registered.run_id,
+                                                 artifact_path=reports[0]) if reports else None)
+    return (registered.version, registered.run_id, registered.model, local,
+            dict(client.get_registered_model(name).tags),
+            dict(client.get_run(registered.run_id).data.params))
 
 
 def _known_models(tracking_uri: str) -> list[str]:
