@@ -407,6 +407,25 @@ def test_selectors_are_tracked_and_the_choose_command_uses_the_registry(tiny_run
     bad = subprocess.run(command[:-2] + ["--alias", "no-such-alias"], capture_output=True,
                          text=True, env=env, timeout=300)
     assert bad.returncode == 2 and "alias 'no-such-alias' not found" in bad.stderr
+    # every registered selector of every kind (set_net included) chooses through the command,
+    # from the registry and from its files, and refuses a scene outside the training arena
+    from safeinit.cli.choose import main as choose
+
+    registered = sorted(m.name for m in client.search_registered_models())
+    assert {f"safeinit-v6_r4-N4-{k}" for k in ("paper_mlp", "interaction_gbm", "set_net", "mlp",
+                                                "logistic", "gbm")} <= set(registered)
+    for name in (n for n in registered if "-N4-" in n):
+        assert choose(["--scene", str(scene), "--model", name, "--tracking-uri", uri,
+                       "--candidates", "3"]) == 0, name
+    far = tiny_run / "far.json"
+    far.write_text(json.dumps({"starts": [[1e5, 0, 0], *starts[1:]],
+                               "goals": [[-12, 0], [0, 12], [12, 0], [0, -12]]}))
+    assert choose(["--scene", str(far), "--model", "safeinit-v6_r4-N4-interaction_gbm",
+                   "--tracking-uri", uri]) == 2
+    folder = results / "selectors" / "v6_r4" / "N4"
+    for model in sorted(folder.glob("*.[ps][tk]*")):
+        assert choose(["--scene", str(scene), "--model-file", str(model), "--report",
+                       str(folder / f"{model.stem}.json"), "--candidates", "3"]) == 0, model
 
 
 def test_a_selector_added_to_the_config_is_scored_and_nothing_else_reruns(tiny_run, tmp_path):

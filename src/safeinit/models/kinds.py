@@ -15,11 +15,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from safeinit.models.base import (MODEL_FILE_SUFFIXES, MODEL_KINDS, ModelFileError, SavedModel,
+from safeinit.models.base import (MLP_FILE_FORMAT, MODEL_FILE_SUFFIXES, MODEL_KINDS,
+                                  ModelFileError, SavedModel,
                                   _load_sklearn, _save_sklearn, _write_atomically,
                                   gradient_boosting_baseline, logistic_baseline, loss_history,
                                   model_kind)
-from safeinit.models.tree_scoring import CompiledClassifier, read_ensemble_file
 
 
 def make_model(kind: str, n_vehicles: int, training_config: Mapping[str, Any], random_state: int):
@@ -98,25 +98,44 @@ def read_model_file(path) -> SavedModel:
 
 
 def load_scoring_model(path):
-    """The model of a file for scoring only: a histogram-boosting ensemble as its compiled arrays
-    (:func:`safeinit.models.tree_scoring.read_ensemble_file`: numpy alone, the same scores), any
-    other model by :func:`load_model`. The online call loads through here."""
+    """The model of a file for scoring only, read with numpy alone (no torch, scikit-learn or
+    skops: seconds of imports an online call does not pay): a histogram-boosting ensemble as its
+    compiled arrays (:func:`safeinit.models.tree_scoring.read_ensemble_file`, the same scores),
+    a set network or the paper's MLP as their scorers (:mod:`safeinit.models.numpy_weights`: the
+    set network's scores the same bits, the MLP's logits the same bits and its probabilities
+    within one float32 ulp); any other model by :func:`load_model`."""
     path = Path(path)
     if path.suffix == ".skops" and path.is_file():
+        from safeinit.models.tree_scoring import read_ensemble_file  # lazy: numba
+
         compiled = read_ensemble_file(path)
         if compiled is not None:
             return compiled
+    if path.suffix == ".pt" and path.is_file():
+        from safeinit.models import numpy_weights  # lazy: numba
+
+        found = numpy_weights.read_format(path)
+        if found == numpy_weights.SET_NETWORK_FORMAT:
+            return numpy_weights.read_set_network(path)
+        if found == MLP_FILE_FORMAT:
+            return numpy_weights.read_mlp(path)
     return load_model(path)
 
 
+#: the kind of each scorer class :func:`load_scoring_model` returns, by (module, class)
+_SCORER_KINDS = {("tree_scoring", "CompiledClassifier"): "hgb",
+                 ("numpy_weights", "MLPScorer"): "mlp",
+                 ("numpy_weights", "SetNetworkScorer"): "set_net",
+                 ("set_network", "SetNetworkRanker"): "set_net"}
+
+
 def loaded_kind(model) -> str:
-    """The kind of a model :func:`load_scoring_model` returns: :func:`model_kind`'s, ``"hgb"``
-    of a compiled ensemble, ``"set_net"`` of a set network."""
-    if isinstance(model, CompiledClassifier):
-        return "hgb"
-    set_network = sys.modules.get(f"{__package__}.set_network")  # no instance unless imported
-    if set_network is not None and isinstance(model, set_network.SetNetworkRanker):
-        return "set_net"
+    """The kind of a model :func:`load_scoring_model` or :func:`load_model` returns:
+    :func:`model_kind`'s, ``"hgb"`` of a compiled ensemble, ``"set_net"`` of a set network."""
+    for (module, name), kind in _SCORER_KINDS.items():
+        owner = sys.modules.get(f"{__package__}.{module}")  # no instance unless it is imported
+        if owner is not None and isinstance(model, getattr(owner, name)):
+            return kind
     return model_kind(model)
 
 

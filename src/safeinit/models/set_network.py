@@ -52,7 +52,9 @@ from safeinit.features.set_features import (PAIR_FEATURES, VEHICLE_FEATURES, Set
                                             n_vehicles_of_width, split_feature_matrix)
 from safeinit.models.base import ModelFileError, _check_random_state, check_int_params
 from safeinit.models.fixed_order import FixedOrderLinear
-from safeinit.models.set_scoring import compile_set_network, row_scores, scene_scores
+from safeinit.models.set_scoring import (compile_set_network, row_scores, scene_scores,
+                                         success_probability)  # noqa: F401 (re-exported)
+from safeinit.models.set_scoring import probabilities as _probabilities
 from safeinit.models.torch_common import (TorchFileFormat, check_tensors, content_checks,
                                           init_linear_layers, torch_determinism)
 
@@ -348,20 +350,6 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
 
     def _network(self) -> SetScorer:
         return SetScorer(int(self.hidden_units), self.edge_units, int(self.edge_layers))
-
-
-def _probabilities(scores) -> np.ndarray:
-    """``[n, 2]`` ``(1 - p, p)``, ``p = sigmoid(scores)``."""
-    p = 1.0 / (1.0 + np.exp(-np.asarray(scores, dtype=float)))
-    return np.stack([1.0 - p, p], axis=1)
-
-
-def success_probability(model: "SetNetworkRanker", states, goals, grid, params,
-                        threads: int = 1) -> np.ndarray:
-    """``p[M]``, the predicted success probability of scenes (the selector's score):
-    ``predict_proba(set_feature_matrix(...))[:, 1]`` without the feature matrix."""
-    scores = model.scene_decision_function(states, goals, grid, params, threads)
-    return _probabilities(scores)[:, 1]
 
 
 # --------------------------------------------------------------------------------------------

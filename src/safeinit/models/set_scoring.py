@@ -53,8 +53,14 @@ def compile_set_network(model) -> CompiledSetNetwork:
     """The record of a fitted :class:`~safeinit.models.set_network.SetNetworkRanker`."""
     net = model.network_
     sd = {k: v.detach().cpu().numpy() for k, v in net.state_dict().items()}
+    return compiled_set_network_of_state(sd, net.edge_layers)
+
+
+def compiled_set_network_of_state(sd, edge_layers: int) -> CompiledSetNetwork:
+    """The record of a set network's state dict ``sd`` (name -> numpy array) with
+    ``edge_layers`` edge layers (1 or 2)."""
     f32 = lambda name: np.ascontiguousarray(sd[name], dtype=np.float32)  # noqa: E731
-    two = net.edge_layers == 2
+    two = int(edge_layers) == 2
     return CompiledSetNetwork(
         f32("vehicle_mean"), f32("vehicle_std"), f32("pair_mean"), f32("pair_std"),
         f32("edge1.weight"), f32("edge1.bias"),
@@ -62,6 +68,20 @@ def compile_set_network(model) -> CompiledSetNetwork:
         f32("edge2.bias") if two else np.zeros(0, np.float32),
         f32("node1.weight"), f32("node1.bias"), f32("node2.weight"), f32("node2.bias"),
         f32("out1.weight"), f32("out1.bias"), f32("out2.weight"), f32("out2.bias"))
+
+
+def probabilities(scores) -> np.ndarray:
+    """``[n, 2]`` ``(1 - p, p)``, ``p = sigmoid(scores)``."""
+    p = 1.0 / (1.0 + np.exp(-np.asarray(scores, dtype=float)))
+    return np.stack([1.0 - p, p], axis=1)
+
+
+def success_probability(model, states, goals, grid, params, threads: int = 1) -> np.ndarray:
+    """``p[M]``, the predicted success probability of scenes (the selector's score) of a set
+    network (anything with ``scene_decision_function``): ``predict_proba(set_feature_matrix(
+    ...))[:, 1]`` without the feature matrix."""
+    scores = model.scene_decision_function(states, goals, grid, params, threads)
+    return probabilities(scores)[:, 1]
 
 
 # --------------------------------------------------------------------------------------------

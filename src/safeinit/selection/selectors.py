@@ -130,7 +130,7 @@ class FeatureModelSelector:
                                     (runs, n_cand, n, 2))
         states, goals = candidates.reshape(-1, n, 3), rep_goals.reshape(-1, n, 2)
         if self.feature_map["map"] == "set":  # features and network in one numba pass
-            from safeinit.models.set_network import success_probability  # lazy: torch
+            from safeinit.models.set_scoring import success_probability  # lazy: numba
 
             return success_probability(self.model, states, goals, self.grid, self._set,
                                        threads=self.threads).reshape(runs, n_cand)
