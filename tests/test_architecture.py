@@ -15,9 +15,10 @@ PACKAGE = ROOT / "src" / "safeinit"
 #: The layers, bottom first: a module may import from its own layer and the layers below it.
 LAYERS = ("core", "reach", "sim", "datasets", "features", "models", "tracking", "selection",
           "evaluation", "studies", "report", "pipeline", "cli")
-#: Third-party packages heavy enough to import on first use only: torch, matplotlib and mlflow
-#: take seconds; numba (with scipy) is kept out of the light table and report jobs.
-HEAVY = ("torch", "matplotlib", "mlflow", "numba")
+#: Third-party packages heavy enough to import on first use only: torch, matplotlib, mlflow,
+#: scikit-learn and skops take seconds (the online call imports none of them); numba (with
+#: scipy) is kept out of the light table and report jobs.
+HEAVY = ("torch", "matplotlib", "mlflow", "numba", "sklearn", "skops")
 #: Modules that import inside functions by design, with the reason.
 DEFERRED_BY_DESIGN = {
     "safeinit.pipeline.compile_kernels": "each group of kernels compiles in its own process",

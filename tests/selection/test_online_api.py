@@ -197,3 +197,38 @@ def test_the_command_prints_json_and_names_bad_input(interaction_files, tmp_path
     assert main(["--scene", str(scene), *files]) == 2
     err = capsys.readouterr().err
     assert "outside the training arena" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_online_call_from_files_imports_no_torch_sklearn_skops_or_mlflow(tmp_path):
+    """What makes the call start in about a second: a paper_mlp selector from its files is read
+    and scored with numpy (and numba) alone."""
+    import subprocess
+    import sys
+
+    from safeinit.models.mlp import TorchMLPClassifier
+    from safeinit.selection.selectors import paper_feature_map
+
+    scen = draw_scenarios(np.random.default_rng(3), 4, 150, ScenarioParams())
+    selector = FeatureModelSelector("paper_mlp", TorchMLPClassifier(hidden_units=5, epochs=2,
+                                                                    validation_fraction=0.2),
+                                    paper_feature_map({"reference": "twelve_oclock",
+                                                       "heading_encoding": "raw"}))
+    report = fit_selector(selector, scen.original_states, scen.goals,
+                          (np.arange(150) % 2).astype(int), 0.2, 0)
+    report.update(setting="v6_r4", n_vehicles=4)
+    save_selector(selector, tmp_path / "paper_mlp.pt", report, tmp_path / "paper_mlp.json")
+    starts, goals = _scene(seed=5)
+    (tmp_path / "scene.json").write_text(json.dumps({"starts": starts.tolist(),
+                                                     "goals": goals.tolist()}))
+    probe = ("import json, sys; from safeinit.cli.choose import main; "
+             "rc = main(['--scene', 'scene.json', '--model-file', 'paper_mlp.pt', '--report', "
+             "'paper_mlp.json', '--danger-radius', '4']); "
+             "print(json.dumps([rc, sorted(m for m in ('torch', 'sklearn', 'skops', 'mlflow') "
+             "if m in sys.modules)]))")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    out, loaded = done.stdout.strip().splitlines()[-2:]
+    assert json.loads(loaded) == [0, []]
+    expected = selector.score(np.asarray(json.loads(out)["candidates"])[None], goals[None])[0]
+    np.testing.assert_allclose(json.loads(out)["scores"], expected, rtol=0, atol=1.2e-7)
