@@ -2,19 +2,21 @@
 which kind (``mlp``: :mod:`safeinit.models.mlp`; the set network:
 :mod:`safeinit.models.set_network`; the scikit-learn baselines: :mod:`safeinit.models.base`).
 
-The torch modules are imported on first use (a process that touches no network, such as the
-baselines' training or the tables, does not pay for importing torch).
+The torch modules and scikit-learn are imported on first use (a process that touches no network,
+such as the baselines' training or the tables, does not pay for importing torch; one that loads
+a model does not pay for scikit-learn's validation helpers).
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-from sklearn.utils.validation import check_is_fitted
 
-from safeinit.models.base import (MODEL_FILE_SUFFIXES, MODEL_KINDS, ModelFileError, SavedModel,
+from safeinit.models.base import (MLP_FILE_FORMAT, MODEL_FILE_SUFFIXES, MODEL_KINDS,
+                                  ModelFileError, SavedModel,
                                   _load_sklearn, _save_sklearn, _write_atomically,
                                   gradient_boosting_baseline, logistic_baseline, loss_history,
                                   model_kind)
@@ -60,6 +62,8 @@ def save_model(model, path, history=None) -> Path:
     expected = MODEL_FILE_SUFFIXES[kind]
     if path.suffix != expected:
         raise ValueError(f"a {kind} model is saved to a '{expected}' file, got {path}")
+    from sklearn.utils.validation import check_is_fitted  # lazy: scikit-learn (seconds)
+
     check_is_fitted(model)
     if [int(c) if isinstance(c, (int, np.integer)) else c for c in model.classes_] != [0, 1]:
         raise ValueError(f"only classifiers of 0/1 labels are saved, this one has classes "
@@ -91,6 +95,48 @@ def read_model_file(path) -> SavedModel:
     if path.suffix == ".skops":
         return _load_sklearn(path)
     raise ModelFileError(path, "unknown suffix (expected .pt or .skops)")
+
+
+def load_scoring_model(path):
+    """The model of a file for scoring only, read with numpy alone (no torch, scikit-learn or
+    skops: seconds of imports an online call does not pay): a histogram-boosting ensemble as its
+    compiled arrays (:func:`safeinit.models.tree_scoring.read_ensemble_file`, the same scores),
+    a set network or the paper's MLP as their scorers (:mod:`safeinit.models.numpy_weights`: the
+    set network's scores the same bits, the MLP's logits the same bits and its probabilities
+    within one float32 ulp); any other model by :func:`load_model`."""
+    path = Path(path)
+    if path.suffix == ".skops" and path.is_file():
+        from safeinit.models.tree_scoring import read_ensemble_file  # lazy: numba
+
+        compiled = read_ensemble_file(path)
+        if compiled is not None:
+            return compiled
+    if path.suffix == ".pt" and path.is_file():
+        from safeinit.models import numpy_weights  # lazy: numba
+
+        found = numpy_weights.read_format(path)
+        if found == numpy_weights.SET_NETWORK_FORMAT:
+            return numpy_weights.read_set_network(path)
+        if found == MLP_FILE_FORMAT:
+            return numpy_weights.read_mlp(path)
+    return load_model(path)
+
+
+#: the kind of each scorer class :func:`load_scoring_model` returns, by (module, class)
+_SCORER_KINDS = {("tree_scoring", "CompiledClassifier"): "hgb",
+                 ("numpy_weights", "MLPScorer"): "mlp",
+                 ("numpy_weights", "SetNetworkScorer"): "set_net",
+                 ("set_network", "SetNetworkRanker"): "set_net"}
+
+
+def loaded_kind(model) -> str:
+    """The kind of a model :func:`load_scoring_model` or :func:`load_model` returns:
+    :func:`model_kind`'s, ``"hgb"`` of a compiled ensemble, ``"set_net"`` of a set network."""
+    for (module, name), kind in _SCORER_KINDS.items():
+        owner = sys.modules.get(f"{__package__}.{module}")  # no instance unless it is imported
+        if owner is not None and isinstance(model, getattr(owner, name)):
+            return kind
+    return model_kind(model)
 
 
 def load_model(path):

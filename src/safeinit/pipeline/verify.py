@@ -261,8 +261,8 @@ def repair(root):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m safeinit.pipeline.verify",
-                                     description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="safeinit verify", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("folder", help="an output folder (the config's output_dir, e.g. "
                                        "results/ci) or a folder above one (e.g. results)")
     parser.add_argument("--repair", "--delete", action="store_true", dest="repair",

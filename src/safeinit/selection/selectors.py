@@ -43,11 +43,15 @@ from safeinit.features.paper_map import feature_names, feature_vector
 from safeinit.models.base import (classification_metrics, fit_on_split, loss_history,
                                   validation_split)
 from safeinit.models.kinds import load_model, save_model
-from safeinit.models.tree_scoring import compile_ensemble, predict_p1
+from safeinit.models.tree_scoring import CompiledClassifier, compile_ensemble, predict_p1
 from safeinit.selection.choice import choose_learned
 
 # numba, torch, scikit-learn and scipy are imported where used, so that the rule files can read
 # this module's names without paying for them
+
+#: the feature maps computed on the setting's value grid (a selector on one needs the grid)
+FEATURE_MAPS_ON_GRID = ("interaction", "set")
+
 
 def choose(scores) -> np.ndarray:
     """Index of the highest score per run ``[R]``, ties to the lowest index."""
@@ -92,7 +96,9 @@ class FeatureModelSelector:
         """Compile a fitted histogram-boosting model for online scoring (:mod:`safeinit.models.tree_scoring`);
         called on construction and after fitting."""
         self._compiled = None
-        if type(self.model).__name__ == "HistGradientBoostingClassifier" and \
+        if isinstance(self.model, CompiledClassifier):  # read as its arrays (online call)
+            self._compiled = self.model.ensemble
+        elif type(self.model).__name__ == "HistGradientBoostingClassifier" and \
                 hasattr(self.model, "_predictors"):  # fitted
 
             self._compiled = compile_ensemble(self.model)
@@ -124,7 +130,7 @@ class FeatureModelSelector:
                                     (runs, n_cand, n, 2))
         states, goals = candidates.reshape(-1, n, 3), rep_goals.reshape(-1, n, 2)
         if self.feature_map["map"] == "set":  # features and network in one numba pass
-            from safeinit.models.set_network import success_probability  # lazy: torch
+            from safeinit.models.set_scoring import success_probability  # lazy: numba
 
             return success_probability(self.model, states, goals, self.grid, self._set,
                                        threads=self.threads).reshape(runs, n_cand)
