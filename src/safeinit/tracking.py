@@ -605,9 +605,15 @@ def _signature(feature_names: list[str]):
                           outputs=Schema([ColSpec("double", "p_success")]))
 
 
-def _check_model_file(model_file: Path, feature_names: list[str]) -> None:
-    """The file must load with the safe loader and expect exactly these features."""
+def _check_model_file(model_file: Path, feature_names: list[str] | None) -> None:
+    """The file must load with the safe loader and expect exactly these features (``None``: a
+    model of any N, ``set_net_any``, whose width follows the scene)."""
     model = load_model(model_file)
+    if feature_names is None:
+        if getattr(model, "n_vehicles_", 0) is not None:
+            raise ValueError(f"model file {model_file}: no feature names given, but it is not a "
+                             "model of any N")
+        return
     if int(model.n_features_in_) != len(feature_names):
         raise ValueError(f"model file {model_file} expects {model.n_features_in_} features, the "
                          f"signature names {len(feature_names)}")
@@ -659,7 +665,8 @@ class TrainingRunRecord:
     metrics. metrics: e.g. ``{"val": classification_metrics, "train_time_s": s}`` (flattened,
     step 0). dataset_info: numeric entries become metrics ``dataset.<key>``, the others params.
     model_file: the ``.pt`` / ``.skops`` of ``models.save_model`` (path); feature_names: the
-    names of the features it expects, in order. artifacts: ``{folder: [files]}`` (figures,
+    names of the features it expects, in order (None: a model of any N, logged without a
+    signature). artifacts: ``{folder: [files]}`` (figures,
     metrics JSON). tags: extra run tags (e.g. :func:`provenance_tags`). dataset: the training
     data as an MLflow dataset input (:class:`DatasetRecord`: name, source, digest; not the data
     itself). input_example: a few feature rows ``[k, d]`` saved with the logged model.
@@ -676,7 +683,7 @@ class TrainingRunRecord:
     metrics: Mapping[str, Any]
     dataset_info: Mapping[str, Any]
     model_file: Any
-    feature_names: list[str]
+    feature_names: list[str] | None
     artifacts: Mapping[str, Iterable] | None = None
     tags: Mapping[str, Any] | None = None
     dataset: DatasetRecord | None = None
@@ -749,7 +756,8 @@ def log_training_run(tracking_uri: str, experiment: str, run: TrainingRunRecord,
     model_file = Path(run.model_file)
     if model_file.suffix not in _REQUIREMENTS:
         raise ValueError(f"model file {model_file}: expected a .pt or .skops file")
-    _check_model_file(model_file, list(feature_names))
+    feature_names = None if feature_names is None else list(feature_names)
+    _check_model_file(model_file, feature_names)
     client = _client(tracking_uri)
     experiment_id = _experiment_id(client, experiment)
     sha = file_sha256(model_file)
@@ -790,7 +798,8 @@ def log_training_run(tracking_uri: str, experiment: str, run: TrainingRunRecord,
         with _code_snapshot() as code:
             info = mlflow.pyfunc.log_model(
                 name=registered_name, loader_module=LOADER_MODULE, data_path=str(model_file),
-                signature=_signature(list(feature_names)), input_example=example,
+                signature=None if feature_names is None else _signature(feature_names),
+                input_example=example,
                 code_paths=[code], pip_requirements=_pinned(*_REQUIREMENTS[model_file.suffix]))
         version, _ = _register_once(client, registered_name, info.model_uri, sha, run_name,
                                     description, model_tags or {}, version_tags or {})

@@ -5,8 +5,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from safeinit.core.specs import check_team_size
 from safeinit.evaluation.any_n import (AnyNModelError, any_n_cell_rows, any_n_table,
-                                       check_team_size, closure_by_n, load_any_n_selector)
+                                       closure_by_n, load_any_n_selector)
 from safeinit.features.set_features import (PAIR_FEATURES, VEHICLE_FEATURES, SetFeatureParams,
                                             set_feature_matrix, set_features, set_features_numpy)
 from safeinit.models.set_network import SetNetworkRanker, load_set_network, save_set_network
@@ -119,8 +120,9 @@ def test_the_loader_refuses_a_per_n_model_another_setting_and_another_grid(small
     section = {"hidden_units": 8, "edge_units": 8, "edge_layers": 2, "loss": "pointwise",
                "bce_weight": 1.0, "learning_rate": 0.003, "weight_decay": 0.0, "epochs": 1,
                "batch_scenes": 8}
-    selector = make_any_n_selector(section, {"value_clip": 30.0, "heading_horizon": 3.0}, 1,
-                                   {"speed": 6.0, "danger_radius": 4.0}, small_value_grid, 0)
+    selector = make_any_n_selector({"set_net": section, "interaction": {"value_clip": 30.0,
+                                                                        "heading_horizon": 3.0}},
+                                   1, {"speed": 6.0, "danger_radius": 4.0}, small_value_grid, 0)
     assert selector.feature_map["scene_scale"] is True and selector.name == "set_net_any"
     scenes = {}
     for n in (3, 4):

@@ -265,9 +265,16 @@ def test_a_rule_script_records_its_job_after_its_body(tmp_path, monkeypatch):
     store of a rule that has a ``tracking_uri`` param); a failing body records nothing."""
     from types import SimpleNamespace
 
+    import importlib.util
+
     monkeypatch.chdir(tmp_path)
-    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[2] / "workflow" / "scripts"))
-    from _common import run_logged
+    # loaded by its path under a name of its own: `import _common` would shadow (or be shadowed
+    # by) benchmarks/_common.py in the same test session
+    path = Path(__file__).resolve().parents[2] / "workflow" / "scripts" / "_common.py"
+    spec = importlib.util.spec_from_file_location("workflow_scripts_common", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    run_logged = module.run_logged
 
     def job(rule, **params):
         return SimpleNamespace(rule=rule, wildcards={"setting": "v6_r4"},

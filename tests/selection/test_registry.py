@@ -118,6 +118,7 @@ def test_the_config_names_only_registered_selectors():
     config = load_config(REPO / "config.yaml")
     config["selectors"]["learned"] = ["paper_mlp", "nearest"]
     config["selectors"]["hybrid_base"] = "paper_mlp"
+    config["any_n"]["compare"] = ["paper_mlp"]  # set_net_any is compared with learned ones only
     validate_config(config)  # nearest is registered: nothing else to configure
     config["selectors"]["learned"] = ["paper_mlp", "bogus"]
     with pytest.raises(ConfigError, match=r"'selectors\.learned'.*bogus"):

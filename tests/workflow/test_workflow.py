@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
@@ -517,6 +518,32 @@ def test_set_net_any_is_trained_once_and_scored_on_every_cell_and_zero_shot(tiny
     timing = pd.read_csv(tables / "v6_r4_any_n_online_timing.csv")
     assert len(timing) == 3 + 4 + 5 and (timing["online_ms"] > 0).all()
     assert (tiny_run / "results" / "figures" / "any_n_closure.png").stat().st_size > 10_000
+    # registered once per setting; the online call takes a scene of an N it never saw, from the
+    # registry and from its files, and refuses one beyond twice its largest training N
+    import json
+
+    import mlflow
+
+    from safeinit.cli.choose import main as choose
+
+    info = json.loads((tiny_run / "results/selectors/v6_r4/set_net_any.mlflow.json").read_text())
+    assert info["registered_name"] == "safeinit-v6_r4-set_net_any" and info["model_version"] >= 1
+    uri = f"sqlite:///{tiny_run}/results/mlflow/mlflow.db"
+    client = mlflow.MlflowClient(tracking_uri=uri, registry_uri=uri)
+    assert "N = 3, 4" in client.get_registered_model(info["registered_name"]).description
+    angles = np.arange(5) * 2 * np.pi / 5
+    starts = [[14 * np.cos(a), 14 * np.sin(a), a + np.pi] for a in angles]
+    scene = tiny_run / "scene5.json"
+    scene.write_text(json.dumps({"starts": starts, "goals": [[-x, -y] for x, y, _ in starts]}))
+    model = tiny_run / "results/selectors/v6_r4/set_net_any"
+    for source in (["--model", info["registered_name"], "--tracking-uri", uri],
+                   ["--model-file", f"{model}.pt", "--report", f"{model}.json"]):
+        assert choose(["--scene", str(scene), *source, "--candidates", "3"]) == 0, source
+    angles = np.arange(9) * 2 * np.pi / 9
+    starts = [[22 * np.cos(a), 22 * np.sin(a), a + np.pi] for a in angles]
+    scene.write_text(json.dumps({"starts": starts, "goals": [[-x, -y] for x, y, _ in starts]}))
+    assert choose(["--scene", str(scene), "--model", info["registered_name"], "--tracking-uri",
+                   uri]) == 2
 
 
 # The robust experiment's rules (workflow/rules/robust.smk, config/robust.yaml) on the tiny run

@@ -24,7 +24,7 @@ rule train_set_net_any:
         setting=lambda w: setting_params(w.setting),
         grid=lambda w: grid_params(w.setting),
         any_n=canonical(ANY_N),
-        selectors=canonical({k: SELECTORS[k] for k in ("interaction", "set_net")}),
+        selectors=canonical({k: SELECTORS[k] for k in ANY_N_SECTIONS}),
         validation_fraction=config["training"]["validation_fraction"],
         code=script_code("train_set_net_any.py"),
     threads: config["training"]["mlp"]["torch_threads"]
@@ -101,3 +101,36 @@ rule any_n_figure:
         CONDA_ENV
     script:
         "../scripts/any_n_figure.py"
+
+
+# MLflow: one training run and registered model per setting, `safeinit-<setting>-set_net_any`
+# (its description lists the N it was trained on); a rerun finds its run by its key.
+localrules:
+    track_set_net_any,
+
+
+rule track_set_net_any:
+    input:
+        store=rules.mlflow_store.output.marker,
+        model=f"{OUT}/selectors/{{setting}}/set_net_any.pt",
+        report=f"{OUT}/selectors/{{setting}}/set_net_any.json",
+        table=f"{OUT}/tables/{{setting}}_any_n.csv",
+        scenes=lambda w: [f for n in ANY_N["train_n"] for f in scene_files(w.setting, n)],
+    output:
+        info=f"{OUT}/selectors/{{setting}}/set_net_any.mlflow.json",
+    log:
+        f"{OUT}/logs/track_set_net_any/{{setting}}.log",
+    params:
+        tracking_uri=config["mlflow"]["tracking_uri"],
+        experiment=config["mlflow"]["experiment"],
+        output_dir=OUT,
+        setting_values=lambda w: setting_params(w.setting),
+        logged=lambda w: canonical({"setting": w.setting, "selector": "set_net_any",
+                                    "seed": config["seed"], **setting_params(w.setting),
+                                    "any_n": ANY_N,
+                                    "selectors": {k: SELECTORS[k] for k in ANY_N_SECTIONS}}),
+        code=script_code("track_set_net_any.py"),
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/track_set_net_any.py"

@@ -363,6 +363,8 @@ def robust_targets():
 
 # any_n.smk: set_net_any, one set network per setting for any N (safeinit.evaluation.any_n); null
 # (the default): its rules are not defined (Snakefile)
+from safeinit.selection.scene_training import ANY_N_SECTIONS
+
 ANY_N = config.get("any_n")
 ANY_N_ON = ANY_N is not None
 
@@ -394,4 +396,6 @@ def any_n_table_inputs(wildcards):
 
 
 def any_n_targets():
-    return [f"{OUT}/tables/{s}_any_n.csv" for s in SETTINGS] + [f"{OUT}/figures/any_n_closure.png"]
+    return [f"{OUT}/tables/{s}_any_n.csv" for s in SETTINGS] + [
+        f"{OUT}/selectors/{s}/set_net_any.mlflow.json" for s in SETTINGS] + [
+        f"{OUT}/figures/any_n_closure.png"]

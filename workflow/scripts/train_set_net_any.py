@@ -17,9 +17,8 @@ from safeinit.selection.selectors import save_selector  # noqa: E402
 def main(logger):
     w, p = snakemake.wildcards, snakemake.params
     grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))
-    selector = make_any_n_selector(p.selectors["set_net"], p.selectors["interaction"],
-                                   p.any_n["epochs"], p.setting, grid, any_n_seed(p.seed, w.setting),
-                                   torch_threads=snakemake.threads)
+    selector = make_any_n_selector(p.selectors, p.any_n["epochs"], p.setting, grid,
+                                   any_n_seed(p.seed, w.setting), torch_threads=snakemake.threads)
     scene_paths = {int(n): list(snakemake.input[f"scenes_N{n}"]) for n in p.any_n["train_n"]}
     logger.info("training set_net_any for %s on the scenes of N = %s", w.setting,
                 sorted(scene_paths))

@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, fields, replace
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 from safeinit.core.mismatch import Disturbance, disturbance_from_config
 from safeinit.core.seeding import STAGE_TRAINING, integer_seed
 
@@ -411,6 +411,16 @@ SELECTOR_SEED_OFFSET = 100
 #: an any-N set network (``any_n``) scores scenes of at most this many times the largest N it was
 #: trained on: beyond, its features lie far outside what it saw
 ANY_N_MAX_FACTOR = 2
+
+
+def check_team_size(n: int, train_n: Sequence[int], source: str) -> None:
+    """``ValueError`` naming ``source`` when an any-N model trained on ``train_n`` is asked to score
+    a scene of ``n`` vehicles beyond :data:`ANY_N_MAX_FACTOR` x its largest training N (or below 2)."""
+    limit = ANY_N_MAX_FACTOR * max(int(k) for k in train_n)
+    if not 2 <= int(n) <= limit:
+        raise ValueError(f"{source}: a scene of N = {n} vehicles; this any-N model was trained on "
+                         f"N = {sorted(int(k) for k in train_n)} and scores 2 <= N <= {limit} "
+                         f"({ANY_N_MAX_FACTOR} x its largest training N)")
 
 
 def training_seed(seed: int, setting: str, n: int, kind: str) -> int:

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from safeinit.core.io import read_json, write_npz_atomic
-from safeinit.core.specs import ANY_N_MAX_FACTOR as MAX_N_FACTOR
+from safeinit.core.specs import check_team_size
 from safeinit.evaluation.cell_files import check_runs, read_cell_runs
 from safeinit.evaluation.cells import Cell
 from safeinit.selection.selectors import load_selector, timed_choice
@@ -59,16 +59,6 @@ def write_zero_shot_cell(path, arrays: Mapping[str, np.ndarray]) -> None:
 def read_zero_shot_cell(path) -> dict:
     """The arrays of a zero-shot cell's ``.npz``, checksum and shapes verified."""
     return read_cell_runs(path, CELL_ARRAYS)
-
-
-def check_team_size(n: int, train_n: Sequence[int], source: str) -> None:
-    """``ValueError`` naming ``source`` when an any-N model trained on ``train_n`` is asked to score
-    a scene of ``n`` vehicles beyond :data:`MAX_N_FACTOR` x its largest training N (or below 2)."""
-    limit = MAX_N_FACTOR * max(int(k) for k in train_n)
-    if not 2 <= int(n) <= limit:
-        raise ValueError(f"{source}: a scene of N = {n} vehicles; this any-N model was trained on "
-                         f"N = {sorted(int(k) for k in train_n)} and scores 2 <= N <= {limit} "
-                         f"({MAX_N_FACTOR} x its largest training N)")
 
 
 def any_n_cell_rows(setting: str, n: int, n_fixed: int, cell: Mapping[str, np.ndarray],

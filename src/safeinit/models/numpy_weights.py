@@ -134,13 +134,15 @@ class SetNetworkScorer:
 
     classes_ = np.array([0, 1])
 
-    def __init__(self, compiled, n_vehicles: int):
-        self.compiled, self.n_vehicles_ = compiled, int(n_vehicles)
+    def __init__(self, compiled, n_vehicles: int | None, train_n=None):
+        self.compiled = compiled
+        self.n_vehicles_ = None if n_vehicles is None else int(n_vehicles)  # None: any N
+        self.train_n_ = None if train_n is None else [int(k) for k in train_n]
 
     def scene_decision_function(self, states, goals, grid, params, threads: int = 1):
         """Scores ``[M]`` of scenes (the ranker's :meth:`scene_decision_function`)."""
         n = np.shape(states)[-2] if np.ndim(states) == 3 else None
-        if n != self.n_vehicles_:
+        if n is None or (self.n_vehicles_ is not None and n != self.n_vehicles_):
             raise ValueError(f"scenes of N = {n} vehicles ([M, N, 3] expected), the model was "
                              f"fitted on N = {self.n_vehicles_}")
         return scene_scores(self.compiled, states, goals, grid, params, threads)
@@ -156,7 +158,8 @@ def read_set_network(path) -> SetNetworkScorer:
         config = payload["config"]
         compiled = compiled_set_network_of_state(payload["state_dict"],
                                                  int(config["edge_layers"]))
-        return SetNetworkScorer(compiled, int(config["n_vehicles"]))
+        n = config["n_vehicles"]
+        return SetNetworkScorer(compiled, None if n is None else int(n), config.get("train_n"))
     except (KeyError, TypeError, ValueError) as error:
         raise ModelFileError(Path(path), f"inconsistent content ({type(error).__name__}: "
                                          f"{error})") from None

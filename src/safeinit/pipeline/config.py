@@ -708,6 +708,11 @@ def n_vehicles_variant(config_file, n_vehicles, root=WORKFLOW_ROOT, output_dir=N
         for key in keys[:-1]:
             target = target.setdefault(key, {})
         target[keys[-1]] = {str(n): _nearest_entry(table, n) for n in n_vehicles}
+    any_n = base.get("any_n")
+    if any_n is not None and set(any_n["zero_shot_n"]) & set(n_vehicles):
+        # an N now evaluated (and its selectors trained) is no longer zero-shot
+        overrides["any_n"] = {"zero_shot_n": [n for n in any_n["zero_shot_n"]
+                                              if n not in n_vehicles]}
     if output_dir is not None:
         overrides["output_dir"] = str(output_dir)
         overrides["mlflow"] = {"tracking_uri": f"sqlite:///{output_dir}/mlflow/mlflow.db"}

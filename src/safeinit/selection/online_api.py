@@ -44,6 +44,7 @@ import numpy as np
 
 from safeinit import tracking
 from safeinit.core.io import read_json
+from safeinit.core.specs import check_team_size
 from safeinit.features.paper_map import DEFAULT_REFERENCE
 from safeinit.models.kinds import load_scoring_model
 from safeinit.selection.selectors import FEATURE_MAPS_ON_GRID, FeatureModelSelector
@@ -92,6 +93,11 @@ class LoadedSelector:
     name: str | None = None
     version: int | None = None
     arena: TrainingArena | None = None
+    #: an any-N selector (``set_net_any``): the N it was trained on, and what its arena of a
+    #: scene's N is made of (the report's scenario geometry, the danger radius in m)
+    train_n: list[int] | None = None
+    scenario: dict | None = None
+    danger_radius: float | None = None
 
 
 @dataclass
@@ -184,8 +190,16 @@ def choose_starts(starts, goals, fixed, selector, n_candidates: int = DEFAULT_CA
     fixed[R, N])``) and return the :class:`Choice`."""
     n_expected = getattr(selector, "n_vehicles", None)
     scorer = getattr(selector, "selector", selector)
+    train_n = getattr(selector, "train_n", None)
     starts, goals, fixed = check_scene(starts, goals, fixed, n_expected,
-                                       getattr(selector, "arena", None))
+                                       None if train_n else getattr(selector, "arena", None))
+    if train_n:  # one selector for any N: its range of N, and the arena of this scene's N
+        try:
+            check_team_size(len(starts), train_n, "the scene")
+        except ValueError as error:
+            raise SceneError(str(error)) from None
+        _check_in_arena(starts, goals, TrainingArena.of(len(starts), selector.scenario,
+                                                        selector.danger_radius))
     started = time.perf_counter()
     candidates = draw_scene_candidates(starts, fixed, n_candidates, seed, box_xy, box_heading)
     scores = np.asarray(scorer.score(candidates[None], goals[None], fixed[None]))[0]
@@ -269,18 +283,23 @@ def load_file_selector(model_path, report_path, grid=None, name: str | None = No
     name = name or str(report.get("selector", "selector"))
     setting = report.get("setting")
     parents = Path(model_path).resolve().parents
-    default_grid = (parents[3] / "value_grids" / f"{setting}.npz"
-                    if setting and len(parents) > 3 else None)
+    # <output>/selectors/<setting>/N<n>/<name>.pt; an any-N one: <output>/selectors/<setting>/
+    up = 2 if report.get("train_n") else 3
+    default_grid = (parents[up] / "value_grids" / f"{setting}.npz"
+                    if setting and len(parents) > up else None)
     loaded_grid = _grid_for(feature_map, grid, default_grid, str(model_path))
     selector = FeatureModelSelector(name, load_scoring_model(Path(model_path)), feature_map,
                                     grid=loaded_grid)
     n = report.get("n_vehicles")
-    _warm_up(selector, n)
+    train_n = report.get("train_n")
+    _warm_up(selector, n if n is not None or not train_n else max(train_n))
     radius = _danger_radius(feature_map, loaded_grid, grid, default_grid, danger_radius)
     return LoadedSelector(selector=selector, source=str(model_path),
                           n_vehicles=int(n) if n is not None else None,
                           load_ms=1000.0 * (time.perf_counter() - started), name=name,
-                          arena=_arena(n, report, radius))
+                          arena=_arena(n, report, radius),
+                          train_n=[int(k) for k in train_n] if train_n else None,
+                          scenario=report.get("scenario"), danger_radius=radius)
 
 
 def load_registered_selector(tracking_uri: str, name: str, alias: str | None = None,
@@ -317,13 +336,16 @@ def load_registered_selector(tracking_uri: str, name: str, alias: str | None = N
     loaded_grid = _grid_for(feature_map, grid, default_grid, label)
     selector = FeatureModelSelector(name, model, feature_map, grid=loaded_grid)
     n = model_tags.get("n_vehicles", report.get("n_vehicles"))
-    _warm_up(selector, n)
+    train_n = report.get("train_n")
+    _warm_up(selector, n if n is not None or not train_n else max(train_n))
     radius = _danger_radius(feature_map, loaded_grid, grid, default_grid, danger_radius,
                             run_params.get("danger_radius"))
     return LoadedSelector(selector=selector, source=f"models:/{name}/{registered_version}",
                           n_vehicles=int(n) if n is not None else None,
                           load_ms=1000.0 * (time.perf_counter() - started), name=name,
-                          version=registered_version, arena=_arena(n, report, radius))
+                          version=registered_version, arena=_arena(n, report, radius),
+                          train_n=[int(k) for k in train_n] if train_n else None,
+                          scenario=report.get("scenario"), danger_radius=radius)
 
 
 def _through_mlflow(tracking_uri: str, name: str, alias: str, version: int | None, label: str):

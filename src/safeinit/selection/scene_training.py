@@ -16,7 +16,7 @@ import numpy as np
 
 from safeinit.datasets.scene_shards import read_scenes, scene_rows, within_scene_metrics
 from safeinit.core.seeding import STAGE_SCENES, STAGE_TRAINING, integer_seed
-from safeinit.core.specs import SELECTOR_SEED_OFFSET
+from safeinit.core.specs import ANY_N_MAX_FACTOR, SELECTOR_SEED_OFFSET
 from safeinit.models.base import classification_metrics, train_val_split
 from safeinit.selection.selectors import FeatureModelSelector
 
@@ -150,12 +150,18 @@ def any_n_seed(seed: int, setting: str) -> int:
     return integer_seed(seed, STAGE_TRAINING, setting, 0, SELECTOR_SEED_OFFSET + ANY_N_SEED_INDEX)
 
 
-def make_any_n_selector(set_net: Mapping[str, Any], interaction: Mapping[str, Any], epochs: int,
-                        setting: Mapping[str, Any], grid, random_state, torch_threads=1):
+#: the ``selectors`` sections that shape ``set_net_any`` (its network and its features)
+ANY_N_SECTIONS = ("interaction", "set_net")
+
+
+def make_any_n_selector(selectors: Mapping[str, Any], epochs: int, setting: Mapping[str, Any],
+                        grid, random_state, torch_threads=1):
     """An unfitted ``set_net_any``: the network of ``selectors.set_net`` (``epochs`` passes) on the
-    scale-free set features (``selectors.interaction``'s clip and horizon, the setting's speed)."""
+    scale-free set features (``selectors.interaction``'s clip and horizon, the setting's speed);
+    ``selectors`` holds the sections :data:`ANY_N_SECTIONS`."""
     from safeinit.features.set_features import SetFeatureParams  # lazy: numba
 
+    interaction, set_net = (selectors[k] for k in ANY_N_SECTIONS)
     features = SetFeatureParams.from_config(interaction, setting["speed"],
                                             setting["danger_radius"], scene_scale=True)
     return make_set_selector({**set_net, "epochs": int(epochs)}, features, grid, random_state,
@@ -179,3 +185,16 @@ def train_any_n_selector(scene_paths: Mapping[int, Any], selector, validation_fr
     report = fit_any_n_selector(selector, train, val, progress=progress)
     report["setting"] = setting
     return report
+
+
+def any_n_model_description(setting: str, setting_values: Mapping[str, Any], train_n) -> str:
+    """The registered ``set_net_any``'s description: what it scores, the N it was trained on,
+    the N it scores, and how to call it online."""
+    ns = sorted(int(k) for k in train_n)
+    return (f"safeinit selector set_net_any for setting {setting} (speed "
+            f"{setting_values['speed']} m/s, danger radius {setting_values['danger_radius']} m): "
+            f"one permutation-invariant set network for any team size, trained on the pooled "
+            f"scenes of N = {', '.join(map(str, ns))} with scale-free features; it scores scenes "
+            f"of 2 <= N <= {ANY_N_MAX_FACTOR * max(ns)} vehicles (predicted success probability of "
+            "each candidate start set). Choose starts online with `safeinit choose --model <this "
+            "name>`; stored as its safe weights file, no pickle.")
