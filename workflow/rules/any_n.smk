@@ -123,7 +123,7 @@ rule track_set_net_any:
     params:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],
-        output_dir=OUT,
+        output_dir=output_folder,
         setting_values=lambda w: setting_params(w.setting),
         logged=lambda w: canonical({"setting": w.setting, "selector": "set_net_any",
                                     "seed": config["seed"], **setting_params(w.setting),

@@ -55,6 +55,12 @@ wildcard_constraints:
     level=r"none|low|medium|high",
 
 
+def output_folder(wildcards):
+    """The ``output_dir`` param of the rules that write the MLflow store (which records the folder
+    it belongs to): a function, as Snakemake's lint asks of a param that prefixes output paths."""
+    return OUT
+
+
 def script_code(script):
     """The ``code=`` param of a rule: the content hash of its script ``workflow/scripts/<script>``,
     the helpers it imports from and every package module it reaches by imports

@@ -38,7 +38,7 @@ rule track_setting:
     params:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],
-        output_dir=OUT,
+        output_dir=output_folder,
         n_vehicles=NS,
         models=list(TRACKED_MODELS),
         chooser=config["evaluation"]["model"],

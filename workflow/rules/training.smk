@@ -16,7 +16,7 @@ rule mlflow_store:
     params:
         tracking_uri=config["mlflow"]["tracking_uri"],
         experiment=config["mlflow"]["experiment"],
-        output_dir=OUT,
+        output_dir=output_folder,
     conda:
         CONDA_ENV
     script:
