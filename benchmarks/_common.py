@@ -101,6 +101,14 @@ def stored_grid(path: str | Path):
     return load_value_grid(path)
 
 
+def grids_of_run(base: Path):
+    """``grid_of(setting)``: the value grid of a finished run's folder ``base``, read once."""
+    @functools.lru_cache(maxsize=None)
+    def grid_of(setting):
+        return load_value_grid(require(base / "value_grids" / f"{setting}.npz", "value grid"))
+    return grid_of
+
+
 @functools.lru_cache(maxsize=4)
 def cached_grid(setting: str, points: int, cache_dir: str):
     """The ``points``^3 grid of ``setting`` on the default domain, solved once (two threads;

@@ -15,10 +15,9 @@ import functools
 
 from safeinit.evaluation.any_n import load_any_n_selector
 from safeinit.evaluation.selector_tables import read_cell
-from safeinit.reach.value_grid import load_value_grid
 from safeinit.selection.selectors import choose
 
-from _common import Case, Workload, repo_path, require
+from _common import Case, Workload, grids_of_run, repo_path, require
 
 PARAMETERS = {"results": "results/large_n", "settings": ["v6_r4", "v5_r5"], "ns": [4, 6, 8, 10, 12],
               "fixed": [0], "threads": [1]}
@@ -27,10 +26,7 @@ QUICK = {"settings": ["v6_r4"], "ns": [6, 12]}
 
 def cases(params: dict) -> list[Case]:
     base = repo_path(params["results"])
-
-    @functools.lru_cache(maxsize=None)
-    def grid_of(setting):
-        return load_value_grid(require(base / "value_grids" / f"{setting}.npz", "value grid"))
+    grid_of = grids_of_run(base)
 
     @functools.lru_cache(maxsize=None)
     def selector_of(setting):

@@ -27,9 +27,8 @@ from safeinit.selection.selectors import choose
 from safeinit.selection.selectors import load_selector
 from safeinit.features.set_features import SetFeatureParams, set_feature_matrix, set_features
 from safeinit.models.set_network import SetNetworkRanker
-from safeinit.reach.value_grid import load_value_grid
 
-from _common import Case, Workload, cell_scenes, repo_path, require
+from _common import Case, Workload, grids_of_run, cell_scenes, repo_path, require
 
 PARAMETERS = {"results": "results", "settings": ["v6_r4", "v5_r5"], "ns": [4, 5, 6],
               "fixed": None, "threads": [1], "split": False, "untrained": []}
@@ -38,10 +37,7 @@ QUICK = {"settings": ["v6_r4"], "ns": [4], "fixed": [0]}
 
 def cases(params: dict) -> list[Case]:
     base = repo_path(params["results"])
-
-    @functools.lru_cache(maxsize=None)
-    def grid_of(setting):
-        return load_value_grid(require(base / "value_grids" / f"{setting}.npz", "value grid"))
+    grid_of = grids_of_run(base)
 
     @functools.lru_cache(maxsize=None)
     def selector_of(setting, n):
