@@ -385,19 +385,20 @@ def test_a_configfile_plans_only_its_settings_and_config_overrides(tmp_path):
              if "\t" in line and not line.startswith("output_file")]
     assert files and all(f.startswith("elsewhere/") for f in files), files[:5]
     assert any("/N3/" in f for f in files)  # ci.yaml's N = 3 ...
-    assert not any("v5_r5" in f or "/N5/" in f for f in files)  # ... not config.yaml's setting or N
+    assert not any("v5_r5" in f or "/N6/" in f for f in files)  # ... not config.yaml's setting or N
 
 
 @pytest.mark.slow
 def test_config_list_values_plan_those_n(tmp_path):
     """Against the pinned Snakemake (which reads `--config` lists as text): `n_vehicles=[3]` and
-    `protocol_study=null` over config/ci.yaml plan N = 3 only and no protocol study."""
+    `protocol_study=null` (and `any_n=null`: it trains on N = 3 and 4) over config/ci.yaml plan
+    N = 3 only and no protocol study."""
     import os
     import subprocess
 
     cmd = [str(SNAKEMAKE), "-s", str(REPO / "Snakefile"), "-d", str(tmp_path), "--cores", "1",
            "--configfile", str(REPO / "config" / "ci.yaml"), "--dry-run",
-           "--config", "n_vehicles=[3]", "protocol_study=null"]
+           "--config", "n_vehicles=[3]", "protocol_study=null", "any_n=null"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300,
                           env=dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true"))
     assert proc.returncode == 0, proc.stderr[-3000:]

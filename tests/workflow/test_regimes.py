@@ -40,13 +40,13 @@ def variant_keys(name):
 
 def test_variant_files_are_valid_and_write_apart():
     outputs, stores = set(), set()
-    for name in ("safe3", "large_n", "robust"):
+    for name in ("safe3", "large_n", "robust", "scaled"):
         config = validate_config(read_config_file(REPO / "config" / f"{name}.yaml"))
         outputs.add(config["output_dir"])
         stores.add(config["mlflow"]["tracking_uri"])
         assert config["output_dir"].startswith("results/") and config["output_dir"] != "results"
         assert config["mlflow"]["tracking_uri"].startswith(f"sqlite:///{config['output_dir']}/")
-    assert len(outputs) == len(stores) == 3
+    assert len(outputs) == len(stores) == 4
     large = validate_config(read_config_file(REPO / "config" / "large_n.yaml"))
     assert large["n_vehicles"] == list(range(4, 11))
     assert [large["training"]["mlp"]["hidden_units"][str(n)] for n in range(4, 11)] == \
@@ -91,6 +91,7 @@ def test_tiny_large_n_reaches_ten_vehicles(tmp_path):
         str(n): keys["training"]["mlp"]["hidden_units"][str(n)] for n in ns}
     config["evaluation"]["n_runs"] = 8
     config["selectors"] = keys["selectors"]  # off, as in the variant (no scene data for N = 10)
+    config["any_n"] = None  # set_net_any at tiny size: test_workflow.py's test of it
     write_config(tmp_path, config)
     snakemake(tmp_path, "results/tables/v6_r4_cells.csv")  # the studies of the base: not needed
     cells = pd.read_csv(tmp_path / "results" / "tables" / "v6_r4_cells.csv")

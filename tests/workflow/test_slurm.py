@@ -44,12 +44,14 @@ REMOTE_RULES = {"value_grid", "data_shard", "train_mlp", "train_logistic", "trai
                 "evaluate_cells_N3", "evaluate_cells_N4", "protocol_study_part", "three_vehicle_check",
                 "l_sweep_cells",
                 "train_selector_paper_mlp", "train_selector_interaction_gbm",
-                "train_selector_set_net", "scene_shard", "score_selectors"}
+                "train_selector_set_net", "scene_shard", "score_selectors",
+                "train_set_net_any", "zero_shot_cells_N5", "any_n_table"}
 LOCAL_RULES = {"all", "mlflow_store", "track_setting", "tables", "report_table",
                "report_table_cells", "report_table_selectors",
                "fig_value_grid", "fig_success", "figures_n",
                "fig_selector_closure",
-               "protocol_study", "fig_protocol_study", "l_sweep_table"}
+               "protocol_study", "fig_protocol_study", "l_sweep_table",
+               "any_n_figure", "track_set_net_any"}
 
 pytestmark = pytest.mark.slow
 

@@ -113,7 +113,7 @@ def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
         ["v6_r4/value_grid.png", "v6_r4/success.png"]
         + [f"v6_r4/N{n}/{name}.png" for n in (3, 4)
            for name in ("chosen_starts", "snapshots", "snapshots_fixed", "roc")]
-        + ["protocol_study.png", "v6_r4/l_sweep.png", "selector_closure.png"])
+        + ["protocol_study.png", "v6_r4/l_sweep.png", "selector_closure.png", "any_n_closure.png"])
     for path in figures:
         data = path.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, path
@@ -161,8 +161,12 @@ def _data(entry):
 
 
 def _family(rule):
-    """The rule family: evaluate_cells_N<n> (one rule per N of the config) is evaluate_cells."""
-    return "evaluate_cells" if rule.startswith("evaluate_cells_N") else rule
+    """The rule family: evaluate_cells_N<n> (one rule per N of the config) is evaluate_cells, and
+    zero_shot_cells_N<n> zero_shot_cells."""
+    for family in ("evaluate_cells", "zero_shot_cells"):
+        if rule.startswith(f"{family}_N"):
+            return family
+    return rule
 
 
 def _changed(tiny_run, mutate, name):
@@ -191,7 +195,9 @@ def test_changing_n_runs_plans_only_evaluation_and_tables(tiny_run):
     assert rules <= {"evaluate_cells", "tables", "track_setting", "fig_success",
                      "figures_n", "score_selectors", "report_table",
                      "report_table_cells", "report_table_selectors",
-                     "fig_selector_closure"}
+                     "fig_selector_closure",
+                     # set_net_any's table of every cell; its zero-shot cells have n_runs runs too
+                     "zero_shot_cells", "any_n_table", "any_n_figure", "track_set_net_any"}
 
 
 def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_run):
@@ -209,7 +215,9 @@ def test_changing_hidden_size_plans_training_and_evaluation_of_that_n_only(tiny_
                                                                "report_table_cells",
                                                                "report_table_selectors",
                                                                "l_sweep_table",
-                                                               "fig_selector_closure")]
+                                                               "fig_selector_closure",
+                                                               "any_n_table", "any_n_figure",
+                                                               "track_set_net_any")]
     # (the L sweep keeps one file per N: l_sweep/<setting>/N4.json)
     assert per_n_files and all("/N4/" in f or f.endswith("/N4.json") for f in per_n_files), \
         per_n_files
@@ -508,7 +516,8 @@ def test_set_net_any_is_trained_once_and_scored_on_every_cell_and_zero_shot(tiny
     selectors = pd.read_csv(tables / "v6_r4_selectors.csv", dtype={"n_vehicles": str,
                                                                    "n_fixed": str})
     key = ["selector", "n_vehicles", "n_fixed"]
-    mine = cells[cells["selector"].isin(["set_net", "random", "rollout"])].set_index(key)
+    mine = cells[~cells["zero_shot"] & cells["selector"].isin(["set_net", "random", "rollout"])]
+    mine = mine.set_index(key)
     theirs = selectors.set_index(key).loc[mine.index]
     pd.testing.assert_frame_equal(mine[["p_s", "violations_per_run", "gap_closed"]],
                                   theirs[["p_s", "violations_per_run", "gap_closed"]])
@@ -685,13 +694,20 @@ def test_repair_of_every_damaged_kind_rebuilds_the_same_tables(tiny_run, tmp_pat
     assert planned(work) == set()
 
 
-def test_repair_of_a_damaged_grid_plans_everything_built_from_it(tiny_run, tmp_path):
+def test_repair_of_a_damaged_grid_rebuilds_everything_built_from_it(tiny_run, tmp_path):
     work = _copy_run(tiny_run, tmp_path / "work")
     _damage_silently(work / "results/value_grids/v6_r4.npz", _flip(-1000))
     assert planned(work) == set()  # "Nothing to be done" (issue 24.1)
     assert _verify(work / "results", "--repair").returncode == 0
     everything = {key for key in summary(work) if key[0] not in ("mlflow_store",)}
     assert planned(work) == everything  # every job but the store's creation
+    # the rebuild from the new grid gives the same tables, and verify is clean again
+    from safeinit.pipeline.reproduce import compare_tables
+
+    snakemake(work)
+    assert compare_tables(work / "results" / "tables", tiny_run / "results" / "tables") == []
+    assert _verify(work / "results").returncode == 0
+    assert planned(work) == set()
 
 
 def test_a_hot_journal_of_a_killed_writer_is_no_damage_and_tracking_resumes(tiny_run, tmp_path):

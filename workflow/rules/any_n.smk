@@ -91,7 +91,9 @@ rule any_n_figure:
     input:
         tables=[f"{OUT}/tables/{s}_any_n.csv" for s in SETTINGS],
     output:
-        figure=f"{OUT}/figures/any_n_closure.png",
+        figure=report(f"{OUT}/figures/any_n_closure.png", caption="../report/any_n_closure.rst",
+                      category="Selectors",
+                      labels={"setting": "all", "N": "all", "kind": "set_net_any: gap closed per N"}),
     log:
         f"{OUT}/logs/any_n_figure.log",
     params:

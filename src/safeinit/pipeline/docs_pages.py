@@ -820,7 +820,8 @@ mappings with free names (`settings`, and the per-N tables `data.runs` and
 | `config/studies.yaml` | `config.yaml` with the studies on: `protocol_study`, `three_vehicle_check`, `l_sweep` | `results/` (shares the default's files and MLflow store) |
 | `config/prefer_positive.yaml` | the experiment with `safety.prefer_positive_avoider: true` | `results/prefer_positive/` |
 | `config/safe3.yaml` | the experiment with safety levels (1.5, 3.0) and `prefer_positive_avoider` | `results/safe3/` |
-| `config/large_n.yaml` | the experiment for N = 4 to 10 | `results/large_n/` |
+| `config/large_n.yaml` | the experiment for N = 4 to 10, `set_net_any` with zero-shot N = 11, 12 | `results/large_n/` |
+| `config/scaled.yaml` | the experiment with 10x the scene data per N (for a cluster) | `results/scaled/` |
 | `config/robust.yaml` | selectors under model mismatch, the robust value grid (the `safe3` controller) | `results/robust/` |
 | `config/learning_curve.yaml` | learning curves of the selectors | `results/learning_curve/` |
 | `config/ci.yaml` | a tiny configuration of every rule, for CI and the reproduction check | `results/ci/` |
