@@ -28,11 +28,11 @@ import pandas as pd
 
 from safeinit.core.io import read_json, write_npz_atomic
 from safeinit.core.specs import check_team_size
-from safeinit.evaluation.cell_files import check_runs, read_cell_runs
+from safeinit.evaluation.cell_files import check_runs
 from safeinit.evaluation.cells import Cell
 from safeinit.selection.selectors import load_selector, timed_choice
 from safeinit.evaluation.selector_tables import (CELL_ARRAYS, cell_choices, pooled_rows,
-                                                 rounded_table, selector_rows)
+                                                 read_cell, rounded_table, selector_rows)
 
 ANY_N_SELECTOR = "set_net_any"
 #: the per-N selector ``set_net_any`` is tested against (McNemar)
@@ -54,11 +54,6 @@ def write_zero_shot_cell(path, arrays: Mapping[str, np.ndarray]) -> None:
     """Write a zero-shot cell atomically, checked and with its checksum."""
     check_runs(arrays, str(path), CELL_ARRAYS)
     write_npz_atomic(path, {k: np.asarray(arrays[k]) for k in CELL_ARRAYS})
-
-
-def read_zero_shot_cell(path) -> dict:
-    """The arrays of a zero-shot cell's ``.npz``, checksum and shapes verified."""
-    return read_cell_runs(path, CELL_ARRAYS)
 
 
 def any_n_cell_rows(setting: str, n: int, n_fixed: int, cell: Mapping[str, np.ndarray],
@@ -126,7 +121,7 @@ def score_any_n(setting: str, cell_paths: Mapping[tuple, str], zero_shot_paths: 
     cells = [(key, path, False) for key, path in sorted(cell_paths.items())]
     cells += [(key, path, True) for key, path in sorted(zero_shot_paths.items())]
     for (n, n_fixed), path, zero_shot in cells:
-        cell = read_zero_shot_cell(path)
+        cell = read_cell(path)  # an evaluation cell's arrays; a zero-shot cell holds the same
         check_team_size(n, train_n, str(path))
         _, scores_any, seconds = timed_choice(any_selector, cell["candidates"], cell["goals"],
                                               cell["fixed_mask"])
