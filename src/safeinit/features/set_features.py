@@ -44,7 +44,7 @@ _FV, _FE = len(VEHICLE_FEATURES), len(PAIR_FEATURES)
 class SetFeatureParams:
     """speed v (m/s), danger_radius R_c (m), value_clip (m; off-grid values become this),
     heading_horizon (s; length of the heading-directed path), scene_scale (the scale-free
-    features of any N: :func:`scale_free`; off for the per-N ``set_net``)."""
+    features of any N: :func:`_scale_free`; off for the per-N ``set_net``)."""
 
     speed: float
     danger_radius: float

@@ -134,10 +134,9 @@ class SetNetworkScorer:
 
     classes_ = np.array([0, 1])
 
-    def __init__(self, compiled, n_vehicles: int | None, train_n=None):
+    def __init__(self, compiled, n_vehicles: int | None):
         self.compiled = compiled
         self.n_vehicles_ = None if n_vehicles is None else int(n_vehicles)  # None: any N
-        self.train_n_ = None if train_n is None else [int(k) for k in train_n]
 
     def scene_decision_function(self, states, goals, grid, params, threads: int = 1):
         """Scores ``[M]`` of scenes (the ranker's :meth:`scene_decision_function`)."""
@@ -159,7 +158,7 @@ def read_set_network(path) -> SetNetworkScorer:
         compiled = compiled_set_network_of_state(payload["state_dict"],
                                                  int(config["edge_layers"]))
         n = config["n_vehicles"]
-        return SetNetworkScorer(compiled, None if n is None else int(n), config.get("train_n"))
+        return SetNetworkScorer(compiled, None if n is None else int(n))
     except (KeyError, TypeError, ValueError) as error:
         raise ModelFileError(Path(path), f"inconsistent content ({type(error).__name__}: "
                                          f"{error})") from None
