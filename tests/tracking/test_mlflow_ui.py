@@ -109,15 +109,19 @@ def ui(store):
     port = free_loopback_port()
     env = dict(os.environ, MLFLOW_SERVER_ENABLE_JOB_EXECUTION="false",
                MLFLOW_DISABLE_TELEMETRY="true")
-    server = subprocess.Popen(
-        [str(Path(sys.executable).with_name("mlflow")), "ui", "--backend-store-uri", store["uri"],
-         "--host", "127.0.0.1", "--port", str(port), "--workers", "1"],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    # the server logs every request: to a file, never to a pipe nobody reads (once the pipe's
+    # 64 KB fill, the server blocks on its next log line and every page after hangs)
+    log = store["root"] / "mlflow-ui.log"
+    with open(log, "wb") as sink:
+        server = subprocess.Popen(
+            [str(Path(sys.executable).with_name("mlflow")), "ui", "--backend-store-uri",
+             store["uri"], "--host", "127.0.0.1", "--port", str(port), "--workers", "1"],
+            env=env, stdout=sink, stderr=subprocess.STDOUT, start_new_session=True)
     base = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 120
         while True:
-            assert server.poll() is None, server.stderr.read().decode()[-2000:]
+            assert server.poll() is None, log.read_text(errors="replace")[-2000:]
             try:
                 with urllib.request.urlopen(f"{base}/health", timeout=2) as answer:
                     if answer.read().decode().strip() == "OK":
