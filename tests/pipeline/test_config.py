@@ -244,14 +244,18 @@ def test_a_base_that_is_not_there_names_the_key_and_the_folder(tmp_path):
 
 
 def test_the_workflow_reads_no_snakemake_internals():
-    """The rules read Snakemake's documented `config` and `workflow.basedir` only (no
-    `workflow.overwrite_configfiles`, `workflow.config_settings`), and declare no `configfile:`
-    (it would merge config.yaml under every --configfile, keeping its other settings)."""
+    """The rules take the configuration from Snakemake's documented `config` and
+    `workflow.basedir` only (no `workflow.config_settings`), and declare no `configfile:` (it
+    would merge config.yaml under every --configfile, keeping its other settings). The one
+    internal read is the list of --configfile files, for the duplicate-key check alone, through a
+    getattr that degrades to no check should Snakemake rename it."""
     import re
 
     texts = [(REPO / "Snakefile").read_text()] + [f.read_text() for f in (REPO / "workflow" / "rules").glob("*.smk")]
     used = {m for text in texts for m in re.findall(r"(?<![\w/])workflow\.(\w+)", text)}
     assert used == {"basedir"}
+    internal = [m for text in texts for m in re.findall(r"getattr\(workflow, \"(\w+)\"[^)]*\)", text)]
+    assert internal == ["overwrite_configfiles"]
     assert not any(re.search(r"^\s*configfile\s*:", text, re.M) for text in texts)
 
 
@@ -386,6 +390,34 @@ def test_a_configfile_plans_only_its_settings_and_config_overrides(tmp_path):
     assert files and all(f.startswith("elsewhere/") for f in files), files[:5]
     assert any("/N3/" in f for f in files)  # ci.yaml's N = 3 ...
     assert not any("v5_r5" in f or "/N6/" in f for f in files)  # ... not config.yaml's setting or N
+
+
+def test_a_key_given_twice_in_a_configfile_is_refused_naming_the_file_and_lines(tmp_path):
+    from safeinit.pipeline.config import check_config_files
+
+    good, twice = tmp_path / "good.yaml", tmp_path / "twice.yaml"
+    good.write_text("base: config/ci.yaml\nseed: 1\n")
+    twice.write_text("base: config/ci.yaml\ndata:\n  shards: 2\n  shards: 3\n")
+    check_config_files([good])
+    with pytest.raises(ConfigError, match=r"twice\.yaml: config key 'shards' is given twice in "
+                                          r"one mapping \(lines 3 and 4\)"):
+        check_config_files([good, twice])
+
+
+@pytest.mark.slow
+def test_a_configfile_with_a_key_given_twice_stops_the_workflow_naming_it(tmp_path):
+    """Against the pinned Snakemake, whose own parser of --configfile keeps the last value."""
+    import os
+    import subprocess
+
+    twice = tmp_path / "twice.yaml"
+    twice.write_text(f"base: {REPO / 'config' / 'ci.yaml'}\nseed: 1\nseed: 2\n")
+    cmd = [str(SNAKEMAKE), "-s", str(REPO / "Snakefile"), "-d", str(tmp_path / "work"),
+           "--cores", "1", "--configfile", str(twice), "--dry-run"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true"))
+    assert proc.returncode != 0
+    assert f"{twice}: config key 'seed' is given twice" in proc.stdout + proc.stderr
 
 
 @pytest.mark.slow

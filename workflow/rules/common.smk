@@ -6,7 +6,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
 from safeinit.core.codedeps import code_hash
-from safeinit.pipeline.config import ConfigError, canonical, run_config, validate_config
+from safeinit.pipeline.config import (ConfigError, canonical, check_config_files, run_config,
+                                      validate_config)
 from safeinit.core.specs import (CandidateSweepSpec, EvaluationSpec, GridSpec, ScenarioSpec,
                                  SimulationSpec, ThreeVehicleCheckSpec, TrainingSpec)
 
@@ -14,6 +15,10 @@ from safeinit.core.specs import (CandidateSweepSpec, EvaluationSpec, GridSpec, S
 # --configfile files, then --config key=value; the Snakefile declares no `configfile:`) merged
 # over the file its `base:` names, config.yaml when it names none.
 try:
+    # the --configfile files once more, as safeinit reads a config file: Snakemake's parser keeps
+    # the last of a key given twice silently (the one read of a Snakemake internal, and only for
+    # this check: the configuration itself comes from `config`)
+    check_config_files(getattr(workflow, "overwrite_configfiles", None) or ())
     _validated = validate_config(run_config(config, root=workflow.basedir))
 except ConfigError as _error:
     sys.exit(f"Invalid configuration: {_error}")

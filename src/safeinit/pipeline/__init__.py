@@ -9,7 +9,7 @@ from safeinit.core.lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "ConfigError": "config", "load_config": "config", "run_config": "config",
-    "read_config_file": "config", "validate_config": "config",
+    "read_config_file": "config", "check_config_files": "config", "validate_config": "config",
     "find_damaged": "verify", "repair": "verify",
     "compare_tables": "reproduce",
 })

@@ -592,6 +592,14 @@ def _read_mapping(path):
     return raw
 
 
+def check_config_files(paths):
+    """Read each of ``paths`` (the run's ``--configfile`` files) as a config file must be: a key
+    given twice in one mapping, which Snakemake's own parser of ``--configfile`` keeps the last of
+    silently, raises :class:`ConfigError` naming the file and both lines (:func:`_read_mapping`)."""
+    for path in paths:
+        _read_mapping(Path(path))
+
+
 def read_config_file(path, root=WORKFLOW_ROOT, _seen=()):
     """Read one YAML config file over the files its ``base:`` keys chain to.
 
