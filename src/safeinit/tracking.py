@@ -110,7 +110,8 @@ _UNSAFE_KEY_CHARACTERS = re.compile(r"[^0-9A-Za-z_\-. /:]")
 # What a registered model declares: mlflow, the libraries its file needs and those that
 # ``safeinit.tracking`` (its loader module, shipped as the model's code path) imports
 _LOADER_REQUIREMENTS = ("mlflow", "numpy", "pandas", "pyarrow", "scipy", "scikit-learn", "skops")
-_REQUIREMENTS = {".pt": (*_LOADER_REQUIREMENTS, "torch"), ".skops": _LOADER_REQUIREMENTS}
+# a .pt file may hold a set network, whose module imports the numba kernels of the set features
+_REQUIREMENTS = {".pt": (*_LOADER_REQUIREMENTS, "torch", "numba"), ".skops": _LOADER_REQUIREMENTS}
 
 
 class TrackingStoreError(RuntimeError):

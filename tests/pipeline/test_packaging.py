@@ -1,12 +1,12 @@
 """The package installs: its declared dependencies admit the lock file's pins and cover every
-third-party import; the wheel, installed in a fresh virtual environment, runs the console
-command ``safeinit`` (``--help`` and a ``choose`` from files).
+third-party import; in one fresh virtual environment (module fixture ``fresh_env``), first a
+registered model loads with only what it declares (its pinned ``requirements.txt`` and the
+safeinit source shipped as its code path), then the wheel installs with its declared dependencies
+and runs the console command ``safeinit`` (``--help`` and a ``choose`` from files).
 
-The fresh environment gets the wheel and nothing else of safeinit; its declared dependencies
-come from the environment that ``environment.txt`` built (the one running the tests, .ci/run's
-``.venv``), added to the new environment's path by a ``.pth`` line. A full resolution from the
-package index takes minutes (13 min measured here, 2 cores under load): too slow for CI, so the
-test checks instead that every ``Requires-Dist`` of the installed wheel is met there.
+Both installs are ``pip install`` from the package index, versions held to the lock file
+(``-c environment.txt``), as a user installs safeinit reproducibly: about 2 minutes in all on the
+2-core AMD EPYC machine (without the constraints pip's resolution takes far longer).
 """
 
 import ast
@@ -15,7 +15,6 @@ import os
 import re
 import subprocess
 import sys
-import sysconfig
 import tomllib
 from importlib import metadata
 from pathlib import Path
@@ -120,8 +119,83 @@ def _tiny_selector_files(folder: Path):
     (folder / "scene.json").write_text(json.dumps(scene))
 
 
+LOAD_AND_PREDICT = """
+import json, sys
+import mlflow, pandas as pd
+try:
+    import safeinit  # noqa: F401
+    sys.exit("safeinit is installed in the clean environment: it proves nothing")
+except ImportError:
+    pass
+model = mlflow.pyfunc.load_model(sys.argv[1])  # puts the model's code path on sys.path
+example = json.load(open(sys.argv[2]))
+frame = pd.DataFrame(example["data"], columns=example["columns"])
+print(json.dumps([float(p) for p in model.predict(frame)]))
+"""
+
+
+@pytest.fixture(scope="module")
+def fresh_env(tmp_path_factory):
+    """An empty virtual environment (no pip: the running pip installs into it with ``--python``)
+    and the environment variables of a process in it (no PYTHONPATH, its own bin first)."""
+    venv = tmp_path_factory.mktemp("fresh") / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True,
+                   timeout=600)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env.update(MLFLOW_DISABLE_TELEMETRY="true", PATH=f"{venv / 'bin'}:/usr/bin:/bin")
+    return venv / "bin" / "python", env
+
+
+def pip_install(python, *what):
+    """``pip install`` into the environment of ``python``, versions held to the lock file."""
+    done = subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
+                           "-c", str(ROOT / "environment.txt"), *map(str, what)],
+                          capture_output=True, text=True, timeout=3600)
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
 @pytest.mark.slow
-def test_the_wheel_installs_in_a_fresh_environment_and_runs_the_command(tmp_path):
+def test_a_registered_model_loads_with_only_its_declared_requirements(fresh_env, tmp_path):
+    """A torch MLP logged as safeinit logs it: its ``requirements.txt`` (pinned, safeinit not
+    among them) installed into the empty environment, ``mlflow.pyfunc.load_model`` predicts its
+    input example as the model file does."""
+    import mlflow
+
+    from safeinit import models, tracking
+    from safeinit.features.paper_map import feature_names
+
+    python, env = fresh_env
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    tracking.init_store(uri, "clean-env")
+    names = feature_names(3, "raw")
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(200, len(names)))
+    y = (X[:, 0] > 0).astype(int)
+    model = models.TorchMLPClassifier(hidden_units=4, epochs=2, validation_fraction=0.2)
+    model.fit(X, y)
+    path = models.save_model(model, tmp_path / "mlp.pt")
+    run = tracking.TrainingRunRecord("train clean-env", "key-clean-env", {"model": "mlp"},
+                                     [], {"val": {"auc": 1.0}}, {"size": 200}, path, names,
+                                     input_example=X[:3])
+    logged = tracking.log_training_run(uri, "clean-env", run, "safeinit-clean-env-mlp")
+    local = Path(mlflow.artifacts.download_artifacts(artifact_uri=logged["model_uri"],
+                                                     dst_path=str(tmp_path / "model")))
+    requirements = local / "requirements.txt"
+    declared_there = requirements.read_text().split()
+    assert {r.split("==")[0] for r in declared_there} >= {"mlflow", "torch", "numba", "skops"}
+    assert not any(r.startswith("safeinit") for r in declared_there)  # it comes as the code path
+    pip_install(python, "-r", requirements)
+    done = subprocess.run([str(python), "-c", LOAD_AND_PREDICT, str(local),
+                           str(local / "input_example.json")], capture_output=True, text=True,
+                          env=env, cwd=tmp_path, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    predicted = json.loads(done.stdout.strip().splitlines()[-1])
+    np.testing.assert_allclose(predicted, model.predict_proba(X[:3])[:, 1], rtol=0, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_the_wheel_installs_with_its_declared_dependencies_and_runs_the_command(fresh_env,
+                                                                              tmp_path):
     # build from a copy: the build writes build/ and *.egg-info beside the sources
     source = tmp_path / "source"
     (source / "src").mkdir(parents=True)
@@ -133,20 +207,8 @@ def test_the_wheel_installs_in_a_fresh_environment_and_runs_the_command(tmp_path
                     "--no-build-isolation", "-w", str(wheels), str(source)], check=True,
                    timeout=600)
     wheel = next(wheels.glob("safeinit-*.whl"))
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True,
-                   timeout=600)
-    python = venv / "bin" / "python"
-    site = Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()"
-                                "['purelib'])"], capture_output=True, text=True,
-                               check=True).stdout.strip())
-    # the wheel alone, into the fresh environment (pip --python: its scripts run its python)
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
-                    "--no-deps", "--no-index", str(wheel)], check=True, timeout=600)
-    # its dependencies: the lock environment's packages, after the fresh environment's own
-    (site / "zz_locked_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    env.update(MLFLOW_DISABLE_TELEMETRY="true", PATH=f"{venv / 'bin'}:{env.get('PATH', '')}")
+    python, env = fresh_env
+    pip_install(python, wheel)  # and what it declares, from the index
 
     def run(*args):
         return subprocess.run(list(args), capture_output=True, text=True, env=env, timeout=600,
@@ -157,11 +219,14 @@ def test_the_wheel_installs_in_a_fresh_environment_and_runs_the_command(tmp_path
         "from packaging.requirements import Requirement; "
         "req = [Requirement(r) for r in metadata.requires('safeinit') if 'extra' not in r]; "
         "bad = [str(r) for r in req if not r.specifier.contains(metadata.version(r.name), "
-        "prereleases=True)]; print(safeinit.__file__); print(len(req)); print(bad)"))
+        "prereleases=True)]; print(safeinit.__file__); print(len(req)); print(bad); "
+        "print(sorted(p for p in sys.path if 'site-packages' in p))"))
     assert check.returncode == 0, check.stderr[-2000:]
-    where, count, bad = check.stdout.split("\n")[:3]
+    where, count, bad, paths = check.stdout.split("\n")[:4]
+    venv = python.parent.parent
     assert where.startswith(str(venv)), f"safeinit imported from {where}, not the wheel"
     assert int(count) >= 10 and bad == "[]", check.stdout
+    assert all(p.startswith(str(venv)) for p in ast.literal_eval(paths)), paths  # nothing else
     command = venv / "bin" / "safeinit"
     assert command.read_text().splitlines()[0].startswith(f"#!{venv}")  # its own python runs it
     helped = run(str(command), "--help")

@@ -171,7 +171,7 @@ def test_training_run_is_recorded_and_registered_without_pickle(store, training_
     # what a clean environment needs: pinned requirements (the loader's imports included) and
     # the safeinit package as the model's code path; an input example of two feature rows
     required = {line.split("==")[0] for line in (local / "requirements.txt").read_text().split()}
-    assert {"mlflow", "torch", "numpy", "pandas", "pyarrow", "scipy", "scikit-learn",
+    assert {"mlflow", "torch", "numba", "numpy", "pandas", "pyarrow", "scipy", "scikit-learn",
             "skops"} <= required
     assert (local / "code" / "safeinit" / "tracking.py").is_file()
     assert not list((local / "code").rglob("__pycache__"))
