@@ -28,8 +28,11 @@ def tiny_config(workdir):
     config = read_config_file(REPO / "config" / "ci.yaml")  # resolves its `base:`
     config["output_dir"] = "results"
     config["mlflow"]["tracking_uri"] = "sqlite:///results/mlflow/mlflow.db"
-    # the studies log nothing to MLflow: off, so that each resumed run is shorter
-    config.update(protocol_study=None, three_vehicle_check=None, l_sweep=None)
+    # the studies log nothing to MLflow, and the selectors' and any-N runs are logged as the
+    # models' are (tracking.log_training_run, one job per setting): off, so that each resumed
+    # run is shorter
+    config.update(protocol_study=None, three_vehicle_check=None, l_sweep=None, selectors=None,
+                  any_n=None)
     (Path(workdir) / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
 
 

@@ -20,7 +20,6 @@ import pytest
 import yaml
 
 from conftest import REPO, SNAKEMAKE  # noqa: E402
-TABLES = ("v6_r4_paper_layout.csv", "v6_r4_cells.csv", "v6_r4_comparison.csv")
 
 pytestmark = pytest.mark.slow
 
@@ -355,41 +354,6 @@ def test_after_the_default_run_the_studies_config_plans_only_the_studies(tiny_ru
     assert planned(work) == studies  # config.yaml of the tiny run: ci.yaml, studies on
 
 
-def _tables(workdir):
-    return {name: (Path(workdir) / "results" / "tables" / name).read_bytes() for name in TABLES}
-
-
-def test_killed_run_resumes_to_the_same_tables(tiny_run, tmp_path):
-    write_config(tmp_path, tiny_config())
-    cmd = [str(SNAKEMAKE), "-s", str(REPO / "Snakefile"), "-d", str(tmp_path), "--configfile",
-           str(tmp_path / "config.yaml"), "--cores", "2"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    data_logs = tmp_path / "results" / "logs" / "data"
-    deadline = time.time() + 300
-    try:
-        while time.time() < deadline and proc.poll() is None:
-            if data_logs.exists() and any(data_logs.rglob("*.log")):
-                break  # data generation has started
-            time.sleep(0.05)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-    assert proc.returncode != 0, "the run finished before it could be killed"
-    # killed before the evaluation tables (the grid-only checks may already have written theirs)
-    assert not list((tmp_path / "results" / "tables").glob("*_cells.csv"))
-    # no output may pass for complete: every Parquet shard present must be readable
-    from safeinit.datasets.run_shards import read_shard
-
-    for shard in (tmp_path / "results" / "data").rglob("*.parquet"):
-        read_shard(shard)
-    snakemake(tmp_path, "--unlock")
-    # resumed to the tables compared (grids, data, models and evaluation cells; not the studies)
-    snakemake(tmp_path, "--rerun-incomplete", *[f"results/tables/{name}" for name in TABLES])
-    assert _tables(tmp_path) == _tables(tiny_run)
-
-
 def test_bad_config_stops_before_any_job(tmp_path):
     config = tiny_config()
     config["value_grid"]["n_points"] = [2, 31, 31]
@@ -423,7 +387,7 @@ def test_corrupted_grid_fails_the_consuming_rule_naming_the_file(tiny_run, tmp_p
     assert "python -m safeinit.pipeline.verify OUTPUT_DIR --repair" in output  # and says how to recover
 
 
-def test_selectors_are_tracked_and_the_choose_command_uses_the_registry(tiny_run):
+def test_selectors_are_tracked_and_the_choose_command_uses_the_registry(tiny_run, tmp_path):
     import json
 
     import mlflow
@@ -465,6 +429,14 @@ def test_selectors_are_tracked_and_the_choose_command_uses_the_registry(tiny_run
     for name in (n for n in registered if "-N4-" in n):
         assert choose(["--scene", str(scene), "--model", name, "--tracking-uri", uri,
                        "--candidates", "3"]) == 0, name
+        # its logged model holds an input example: two feature rows under the signature's names
+        version = client.get_model_version_by_alias(name, "newest")
+        local = Path(mlflow.artifacts.download_artifacts(
+            artifact_uri=client.get_model_version_download_uri(name, version.version),
+            tracking_uri=uri, dst_path=str(tmp_path / name)))
+        example = json.loads((local / "input_example.json").read_text())
+        signature = mlflow.models.Model.load(str(local / "MLmodel")).signature
+        assert example["columns"] == signature.inputs.input_names() and len(example["data"]) == 2, name
     far = tiny_run / "far.json"
     far.write_text(json.dumps({"starts": [[1e5, 0, 0], *starts[1:]],
                                "goals": [[-12, 0], [0, 12], [12, 0], [0, -12]]}))
@@ -694,17 +666,50 @@ def test_repair_of_every_damaged_kind_rebuilds_the_same_tables(tiny_run, tmp_pat
     assert planned(work) == set()
 
 
-def test_repair_of_a_damaged_grid_rebuilds_everything_built_from_it(tiny_run, tmp_path):
+def _start_and_kill_during_data(work):
+    """Start the run of ``work`` and SIGKILL it (its whole process group) once a data job has
+    started."""
+    cmd = [str(SNAKEMAKE), "-s", str(REPO / "Snakefile"), "-d", str(work), "--configfile",
+           str(work / "config.yaml"), "--cores", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    data_logs = work / "results" / "logs" / "data"
+    started = time.time() - 1
+    deadline = time.time() + 300
+    try:
+        while time.time() < deadline and proc.poll() is None:
+            if data_logs.exists() and any(log.stat().st_mtime >= started
+                                          for log in data_logs.rglob("*.log")):
+                break  # data generation has started (a log written since the start)
+            time.sleep(0.05)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode != 0, "the run finished before it could be killed"
+
+
+def test_repair_of_a_damaged_grid_then_a_killed_rebuild_resumes_to_the_same_tables(tiny_run,
+                                                                                   tmp_path):
+    """One rebuild of everything serves two checks: the grid's repair plans every job built from
+    it (issue 24.1), and that rebuild, killed with SIGKILL during data generation, resumes to the
+    same tables with every file it left readable or rebuilt."""
+    from safeinit.datasets.run_shards import read_shard
+    from safeinit.pipeline.reproduce import compare_tables
+
     work = _copy_run(tiny_run, tmp_path / "work")
     _damage_silently(work / "results/value_grids/v6_r4.npz", _flip(-1000))
     assert planned(work) == set()  # "Nothing to be done" (issue 24.1)
     assert _verify(work / "results", "--repair").returncode == 0
     everything = {key for key in summary(work) if key[0] not in ("mlflow_store",)}
     assert planned(work) == everything  # every job but the store's creation
-    # the rebuild from the new grid gives the same tables, and verify is clean again
-    from safeinit.pipeline.reproduce import compare_tables
-
-    snakemake(work)
+    _start_and_kill_during_data(work)
+    # killed before the evaluation tables (the grid-only checks may already have written theirs)
+    assert not list((work / "results" / "tables").glob("*_cells.csv"))
+    for shard in (work / "results" / "data").rglob("*.parquet"):
+        read_shard(shard)  # no output may pass for complete: every shard present is readable
+    snakemake(work, "--unlock")
+    snakemake(work, "--rerun-incomplete")
     assert compare_tables(work / "results" / "tables", tiny_run / "results" / "tables") == []
     assert _verify(work / "results").returncode == 0
     assert planned(work) == set()
