@@ -236,6 +236,8 @@ def tracked_selector_inputs(wildcards):
                                 for n in NS for s in TRACKED_SELECTORS]
     files["selector_reports"] = [selector_files(wildcards.setting, n, s)[f"{s}_N{n}_report"]
                                  for n in NS for s in TRACKED_SELECTORS]
+    # the value grid: the selectors' feature rows of the registered models' input examples
+    files["grid"] = f"{OUT}/value_grids/{wildcards.setting}.npz"
     return files
 
 

@@ -43,6 +43,7 @@ rule track_setting:
         models=list(TRACKED_MODELS),
         chooser=config["evaluation"]["model"],
         setting_values=lambda w: setting_params(w.setting),
+        grid=lambda w: grid_params(w.setting),
         heading_encoding=config["features"]["heading_encoding"],
         evaluation=canonical(config["evaluation"]),
         logged=lambda w: canonical({f"N{n}": {m: {

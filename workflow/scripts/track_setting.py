@@ -11,9 +11,11 @@ from _common import run_logged  # noqa: E402
 from safeinit import tracking  # noqa: E402
 from safeinit.features.paper_map import feature_names  # noqa: E402
 from safeinit.core.io import read_json, write_json_atomic  # noqa: E402
-from safeinit.selection.selectors import selector_feature_names, selector_model_description  # noqa: E402
-from safeinit.core.specs import registered_model_name  # noqa: E402
-from safeinit.datasets.run_shards import read_dataset  # noqa: E402
+from safeinit.selection.selectors import (load_selector, selector_feature_names,  # noqa: E402
+                                          selector_model_description)
+from safeinit.core.specs import GridSpec, registered_model_name  # noqa: E402
+from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
+from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 from safeinit.models.training import training_matrix  # noqa: E402
 
 RULE = "track_setting"
@@ -42,6 +44,12 @@ def input_example(shards, n, report, rows=2):
     """The first ``rows`` feature rows of the training data, as the model sees them."""
     df = read_dataset(shards, n).head(rows)
     return training_matrix(df, n, report["heading_encoding"], report["reference"])[0]
+
+
+def selector_input_example(selector, shards, n, rows=2):
+    """The selector's feature rows of the first ``rows`` training runs, as its model sees them."""
+    states, goals = states_and_goals(read_dataset(shards, n).head(rows), n)
+    return selector.features(states, goals)
 
 
 def main(logger):
@@ -133,6 +141,7 @@ def track_selectors(logger, setting, p, provenance, chosen, commit):
     with the same metric names (``tracking.SELECTOR_METRICS``)."""
     import pandas as pd
 
+    grid = load_value_grid(snakemake.input.grid, expected=GridSpec.from_params(p.grid))
     for n in p.n_vehicles:
         for name in p.selectors["trained"]:
             model_file = next(m for m in snakemake.input.selector_models
@@ -159,7 +168,10 @@ def track_selectors(logger, setting, p, provenance, chosen, commit):
                 artifacts={"metrics": [report_file]},
                 tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
                       "safeinit.model_kind": name, "safeinit.selector": name},
-                dataset=data)
+                dataset=data,
+                input_example=selector_input_example(
+                    load_selector(name, model_file, report_path=report_file, grid=grid),
+                    files_of(snakemake.input.shards, setting, n), n))
             info = tracking.log_training_run(
                 p.tracking_uri, p.experiment, run, registered,
                 description=selector_model_description(name, report["feature_map"], setting,
