@@ -784,9 +784,10 @@ Snakemake parses a `--configfile` itself before the workflow starts, and an unre
 binary, tab-indented, YAML tags such as `!!python/...`) stops it with a message of its own that
 names no file (`Config file is not valid JSON or YAML`, `Config file must be given as JSON or YAML
 with keys at top level`, a `UnicodeDecodeError`). `python -m safeinit.pipeline.config FILE` (or
-running it as `--config base=FILE`) names the file, the line and the remedy. The same command
-refuses a key given twice in one mapping, which Snakemake's parser of `--configfile` keeps the
-last of silently.
+running it as `--config base=FILE`) names the file, the line and the remedy. A key given twice
+in one mapping, which Snakemake's parser keeps the last of silently, stops the workflow before any
+job with a message naming the file and both lines (the workflow reads each `--configfile` once
+more for this check).
 
 ## Changing N
 
