@@ -65,9 +65,16 @@ def _bad_setting(tmp_path, extra):
 
 @pytest.mark.slow
 def test_every_model_has_the_same_bits_under_other_cpu_kernels(tmp_path):
-    reference, _ = _probe(tmp_path, "reference", {})
+    from concurrent.futures import ThreadPoolExecutor
+
+    # two probes at a time (a probe trains on one thread; the machine has two cores)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {name: pool.submit(_probe, tmp_path, name, extra)
+                   for name, extra in {"reference": {}, **MACHINES}.items()}
+        probed = {name: future.result()[0] for name, future in futures.items()}
+    reference = probed["reference"]
     for name, extra in MACHINES.items():
-        result, _ = _probe(tmp_path, name, extra)
+        result = probed[name]
         if "threads" in extra:  # the file records the thread count: weights and scores agree
             result = {k: v for k, v in result.items() if not k.endswith("_file")}
             expected = {k: v for k, v in reference.items() if not k.endswith("_file")}
