@@ -2,6 +2,7 @@
 of one setting, each identified by its run key so that a rerun adds nothing it logged before. The
 store must belong to this output folder (tracking.claim_store)."""
 
+import functools
 import sys
 from pathlib import Path
 
@@ -40,16 +41,21 @@ def dataset_record(name, files, rows):
                                   digest=tracking.files_digest(files), rows=int(rows))
 
 
-def input_example(shards, n, report, rows=2):
-    """The first ``rows`` feature rows of the training data, as the model sees them."""
-    df = read_dataset(shards, n).head(rows)
-    return training_matrix(df, n, report["heading_encoding"], report["reference"])[0]
+@functools.lru_cache(maxsize=None)
+def first_runs(setting, n, rows=2):
+    """The first ``rows`` training runs of (setting, N): the rows of the input examples."""
+    return read_dataset(files_of(snakemake.input.shards, setting, n), n).head(rows)
 
 
-def selector_input_example(selector, shards, n, rows=2):
-    """The selector's feature rows of the first ``rows`` training runs, as its model sees them."""
-    states, goals = states_and_goals(read_dataset(shards, n).head(rows), n)
-    return selector.features(states, goals)
+def input_example(setting, n, report):
+    """The model's feature rows of :func:`first_runs`."""
+    return training_matrix(first_runs(setting, n), n, report["heading_encoding"],
+                           report["reference"])[0]
+
+
+def selector_input_example(selector, setting, n):
+    """The selector's feature rows of :func:`first_runs`, as its model sees them."""
+    return selector.features(*states_and_goals(first_runs(setting, n), n))
 
 
 def main(logger):
@@ -87,7 +93,7 @@ def main(logger):
                 tags={**provenance, "safeinit.setting": setting, "safeinit.n_vehicles": n,
                       "safeinit.model_kind": kind},
                 dataset=dataset_record(f"runs {setting} N{n}", shards, dataset["size"]),
-                input_example=input_example(shards, n, report))
+                input_example=input_example(setting, n, report))
             info = tracking.log_training_run(
                 p.tracking_uri, p.experiment, run, name, description=description,
                 model_tags={"setting": setting, "n_vehicles": n, "model": kind,
@@ -171,7 +177,7 @@ def track_selectors(logger, setting, p, provenance, chosen, commit):
                 dataset=data,
                 input_example=selector_input_example(
                     load_selector(name, model_file, report_path=report_file, grid=grid),
-                    files_of(snakemake.input.shards, setting, n), n))
+                    setting, n))
             info = tracking.log_training_run(
                 p.tracking_uri, p.experiment, run, registered,
                 description=selector_model_description(name, report["feature_map"], setting,

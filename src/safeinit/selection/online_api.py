@@ -271,6 +271,17 @@ def _arena(n, report: dict, danger_radius) -> TrainingArena | None:
     return None if n is None else TrainingArena.of(int(n), report.get("scenario"), danger_radius)
 
 
+def _judged_scenes(selector, n, report: dict, danger_radius) -> dict:
+    """Warm ``selector`` up on a scene of its N (an any-N one: its largest training N) and give
+    the :class:`LoadedSelector` fields of the scenes it judges: its N and arena, or an any-N
+    one's training N, scenario geometry and danger radius (m)."""
+    train_n = [int(k) for k in report.get("train_n") or []] or None
+    _warm_up(selector, n if n is not None or not train_n else max(train_n))
+    return {"n_vehicles": int(n) if n is not None else None,
+            "arena": _arena(n, report, danger_radius), "train_n": train_n,
+            "scenario": report.get("scenario"), "danger_radius": danger_radius}
+
+
 def load_file_selector(model_path, report_path, grid=None, name: str | None = None,
                        danger_radius: float | None = None) -> LoadedSelector:
     """A selector of any kind from its model file (``.pt`` / ``.skops``) and report JSON (the one
@@ -290,16 +301,10 @@ def load_file_selector(model_path, report_path, grid=None, name: str | None = No
     loaded_grid = _grid_for(feature_map, grid, default_grid, str(model_path))
     selector = FeatureModelSelector(name, load_scoring_model(Path(model_path)), feature_map,
                                     grid=loaded_grid)
-    n = report.get("n_vehicles")
-    train_n = report.get("train_n")
-    _warm_up(selector, n if n is not None or not train_n else max(train_n))
     radius = _danger_radius(feature_map, loaded_grid, grid, default_grid, danger_radius)
+    judged = _judged_scenes(selector, report.get("n_vehicles"), report, radius)
     return LoadedSelector(selector=selector, source=str(model_path),
-                          n_vehicles=int(n) if n is not None else None,
-                          load_ms=1000.0 * (time.perf_counter() - started), name=name,
-                          arena=_arena(n, report, radius),
-                          train_n=[int(k) for k in train_n] if train_n else None,
-                          scenario=report.get("scenario"), danger_radius=radius)
+                          load_ms=1000.0 * (time.perf_counter() - started), name=name, **judged)
 
 
 def load_registered_selector(tracking_uri: str, name: str, alias: str | None = None,
@@ -335,17 +340,13 @@ def load_registered_selector(tracking_uri: str, name: str, alias: str | None = N
                     / "value_grids" / f"{setting}.npz") if setting else None
     loaded_grid = _grid_for(feature_map, grid, default_grid, label)
     selector = FeatureModelSelector(name, model, feature_map, grid=loaded_grid)
-    n = model_tags.get("n_vehicles", report.get("n_vehicles"))
-    train_n = report.get("train_n")
-    _warm_up(selector, n if n is not None or not train_n else max(train_n))
     radius = _danger_radius(feature_map, loaded_grid, grid, default_grid, danger_radius,
                             run_params.get("danger_radius"))
+    judged = _judged_scenes(selector, model_tags.get("n_vehicles", report.get("n_vehicles")),
+                            report, radius)
     return LoadedSelector(selector=selector, source=f"models:/{name}/{registered_version}",
-                          n_vehicles=int(n) if n is not None else None,
                           load_ms=1000.0 * (time.perf_counter() - started), name=name,
-                          version=registered_version, arena=_arena(n, report, radius),
-                          train_n=[int(k) for k in train_n] if train_n else None,
-                          scenario=report.get("scenario"), danger_radius=radius)
+                          version=registered_version, **judged)
 
 
 def _through_mlflow(tracking_uri: str, name: str, alias: str, version: int | None, label: str):
