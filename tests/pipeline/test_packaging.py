@@ -147,9 +147,11 @@ def fresh_env(tmp_path_factory):
 
 
 def pip_install(python, *what):
-    """``pip install`` into the environment of ``python``, versions held to the lock file."""
+    """``pip install`` into the environment of ``python``, versions held to the lock file.
+    ``--no-compile``: Python compiles what the test imports when it imports it; the byte code of
+    every other module of torch and mlflow would only cost time."""
     done = subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
-                           "-c", str(ROOT / "environment.txt"), *map(str, what)],
+                           "--no-compile", "-c", str(ROOT / "environment.txt"), *map(str, what)],
                           capture_output=True, text=True, timeout=3600)
     assert done.returncode == 0, done.stderr[-3000:]
 

@@ -2,16 +2,17 @@
 
 Each test runs Snakemake in a temporary working directory on the tiny configuration of
 ``config/ci.yaml`` (outputs under ``results/`` of that directory). One complete run is shared by
-the tests of this module; the reproduction and kill/resume tests make runs of their own.
+the tests of this module: it is built as a user's run that is killed at every stage and resumed
+(``tests/_snakemake_runs.py``), so the reproduction check compares a resumed run with the
+expected tables (the SLURM test compares a run from scratch). Tests that change a run make a copy.
 """
 
 import copy
+import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ import pandas as pd
 import pytest
 import yaml
 
+from _snakemake_runs import kill_at_every_stage
 from conftest import REPO, SNAKEMAKE  # noqa: E402
 
 pytestmark = pytest.mark.slow
@@ -66,18 +68,38 @@ def planned(workdir, config="config.yaml", snakefile=REPO / "Snakefile"):
 
 
 @pytest.fixture(scope="session")
-def tiny_run(tmp_path_factory):
-    """The one complete tiny run every planning (`--summary`) test of the session reads."""
+def tiny_run_build(tmp_path_factory):
+    """``(workdir, stages killed, problems)``: the tiny run, killed with SIGKILL (its whole process
+    group) during the store's creation, data generation, training and MLflow tracking, and
+    resumed each time; ``problems`` lists every data shard found unreadable after a kill (none
+    may pass for complete)."""
+    from safeinit.datasets.run_shards import read_shard
+
     workdir = tmp_path_factory.mktemp("tiny_run")
     write_config(workdir, tiny_config())
-    snakemake(workdir)
-    return workdir
+    problems = []
+
+    def check_shards(stage):
+        for shard in (workdir / "results" / "data").rglob("*.parquet"):
+            try:
+                read_shard(shard)
+            except Exception as exc:  # noqa: BLE001 (any failure to read is the finding)
+                problems.append(f"after the kill at {stage}: {shard}: {exc}")
+
+    killed = kill_at_every_stage(workdir, check_shards)
+    return workdir, killed, problems
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tiny_run_build):
+    """The one complete tiny run every planning (`--summary`) test of the session reads."""
+    return tiny_run_build[0]
 
 
 def test_end_to_end_builds_tables_models_and_mlflow_runs(tiny_run):
     tables = tiny_run / "results" / "tables"
-    # the reproduction check: a run from scratch gives the committed tables byte for byte (the
-    # SLURM test checks a second run from scratch, the killed-run test a resumed one)
+    # the reproduction check: the run, killed at every stage and resumed, gives the committed
+    # tables byte for byte (the SLURM test checks a run from scratch)
     from safeinit.pipeline.reproduce import compare_tables
 
     problems = compare_tables(tables, REPO / "tests" / "expected" / "ci_tables")
@@ -99,6 +121,57 @@ def test_end_to_end_builds_tables_models_and_mlflow_runs(tiny_run):
         info = yaml.safe_load((tiny_run / f"results/models/v6_r4/N4/{model}.mlflow.json").read_text())
         assert info["model_version"] >= 1 and info["run_id"]
     assert planned(tiny_run) == set()  # a finished run plans nothing
+
+
+def _run_ids(record):
+    """Every ``run_id`` in a ``*.mlflow.json`` record (the selectors' record holds one per
+    selector)."""
+    if isinstance(record, dict):
+        found = [record["run_id"]] if "run_id" in record else []
+        return found + [r for value in record.values() for r in _run_ids(value)]
+    return []
+
+
+def test_the_killed_and_resumed_run_left_one_mlflow_run_per_key(tiny_run_build, tmp_path):
+    """Killed at every stage (during tracking too) and resumed: no run left RUNNING, the one the
+    kill interrupted marked KILLED and found again by its key, one finished run per key and per
+    run file, no model version registered twice, no stray experiment."""
+    import mlflow
+
+    tiny_run, killed, problems = tiny_run_build
+    assert problems == [], "\n".join(problems)
+    assert "track_setting" in killed and "train" in killed, killed
+    results = tiny_run / "results"
+    uri = f"sqlite:///{results}/mlflow/mlflow.db"
+    client = mlflow.MlflowClient(tracking_uri=uri, registry_uri=uri)
+    experiment = client.get_experiment_by_name("safeinit-ci")
+    runs = client.search_runs([experiment.experiment_id], run_view_type=mlflow.entities.ViewType.ALL)
+    statuses = [r.info.status for r in runs]
+    assert "RUNNING" not in statuses
+    assert "KILLED" in statuses  # the run the kill interrupted, found again by its key
+    finished = [r for r in runs if r.info.status == "FINISHED"
+                and r.info.lifecycle_stage == "active"]
+    keys = [r.data.tags["safeinit.run_key"] for r in finished]
+    assert len(keys) == len(set(keys)), "two finished runs of one key"
+    # the run files of the last pass name exactly the finished runs, each run once
+    recorded = [run_id for path in results.rglob("*mlflow.json")
+                for run_id in _run_ids(yaml.safe_load(path.read_text()))]
+    assert len(recorded) == len(set(recorded)), "one run named by two run files"
+    assert set(recorded) == {r.info.run_id for r in finished}
+    for model in client.search_registered_models():
+        versions = client.search_model_versions(f"name = '{model.name}'")
+        checksums = [v.tags["safeinit.model_sha256"] for v in versions]
+        assert len(checksums) == len(set(checksums)), f"{model.name}: a model registered twice"
+    assert {e.name for e in client.search_experiments()} == {"safeinit-ci"}
+    # the evaluation run of N = 4 carries the figures of N = 4 and of the setting, no other N's
+    evaluation = yaml.safe_load((results / "evaluation/v6_r4/N4/mlflow.json").read_text())
+    figures = {a.path for a in client.list_artifacts(evaluation["run_id"], "figures")}
+    assert figures == {f"figures/{name}.png" for name in
+                       ("chosen_starts", "snapshots", "snapshots_fixed", "roc", "success",
+                        "value_grid")}
+    local = Path(client.download_artifacts(evaluation["run_id"], "figures/roc.png", str(tmp_path)))
+    assert local.read_bytes() == (results / "figures/v6_r4/N4/roc.png").read_bytes()
+    assert not list((results / "mlflow").glob(".*.building"))
 
 
 def test_every_figure_is_a_non_empty_png_and_the_report_builds(tiny_run):
@@ -666,53 +739,30 @@ def test_repair_of_every_damaged_kind_rebuilds_the_same_tables(tiny_run, tmp_pat
     assert planned(work) == set()
 
 
-def _start_and_kill_during_data(work):
-    """Start the run of ``work`` and SIGKILL it (its whole process group) once a data job has
-    started."""
-    cmd = [str(SNAKEMAKE), "-s", str(REPO / "Snakefile"), "-d", str(work), "--configfile",
-           str(work / "config.yaml"), "--cores", "2"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    data_logs = work / "results" / "logs" / "data"
-    started = time.time() - 1
-    deadline = time.time() + 300
-    try:
-        while time.time() < deadline and proc.poll() is None:
-            if data_logs.exists() and any(log.stat().st_mtime >= started
-                                          for log in data_logs.rglob("*.log")):
-                break  # data generation has started (a log written since the start)
-            time.sleep(0.05)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-    assert proc.returncode != 0, "the run finished before it could be killed"
-
-
-def test_repair_of_a_damaged_grid_then_a_killed_rebuild_resumes_to_the_same_tables(tiny_run,
-                                                                                   tmp_path):
-    """One rebuild of everything serves two checks: the grid's repair plans every job built from
-    it (issue 24.1), and that rebuild, killed with SIGKILL during data generation, resumes to the
-    same tables with every file it left readable or rebuilt."""
-    from safeinit.datasets.run_shards import read_shard
-    from safeinit.pipeline.reproduce import compare_tables
-
+def test_a_damaged_grid_is_found_repaired_and_plans_every_job_built_from_it(tiny_run, tmp_path):
+    """A flipped byte in the value grid, its time stamp kept: Snakemake plans nothing, verify
+    finds and deletes it, and then every job built from the grid is planned (issue 24.1); the
+    grid's own job rebuilds it to the same arrays, so the rebuild of the rest is the run every
+    other check of this module reads (its tables are the expected ones)."""
     work = _copy_run(tiny_run, tmp_path / "work")
-    _damage_silently(work / "results/value_grids/v6_r4.npz", _flip(-1000))
+    grid = work / "results/value_grids/v6_r4.npz"
+    _damage_silently(grid, _flip(-1000))
     assert planned(work) == set()  # "Nothing to be done" (issue 24.1)
     assert _verify(work / "results", "--repair").returncode == 0
+    assert not grid.exists()
     everything = {key for key in summary(work) if key[0] not in ("mlflow_store",)}
     assert planned(work) == everything  # every job but the store's creation
-    _start_and_kill_during_data(work)
-    # killed before the evaluation tables (the grid-only checks may already have written theirs)
-    assert not list((work / "results" / "tables").glob("*_cells.csv"))
-    for shard in (work / "results" / "data").rglob("*.parquet"):
-        read_shard(shard)  # no output may pass for complete: every shard present is readable
-    snakemake(work, "--unlock")
-    snakemake(work, "--rerun-incomplete")
-    assert compare_tables(work / "results" / "tables", tiny_run / "results" / "tables") == []
-    assert _verify(work / "results").returncode == 0
-    assert planned(work) == set()
+    snakemake(work, "results/value_grids/v6_r4.npz")
+    # the same arrays bit for bit and the same metadata but the solve's wall time (the archive's
+    # bytes hold its members' time stamps)
+    with np.load(grid) as rebuilt, np.load(tiny_run / "results/value_grids/v6_r4.npz") as built:
+        assert sorted(rebuilt.files) == sorted(built.files)
+        for name in set(built.files) - {"metadata"}:
+            assert rebuilt[name].tobytes() == built[name].tobytes(), name
+        rebuilt_meta, built_meta = (json.loads(str(g["metadata"])) for g in (rebuilt, built))
+    assert rebuilt_meta.keys() == built_meta.keys()
+    assert rebuilt_meta.pop("wall_time_s") > 0
+    assert rebuilt_meta == {k: v for k, v in built_meta.items() if k != "wall_time_s"}
 
 
 def test_a_hot_journal_of_a_killed_writer_is_no_damage_and_tracking_resumes(tiny_run, tmp_path):
