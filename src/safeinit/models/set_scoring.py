@@ -93,9 +93,12 @@ def _accumulate(w, b, x, y, cols, relu):
     ``max(., 0)`` if ``relu``: the bias (when ``b`` has entries; else what ``y`` holds) and then
     the inputs added one by one in the order ``f = 0, 1, ...`` for every output, whatever the
     blocking. Blocks of four outputs x four inputs share their loads (register blocking); the
-    ReLU is applied in the last pass."""
+    last one to three inputs (``n_in`` not a multiple of four) take one more pass, and the ReLU
+    is applied in the last pass."""
     n_out, n_in = w.shape
     zero = np.float32(0.0)
+    full = n_in - n_in % 4       # inputs in blocks of four
+    rem = n_in - full
     o = 0
     while o + 4 <= n_out:
         r0, r1, r2, r3 = y[o], y[o + 1], y[o + 2], y[o + 3]
@@ -107,13 +110,13 @@ def _accumulate(w, b, x, y, cols, relu):
                 r2[c] = e2
                 r3[c] = e3
         f = 0
-        while f + 4 <= n_in:
+        while f < full:
             a0, a1, a2, a3 = w[o, f], w[o, f + 1], w[o, f + 2], w[o, f + 3]
             b0, b1, b2, b3 = w[o + 1, f], w[o + 1, f + 1], w[o + 1, f + 2], w[o + 1, f + 3]
             c0, c1, c2, c3 = w[o + 2, f], w[o + 2, f + 1], w[o + 2, f + 2], w[o + 2, f + 3]
             d0, d1, d2, d3 = w[o + 3, f], w[o + 3, f + 1], w[o + 3, f + 2], w[o + 3, f + 3]
             x0, x1, x2, x3 = x[f], x[f + 1], x[f + 2], x[f + 3]
-            if relu and f + 4 == n_in:  # the last pass: ReLU on the way out
+            if relu and rem == 0 and f + 4 == n_in:
                 for c in range(cols):
                     v0, v1, v2, v3 = x0[c], x1[c], x2[c], x3[c]
                     t0 = r0[c] + a0 * v0 + a1 * v1 + a2 * v2 + a3 * v3
@@ -132,22 +135,63 @@ def _accumulate(w, b, x, y, cols, relu):
                     r2[c] = r2[c] + c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3
                     r3[c] = r3[c] + d0 * v0 + d1 * v1 + d2 * v2 + d3 * v3
             f += 4
-        while f < n_in:  # the last inputs, one at a time
-            a, b_, c_, d = w[o, f], w[o + 1, f], w[o + 2, f], w[o + 3, f]
-            xf = x[f]
-            for c in range(cols):
-                v = xf[c]
-                r0[c] += a * v
-                r1[c] += b_ * v
-                r2[c] += c_ * v
-                r3[c] += d * v
-            f += 1
-        if relu and n_in % 4 != 0:
-            for c in range(cols):
-                r0[c] = zero if r0[c] < zero else r0[c]
-                r1[c] = zero if r1[c] < zero else r1[c]
-                r2[c] = zero if r2[c] < zero else r2[c]
-                r3[c] = zero if r3[c] < zero else r3[c]
+        if rem > 0:
+            # the last one to three inputs in one pass, in order, the ReLU on the way out
+            a0, b0, c0, d0 = w[o, f], w[o + 1, f], w[o + 2, f], w[o + 3, f]
+            x0 = x[f]
+            g = f + 1 if rem > 1 else f
+            h = f + 2 if rem > 2 else f
+            a1, b1, c1, d1 = w[o, g], w[o + 1, g], w[o + 2, g], w[o + 3, g]
+            a2, b2, c2, d2 = w[o, h], w[o + 1, h], w[o + 2, h], w[o + 3, h]
+            x1, x2 = x[g], x[h]
+            if rem == 1:
+                for c in range(cols):
+                    v0 = x0[c]
+                    t0 = r0[c] + a0 * v0
+                    t1 = r1[c] + b0 * v0
+                    t2 = r2[c] + c0 * v0
+                    t3 = r3[c] + d0 * v0
+                    if relu:
+                        t0 = zero if t0 < zero else t0
+                        t1 = zero if t1 < zero else t1
+                        t2 = zero if t2 < zero else t2
+                        t3 = zero if t3 < zero else t3
+                    r0[c] = t0
+                    r1[c] = t1
+                    r2[c] = t2
+                    r3[c] = t3
+            elif rem == 2:
+                for c in range(cols):
+                    v0, v1 = x0[c], x1[c]
+                    t0 = r0[c] + a0 * v0 + a1 * v1
+                    t1 = r1[c] + b0 * v0 + b1 * v1
+                    t2 = r2[c] + c0 * v0 + c1 * v1
+                    t3 = r3[c] + d0 * v0 + d1 * v1
+                    if relu:
+                        t0 = zero if t0 < zero else t0
+                        t1 = zero if t1 < zero else t1
+                        t2 = zero if t2 < zero else t2
+                        t3 = zero if t3 < zero else t3
+                    r0[c] = t0
+                    r1[c] = t1
+                    r2[c] = t2
+                    r3[c] = t3
+            else:
+                for c in range(cols):
+                    v0, v1, v2 = x0[c], x1[c], x2[c]
+                    t0 = r0[c] + a0 * v0 + a1 * v1 + a2 * v2
+                    t1 = r1[c] + b0 * v0 + b1 * v1 + b2 * v2
+                    t2 = r2[c] + c0 * v0 + c1 * v1 + c2 * v2
+                    t3 = r3[c] + d0 * v0 + d1 * v1 + d2 * v2
+                    if relu:
+                        t0 = zero if t0 < zero else t0
+                        t1 = zero if t1 < zero else t1
+                        t2 = zero if t2 < zero else t2
+                        t3 = zero if t3 < zero else t3
+                    r0[c] = t0
+                    r1[c] = t1
+                    r2[c] = t2
+                    r3[c] = t3
         o += 4
     while o < n_out:
         row = y[o]
@@ -174,23 +218,42 @@ def _dense(w, b, x, y, cols):
 @njit(cache=True)
 def _pool(x, y, offset, parts, cols):
     """Mean and maximum of ``parts`` slabs: ``y[offset + o, c]`` the mean and
-    ``y[offset + F + o, c]`` the maximum over ``q`` of ``x[o, q cols + c]`` (``F`` rows of x)."""
+    ``y[offset + F + o, c]`` the maximum over ``q`` of ``x[o, q cols + c]`` (``F`` rows of x),
+    the slabs taken in order ``q = 0, 1, ...``. Overwrites the first slab of ``x``.
+
+    Every slab is a slice of its own, so the loops over ``c`` vectorise; the running maximum
+    goes back and forth between ``y``'s row and ``x``'s first slab (no longer needed), because
+    ``top[c] = v if v > top[c] else top[c]`` in place compiles to a masked store, which AMD
+    processors run slowly (the maximum then took 3.4 times as long)."""
     rows = x.shape[0]
     denominator = np.float32(parts)
     for o in range(rows):
-        total = y[offset + o]
-        top = y[offset + rows + o]
+        total = y[offset + o, :cols]
+        top = y[offset + rows + o, :cols]
         src = x[o]
+        spare = src[:cols]
         for c in range(cols):
-            total[c] = src[c]
-            top[c] = src[c]
+            total[c] = spare[c]
+            top[c] = spare[c]
+        latest_in_top = True
         for q in range(1, parts):
-            base = q * cols
+            slab = src[q * cols:(q + 1) * cols]
+            if latest_in_top:
+                for c in range(cols):
+                    value = slab[c]
+                    total[c] += value
+                    best = top[c]
+                    spare[c] = value if value > best else best
+            else:
+                for c in range(cols):
+                    value = slab[c]
+                    total[c] += value
+                    best = spare[c]
+                    top[c] = value if value > best else best
+            latest_in_top = not latest_in_top
+        if not latest_in_top:
             for c in range(cols):
-                value = src[base + c]
-                total[c] += value
-                if value > top[c]:
-                    top[c] = value
+                top[c] = spare[c]
         for c in range(cols):
             total[c] = total[c] / denominator
 
@@ -220,17 +283,16 @@ def _network_chunk(net, work, n, scenes, out, start):
     _accumulate(w1[:, fe + fv:], none, vehicle_in, other, vehicles, False)
     # a_i + b_j of every pair column, then the pair part added input by input
     for o in range(w1.shape[0]):
-        row = hidden[o]
-        a = own[o]
-        b = other[o]
         for q in range(n - 1):
             for i in range(n):
                 j = q if q < i else q + 1
                 base = q * vehicles + i * scenes
-                ia = i * scenes
-                jb = j * scenes
+                # slices of their own: the loop over the chunk's scenes vectorises
+                row = hidden[o, base:base + scenes]
+                a = own[o, i * scenes:(i + 1) * scenes]
+                b = other[o, j * scenes:(j + 1) * scenes]
                 for c in range(scenes):
-                    row[base + c] = a[ia + c] + b[jb + c]
+                    row[c] = a[c] + b[c]
     _accumulate(w1[:, :fe], none, pair_in, hidden, pairs, True)
     message = hidden
     if net.edge2_w.shape[0] > 0:
