@@ -10,12 +10,12 @@ approach (distance, time) of the pair's goal-directed and heading-directed strai
 of :mod:`safeinit.features.interaction`). Only relative quantities enter, so the features do not
 change when the whole scene is rotated about the origin (goals with it).
 
-:func:`set_features` returns both blocks, one numba pass per scene (:func:`features_into`; the
-numpy reference is :func:`set_features_numpy`, the same bits); :func:`set_feature_matrix` their
+:func:`set_features` returns both blocks, computed in numba chunk by chunk
+(:func:`features_into`; the numpy reference is :func:`set_features_numpy`, the same bits); :func:`set_feature_matrix` their
 flat concatenation ``[M, N Fv + N^2 Fe]`` (the ``X`` of
 :class:`~safeinit.models.set_network.SetNetworkRanker`; the diagonal pair entries are zero and
-unused), :func:`split_feature_matrix` the blocks back. The per-scene kernels
-(:func:`_scene_vehicles`, :func:`_scene_pairs`) also feed the fused scorer of
+unused), :func:`split_feature_matrix` the blocks back. The chunk kernels
+(:func:`chunk_features`, ``_chunk_pair``) also feed the fused scorer of
 :mod:`safeinit.models.set_scoring`. No torch here.
 """
 
@@ -60,9 +60,10 @@ class SetFeatureParams:
                    float(section["heading_horizon"]), bool(scene_scale))
 
 
-SetFeatureRecord = namedtuple("SetFeatureRecord", ["speed", "value_clip", "heading_horizon"])
-SetFeatureRecord.__doc__ = """The pair-feature parameters as one numba record: speed v (m/s),
-value_clip (m), heading_horizon (s)."""
+SetFeatureRecord = namedtuple("SetFeatureRecord", ["speed", "value_clip", "heading_horizon",
+                                                   "scene_scale"])
+SetFeatureRecord.__doc__ = """The feature parameters as one numba record: speed v (m/s),
+value_clip (m), heading_horizon (s), scene_scale (bool: the scale-free features)."""
 
 
 def check_scenes(states, goals):
@@ -81,19 +82,19 @@ def check_scenes(states, goals):
 
 
 def _grid_record(grid):
-    """``(values, axes_spec)`` of a ``ValueGrid`` for :func:`_scene_pairs`."""
+    """``(values, axes_spec)`` of a ``ValueGrid`` for :func:`chunk_features`."""
     return np.ascontiguousarray(grid.values, dtype=np.float64), grid.axes_spec
 
 
 def feature_record(params) -> SetFeatureRecord:
     """The :data:`SetFeatureRecord` of :class:`SetFeatureParams`."""
     return SetFeatureRecord(float(params.speed), float(params.value_clip),
-                            float(params.heading_horizon))
+                            float(params.heading_horizon), bool(params.scene_scale))
 
 
 def vehicle_features(s, g):
     """``(vehicle[M, N, Fv], (cos th, sin th))`` of checked scenes in numpy (the reference of
-    the kernel's ``_scene_vehicles``). The bearing errors' cos/sin are those of the angle
+    the kernel's ``_chunk_vehicles``). The bearing errors' cos/sin are those of the angle
     between the heading and the direction to the goal (to the centre), from dot and cross
     products: no ``arctan2``."""
     pos, th = s[..., :2], s[..., 2]
@@ -111,7 +112,7 @@ def vehicle_features(s, g):
 
 def set_features(states, goals, grid, params: SetFeatureParams):
     """``(vehicle[M, N, Fv], pair[M, N, N, Fe])`` of scenes ``states[M, N, 3]``,
-    ``goals[M, N, 2]`` (module docstring; ``pair[:, i, i]`` is zero), one numba pass per scene
+    ``goals[M, N, 2]`` (module docstring; ``pair[:, i, i]`` is zero), in numba, chunk by chunk
     (:func:`features_into`): the same bits as :func:`set_features_numpy`."""
     s, g = check_scenes(states, goals)
     m, n = s.shape[:2]
@@ -196,97 +197,6 @@ def split_feature_matrix(X: np.ndarray, n: int):
     return X[:, :n * _FV].reshape(m, n, _FV), X[:, n * _FV:].reshape(m, n, n, _FE)
 
 
-# --------------------------------------------------------------------------------------------
-# the kernels (the numpy reference is set_features_numpy)
-# --------------------------------------------------------------------------------------------
-@njit(cache=True)
-def _scene_pairs(s, g, trig, k, grid, record, motion, out):
-    """Fill ``out[N, N, Fe]`` with the pair features of scene ``k`` of ``s[M, N, 3]``,
-    ``g[M, N, 2]``; ``trig`` is ``(cos th, sin th)`` ``[M, N]`` (from numpy), ``grid`` the value
-    grid's ``(values, axes_spec)``; ``motion[N, 5]`` is scratch for every vehicle's nominal
-    motions (goal-path velocity, arrival time, heading-path velocity). ``out[i, i]`` is zero."""
-    cos_th, sin_th = trig
-    values, axes_spec = grid
-    v, value_clip, heading_horizon = record
-    n = s.shape[1]
-    for i in range(n):  # goal-directed velocity (m/s) and arrival time (s)
-        tx = g[k, i, 0] - s[k, i, 0]
-        ty = g[k, i, 1] - s[k, i, 1]
-        goal_range = np.sqrt(tx * tx + ty * ty)
-        d = max(goal_range, 1e-12)
-        motion[i, 0] = v * tx / d
-        motion[i, 1] = v * ty / d
-        motion[i, 2] = goal_range / v
-        motion[i, 3] = v * cos_th[k, i]
-        motion[i, 4] = v * sin_th[k, i]
-    for i in range(n):
-        for f in range(out.shape[2]):
-            out[i, i, f] = 0.0
-        c = cos_th[k, i]
-        sn = sin_th[k, i]
-        for j in range(n):
-            if j == i:
-                continue
-            dx = s[k, j, 0] - s[k, i, 0]
-            dy = s[k, j, 1] - s[k, i, 1]
-            rx = c * dx + sn * dy
-            ry = -sn * dx + c * dy
-            # the relative heading th_j - th_i: the value grid is periodic in it, and its cos/sin
-            # come from the angle-difference identities (no trigonometric call per pair)
-            val = interpolate_value(values, axes_spec, rx, ry, s[k, j, 2] - s[k, i, 2])
-            if not np.isfinite(val):
-                val = value_clip
-            out[i, j, 0] = min(val, value_clip)
-            out[j, i, 1] = out[i, j, 0]
-            out[i, j, 2] = rx
-            out[i, j, 3] = ry
-            out[i, j, 4] = cos_th[k, j] * c + sin_th[k, j] * sn
-            out[i, j, 5] = sin_th[k, j] * c - cos_th[k, j] * sn
-            out[i, j, 6] = np.sqrt(dx * dx + dy * dy)
-            gx = g[k, j, 0] - s[k, i, 0]
-            gy = g[k, j, 1] - s[k, i, 1]
-            out[i, j, 7] = c * gx + sn * gy
-            out[i, j, 8] = -sn * gx + c * gy
-            if j < i:  # the closest approaches are symmetric: computed once per pair
-                for f in range(9, 13):
-                    out[i, j, f] = out[j, i, f]
-                continue
-            p_i, p_j = (s[k, i, 0], s[k, i, 1]), (s[k, j, 0], s[k, j, 1])
-            gd, gt = _approach(p_i, (motion[i, 0], motion[i, 1]), p_j, (motion[j, 0], motion[j, 1]),
-                               min(motion[i, 2], motion[j, 2]))
-            hd, ht = _approach(p_i, (motion[i, 3], motion[i, 4]), p_j, (motion[j, 3], motion[j, 4]),
-                               heading_horizon)
-            out[i, j, 9] = gd
-            out[i, j, 10] = gt
-            out[i, j, 11] = hd
-            out[i, j, 12] = ht
-
-
-@njit(cache=True)
-def _scene_vehicles(s, g, trig, k, out):
-    """Fill ``out[N, Fv]`` with the vehicle features of scene ``k``: goal range (m), cos/sin of
-    the angle from the heading to the goal's direction, centre range (m), the same for the
-    direction to the centre (dot and cross products over the range, no ``arctan2``)."""
-    cos_th, sin_th = trig
-    for i in range(s.shape[1]):
-        c = cos_th[k, i]
-        sn = sin_th[k, i]
-        tx = g[k, i, 0] - s[k, i, 0]
-        ty = g[k, i, 1] - s[k, i, 1]
-        goal_range = np.sqrt(tx * tx + ty * ty)
-        d = max(goal_range, 1e-12)
-        cx = -s[k, i, 0]
-        cy = -s[k, i, 1]
-        centre_range = np.sqrt(cx * cx + cy * cy)
-        e = max(centre_range, 1e-12)
-        out[i, 0] = goal_range
-        out[i, 1] = (tx * c + ty * sn) / d
-        out[i, 2] = (ty * c - tx * sn) / d
-        out[i, 3] = centre_range
-        out[i, 4] = (cx * c + cy * sn) / e
-        out[i, 5] = (cy * c - cx * sn) / e
-
-
 #: the features that grow with the team's start circle: divided by the scene scale (m, or the
 #: time to fly it) when ``scene_scale`` is on; the pair interactions stay in metres
 SCALED_VEHICLE_FEATURES = ("goal_range", "centre_range")
@@ -322,22 +232,221 @@ def _scale_free(vehicle, pair, speed):
                 pair[i, j, f] = pair[i, j, f] * speed / rho
 
 
+# --------------------------------------------------------------------------------------------
+# the kernels (the numpy reference is set_features_numpy)
+# --------------------------------------------------------------------------------------------
+# A chunk of ``S`` scenes is computed feature by feature with the scenes innermost (structure of
+# arrays), so every loop over the scenes vectorises; each scene's numbers are still computed
+# on their own, by the same operations in the same order as the numpy reference.
+_X, _Y, _TH, _COS, _SIN, _GX, _GY, _GOAL_VX, _GOAL_VY, _ARRIVAL, _HEAD_VX, _HEAD_VY = range(12)
+CHUNK_STATES = 12  # rows of the chunk's state table (:func:`_chunk_states`)
+
+
 @njit(cache=True)
-def _features_kernel(s, g, trig, grid, record, scene_scale, vehicle, pair):
-    """``vehicle[M, N, Fv]``, ``pair[M, N, N, Fe]``: the features of every scene."""
-    motion = np.empty((s.shape[1], 5))
-    for k in range(s.shape[0]):
-        _scene_vehicles(s, g, trig, k, vehicle[k])
-        _scene_pairs(s, g, trig, k, grid, record, motion, pair[k])
-        if scene_scale:
-            _scale_free(vehicle[k], pair[k], record[0])
+def _chunk_states(s, g, trig, start, scenes, speed, table):
+    """``table[CHUNK_STATES, N, S]``: of scenes ``start .. start + scenes`` of ``s[M, N, 3]``,
+    ``g[M, N, 2]`` (``trig`` their ``(cos th, sin th)`` ``[M, N]`` from numpy), every vehicle's
+    position, heading and its cos/sin, goal, goal-directed velocity (m/s) and arrival time (s),
+    and heading-directed velocity at ``speed``."""
+    cos_th, sin_th = trig
+    for i in range(s.shape[1]):
+        for c in range(scenes):
+            k = start + c
+            x = s[k, i, 0]
+            y = s[k, i, 1]
+            tx = g[k, i, 0] - x
+            ty = g[k, i, 1] - y
+            goal_range = np.sqrt(tx * tx + ty * ty)
+            d = max(goal_range, 1e-12)
+            table[_X, i, c] = x
+            table[_Y, i, c] = y
+            table[_TH, i, c] = s[k, i, 2]
+            table[_COS, i, c] = cos_th[k, i]
+            table[_SIN, i, c] = sin_th[k, i]
+            table[_GX, i, c] = g[k, i, 0]
+            table[_GY, i, c] = g[k, i, 1]
+            table[_GOAL_VX, i, c] = speed * tx / d
+            table[_GOAL_VY, i, c] = speed * ty / d
+            table[_ARRIVAL, i, c] = goal_range / speed
+            table[_HEAD_VX, i, c] = speed * cos_th[k, i]
+            table[_HEAD_VY, i, c] = speed * sin_th[k, i]
+
+
+@njit(cache=True)
+def _chunk_vehicles(table, scenes, scene_scale, vehicle, rho):
+    """``vehicle[Fv, N, S]``: the vehicle features of the chunk in ``table``: goal range (m),
+    cos/sin of the angle from the heading to the goal's direction, centre range (m), the same
+    for the direction to the centre (dot and cross products over the range, no ``arctan2``);
+    with ``scene_scale``, the ranges divided by ``rho[S]``, the scene scale it writes
+    (:func:`_scale_free`)."""
+    n = table.shape[1]
+    for i in range(n):
+        for c in range(scenes):
+            cs = table[_COS, i, c]
+            sn = table[_SIN, i, c]
+            tx = table[_GX, i, c] - table[_X, i, c]
+            ty = table[_GY, i, c] - table[_Y, i, c]
+            goal_range = np.sqrt(tx * tx + ty * ty)
+            d = max(goal_range, 1e-12)
+            cx = -table[_X, i, c]
+            cy = -table[_Y, i, c]
+            centre_range = np.sqrt(cx * cx + cy * cy)
+            e = max(centre_range, 1e-12)
+            vehicle[0, i, c] = goal_range
+            vehicle[1, i, c] = (tx * cs + ty * sn) / d
+            vehicle[2, i, c] = (ty * cs - tx * sn) / d
+            vehicle[3, i, c] = centre_range
+            vehicle[4, i, c] = (cx * cs + cy * sn) / e
+            vehicle[5, i, c] = (cy * cs - cx * sn) / e
+    if scene_scale:
+        for c in range(scenes):
+            rho[c] = 0.0
+        for i in range(n):
+            for c in range(scenes):
+                rho[c] += vehicle[_CENTRE, i, c]
+        for c in range(scenes):
+            rho[c] = max(rho[c] / n, MIN_SCENE_SCALE)
+        for i in range(n):
+            for f in _SV:
+                for c in range(scenes):
+                    vehicle[f, i, c] = vehicle[f, i, c] / rho[c]
+
+
+@njit(cache=True)
+def _chunk_values(table, scenes, grid, value_clip, values_out):
+    """``values_out[N, N, S]``: ``V_ij`` of every ordered pair of the chunk (``j`` in ``i``'s
+    body frame, the relative heading ``th_j - th_i``: the grid is periodic in it), clipped to
+    ``value_clip`` (off the grid too). The grid reads do not vectorise; they run in their own
+    loop, so nothing else waits on them."""
+    values, axes_spec = grid
+    n = table.shape[1]
+    for i in range(n):
+        for j in range(n):
+            if j == i:
+                continue
+            for c in range(scenes):
+                cs = table[_COS, i, c]
+                sn = table[_SIN, i, c]
+                dx = table[_X, j, c] - table[_X, i, c]
+                dy = table[_Y, j, c] - table[_Y, i, c]
+                rx = cs * dx + sn * dy
+                ry = -sn * dx + cs * dy
+                val = interpolate_value(values, axes_spec, rx, ry,
+                                        table[_TH, j, c] - table[_TH, i, c])
+                if not np.isfinite(val):
+                    val = value_clip
+                values_out[i, j, c] = min(val, value_clip)
+
+
+@njit(cache=True)
+def _chunk_pair(table, chunk_values, i, j, scenes, record, rho, out):
+    """``out[Fe, S]``: the features of the ordered pair ``(i, j)`` (``i != j``) of the chunk:
+    ``V_ij``, ``V_ji`` (from :func:`_chunk_values`), ``j``'s position, heading (cos/sin) and
+    goal in ``i``'s body frame, their distance, and the closest approaches of the pair's
+    goal-directed and heading-directed paths (computed from the lower index's side, as the
+    numpy reference does), scaled as :func:`_scale_free` with ``record.scene_scale``. Every row is a
+    slice of its own, so the loops over the scenes vectorise (indexed in place, they did not)."""
+    speed, value_clip, heading_horizon, scene_scale = record
+    row = lambda k, v: table[k, v, :scenes]  # noqa: E731
+    ci, si, xi, yi = row(_COS, i), row(_SIN, i), row(_X, i), row(_Y, i)
+    cj, sj, xj, yj, gxj, gyj = row(_COS, j), row(_SIN, j), row(_X, j), row(_Y, j), \
+        row(_GX, j), row(_GY, j)
+    v_ij, v_ji = chunk_values[i, j, :scenes], chunk_values[j, i, :scenes]
+    o0, o1, o2, o3, o4 = out[0, :scenes], out[1, :scenes], out[2, :scenes], out[3, :scenes], \
+        out[4, :scenes]
+    o5, o6, o7, o8 = out[5, :scenes], out[6, :scenes], out[7, :scenes], out[8, :scenes]
+    for c in range(scenes):
+        cs = ci[c]
+        sn = si[c]
+        dx = xj[c] - xi[c]
+        dy = yj[c] - yi[c]
+        o0[c] = v_ij[c]
+        o1[c] = v_ji[c]
+        o2[c] = cs * dx + sn * dy
+        o3[c] = -sn * dx + cs * dy
+        o4[c] = cj[c] * cs + sj[c] * sn
+        o5[c] = sj[c] * cs - cj[c] * sn
+        o6[c] = np.sqrt(dx * dx + dy * dy)
+        gx = gxj[c] - xi[c]
+        gy = gyj[c] - yi[c]
+        o7[c] = cs * gx + sn * gy
+        o8[c] = -sn * gx + cs * gy
+    a, b = (i, j) if i < j else (j, i)  # the unordered pair's approaches, from a's side
+    xa, ya, xb, yb = row(_X, a), row(_Y, a), row(_X, b), row(_Y, b)
+    for first, u, w, horizon in ((9, _GOAL_VX, _GOAL_VY, -1.0),
+                                 (11, _HEAD_VX, _HEAD_VY, heading_horizon)):
+        ua, wa, ub, wb = row(u, a), row(w, a), row(u, b), row(w, b)
+        arrival_a, arrival_b = row(_ARRIVAL, a), row(_ARRIVAL, b)
+        distance, time = out[first, :scenes], out[first + 1, :scenes]
+        for c in range(scenes):
+            # the goal paths end at the earlier arrival; the heading paths at the horizon
+            end = min(arrival_a[c], arrival_b[c]) if horizon < 0 else horizon
+            distance[c], time[c] = _approach((xa[c], ya[c]), (ua[c], wa[c]), (xb[c], yb[c]),
+                                             (ub[c], wb[c]), end)
+    if scene_scale:
+        for f in _SP:
+            scaled = out[f, :scenes]
+            for c in range(scenes):
+                scaled[c] = scaled[c] / rho[c]
+        for f in _ST:
+            scaled = out[f, :scenes]
+            for c in range(scenes):
+                scaled[c] = scaled[c] * speed / rho[c]
+
+
+@njit(cache=True)
+def chunk_buffers(n, scenes):
+    """The scratch arrays of one chunk of ``scenes`` scenes of ``n`` vehicles (float64): the
+    state table, the vehicle features, the scene scale, the values, one pair's features."""
+    return (np.empty((CHUNK_STATES, n, scenes)), np.empty((_FV, n, scenes)), np.empty(scenes),
+            np.empty((n, n, scenes)), np.empty((_FE, scenes)))
+
+
+@njit(cache=True)
+def chunk_features(s, g, trig, start, scenes, grid, record, buffers):
+    """Fill ``buffers`` (:func:`chunk_buffers`) with the states, vehicle features, scene scales
+    and values of scenes ``start .. start + scenes``; then :func:`_chunk_pair` gives each
+    ordered pair's features."""
+    table, vehicle, rho, values = buffers[0], buffers[1], buffers[2], buffers[3]
+    _chunk_states(s, g, trig, start, scenes, record[0], table)
+    _chunk_vehicles(table, scenes, record[3], vehicle, rho)
+    _chunk_values(table, scenes, grid, record[1], values)
+
+
+CHUNK_SCENES = 64  # scenes per chunk: a chunk's scratch arrays stay in the CPU's L2 cache
+
+
+@njit(cache=True)
+def _features_kernel(s, g, trig, grid, record, vehicle, pair):
+    """``vehicle[M, N, Fv]``, ``pair[M, N, N, Fe]``: the features of every scene, chunk by
+    chunk (:func:`chunk_features`); ``pair[:, i, i]`` is zero."""
+    m, n = s.shape[0], s.shape[1]
+    buffers = chunk_buffers(n, min(CHUNK_SCENES, m))
+    one = buffers[4]
+    for start in range(0, m, CHUNK_SCENES):
+        scenes = min(CHUNK_SCENES, m - start)
+        chunk_features(s, g, trig, start, scenes, grid, record, buffers)
+        for c in range(scenes):
+            for i in range(n):
+                for f in range(_FV):
+                    vehicle[start + c, i, f] = buffers[1][f, i, c]
+                for f in range(_FE):
+                    pair[start + c, i, i, f] = 0.0
+        for i in range(n):
+            for j in range(n):
+                if j == i:
+                    continue
+                _chunk_pair(buffers[0], buffers[3], i, j, scenes, record, buffers[2], one)
+                for c in range(scenes):
+                    for f in range(_FE):
+                        pair[start + c, i, j, f] = one[f, c]
 
 
 def features_into(states, goals, grid, params, vehicle, pair) -> None:
     """Fill ``vehicle[M, N, Fv]`` and ``pair[M, N, N, Fe]`` (float64) with the features of
     checked scenes ``states[M, N, 3]``, ``goals[M, N, 2]`` (contiguous float64)."""
     _features_kernel(states, goals, _trig(states), _grid_record(grid), feature_record(params),
-                     bool(params.scene_scale), vehicle, pair)
+                     vehicle, pair)
 
 
 def _trig(states):

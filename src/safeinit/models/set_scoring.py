@@ -15,7 +15,7 @@ two reasons:
 
 :func:`compile_set_network` turns a fitted
 :class:`~safeinit.models.set_network.SetNetworkRanker` into a :data:`CompiledSetNetwork` record;
-:func:`scene_scores` scores scenes from their states and goals (the per-scene feature kernels of
+:func:`scene_scores` scores scenes from their states and goals (the chunk feature kernels of
 :mod:`safeinit.features.set_features`, the same float operations as its numpy reference
 ``set_features_numpy``, and the network fused, no feature matrix in memory), :func:`row_scores`
 the rows of a flat feature matrix ``X``; both give the same bits for the same scenes, within
@@ -34,10 +34,9 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from safeinit.features.set_features import (_grid_record, _scale_free, _scene_pairs,
-                                            _scene_vehicles, _trig, check_scenes, feature_record)
-
-CHUNK_SCENES = 64  # scenes per chunk: a chunk's work arrays stay in the CPU's L2 cache
+from safeinit.features.set_features import (CHUNK_SCENES, _chunk_pair, _grid_record, _trig,
+                                            check_scenes, chunk_buffers, chunk_features,
+                                            feature_record)
 
 CompiledSetNetwork = namedtuple("CompiledSetNetwork", [
     "vehicle_mean", "vehicle_std", "pair_mean", "pair_std",          # float32 [Fv], [Fe]
@@ -261,8 +260,9 @@ def _pool(x, y, offset, parts, cols):
 @njit(cache=True)
 def _network_chunk(net, work, n, scenes, out, start):
     """Scores of the chunk in ``work`` (``work[0]`` the pair features, ``work[1]`` the
-    vehicles', placed by :func:`_place_scene`; standardised here) into ``out[start:start + scenes]``: edge MLP, pooling over partners,
-    vehicle MLP, pooling over vehicles, readout.
+    vehicles', standardised, placed by :func:`_scene_scores_kernel` or :func:`_place_scene`)
+    into ``out[start:start + scenes]``: edge MLP, pooling over partners, vehicle MLP, pooling
+    over vehicles, readout.
 
     The first edge layer acts on ``[e_ij, v_i, v_j]``; its vehicle parts are computed once per
     vehicle (``a_i = W_own v_i + b``, ``b_j = W_other v_j``) and added to ``W_pair e_ij``."""
@@ -272,8 +272,6 @@ def _network_chunk(net, work, n, scenes, out, start):
     fv = vehicle_in.shape[0]
     vehicles = n * scenes
     pairs = (n - 1) * vehicles
-    _standardise(pair_in, net.pair_mean, net.pair_std, pairs)
-    _standardise(vehicle_in, net.vehicle_mean, net.vehicle_std, vehicles)
     w1 = net.edge1_w
     none = net.edge1_b[:0]  # no bias: accumulate onto what the rows hold
     for o in range(w1.shape[0]):
@@ -341,53 +339,62 @@ def _work(net, n, scenes):
 
 
 @njit(cache=True)
-def _place_scene(vehicle, pair, work, column, scenes):
+def _place_scene(vehicle, pair, net, work, column, scenes):
     """Write one scene (``vehicle[N, Fv]``, ``pair[N, N, Fe]``, float64) into the chunk's input
-    columns (as float32) as scene ``column`` of ``scenes``."""
+    columns as scene ``column`` of ``scenes``, standardised as the torch network standardises
+    its inputs: ``(float32(x) - mean[f]) / std[f]`` in float32."""
     pair_in, vehicle_in = work[0], work[1]
     n, fv = vehicle.shape
     fe = pair.shape[2]
     vehicles = n * scenes
     for i in range(n):
         for f in range(fv):
-            vehicle_in[f, i * scenes + column] = np.float32(vehicle[i, f])
+            vehicle_in[f, i * scenes + column] = \
+                (np.float32(vehicle[i, f]) - net.vehicle_mean[f]) / net.vehicle_std[f]
         for q in range(n - 1):
             j = q if q < i else q + 1
             c = q * vehicles + i * scenes + column
             for f in range(fe):
-                pair_in[f, c] = np.float32(pair[i, j, f])
-
-
-@njit(cache=True)
-def _standardise(x, mean, std, cols):
-    """``x[f, :cols] = (x[f, :cols] - mean[f]) / std[f]`` in float32, as the torch network
-    standardises its inputs."""
-    for f in range(x.shape[0]):
-        row = x[f]
-        m = mean[f]
-        sd = std[f]
-        for c in range(cols):
-            row[c] = (row[c] - m) / sd
+                pair_in[f, c] = (np.float32(pair[i, j, f]) - net.pair_mean[f]) / net.pair_std[f]
 
 
 @njit(cache=True, nogil=True)
-def _scene_scores_kernel(s, g, trig, grid, record, scene_scale, net, out):
-    """``out[M]``: the scores of scenes ``s``, ``g`` from the features of
-    :func:`_scene_vehicles` and :func:`_scene_pairs`, chunk by chunk. Every column of a chunk
-    is computed on its own, so a scene's bits do not depend on its chunk."""
+def _scene_scores_kernel(s, g, trig, grid, record, net, out):
+    """``out[M]``: the scores of scenes ``s``, ``g``, chunk by chunk: the chunk's features
+    (:func:`~safeinit.features.set_features.chunk_features`, one ordered pair at a time by
+    ``_chunk_pair``) written as float32 into the network's input columns, then the network.
+    Every column of a chunk is computed on its own, so a scene's bits do not depend on its
+    chunk."""
     m, n = s.shape[0], s.shape[1]
-    vehicle = np.empty((n, net.vehicle_mean.shape[0]))
-    pair = np.empty((n, n, net.pair_mean.shape[0]))
-    motion = np.empty((n, 5))
+    fv = net.vehicle_mean.shape[0]
+    fe = net.pair_mean.shape[0]
     work = _work(net, n, min(CHUNK_SCENES, m))  # sized for a full chunk, reused by every chunk
+    buffers = chunk_buffers(n, min(CHUNK_SCENES, m))
+    table, vehicle, rho, values, one = buffers
+    pair_in, vehicle_in = work[0], work[1]
     for start in range(0, m, CHUNK_SCENES):
         scenes = min(CHUNK_SCENES, m - start)
-        for column in range(scenes):
-            _scene_vehicles(s, g, trig, start + column, vehicle)
-            _scene_pairs(s, g, trig, start + column, grid, record, motion, pair)
-            if scene_scale:
-                _scale_free(vehicle, pair, record[0])
-            _place_scene(vehicle, pair, work, column, scenes)
+        vehicles = n * scenes
+        chunk_features(s, g, trig, start, scenes, grid, record, buffers)
+        for i in range(n):  # standardised as _place_scene does
+            for f in range(fv):
+                column = vehicle_in[f, i * scenes:(i + 1) * scenes]
+                source = vehicle[f, i]
+                mean, std = net.vehicle_mean[f], net.vehicle_std[f]
+                for c in range(scenes):
+                    column[c] = (np.float32(source[c]) - mean) / std
+            for j in range(n):
+                if j == i:
+                    continue
+                _chunk_pair(table, values, i, j, scenes, record, rho, one)
+                q = j if j < i else j - 1
+                base = q * vehicles + i * scenes
+                for f in range(fe):
+                    column = pair_in[f, base:base + scenes]
+                    source = one[f]
+                    mean, std = net.pair_mean[f], net.pair_std[f]
+                    for c in range(scenes):
+                        column[c] = (np.float32(source[c]) - mean) / std
         _network_chunk(net, work, n, scenes, out, start)
 
 
@@ -410,7 +417,7 @@ def _row_scores_kernel(X, n, net, out):
                 for j in range(n):
                     for f in range(fe):
                         pair[i, j, f] = row[n * fv + (i * n + j) * fe + f]
-            _place_scene(vehicle, pair, work, column, scenes)
+            _place_scene(vehicle, pair, net, work, column, scenes)
         _network_chunk(net, work, n, scenes, out, start)
 
 
@@ -450,5 +457,5 @@ def scene_scores(compiled: CompiledSetNetwork, states, goals, grid, params,
     grid_record, record = _grid_record(grid), feature_record(params)
     _in_parts(_scene_scores_kernel, s.shape[0], threads,
               lambda a, b: (s[a:b], g[a:b], (trig[0][a:b], trig[1][a:b]), grid_record, record,
-                            bool(params.scene_scale), compiled, out[a:b]))
+                            compiled, out[a:b]))
     return out.astype(np.float64)
