@@ -373,16 +373,17 @@ def _chunk_pair(table, chunk_values, i, j, scenes, record, rho, out):
         o8[c] = -sn * gx + cs * gy
     a, b = (i, j) if i < j else (j, i)  # the unordered pair's approaches, from a's side
     xa, ya, xb, yb = row(_X, a), row(_Y, a), row(_X, b), row(_Y, b)
-    for first, u, w, horizon in ((9, _GOAL_VX, _GOAL_VY, -1.0),
-                                 (11, _HEAD_VX, _HEAD_VY, heading_horizon)):
-        ua, wa, ub, wb = row(u, a), row(w, a), row(u, b), row(w, b)
-        arrival_a, arrival_b = row(_ARRIVAL, a), row(_ARRIVAL, b)
-        distance, time = out[first, :scenes], out[first + 1, :scenes]
-        for c in range(scenes):
-            # the goal paths end at the earlier arrival; the heading paths at the horizon
-            end = min(arrival_a[c], arrival_b[c]) if horizon < 0 else horizon
-            distance[c], time[c] = _approach((xa[c], ya[c]), (ua[c], wa[c]), (xb[c], yb[c]),
-                                             (ub[c], wb[c]), end)
+    arrival_a, arrival_b = row(_ARRIVAL, a), row(_ARRIVAL, b)
+    ua, wa, ub, wb = row(_GOAL_VX, a), row(_GOAL_VY, a), row(_GOAL_VX, b), row(_GOAL_VY, b)
+    distance, time = out[9, :scenes], out[10, :scenes]
+    for c in range(scenes):  # the goal-directed paths, to the earlier arrival
+        distance[c], time[c] = _approach((xa[c], ya[c]), (ua[c], wa[c]), (xb[c], yb[c]),
+                                         (ub[c], wb[c]), min(arrival_a[c], arrival_b[c]))
+    ua, wa, ub, wb = row(_HEAD_VX, a), row(_HEAD_VY, a), row(_HEAD_VX, b), row(_HEAD_VY, b)
+    distance, time = out[11, :scenes], out[12, :scenes]
+    for c in range(scenes):  # the heading-directed paths, for the heading horizon
+        distance[c], time[c] = _approach((xa[c], ya[c]), (ua[c], wa[c]), (xb[c], yb[c]),
+                                         (ub[c], wb[c]), heading_horizon)
     if scene_scale:
         for f in _SP:
             scaled = out[f, :scenes]
