@@ -145,7 +145,8 @@ def test_the_killed_and_resumed_run_left_one_mlflow_run_per_key(tiny_run_build, 
     uri = f"sqlite:///{results}/mlflow/mlflow.db"
     client = mlflow.MlflowClient(tracking_uri=uri, registry_uri=uri)
     experiment = client.get_experiment_by_name("safeinit-ci")
-    runs = client.search_runs([experiment.experiment_id], run_view_type=mlflow.entities.ViewType.ALL)
+    runs = client.search_runs([experiment.experiment_id],
+                              run_view_type=mlflow.entities.ViewType.ALL)
     statuses = [r.info.status for r in runs]
     assert "RUNNING" not in statuses
     assert "KILLED" in statuses  # the run the kill interrupted, found again by its key

@@ -11,8 +11,8 @@ of :mod:`safeinit.features.interaction`). Only relative quantities enter, so the
 change when the whole scene is rotated about the origin (goals with it).
 
 :func:`set_features` returns both blocks, computed in numba chunk by chunk
-(:func:`features_into`; the numpy reference is :func:`set_features_numpy`, the same bits); :func:`set_feature_matrix` their
-flat concatenation ``[M, N Fv + N^2 Fe]`` (the ``X`` of
+(:func:`features_into`; the numpy reference is :func:`set_features_numpy`, the same bits);
+:func:`set_feature_matrix` their flat concatenation ``[M, N Fv + N^2 Fe]`` (the ``X`` of
 :class:`~safeinit.models.set_network.SetNetworkRanker`; the diagonal pair entries are zero and
 unused), :func:`split_feature_matrix` the blocks back. The chunk kernels
 (:func:`chunk_features`, ``_chunk_pair``) also feed the fused scorer of
