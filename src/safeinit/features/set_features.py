@@ -240,6 +240,7 @@ def _scale_free(vehicle, pair, speed):
 # on their own, by the same operations in the same order as the numpy reference.
 _X, _Y, _TH, _COS, _SIN, _GX, _GY, _GOAL_VX, _GOAL_VY, _ARRIVAL, _HEAD_VX, _HEAD_VY = range(12)
 CHUNK_STATES = 12  # rows of the chunk's state table (:func:`_chunk_states`)
+CHUNK_SCENES = 64  # scenes per chunk: a chunk's scratch arrays stay in the CPU's L2 cache
 
 
 @njit(cache=True)
@@ -408,13 +409,10 @@ def chunk_features(s, g, trig, start, scenes, grid, record, buffers):
     """Fill ``buffers`` (:func:`chunk_buffers`) with the states, vehicle features, scene scales
     and values of scenes ``start .. start + scenes``; then :func:`_chunk_pair` gives each
     ordered pair's features."""
-    table, vehicle, rho, values = buffers[0], buffers[1], buffers[2], buffers[3]
-    _chunk_states(s, g, trig, start, scenes, record[0], table)
-    _chunk_vehicles(table, scenes, record[3], vehicle, rho)
-    _chunk_values(table, scenes, grid, record[1], values)
-
-
-CHUNK_SCENES = 64  # scenes per chunk: a chunk's scratch arrays stay in the CPU's L2 cache
+    table, vehicle, rho, values, _ = buffers
+    _chunk_states(s, g, trig, start, scenes, record.speed, table)
+    _chunk_vehicles(table, scenes, record.scene_scale, vehicle, rho)
+    _chunk_values(table, scenes, grid, record.value_clip, values)
 
 
 @njit(cache=True)
@@ -423,21 +421,21 @@ def _features_kernel(s, g, trig, grid, record, vehicle, pair):
     chunk (:func:`chunk_features`); ``pair[:, i, i]`` is zero."""
     m, n = s.shape[0], s.shape[1]
     buffers = chunk_buffers(n, min(CHUNK_SCENES, m))
-    one = buffers[4]
+    table, chunk_vehicle, rho, values, one = buffers
     for start in range(0, m, CHUNK_SCENES):
         scenes = min(CHUNK_SCENES, m - start)
         chunk_features(s, g, trig, start, scenes, grid, record, buffers)
         for c in range(scenes):
             for i in range(n):
                 for f in range(_FV):
-                    vehicle[start + c, i, f] = buffers[1][f, i, c]
+                    vehicle[start + c, i, f] = chunk_vehicle[f, i, c]
                 for f in range(_FE):
                     pair[start + c, i, i, f] = 0.0
         for i in range(n):
             for j in range(n):
                 if j == i:
                     continue
-                _chunk_pair(buffers[0], buffers[3], i, j, scenes, record, buffers[2], one)
+                _chunk_pair(table, values, i, j, scenes, record, rho, one)
                 for c in range(scenes):
                     for f in range(_FE):
                         pair[start + c, i, j, f] = one[f, c]
