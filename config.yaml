@@ -121,7 +121,9 @@ any_n:                          # one set network for any team size (docs/method
   scenes: 2000                  # scenes of a train_n N that selectors.scenes.runs does not list
   zero_shot_n: []               # zero-shot cells (N = 11, 12) are config/large_n.yaml's
   compare: [set_net, paper_mlp, interaction_gbm]   # per-N selectors scored beside it
-  epochs: 8                     # passes over the pooled scenes (3 N: about 1.6x the updates of one set_net)
+  training_runs: true           # + every run of the training shards (data.runs) of these N (pointwise loss)
+  augment: [mirror]             # + the mirror image of every training row (exact: docs/method.md)
+  epochs: 16                    # passes over the pooled training rows
 
 mlflow:
   tracking_uri: sqlite:///results/mlflow/mlflow.db

@@ -20,7 +20,9 @@ any_n:                          # set_net_any on N = 3..8, judged at N = 4..10 a
   scenes: 2000
   zero_shot_n: [11, 12]
   compare: [mlp]                # the paper's network of every N (its evaluation cells' chooser)
-  epochs: 8
+  training_runs: true           # the training shards of N = 4..8 (N = 3 has none: not in n_vehicles)
+  augment: [mirror]
+  epochs: 16
 mlflow:
   tracking_uri: sqlite:///results/large_n/mlflow/mlflow.db
   experiment: safeinit-large-n

@@ -158,6 +158,65 @@ def test_the_loader_refuses_a_per_n_model_another_setting_and_another_grid(small
         load_any_n_selector(tmp_path / "any.pt", tmp_path / "per_n.json", small_value_grid)
 
 
+def _scene_dict(n, count, cand, seed):
+    states, goals = _scenes(n, count * cand, seed=seed)
+    return {"candidates": states.reshape(count, cand, n, 3),
+            "goals": goals.reshape(count, cand, n, 2)[:, 0],
+            "success": np.random.default_rng(seed).random((count, cand)) < 0.5,
+            "fixed_mask": np.zeros((count, n), bool), "scene_index": 10 + np.arange(count)}
+
+
+def test_training_rows_are_the_scene_candidates_then_the_runs_then_their_mirror_images():
+    from safeinit.datasets.augmentation import mirror
+    from safeinit.datasets.scene_shards import scene_rows
+    from safeinit.selection.scene_training import any_n_training_rows
+
+    scenes = _scene_dict(4, 3, 5, seed=2)
+    r_states, r_goals = _scenes(4, 12, seed=3)
+    r_labels = np.arange(12) % 2
+    states, goals, y, groups = any_n_training_rows(scenes, (r_states, r_goals, r_labels),
+                                                   ["mirror"])
+    s_states, s_goals, s_y, s_groups = scene_rows(scenes)
+    rows = 15 + 12
+    assert len(y) == len(groups) == 2 * rows
+    np.testing.assert_array_equal(states[:15], s_states)
+    np.testing.assert_array_equal(states[15:rows], r_states)
+    np.testing.assert_array_equal(goals[15:rows], r_goals)
+    np.testing.assert_array_equal(y[:rows], np.concatenate([s_y, r_labels]))
+    m_states, m_goals = mirror(states[:rows], goals[:rows])
+    np.testing.assert_array_equal(states[rows:], m_states)
+    np.testing.assert_array_equal(goals[rows:], m_goals)
+    np.testing.assert_array_equal(y[rows:], y[:rows])
+    # the scenes keep their groups; the runs form pseudo-scenes of L = 5 after them; every image
+    # of a group is a group of its own
+    np.testing.assert_array_equal(groups[:15], s_groups)
+    np.testing.assert_array_equal(groups[15:rows], 13 + np.arange(12) // 5)
+    assert set(groups[rows:]).isdisjoint(groups[:rows])
+    assert len(np.unique(groups)) == 2 * len(np.unique(groups[:rows]))
+    # nothing added: the scene rows as they are
+    plain = any_n_training_rows(scenes)
+    for got, want in zip(plain, (s_states, s_goals, s_y, s_groups)):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_training_runs_need_the_pointwise_loss_and_scenes_of_their_n(small_value_grid, tmp_path):
+    from safeinit.selection.scene_training import (fit_any_n_selector, make_any_n_selector,
+                                                   train_any_n_selector)
+
+    section = {"hidden_units": 8, "edge_units": 8, "edge_layers": 2, "loss": "listwise",
+               "bce_weight": 1.0, "learning_rate": 0.003, "weight_decay": 0.0, "epochs": 1,
+               "batch_scenes": 8}
+    interaction = {"value_clip": 30.0, "heading_horizon": 3.0}
+    selector = make_any_n_selector({"set_net": section, "interaction": interaction}, 1,
+                                   {"speed": 6.0, "danger_radius": 4.0}, small_value_grid, 0)
+    scenes = {3: _scene_dict(3, 4, 4, seed=1)}
+    runs = {3: (*_scenes(3, 8, seed=4), np.ones(8, int))}
+    with pytest.raises(ValueError, match="pointwise loss, not 'listwise'"):
+        fit_any_n_selector(selector, scenes, scenes, runs)
+    with pytest.raises(ValueError, match=r"training runs of N = 5, which has no scenes"):
+        train_any_n_selector({}, selector, 0.2, 0, "v6_r4", run_paths={5: [tmp_path / "x"]})
+
+
 # --------------------------------------------------------------------------------------------
 # the table
 # --------------------------------------------------------------------------------------------

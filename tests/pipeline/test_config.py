@@ -107,6 +107,9 @@ BAD = [
     ("any-N comparison not trained", _set(["any_n", "compare"], ["nearest"]), "any_n.compare"),
     ("any-N train N of one vehicle", _set(["any_n", "train_n"], [1, 4]), "any_n.train_n[0]"),
     ("any-N no epochs", _set(["any_n", "epochs"], 0), "any_n.epochs"),
+    ("any-N training runs with a ranking loss", _set(["selectors", "set_net", "loss"], "listwise"),
+     "any_n.training_runs"),
+    ("any-N unknown augmentation", _set(["any_n", "augment"], ["flip"]), "any_n.augment[0]"),
 ]
 
 

@@ -570,6 +570,12 @@ def test_set_net_any_is_trained_once_and_scored_on_every_cell_and_zero_shot(tiny
     report = yaml.safe_load((tiny_run / "results/selectors/v6_r4/set_net_any.json").read_text())
     assert report["train_n"] == [3, 4] and report["n_vehicles"] is None
     assert report["feature_map"]["scene_scale"] is True
+    # with the training shards' runs of both N (data.runs) and the mirror images of every row
+    assert report["training_runs_n"] == [3, 4] and report["augment"] == ["mirror"]
+    for n, runs in (("3", 200), ("4", 300)):
+        dataset = report["per_n"][n]["dataset"]
+        assert dataset["training_runs"] == runs
+        assert dataset["train_rows"] == 2 * (dataset["train_scenes"] * 4 + runs)
     timing = pd.read_csv(tables / "v6_r4_any_n_online_timing.csv")
     assert len(timing) == 3 + 4 + 5 and (timing["online_ms"] > 0).all()
     assert (tiny_run / "results" / "figures" / "any_n_closure.png").stat().st_size > 10_000
@@ -585,7 +591,9 @@ def test_set_net_any_is_trained_once_and_scored_on_every_cell_and_zero_shot(tiny
     assert info["registered_name"] == "safeinit-v6_r4-set_net_any" and info["model_version"] >= 1
     uri = f"sqlite:///{tiny_run}/results/mlflow/mlflow.db"
     client = mlflow.MlflowClient(tracking_uri=uri, registry_uri=uri)
-    assert "N = 3, 4" in client.get_registered_model(info["registered_name"]).description
+    description = client.get_registered_model(info["registered_name"]).description
+    assert "scenes of N = 3, 4 and the training runs of N = 3, 4, with their mirror images" \
+        in description
     angles = np.arange(5) * 2 * np.pi / 5
     starts = [[14 * np.cos(a), 14 * np.sin(a), a + np.pi] for a in angles]
     scene = tiny_run / "scene5.json"

@@ -386,8 +386,15 @@ def zero_shot_cell_file(setting, n, f):
     return f"{OUT}/any_n/{setting}/N{n}/fixed{f}.npz"
 
 
+def any_n_run_n():
+    """The N whose training shards set_net_any also trains on (any_n.training_runs): those of
+    train_n that n_vehicles holds (the only N with training shards)."""
+    return [n for n in ANY_N["train_n"] if n in NS] if ANY_N["training_runs"] else []
+
+
 def any_n_training_inputs(wildcards):
     files = {f"scenes_N{n}": scene_files(wildcards.setting, n) for n in ANY_N["train_n"]}
+    files.update({f"runs_N{n}": shard_files(wildcards.setting, n) for n in any_n_run_n()})
     files["grid"] = f"{OUT}/value_grids/{wildcards.setting}.npz"
     return files
 

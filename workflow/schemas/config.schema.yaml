@@ -847,12 +847,30 @@ properties:
         uniqueItems: true
         items: {type: string}
         default: [set_net, paper_mlp, interaction_gbm]
+      training_runs:
+        description: >-
+          also train on every run of the training shards (data.runs) of each N of train_n that
+          n_vehicles holds: single labelled candidates from the distribution of the region
+          candidates (docs/method.md "One selector for any N"); needs selectors.set_net.loss
+          pointwise; false: the scenes alone
+        type: boolean
+        default: true
+      augment:
+        description: >-
+          symmetry augmentation of set_net_any's training rows (scenes and runs;
+          safeinit.datasets.augmentation): mirror adds the mirror image of every row (the set
+          features are rotation invariant, so rotate and rotate_exact only repeat rows); the
+          held-out scenes stay as drawn; [] off
+        type: array
+        uniqueItems: true
+        items: {enum: [rotate, rotate_exact, mirror]}
+        default: [mirror]
       epochs:
         description: >-
-          passes over the pooled training scenes (every other hyper-parameter is selectors.set_net's)
+          passes over the pooled training rows (every other hyper-parameter is selectors.set_net's)
         type: integer
         minimum: 1
-        default: 8
+        default: 16
   learning_curve:
     description: >-
       Learning curves (safeinit.studies.learning_curve, config/learning_curve.yaml; target rule

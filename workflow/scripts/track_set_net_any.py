@@ -47,7 +47,9 @@ def main(logger):
                                        rows=scenes))
     info = tracking.log_training_run(
         p.tracking_uri, p.experiment, run, name,
-        description=any_n_model_description(setting, p.setting_values, train_n),
+        description=any_n_model_description(setting, p.setting_values, train_n,
+                                            report.get("training_runs_n", ()),
+                                            report.get("augment", ())),
         model_tags={"setting": setting, "selector": "set_net_any", "feature_map": "set",
                     "train_n": ",".join(map(str, train_n)), "data.size": scenes},
         version_tags={"setting": setting, "selector": "set_net_any", "git_commit": commit,

@@ -20,9 +20,13 @@ def main(logger):
     selector = make_any_n_selector(p.selectors, p.any_n["epochs"], p.setting, grid,
                                    any_n_seed(p.seed, w.setting), torch_threads=snakemake.threads)
     scene_paths = {int(n): list(snakemake.input[f"scenes_N{n}"]) for n in p.any_n["train_n"]}
-    logger.info("training set_net_any for %s on the scenes of N = %s", w.setting,
-                sorted(scene_paths))
+    run_paths = {int(k[len("runs_N"):]): list(v) for k, v in snakemake.input.items()
+                 if k.startswith("runs_N")}
+    logger.info("training set_net_any for %s on the scenes of N = %s, the training runs of "
+                "N = %s, augmented by %s", w.setting, sorted(scene_paths), sorted(run_paths),
+                p.any_n["augment"] or "nothing")
     report = train_any_n_selector(scene_paths, selector, p.validation_fraction, p.seed, w.setting,
+                                  run_paths=run_paths, augment=p.any_n["augment"],
                                   progress=logger.info)
     save_selector(selector, snakemake.output.model, report, snakemake.output.report)
     for n, part in report["per_n"].items():

@@ -318,6 +318,12 @@ def _check_any_n(config):
     if evaluated:
         raise ConfigError(f"config key 'any_n.zero_shot_n': N = {evaluated} are in n_vehicles "
                           f"(their cells are evaluated, and their per-N selectors trained)")
+    loss = selector_config(config)["set_net"]["loss"]
+    if any_n["training_runs"] and loss != "pointwise":
+        raise ConfigError(f"config key 'any_n.training_runs': the training shards' runs are single "
+                          f"candidates with no scene to rank in, so they need "
+                          f"selectors.set_net.loss: pointwise (it is {loss!r}); set "
+                          f"any_n.training_runs: false")
     limit = ANY_N_MAX_FACTOR * max(any_n["train_n"])
     beyond = [n for n in list(any_n["zero_shot_n"]) + list(config["n_vehicles"]) if n > limit]
     if beyond:

@@ -14,6 +14,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from safeinit.datasets.augmentation import augment as augment_rows
+from safeinit.datasets.run_shards import read_dataset, states_and_goals
 from safeinit.datasets.scene_shards import read_scenes, scene_rows, within_scene_metrics
 from safeinit.core.seeding import STAGE_SCENES, STAGE_TRAINING, integer_seed
 from safeinit.core.specs import ANY_N_MAX_FACTOR, SELECTOR_SEED_OFFSET
@@ -80,6 +82,34 @@ def _scene_blocks(selector, scenes_by_n):
     return blocks
 
 
+def any_n_training_rows(scenes, runs=None, augment=()):
+    """The training rows of one N of ``set_net_any``: ``(states, goals, labels, groups)``.
+
+    Every candidate of the training ``scenes`` (grouped by scene), then the ``runs`` of the
+    training shards (``(states[R, N, 3], goals[R, N, 2], labels[R])`` or None): a shard run is one
+    labelled candidate drawn from the distribution of the ``region`` candidates, so the pointwise
+    loss learns from it as from a scene's candidate; its rows are grouped into pseudo-scenes of
+    ``L`` consecutive runs (the scenes' candidate count), which only sizes the batches. Then the
+    images of all those rows under the maps ``augment`` generates
+    (:func:`safeinit.datasets.augmentation.augment`), each image of a group a group of its own."""
+    states, goals, y, groups = scene_rows(scenes)
+    if runs is not None:
+        r_states, r_goals, r_labels = (np.asarray(a) for a in runs)
+        per_group = int(np.asarray(scenes["success"]).shape[1])
+        start = int(groups.max()) + 1 if len(groups) else 0
+        states = np.concatenate([states, np.asarray(r_states, dtype=float)])
+        goals = np.concatenate([goals, np.asarray(r_goals, dtype=float)])
+        y = np.concatenate([y, r_labels.astype(np.int64)])
+        groups = np.concatenate([groups, start + np.arange(len(r_labels)) // per_group])
+    augment = [str(t) for t in (augment or ())]
+    if augment:
+        rows = len(y)
+        states, goals, y = augment_rows(states, goals, y, augment)
+        stride = int(groups.max()) + 1
+        groups = np.concatenate([groups + k * stride for k in range(len(y) // rows)])
+    return states, goals, y, groups
+
+
 def _dataset_size(train_scenes, val_scenes) -> dict:
     return {"scenes": int(len(train_scenes["scene_index"]) + len(val_scenes["scene_index"])),
             "train_scenes": int(len(train_scenes["scene_index"])),
@@ -89,16 +119,27 @@ def _dataset_size(train_scenes, val_scenes) -> dict:
 
 
 def fit_any_n_selector(selector, train_by_n: Mapping[int, Mapping], val_by_n: Mapping[int, Mapping],
+                       runs_by_n: Mapping[int, Any] | None = None, augment=(),
                        progress=None) -> dict:
     """Fit ``set_net_any`` on the training scenes of every N (``{N: scenes}``; one network,
-    :meth:`~safeinit.models.set_network.SetNetworkRanker.fit_blocks`), the held-out scenes of
-    every N its validation set; its report: within-scene metrics per N of the held-out scenes,
-    data sizes per N, training time (s)."""
-    blocks = _scene_blocks(selector, train_by_n)
+    :meth:`~safeinit.models.set_network.SetNetworkRanker.fit_blocks`), with the training shards'
+    runs of ``runs_by_n`` (``{N: (states, goals, labels)}``, pointwise loss only) and the images
+    under ``augment`` (:func:`any_n_training_rows`); the held-out scenes of every N (as drawn) are
+    its validation set. Its report: within-scene metrics per N of the held-out scenes, data sizes
+    per N, training time (s)."""
+    runs_by_n = dict(runs_by_n or {})
+    if runs_by_n and selector.model.loss != "pointwise":
+        raise ValueError(f"set_net_any: training runs are single candidates without a scene to "
+                         f"rank in; they need the pointwise loss, not {selector.model.loss!r}")
+    blocks, rows = [], {}
+    for n in sorted(train_by_n):
+        states, goals, y, groups = any_n_training_rows(train_by_n[n], runs_by_n.get(n), augment)
+        blocks.append((selector.features(states, goals), y, groups))
+        rows[n] = len(y)
     validation = _scene_blocks(selector, val_by_n)
     if progress is not None:
-        progress(f"features of {sum(len(b[1]) for b in blocks)} training candidates of "
-                 f"N = {sorted(train_by_n)} computed")
+        progress(f"features of {sum(rows.values())} training rows of N = {sorted(train_by_n)} "
+                 f"computed")
     started = time.perf_counter()
     selector.model.fit_blocks(blocks, validation)
     train_time = time.perf_counter() - started
@@ -106,13 +147,18 @@ def fit_any_n_selector(selector, train_by_n: Mapping[int, Mapping], val_by_n: Ma
     for n, (X_val, y_val, _) in zip(sorted(val_by_n), validation):
         p_val = selector.model.predict_proba(X_val)[:, 1]
         success = val_by_n[n]["success"]
+        n_runs = len(runs_by_n[n][2]) if n in runs_by_n else 0
         per_n[str(n)] = {"validation": classification_metrics(y_val, p_val),
                          "within_scene": within_scene_metrics(p_val.reshape(success.shape),
                                                               success),
-                         "dataset": _dataset_size(train_by_n[n], val_by_n[n])}
+                         "dataset": {**_dataset_size(train_by_n[n], val_by_n[n]),
+                                     "training_runs": int(n_runs),
+                                     "train_rows": int(rows.get(n, 0))}}
     return {"selector": selector.name, "feature_map": selector.feature_map,
             "random_state": int(selector.model.random_state), "model": selector.model.params(),
             "n_vehicles": None, "train_n": [int(n) for n in sorted(train_by_n)],
+            "augment": [str(t) for t in (augment or ())],
+            "training_runs_n": [int(n) for n in sorted(runs_by_n)],
             "per_n": per_n, "history": selector.model.history_, "train_time_s": train_time}
 
 
@@ -169,12 +215,15 @@ def make_any_n_selector(selectors: Mapping[str, Any], epochs: int, setting: Mapp
 
 
 def train_any_n_selector(scene_paths: Mapping[int, Any], selector, validation_fraction: float,
-                         seed: int, setting: str, progress=None) -> dict:
+                         seed: int, setting: str, run_paths: Mapping[int, Any] | None = None,
+                         augment=(), progress=None) -> dict:
     """Fit ``selector`` (:func:`make_any_n_selector`) on the scene shards ``{N: paths}``: each N's
     scenes split as every per-N selector of that N splits them (:func:`split_scenes`), its
-    training scenes pooled, its held-out ones the validation; the report of
+    training scenes pooled, its held-out ones the validation; with every run of the training
+    shards ``run_paths`` (``{N: paths}``, an N of ``scene_paths``; no held-out part: the
+    held-out scenes are the validation) and the images under ``augment``; the report of
     :func:`fit_any_n_selector` with the setting."""
-    train, val = {}, {}
+    train, val, runs = {}, {}, {}
     for n, paths in sorted(scene_paths.items()):
         scenes = read_scenes(paths, int(n))
         train_idx, val_idx = split_scenes(len(scenes["scene_index"]), validation_fraction, seed,
@@ -182,19 +231,32 @@ def train_any_n_selector(scene_paths: Mapping[int, Any], selector, validation_fr
         train[int(n)], val[int(n)] = take_scenes(scenes, train_idx), take_scenes(scenes, val_idx)
         if progress is not None:
             progress(f"N={n}: {len(train_idx)} training scenes, {len(val_idx)} held out")
-    report = fit_any_n_selector(selector, train, val, progress=progress)
+    for n, paths in sorted((run_paths or {}).items()):
+        if int(n) not in train:
+            raise ValueError(f"set_net_any: training runs of N = {n}, which has no scenes "
+                             f"(scene N: {sorted(train)})")
+        data = read_dataset(paths, int(n))
+        runs[int(n)] = (*states_and_goals(data, int(n)), data["label"].to_numpy())
+        if progress is not None:
+            progress(f"N={n}: {len(data)} training runs")
+    report = fit_any_n_selector(selector, train, val, runs, augment, progress=progress)
     report["setting"] = setting
     return report
 
 
-def any_n_model_description(setting: str, setting_values: Mapping[str, Any], train_n) -> str:
-    """The registered ``set_net_any``'s description: what it scores, the N it was trained on,
-    the N it scores, and how to call it online."""
+def any_n_model_description(setting: str, setting_values: Mapping[str, Any], train_n,
+                            run_n=(), augment=()) -> str:
+    """The registered ``set_net_any``'s description: what it scores, the N it was trained on (the
+    N of its training runs and its augmentation, when it had them), the N it scores, and how to
+    call it online."""
     ns = sorted(int(k) for k in train_n)
+    runs = sorted(int(k) for k in run_n)
+    extra = f" and the training runs of N = {', '.join(map(str, runs))}" if runs else ""
+    images = f", with their {' and '.join(map(str, augment))} images" if augment else ""
     return (f"safeinit selector set_net_any for setting {setting} (speed "
             f"{setting_values['speed']} m/s, danger radius {setting_values['danger_radius']} m): "
             f"one permutation-invariant set network for any team size, trained on the pooled "
-            f"scenes of N = {', '.join(map(str, ns))} with scale-free features; it scores scenes "
-            f"of 2 <= N <= {ANY_N_MAX_FACTOR * max(ns)} vehicles (predicted success probability of "
-            "each candidate start set). Choose starts online with `safeinit choose --model <this "
-            "name>`; stored as its safe weights file, no pickle.")
+            f"scenes of N = {', '.join(map(str, ns))}{extra}{images}, with scale-free features; "
+            f"it scores scenes of 2 <= N <= {ANY_N_MAX_FACTOR * max(ns)} vehicles (predicted "
+            "success probability of each candidate start set). Choose starts online with "
+            "`safeinit choose --model <this name>`; stored as its safe weights file, no pickle.")
