@@ -64,6 +64,29 @@ def test_a_changed_paper_layout_entry_changes_the_readme_headline(tmp_path):
     assert "README.md" in stale
 
 
+def test_the_headline_gives_set_net_any_from_its_own_cells(tmp_path):
+    """The mean closure of set_net_any over the evaluation cells of both settings (not the
+    pooled rows, not the zero-shot cells) is in the headline, and follows its table."""
+    root = _copy_sources(tmp_path)
+    frames = [pd.read_csv(root / "results" / "tables" / f"{s}_any_n.csv",
+                          dtype={"n_vehicles": str, "n_fixed": str}) for s in ("v6_r4", "v5_r5")]
+    cells = pd.concat(frames)
+    own = cells[(cells["selector"] == "set_net_any") & (cells["n_fixed"] != "all")
+                & ~cells["zero_shot"]]
+    assert f"(`set_net_any`) {own['gap_closed'].mean():.2f}" in docs_pages.headline_block(root)
+    path = root / "results" / "tables" / "v6_r4_any_n.csv"
+    df = frames[0]
+    df.loc[(df["selector"] == "set_net_any") & (df["n_fixed"] != "all"), "gap_closed"] = 0.0
+    df.to_csv(path, index=False)
+    assert "README.md" in docs_pages.stale_pages(root)
+    v5 = frames[1]
+    v5_cells = v5[(v5["selector"] == "set_net_any") & (v5["n_fixed"] != "all") & ~v5["zero_shot"]]
+    # the same number of cells in each setting: the zeroed setting halves the mean
+    assert len(v5_cells) * 2 == len(own)
+    halved = v5_cells["gap_closed"].mean() / 2
+    assert f"(`set_net_any`) {halved:.2f}" in docs_pages.headline_block(root)
+
+
 def test_write_is_atomic_and_leaves_no_temporary_file(tmp_path):
     target = tmp_path / "docs" / "page.md"
     docs_pages.write_atomic(target, "one\n")

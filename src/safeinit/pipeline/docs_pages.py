@@ -733,6 +733,14 @@ def headline_block(root: Path) -> str:
         closure = _selector_closures(sel[sel["n_vehicles"] != "all"])
         best = _best_learned(closure)
         sentence += f", the best selector (`{best}`) {closure[best]:.2f}"
+    any_n_paths = [tables / f"{s}_any_n.csv" for s in settings]
+    if all(p.exists() for p in any_n_paths):
+        any_n = pd.concat([_read(p, dtype={"n_vehicles": str, "n_fixed": str})
+                           for p in any_n_paths], ignore_index=True)
+        own = any_n[(any_n["selector"] == "set_net_any") & (any_n["n_fixed"] != "all")
+                    & ~any_n["zero_shot"].astype(bool)]
+        sentence += (f", one set network for every team size (`set_net_any`) "
+                     f"{_mean(own['gap_closed'].dropna()):.2f}")
     sentence += ". All numbers: [docs/results.md](docs/results.md)."
     return "\n".join([HEADLINE_BEGIN, sentence, "",
                       _table(["setting", "N", "learned", "random"], rows), HEADLINE_END])
