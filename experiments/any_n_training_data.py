@@ -29,14 +29,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
-from safeinit.datasets.scene_shards import read_scenes  # noqa: E402
 from safeinit.evaluation.selector_tables import read_cell  # noqa: E402
 from safeinit.pipeline.config import load_config  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 from safeinit.selection.registry import selector_config  # noqa: E402
-from safeinit.selection.scene_training import (any_n_seed, fit_any_n_selector,  # noqa: E402
-                                               make_any_n_selector, split_scenes, take_scenes)
+from safeinit.selection.scene_training import (any_n_seed, make_any_n_selector,  # noqa: E402
+                                               train_any_n_selector)
 
 DATA = ("scenes", "runs", "mirror", "runs+mirror")
 
@@ -81,24 +79,19 @@ def main() -> None:
     sections = selector_config(config)
     for setting in args.settings:
         grid = load_value_grid(args.results / "value_grids" / f"{setting}.npz")
-        train, val, runs = {}, {}, {}
-        for n in any_n["train_n"]:
-            scenes = read_scenes(sorted((args.results / "scenes" / setting / f"N{n}")
-                                        .glob("scenes*.npz")), n)
-            t_idx, v_idx = split_scenes(len(scenes["scene_index"]),
-                                        config["training"]["validation_fraction"],
-                                        config["seed"], setting, n)
-            train[n], val[n] = take_scenes(scenes, t_idx), take_scenes(scenes, v_idx)
-            shards = sorted((args.results / "data" / setting / f"N{n}").glob("shard*.parquet"))
-            if shards:
-                data = read_dataset(shards, n)
-                runs[n] = (*states_and_goals(data, n), data["label"].to_numpy())
+        scene_paths = {n: sorted((args.results / "scenes" / setting / f"N{n}").glob("scenes*.npz"))
+                       for n in any_n["train_n"]}
+        run_paths = {n: paths for n in any_n["train_n"]
+                     if (paths := sorted((args.results / "data" / setting / f"N{n}")
+                                         .glob("shard*.parquet")))}
         for data, epochs in args.variants:
             selector = make_any_n_selector(sections, epochs, config["settings"][setting], grid,
                                            any_n_seed(config["seed"], setting))
-            report = fit_any_n_selector(selector, train, val,
-                                        runs if "runs" in data else None,
-                                        ["mirror"] if "mirror" in data else ())
+            report = train_any_n_selector(scene_paths, selector,
+                                          config["training"]["validation_fraction"],
+                                          config["seed"], setting,
+                                          run_paths=run_paths if "runs" in data else None,
+                                          augment=["mirror"] if "mirror" in data else ())
             held_out = [part["within_scene"] for part in report["per_n"].values()]
             cells = {}
             for n in list(cell_ns) + list(zero_shot_ns):

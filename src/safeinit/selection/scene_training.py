@@ -94,12 +94,13 @@ def any_n_training_rows(scenes, runs=None, augment=()):
     (:func:`safeinit.datasets.augmentation.augment`), each image of a group a group of its own."""
     states, goals, y, groups = scene_rows(scenes)
     if runs is not None:
-        r_states, r_goals, r_labels = (np.asarray(a) for a in runs)
+        r_states, r_goals, r_labels = (np.asarray(a, dtype=t) for a, t in
+                                       zip(runs, (float, float, np.int64)))
         per_group = int(np.asarray(scenes["success"]).shape[1])
         start = int(groups.max()) + 1 if len(groups) else 0
-        states = np.concatenate([states, np.asarray(r_states, dtype=float)])
-        goals = np.concatenate([goals, np.asarray(r_goals, dtype=float)])
-        y = np.concatenate([y, r_labels.astype(np.int64)])
+        states = np.concatenate([states, r_states])
+        goals = np.concatenate([goals, r_goals])
+        y = np.concatenate([y, r_labels])
         groups = np.concatenate([groups, start + np.arange(len(r_labels)) // per_group])
     augment = [str(t) for t in (augment or ())]
     if augment:
@@ -128,6 +129,7 @@ def fit_any_n_selector(selector, train_by_n: Mapping[int, Mapping], val_by_n: Ma
     its validation set. Its report: within-scene metrics per N of the held-out scenes, data sizes
     per N, training time (s)."""
     runs_by_n = dict(runs_by_n or {})
+    augment = [str(t) for t in (augment or ())]
     if runs_by_n and selector.model.loss != "pointwise":
         raise ValueError(f"set_net_any: training runs are single candidates without a scene to "
                          f"rank in; they need the pointwise loss, not {selector.model.loss!r}")
@@ -157,8 +159,7 @@ def fit_any_n_selector(selector, train_by_n: Mapping[int, Mapping], val_by_n: Ma
     return {"selector": selector.name, "feature_map": selector.feature_map,
             "random_state": int(selector.model.random_state), "model": selector.model.params(),
             "n_vehicles": None, "train_n": [int(n) for n in sorted(train_by_n)],
-            "augment": [str(t) for t in (augment or ())],
-            "training_runs_n": [int(n) for n in sorted(runs_by_n)],
+            "augment": augment, "training_runs_n": [int(n) for n in sorted(runs_by_n)],
             "per_n": per_n, "history": selector.model.history_, "train_time_s": train_time}
 
 
