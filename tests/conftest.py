@@ -16,11 +16,12 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
-import pytest
-
 import safeinit  # noqa: F401  first: it pins the CPU kernels before numpy and torch load
-from safeinit.core.specs import SolverOptions
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from safeinit.core.specs import SolverOptions  # noqa: E402
 
 #: The repository's root (tests import it: ``from conftest import REPO``).
 REPO = Path(__file__).resolve().parents[1]

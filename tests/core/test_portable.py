@@ -220,3 +220,17 @@ def test_a_process_that_imports_safeinit_first_runs_the_pinned_numpy_and_openbla
     out = subprocess.run([sys.executable, "-c", script], env=_env({}), capture_output=True,
                          text=True, timeout=120, check=True).stdout.split("]")
     assert out[0].strip("[ '") == "Haswell" and out[1].strip() == "False", out
+
+
+def test_the_test_session_imports_safeinit_before_numpy():
+    """The tests' conftest pins the kernels before numpy loads, as a pipeline job does: on a CPU
+    with AVX-512 a numpy imported first runs other loops and every test that trains is refused.
+    Read off the import order (``-X importtime`` lists a module when its import ends), so that a
+    machine without AVX-512 catches the mistake too."""
+    script = f"import sys; sys.path[:0] = [{str(ROOT / 'tests')!r}]; import conftest"
+    out = subprocess.run([sys.executable, "-X", "importtime", "-c", script], env=_env({}),
+                         capture_output=True, text=True, timeout=120, cwd=ROOT, check=True)
+    order = [line.rsplit("|", 1)[-1].strip() for line in out.stderr.splitlines()
+             if line.startswith("import time:")]
+    assert "numpy" in order and "safeinit.core.portable" in order
+    assert order.index("safeinit.core.portable") < order.index("numpy")
