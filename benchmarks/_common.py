@@ -20,9 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-from numba import njit
-
 from safeinit.sim.assignment import assign_avoiders_nb
 from safeinit.sim.controller import conflict_radius
 from safeinit.sim.controller import controller_params
@@ -32,6 +29,10 @@ from safeinit.reach.hj_solver import solve_value_grid
 from safeinit.sim.simulator import simulate
 from safeinit.reach.value_grid import load_value_grid
 from safeinit.reach.value_grid import save_value_grid
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np
+from numba import njit
 
 REPO = Path(__file__).resolve().parents[1]
 #: pairwise settings of the pipeline: (speed m/s, danger radius m)

@@ -21,8 +21,6 @@ calls; per call = 1 / throughput):
 
 from __future__ import annotations
 
-import numpy as np
-
 from safeinit.sim.assignment import NONE
 from safeinit.sim.assignment import conflict_matrix
 from safeinit.sim.scenarios import ScenarioParams
@@ -30,6 +28,9 @@ from safeinit.sim.scenarios import training_runs
 from safeinit.sim.simulator import SimulationParams
 
 from _common import Case, Workload, cached_grid, record_steps, replay_assignment, stored_grid
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np
 
 PARAMETERS = {"worst_sizes": list(range(2, 13)), "worst_calls": 200, "recorded_sizes": [6, 7, 8, 9, 10],
               "runs": 300, "seed": 2021, "grid": "results/value_grids/v6_r4.npz",

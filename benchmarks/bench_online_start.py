@@ -18,11 +18,12 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from safeinit.sim.scenarios import ScenarioParams, draw_scenarios
 
 from _common import REPO, Case, Workload, repo_path, require
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np
 
 PARAMETERS = {"results": "results", "setting": "v6_r4", "n": 4, "candidates": 10,
               "selectors": ["interaction_gbm", "paper_mlp", "set_net"]}

@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import functools
 
-import numpy as np
-
 from safeinit.sim.scenarios import ScenarioParams
 from safeinit.sim.scenarios import draw_scenarios
 from safeinit.sim.simulator import SimulationParams
@@ -32,6 +30,9 @@ from safeinit.sim.simulator import simulate
 
 from _common import ALREADY_WARM, Case, Workload, cached_grid, controller_of, record_steps
 from _common import replay_assignment, replay_pair_values
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np
 
 SETTING = "v6_r4"
 PARAMETERS = {"sizes": [3, 4, 5, 6, 8, 10], "threads": [1, 2], "runs": 2000, "seed": 2021,

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import functools
 
-import numpy as np
 import yaml
 
 from safeinit.features import paper_map as features
@@ -27,6 +26,9 @@ from safeinit import models
 from safeinit.sim import scenarios
 
 from _common import Case, Workload, repo_path
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np
 
 PARAMETERS = {"config": "config.yaml", "sizes": [5], "rows": 10000, "kinds": None,
               "set_net": True, "set_net_scenes": None}

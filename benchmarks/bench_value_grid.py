@@ -31,13 +31,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from safeinit.core.specs import SolverOptions
 from safeinit.reach.hj_solver import solve_value_grid
 from safeinit.reach.value_grid import load_value_grid, save_value_grid
 
 from _common import SETTINGS, Case, Workload
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np
 
 DOMAIN = (-25.0, 25.0)
 PARAMETERS = {"settings": ["v6_r4", "v5_r5"], "sizes": [51, 101], "reference": False,

@@ -30,9 +30,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from safeinit.pipeline.config import run_config, validate_config  # noqa: E402
@@ -45,6 +42,10 @@ from safeinit.studies.learning_curve import curve_point, make_curve_selector, pr
 from safeinit.evaluation.selector_tables import read_cell  # noqa: E402
 from safeinit.selection.registry import selector_config, selector_seed  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 GROUP_COLUMNS = {

@@ -25,8 +25,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from safeinit.evaluation.selector_tables import read_cell  # noqa: E402
@@ -35,6 +33,9 @@ from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 from safeinit.selection.registry import selector_config  # noqa: E402
 from safeinit.selection.scene_training import (any_n_seed, make_any_n_selector,  # noqa: E402
                                                train_any_n_selector)
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np  # noqa: E402
 
 DATA = ("scenes", "runs", "mirror", "runs+mirror")
 

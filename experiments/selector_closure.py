@@ -21,8 +21,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
@@ -36,6 +34,10 @@ from safeinit.selection.selectors import FeatureModelSelector, load_selector, ti
 from safeinit.core.seeding import STAGE_TRAINING, integer_seed  # noqa: E402
 from safeinit.selection.registry import LEARNED_SELECTORS  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 
 def parse_variant(text):

@@ -22,9 +22,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from safeinit.pipeline.config import load_config  # noqa: E402
@@ -40,6 +37,10 @@ from safeinit.selection.selectors import FeatureModelSelector, load_selector, ti
 from safeinit.features.set_features import SetFeatureParams  # noqa: E402
 from safeinit.sim.simulator import SimulationParams  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 VARIANTS = {  # name -> overrides of selectors.set_net
     "listwise": {"loss": "listwise"},

@@ -17,8 +17,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from safeinit.pipeline.config import run_config, validate_config  # noqa: E402
@@ -27,6 +25,9 @@ from safeinit.core.seeding import seed_sequence  # noqa: E402
 from safeinit.sim.simulator import SimulationParams  # noqa: E402
 from safeinit.studies.symmetry import outcome_agreement  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: seed stage of this check's scenes (apart from the pipeline's stages)

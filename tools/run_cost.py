@@ -16,13 +16,14 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from safeinit.sim.scenarios import ScenarioParams, training_runs  # noqa: E402
 from safeinit.sim.simulator import SimulationParams, simulate  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np  # noqa: E402
 
 SETTINGS = {"v6_r4": (6.0, 4.0), "v5_r5": (5.0, 5.0)}
 

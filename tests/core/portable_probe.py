@@ -12,12 +12,13 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from safeinit import models
 from safeinit.features import paper_map as features  # safeinit first: it pins the kernels before torch loads
 from safeinit.sim.scenarios import ScenarioParams, training_runs
 from safeinit.models.set_network import SetNetworkRanker, save_set_network
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np
 
 N_VEHICLES = 4
 

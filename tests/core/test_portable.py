@@ -222,15 +222,44 @@ def test_a_process_that_imports_safeinit_first_runs_the_pinned_numpy_and_openbla
     assert out[0].strip("[ '") == "Haswell" and out[1].strip() == "False", out
 
 
-def test_the_test_session_imports_safeinit_before_numpy():
-    """The tests' conftest pins the kernels before numpy loads, as a pipeline job does: on a CPU
-    with AVX-512 a numpy imported first runs other loops and every test that trains is refused.
-    Read off the import order (``-X importtime`` lists a module when its import ends), so that a
-    machine without AVX-512 catches the mistake too."""
-    script = f"import sys; sys.path[:0] = [{str(ROOT / 'tests')!r}]; import conftest"
-    out = subprocess.run([sys.executable, "-X", "importtime", "-c", script], env=_env({}),
-                         capture_output=True, text=True, timeout=120, cwd=ROOT, check=True)
-    order = [line.rsplit("|", 1)[-1].strip() for line in out.stderr.splitlines()
-             if line.startswith("import time:")]
-    assert "numpy" in order and "safeinit.core.portable" in order
-    assert order.index("safeinit.core.portable") < order.index("numpy")
+
+# numeric libraries whose CPU kernels safeinit pins (or that load numpy)
+_PINNED_LIBRARIES = {"numpy", "pandas", "torch", "scipy", "sklearn", "matplotlib", "mlflow",
+                     "numba", "skops", "threadpoolctl", "pyarrow"}
+
+
+def _module_level_imports(path):
+    """``(line, top-level package)`` of the module-level absolute imports of ``path``, in order."""
+    import ast
+
+    found = []
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, alias.name.split(".")[0]) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.append((node.lineno, node.module.split(".")[0]))
+    return found
+
+
+def test_every_entry_point_imports_safeinit_before_numpy_and_torch():
+    """A script, benchmark, experiment, tool, probe or the tests' conftest that loads numpy (or a
+    library that loads it) before safeinit runs numpy's own choice of loops: on a CPU with AVX-512
+    its AVX-512 ones, and every fit is refused (PortableKernelsError). The order is read from the
+    source, so a machine without AVX-512 catches it too. Not checked: the test modules and their
+    ``tests/_*.py`` helpers (pytest imports tests/conftest.py, checked, before them) and the rule
+    scripts (every job is started by a Snakemake process that has read workflow/rules/common.smk,
+    which imports safeinit and so sets the variables the job inherits)."""
+    tracked = subprocess.run(["git", "ls-files", "*.py"], cwd=ROOT, capture_output=True,
+                             text=True, check=True).stdout.split()
+    late = []
+    for name in tracked:
+        path = Path(name)
+        if path.parts[0] == "src" or path.parts[:2] == ("workflow", "scripts") or \
+                path.parts[0] == "tests" and (path.name.startswith("test_") or path.name.startswith("_")):
+            continue
+        imports = _module_level_imports(ROOT / path)
+        heavy = [line for line, top in imports if top in _PINNED_LIBRARIES]
+        first = next((line for line, top in imports if top == "safeinit"), None)
+        if heavy and (first is None or first > heavy[0]):
+            late.append(f"{name}:{heavy[0]}")
+    assert "tests/conftest.py" in tracked and late == [], late

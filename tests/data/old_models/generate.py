@@ -14,9 +14,10 @@ tests/models/test_estimators.py retrains with the current code and compares.
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from safeinit import models
+
+# after safeinit, which pins the CPU kernels of numpy and torch before they load
+import numpy as np
 
 
 def old_model_data():
