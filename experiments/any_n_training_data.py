@@ -15,7 +15,9 @@ cells, with the training time (s).
         [--settings v6_r4 v5_r5] [--variants scenes:8 runs+mirror:16 ...]
 
 A variant is ``<data>:<epochs>``, ``<data>`` one of ``scenes``, ``runs``, ``mirror``,
-``runs+mirror``.
+``runs+mirror``. With ``--per-n`` each variant is trained once per training N on that N's rows
+alone (the same network, seed and split) and judged on that N's cells: what pooling the N adds
+beyond the rows themselves.
 """
 
 from __future__ import annotations
@@ -70,6 +72,8 @@ def main() -> None:
                         help="N of the evaluation cells (default: the config's n_vehicles)")
     parser.add_argument("--zero-shot-ns", nargs="*", type=int, default=None,
                         help="N of the zero-shot cells (default: the config's any_n.zero_shot_n)")
+    parser.add_argument("--per-n", action="store_true",
+                        help="one network per training N, on its own rows, judged on its cells")
     args = parser.parse_args()
     config = load_config(args.config)
     any_n = config["any_n"]
@@ -85,31 +89,40 @@ def main() -> None:
         run_paths = {n: paths for n in any_n["train_n"]
                      if (paths := sorted((args.results / "data" / setting / f"N{n}")
                                          .glob("shard*.parquet")))}
+        # (training N, cells' N, zero-shot N) of each network: one for all, or one per N
+        fits = ([([n], [n], []) for n in any_n["train_n"] if n in cell_ns] if args.per_n
+                else [(list(any_n["train_n"]), list(cell_ns), list(zero_shot_ns))])
         for data, epochs in args.variants:
-            selector = make_any_n_selector(sections, epochs, config["settings"][setting], grid,
-                                           any_n_seed(config["seed"], setting))
-            report = train_any_n_selector(scene_paths, selector,
-                                          config["training"]["validation_fraction"],
-                                          config["seed"], setting,
-                                          run_paths=run_paths if "runs" in data else None,
-                                          augment=["mirror"] if "mirror" in data else ())
-            held_out = [part["within_scene"] for part in report["per_n"].values()]
-            cells = {}
-            for n in list(cell_ns) + list(zero_shot_ns):
-                folder = "any_n" if n in zero_shot_ns else "evaluation"
-                cells[n] = [closure(selector, args.results / folder / setting / f"N{n}" /
-                                    f"fixed{f}.npz") for f in range(n)]
+            held_out, cells, train_time, runs_n = [], {}, 0.0, []
+            for train_n, judged_n, unseen_n in fits:
+                selector = make_any_n_selector(sections, epochs, config["settings"][setting],
+                                               grid, any_n_seed(config["seed"], setting))
+                report = train_any_n_selector(
+                    {n: scene_paths[n] for n in train_n}, selector,
+                    config["training"]["validation_fraction"], config["seed"], setting,
+                    run_paths={n: run_paths[n] for n in train_n if n in run_paths}
+                    if "runs" in data else None,
+                    augment=["mirror"] if "mirror" in data else ())
+                held_out += [part["within_scene"] for part in report["per_n"].values()]
+                train_time += report["train_time_s"]
+                runs_n += report["training_runs_n"]
+                for n in judged_n + unseen_n:
+                    folder = "any_n" if n in unseen_n else "evaluation"
+                    cells[n] = [closure(selector, args.results / folder / setting / f"N{n}" /
+                                        f"fixed{f}.npz") for f in range(n)]
+            judged = [n for n in cell_ns if n in cells]
             print(json.dumps({
-                "setting": setting, "data": data, "epochs": epochs,
-                "training_runs_n": report["training_runs_n"],
+                "setting": setting, "data": data, "epochs": epochs, "per_n": args.per_n,
+                "training_runs_n": runs_n,
                 "held_out_auc": round(float(np.mean([h["within_scene_auc"] for h in held_out])), 4),
                 "held_out_top1": round(float(np.mean([h["top1_success"] for h in held_out])), 4),
                 "cells_gap_closed": round(float(np.nanmean(
-                    [c for n in cell_ns for c in cells[n]])), 4),
+                    [c for n in judged for c in cells[n]])), 4),
                 "zero_shot_gap_closed": (round(float(np.nanmean(
-                    [c for n in zero_shot_ns for c in cells[n]])), 4) if zero_shot_ns else None),
+                    [c for n in zero_shot_ns for c in cells[n]])), 4)
+                    if zero_shot_ns and not args.per_n else None),
                 "gap_closed_by_n": {n: round(float(np.nanmean(c)), 3) for n, c in cells.items()},
-                "train_time_s": round(report["train_time_s"], 1)}), flush=True)
+                "train_time_s": round(train_time, 1)}), flush=True)
 
 
 if __name__ == "__main__":
