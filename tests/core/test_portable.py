@@ -222,7 +222,6 @@ def test_a_process_that_imports_safeinit_first_runs_the_pinned_numpy_and_openbla
     assert out[0].strip("[ '") == "Haswell" and out[1].strip() == "False", out
 
 
-
 # numeric libraries whose CPU kernels safeinit pins (or that load numpy)
 _PINNED_LIBRARIES = {"numpy", "pandas", "torch", "scipy", "sklearn", "matplotlib", "mlflow",
                      "numba", "skops", "threadpoolctl", "pyarrow"}
