@@ -15,8 +15,9 @@ every output is one sum in index order, in float32:
 
 The innermost loop of each kernel runs over independent outputs, so it vectorises (AVX2,
 AVX-512, or none) without reordering any sum; numba compiles without fast-math, so no
-multiply-add is fused. Everything else in training (ReLU, pooling, losses, Adam) runs in
-torch's ATen kernels, pinned to the portable ``default`` capability by
+multiply-add is fused. :func:`fixed_order_linear_relu` applies a ReLU in the same kernels (a
+comparison: it rounds nothing, so its bits are torch's). Everything else in training (pooling,
+losses, Adam) runs in torch's ATen kernels, pinned to the portable ``default`` capability by
 :mod:`safeinit.core.portable`. No MKL or oneDNN routine is called while a safeinit network trains or
 predicts (``tests/core/test_portable.py`` checks both with their verbose logs).
 """
@@ -29,65 +30,92 @@ from numba import njit
 from torch import nn
 
 
+#: rows per tile of :func:`_forward` (its transposed tile, ``in x 256`` floats, stays in L1)
+_TILE = 256
+
+
 @njit(cache=True)
 def _forward(x, w, b, y):
     """``y[n, m] = x[n, k] w[m, k]^T + b[m]``, each output summed bias first, then ``f`` in
-    order (float32)."""
+    order (float32). The rows go in tiles of :data:`_TILE`: per output and input the innermost
+    loop runs over the tile's rows, each row its own sum (a long loop of independent outputs,
+    which vectorises; no sum is reordered)."""
     n, k = x.shape
     m = w.shape[0]
-    wt = np.ascontiguousarray(w.T)        # [k, m]: the innermost loop runs over outputs
-    for r in range(n):
-        yr = y[r]
+    tile = np.empty((k, _TILE), dtype=np.float32)      # the tile's rows, transposed
+    acc = np.empty(_TILE, dtype=np.float32)
+    for r0 in range(0, n, _TILE):
+        t = min(_TILE, n - r0)
+        for q in range(t):
+            xr = x[r0 + q]
+            for f in range(k):
+                tile[f, q] = xr[f]
         for o in range(m):
-            yr[o] = b[o]
-        xr = x[r]
-        for f in range(k):
-            a = xr[f]
-            if a == 0.0:                  # ReLU zeros add nothing (the sum is unchanged)
-                continue
-            wf = wt[f]
-            for o in range(m):
-                yr[o] += a * wf[o]
+            bo = b[o]
+            for q in range(t):
+                acc[q] = bo
+            wo = w[o]
+            for f in range(k):
+                wf = wo[f]
+                xf = tile[f]
+                for q in range(t):
+                    acc[q] += xf[q] * wf
+            for q in range(t):
+                y[r0 + q, o] = acc[q]
 
 
 @njit(cache=True)
 def _backward_input(g, w, gx):
-    """``gx[n, k] = g[n, m] w[m, k]``, each entry summed over ``o`` in order from 0."""
-    n, m = g.shape
-    k = w.shape[1]
-    for r in range(n):
-        gxr = gx[r]
-        for f in range(k):
-            gxr[f] = 0.0
-        gr = g[r]
-        for o in range(m):
-            a = gr[o]
-            if a == 0.0:
-                continue
-            wo = w[o]
-            for f in range(k):
-                gxr[f] += a * wo[f]
+    """``gx[n, k] = g[n, m] w[m, k]``, each entry summed over ``o`` in order from 0: the forward
+    kernel with the transposed weights and a zero bias."""
+    _forward(g, np.ascontiguousarray(w.T), np.zeros(w.shape[1], dtype=np.float32), gx)
 
 
 @njit(cache=True)
 def _backward_weights(g, x, gw, gb):
     """``gw[m, k] = g[n, m]^T x[n, k]`` and ``gb[m] = sum_r g[r, m]``, summed over the rows ``r``
-    in order from 0."""
+    in order from 0. Four rows per pass: ``((((s + p_r) + p_r+1) + p_r+2) + p_r+3)`` rounds
+    exactly as four passes would, and loads and stores each sum once instead of four times."""
     n, m = g.shape
     k = x.shape[1]
     gw[:, :] = 0.0
     gb[:] = 0.0
-    for r in range(n):
-        xr = x[r]
-        gr = g[r]
+    r = 0
+    while r + 4 <= n:
+        x0, x1, x2, x3 = x[r], x[r + 1], x[r + 2], x[r + 3]
         for o in range(m):
-            a = gr[o]
-            if a == 0.0:
-                continue
+            a0, a1, a2, a3 = g[r, o], g[r + 1, o], g[r + 2, o], g[r + 3, o]
+            gb[o] = (((gb[o] + a0) + a1) + a2) + a3
+            gwo = gw[o]
+            for f in range(k):
+                gwo[f] = (((gwo[f] + a0 * x0[f]) + a1 * x1[f]) + a2 * x2[f]) + a3 * x3[f]
+        r += 4
+    for r in range(r, n):
+        xr = x[r]
+        for o in range(m):
+            a = g[r, o]
             gb[o] += a
             gwo = gw[o]
             for f in range(k):
                 gwo[f] += a * xr[f]
+
+
+@njit(cache=True)
+def _relu_inplace(y):
+    """``y = max(y, 0)`` entry by entry (a comparison: no sum, no rounding)."""
+    flat = y.reshape(-1)
+    for i in range(flat.shape[0]):
+        if flat[i] < 0.0:
+            flat[i] = 0.0
+
+
+@njit(cache=True)
+def _relu_backward(g, y, out):
+    """``out = g`` where the ReLU's output ``y > 0``, else 0 (torch's ``threshold_backward``)."""
+    n, m = g.shape
+    for r in range(n):
+        for o in range(m):
+            out[r, o] = 0.0 if y[r, o] <= 0.0 else g[r, o]
 
 
 def _rows(tensor: torch.Tensor, width: int) -> np.ndarray:
@@ -95,34 +123,68 @@ def _rows(tensor: torch.Tensor, width: int) -> np.ndarray:
     return np.ascontiguousarray(tensor.detach().reshape(-1, width).numpy(), dtype=np.float32)
 
 
+def _linear_forward(x, weight, bias):
+    """``(rows [r, in], y [r, out])`` of :func:`fixed_order_linear`'s forward pass (numpy)."""
+    k, m = weight.shape[1], weight.shape[0]
+    rows = _rows(x, k)
+    y = np.empty((rows.shape[0], m), dtype=np.float32)
+    _forward(rows, _rows(weight, k), np.ascontiguousarray(bias.detach().numpy(), dtype=np.float32),
+             y)
+    return rows, y
+
+
+def _linear_backward(ctx, g, x, weight):
+    """The gradients of ``x``, ``weight`` and ``bias`` for the output gradient rows ``g [r, out]``
+    (those ``ctx`` needs; None for the others)."""
+    k, m = weight.shape[1], weight.shape[0]
+    grad_x = grad_w = grad_b = None
+    if ctx.needs_input_grad[0]:
+        gx = np.empty((g.shape[0], k), dtype=np.float32)
+        _backward_input(g, _rows(weight, k), gx)
+        grad_x = torch.from_numpy(gx).reshape(x.shape)
+    if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
+        gw = np.empty((m, k), dtype=np.float32)
+        gb = np.empty(m, dtype=np.float32)
+        _backward_weights(g, _rows(x, k), gw, gb)
+        grad_w, grad_b = torch.from_numpy(gw), torch.from_numpy(gb)
+    return grad_x, grad_w, grad_b
+
+
 class _FixedOrderLinearFunction(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x, weight, bias):
-        k, m = weight.shape[1], weight.shape[0]
-        rows = _rows(x, k)
-        w = _rows(weight, k)
-        y = np.empty((rows.shape[0], m), dtype=np.float32)
-        _forward(rows, w, np.ascontiguousarray(bias.detach().numpy(), dtype=np.float32), y)
+        _, y = _linear_forward(x, weight, bias)
         ctx.save_for_backward(x, weight)
-        return torch.from_numpy(y).reshape(*x.shape[:-1], m)
+        return torch.from_numpy(y).reshape(*x.shape[:-1], weight.shape[0])
 
     @staticmethod
     def backward(ctx, grad):
         x, weight = ctx.saved_tensors
-        k, m = weight.shape[1], weight.shape[0]
+        return _linear_backward(ctx, _rows(grad, weight.shape[0]), x, weight)
+
+
+class _FixedOrderLinearReluFunction(torch.autograd.Function):
+    """``relu(fixed_order_linear(x, weight, bias))`` in one step: the same bits as the two torch
+    steps (the ReLU compares and selects, it rounds nothing), without torch's ReLU kernels, which
+    the portable capability runs slowly."""
+
+    @staticmethod
+    def forward(ctx, x, weight, bias):
+        _, y = _linear_forward(x, weight, bias)
+        _relu_inplace(y)
+        out = torch.from_numpy(y)
+        ctx.save_for_backward(x, weight, out)
+        return out.reshape(*x.shape[:-1], weight.shape[0])
+
+    @staticmethod
+    def backward(ctx, grad):
+        x, weight, y = ctx.saved_tensors
+        m = weight.shape[0]
         g = _rows(grad, m)
-        grad_x = grad_w = grad_b = None
-        if ctx.needs_input_grad[0]:
-            gx = np.empty((g.shape[0], k), dtype=np.float32)
-            _backward_input(g, _rows(weight, k), gx)
-            grad_x = torch.from_numpy(gx).reshape(x.shape)
-        if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
-            gw = np.empty((m, k), dtype=np.float32)
-            gb = np.empty(m, dtype=np.float32)
-            _backward_weights(g, _rows(x, k), gw, gb)
-            grad_w, grad_b = torch.from_numpy(gw), torch.from_numpy(gb)
-        return grad_x, grad_w, grad_b
+        masked = np.empty_like(g)
+        _relu_backward(g, y.numpy(), masked)
+        return _linear_backward(ctx, masked, x, weight)
 
 
 def fixed_order_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
@@ -132,6 +194,16 @@ def fixed_order_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor
         raise TypeError(f"fixed_order_linear computes in float32, got {x.dtype} and "
                         f"{weight.dtype}")
     return _FixedOrderLinearFunction.apply(x, weight, bias)
+
+
+def fixed_order_linear_relu(x: torch.Tensor, weight: torch.Tensor,
+                            bias: torch.Tensor) -> torch.Tensor:
+    """``torch.relu(fixed_order_linear(x, weight, bias))``, bit for bit, forward and backward, in
+    one numba step (:class:`_FixedOrderLinearReluFunction`)."""
+    if x.dtype != torch.float32 or weight.dtype != torch.float32:
+        raise TypeError(f"fixed_order_linear_relu computes in float32, got {x.dtype} and "
+                        f"{weight.dtype}")
+    return _FixedOrderLinearReluFunction.apply(x, weight, bias)
 
 
 class FixedOrderLinear(nn.Module):
@@ -149,6 +221,10 @@ class FixedOrderLinear(nn.Module):
 
     def forward(self, x):
         return fixed_order_linear(x, self.weight, self.bias)
+
+    def relu(self, x):
+        """``torch.relu(self(x))``, bit for bit, in one step (:func:`fixed_order_linear_relu`)."""
+        return fixed_order_linear_relu(x, self.weight, self.bias)
 
     def extra_repr(self) -> str:
         return f"in_features={self.in_features}, out_features={self.out_features}"

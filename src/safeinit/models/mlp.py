@@ -56,7 +56,7 @@ class StandardizedNetwork(nn.Module):
         return (x - self.mean) / self.std
 
     def logits(self, standardized):
-        return self.output(torch.relu(self.hidden(standardized))).squeeze(-1)
+        return self.output(self.hidden.relu(standardized)).squeeze(-1)
 
     def forward(self, x):
         return torch.sigmoid(self.logits(self.standardize(x))).unsqueeze(-1)

@@ -95,20 +95,32 @@ class SetScorer(nn.Module):
 
     def forward(self, vehicle, pair):
         b, n = vehicle.shape[:2]
+        if n < 2:
+            raise ValueError(f"the set network scores scenes of N >= 2 vehicles, got N = {n}")
+        # Only the N (N - 1) pairs i != j go through the edge MLP: a self-pair's message would be
+        # zeroed before pooling (and so would its gradient), so leaving it out changes no bit
+        # and saves 1/N of the edge work. The ReLUs run inside the linear layers' kernels.
+        i, j = _off_diagonal(n)
         v = (vehicle - self.vehicle_mean) / self.vehicle_std
-        p = (pair - self.pair_mean) / self.pair_std
-        vi = v[:, :, None, :].expand(b, n, n, _FV)
-        vj = v[:, None, :, :].expand(b, n, n, _FV)
-        e = torch.relu(self.edge1(torch.cat([p, vi, vj], dim=-1)))
+        p = (pair[:, i, j] - self.pair_mean) / self.pair_std           # [B, N(N-1), Fe]
+        e = self.edge1.relu(torch.cat([p, v[:, i], v[:, j]], dim=-1))
         if self.edge_layers == 2:
-            e = torch.relu(self.edge2(e))
-        off = (1.0 - torch.eye(n, dtype=e.dtype))[None, :, :, None]
-        e = e * off                    # e >= 0 (ReLU): zeroed self-pairs never raise the max
+            e = self.edge2.relu(e)
+        # back into [B, N, N, H] with zero self-pairs: torch's sum over j then adds in the order it
+        # always did (over N - 1 terms it adds in another order, and rounds otherwise)
+        m = e.shape[-1]
+        e = torch.zeros(b, n * n, m, dtype=e.dtype).index_copy(1, i * n + j, e).reshape(b, n, n, m)
         mean_e = e.sum(dim=2) / (n - 1)
-        max_e = e.amax(dim=2)
-        h = torch.relu(self.node2(torch.relu(self.node1(torch.cat([v, mean_e, max_e], dim=-1)))))
+        max_e = e.amax(dim=2)         # e >= 0 (ReLU): the zero self-pairs never raise the max
+        h = self.node2.relu(self.node1.relu(torch.cat([v, mean_e, max_e], dim=-1)))
         g = torch.cat([h.mean(dim=1), h.amax(dim=1)], dim=-1)
-        return self.out2(torch.relu(self.out1(g))).squeeze(-1)
+        return self.out2(self.out1.relu(g)).squeeze(-1)
+
+
+def _off_diagonal(n: int):
+    """``(i, j)`` index tensors of the ordered pairs ``i != j`` of ``n`` vehicles, ``i`` major."""
+    i, j = torch.nonzero(~torch.eye(n, dtype=torch.bool), as_tuple=True)
+    return i, j
 
 
 def listwise_loss(scores, labels, valid):

@@ -48,13 +48,22 @@ def torch_determinism(threads: int):
     check_portable_kernels(torch)
     previous_threads = torch.get_num_threads()
     previous_deterministic = torch.are_deterministic_algorithms_enabled()
+    previous_warn_only = torch.is_deterministic_algorithms_warn_only_enabled()
     torch.set_num_threads(int(threads))
-    torch.use_deterministic_algorithms(True)
+    _set_deterministic_algorithms(True, warn_only=False)
     try:
         yield
     finally:
         torch.set_num_threads(previous_threads)
-        torch.use_deterministic_algorithms(previous_deterministic)
+        _set_deterministic_algorithms(previous_deterministic, warn_only=previous_warn_only)
+
+
+def _set_deterministic_algorithms(mode: bool, warn_only: bool) -> None:
+    """What ``torch.use_deterministic_algorithms`` does for eager execution. The public function
+    also sets the flag of torch's compiler (``torch._inductor.config``), which safeinit never
+    uses, and importing that module costs 1.6 s in every process that trains or scores
+    (measured with torch 2.13.0)."""
+    torch._C._set_deterministic_algorithms(bool(mode), warn_only=bool(warn_only))
 
 
 def init_linear_layers(layers, generator: torch.Generator) -> None:
