@@ -39,7 +39,8 @@ def _forward(x, w, b, y):
     """``y[n, m] = x[n, k] w[m, k]^T + b[m]``, each output summed bias first, then ``f`` in
     order (float32). The rows go in tiles of :data:`_TILE`: per output and input the innermost
     loop runs over the tile's rows, each row its own sum (a long loop of independent outputs,
-    which vectorises; no sum is reordered)."""
+    which vectorises; no sum is reordered). Terms with a zero factor are added like any other:
+    a zero term can change only the sign of a zero sum."""
     n, k = x.shape
     m = w.shape[0]
     tile = np.empty((k, _TILE), dtype=np.float32)      # the tile's rows, transposed
@@ -124,13 +125,13 @@ def _rows(tensor: torch.Tensor, width: int) -> np.ndarray:
 
 
 def _linear_forward(x, weight, bias):
-    """``(rows [r, in], y [r, out])`` of :func:`fixed_order_linear`'s forward pass (numpy)."""
+    """``y [rows, out]`` of :func:`fixed_order_linear`'s forward pass (numpy)."""
     k, m = weight.shape[1], weight.shape[0]
     rows = _rows(x, k)
     y = np.empty((rows.shape[0], m), dtype=np.float32)
     _forward(rows, _rows(weight, k), np.ascontiguousarray(bias.detach().numpy(), dtype=np.float32),
              y)
-    return rows, y
+    return y
 
 
 def _linear_backward(ctx, g, x, weight):
@@ -154,7 +155,7 @@ class _FixedOrderLinearFunction(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x, weight, bias):
-        _, y = _linear_forward(x, weight, bias)
+        y = _linear_forward(x, weight, bias)
         ctx.save_for_backward(x, weight)
         return torch.from_numpy(y).reshape(*x.shape[:-1], weight.shape[0])
 
@@ -171,7 +172,7 @@ class _FixedOrderLinearReluFunction(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x, weight, bias):
-        _, y = _linear_forward(x, weight, bias)
+        y = _linear_forward(x, weight, bias)
         _relu_inplace(y)
         out = torch.from_numpy(y)
         ctx.save_for_backward(x, weight, out)
@@ -187,12 +188,15 @@ class _FixedOrderLinearReluFunction(torch.autograd.Function):
         return _linear_backward(ctx, masked, x, weight)
 
 
+def _check_float32(name: str, x: torch.Tensor, weight: torch.Tensor) -> None:
+    if x.dtype != torch.float32 or weight.dtype != torch.float32:
+        raise TypeError(f"{name} computes in float32, got {x.dtype} and {weight.dtype}")
+
+
 def fixed_order_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
     """``x[..., in] @ weight[out, in]^T + bias[out]`` (float32) with the fixed summation order of
     the module docstring, differentiable in all three arguments."""
-    if x.dtype != torch.float32 or weight.dtype != torch.float32:
-        raise TypeError(f"fixed_order_linear computes in float32, got {x.dtype} and "
-                        f"{weight.dtype}")
+    _check_float32("fixed_order_linear", x, weight)
     return _FixedOrderLinearFunction.apply(x, weight, bias)
 
 
@@ -200,9 +204,7 @@ def fixed_order_linear_relu(x: torch.Tensor, weight: torch.Tensor,
                             bias: torch.Tensor) -> torch.Tensor:
     """``torch.relu(fixed_order_linear(x, weight, bias))``, bit for bit, forward and backward, in
     one numba step (:class:`_FixedOrderLinearReluFunction`)."""
-    if x.dtype != torch.float32 or weight.dtype != torch.float32:
-        raise TypeError(f"fixed_order_linear_relu computes in float32, got {x.dtype} and "
-                        f"{weight.dtype}")
+    _check_float32("fixed_order_linear_relu", x, weight)
     return _FixedOrderLinearReluFunction.apply(x, weight, bias)
 
 
