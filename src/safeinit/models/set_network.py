@@ -119,8 +119,7 @@ class SetScorer(nn.Module):
 
 def _off_diagonal(n: int):
     """``(i, j)`` index tensors of the ordered pairs ``i != j`` of ``n`` vehicles, ``i`` major."""
-    i, j = torch.nonzero(~torch.eye(n, dtype=torch.bool), as_tuple=True)
-    return i, j
+    return torch.nonzero(~torch.eye(n, dtype=torch.bool), as_tuple=True)
 
 
 def listwise_loss(scores, labels, valid):
