@@ -21,12 +21,10 @@ from pathlib import Path
 from typing import Any, Callable
 
 from safeinit.sim.assignment import assign_avoiders_nb
-from safeinit.sim.controller import conflict_radius
-from safeinit.sim.controller import controller_params
-from safeinit.sim.controller import pair_values
+from safeinit.sim.controller import control_work, heading_trig, pair_values_seen
 from safeinit.core.specs import SolverOptions
 from safeinit.reach.hj_solver import solve_value_grid
-from safeinit.sim.simulator import simulate
+from safeinit.sim.simulator import kernel_params, simulate
 from safeinit.reach.value_grid import load_value_grid
 from safeinit.reach.value_grid import save_value_grid
 
@@ -143,10 +141,10 @@ class RecordedSteps:
 def replay_pair_values(states, flying, control, values_out):
     """Pair values of every recorded step (``states[K, N, 3]``) into ``values_out[K, N, N]``;
     ``control`` a :class:`~safeinit.sim.controller.ControllerParams`."""
-    n = states.shape[1]
-    turns = np.empty((n, n))
-    for k in range(states.shape[0]):
-        pair_values(states[k], flying[k], control, values_out[k], turns)
+    work = control_work(states.shape[1])
+    for k in range(states.shape[0]):  # as the simulator's step: the headings' trig, then the pairs
+        heading_trig(states[k], flying[k], work.cos_heading, work.sin_heading)
+        pair_values_seen(states[k], states[k], flying[k], control, values_out[k], work)
 
 
 @njit(cache=True)
@@ -162,8 +160,7 @@ def replay_assignment(values, levels, previous, keep_first, prefer_positive):
 
 def controller_of(grid, params):
     """The simulator's controller record for ``grid`` and ``params`` (as ``simulate`` builds it)."""
-    return controller_params(params, grid.table, grid.axes_spec,
-                             conflict_radius(grid, params.thresholds))
+    return kernel_params(grid, params)[0]
 
 
 def record_steps(states, goals, grid, params) -> RecordedSteps:

@@ -14,7 +14,8 @@ per step): the unit of work of the controller. Cases:
   simulations; also vehicle-steps; figure: the success share);
 * ``N<n>/pair_values`` and ``N<n>/assignment`` (``controller_split``): every recorded step of
   the same runs replayed through the two parts of the controller alone, on one thread: the
-  pairwise value lookups (:func:`~safeinit.sim.controller.pair_values`) and the assignment integer
+  pairwise value lookups as the kernel makes them (:func:`~safeinit.sim.controller.heading_trig`,
+  then :func:`~safeinit.sim.controller.pair_values_seen`) and the assignment integer
   program (:func:`~safeinit.sim.assignment.assign_avoiders_nb`) (unit: steps); reported as a share
   of ``N<n>/threads1``'s time.
 """

@@ -13,7 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.core.extending import intrinsic
 
 from safeinit.core.io import DataFileError, atomic_path, sha256_arrays
 from safeinit.reach.pair_system import optimal_control_array
@@ -29,7 +32,7 @@ compares like ``(x0, y0, psi0, dx, dy, dpsi, nx, ny, npsi)``."""
 
 
 @njit(cache=True, inline="always")
-def _locate(axes_spec, x, y, psi):
+def locate_cell(axes_spec, x, y, psi):
     """The trilinear cell of one relative state: ``(inside, ix, iy, ip, ip1, tx, ty, tp)``, the
     lower node indices, the next ``psi`` node (periodic) and the fractions within the cell;
     ``inside`` False off the ``x``/``y`` extent (and for a NaN coordinate). Inlined into its
@@ -72,7 +75,7 @@ def interpolate(table, axes_spec, x, y, psi):
     ``+inf`` (it fails the extent test): callers check their inputs once, outside the hot loop
     (``ValueGrid.lookup``, ``controller.team_controls``, the simulator's input checks).
     """
-    inside, ix, iy, ip, ip1, tx, ty, tp = _locate(axes_spec, x, y, psi)
+    inside, ix, iy, ip, ip1, tx, ty, tp = locate_cell(axes_spec, x, y, psi)
     if not inside:
         return np.inf, 0.0, 0.0, 0.0
     out0 = 0.0
@@ -100,9 +103,17 @@ def interpolate_value(values, axes_spec, x, y, psi):
     """``V`` alone at one relative state, from ``values[nx, ny, npsi]`` (the grid's
     ``values``): the same bits as ``interpolate(table, ...)[0]`` with a quarter of the memory
     traffic (+inf off the grid)."""
-    inside, ix, iy, ip, ip1, tx, ty, tp = _locate(axes_spec, x, y, psi)
+    inside, ix, iy, ip, ip1, tx, ty, tp = locate_cell(axes_spec, x, y, psi)
     if not inside:
         return np.inf
+    return value_in_cell(values, ix, iy, ip, ip1, tx, ty, tp)
+
+
+@njit(cache=True, inline="always")
+def value_in_cell(values, ix, iy, ip, ip1, tx, ty, tp):
+    """The trilinear ``V`` in the cell that :func:`locate_cell` found (:func:`interpolate_value`
+    after the cell; split so that a caller can locate many cells, :func:`prefetch_cell` them and
+    only then read them)."""
     out = 0.0
     for cx in range(2):
         wx = tx if cx == 1 else 1.0 - tx
@@ -113,6 +124,40 @@ def interpolate_value(values, axes_spec, x, y, psi):
                 w = wxy * (tp if cp == 1 else 1.0 - tp)
                 out += w * values[ix + cx, iy + cy, ip1 if cp == 1 else ip]
     return out
+
+
+@intrinsic
+def _prefetch(typingctx, array, i, j, k):
+    """Ask the CPU to fetch ``array[i, j, k]``'s cache line (LLVM's ``llvm.prefetch``: a read,
+    high locality); no effect on any value. Indices must be in bounds (no wraparound)."""
+    def codegen(context, builder, signature, args):
+        array_type = signature.args[0]
+        view = context.make_array(array_type)(context, builder, args[0])
+        index = [context.cast(builder, v, t, types.intp)
+                 for v, t in zip(args[1:], signature.args[1:])]
+        pointer = cgutils.get_item_pointer(context, builder, array_type, view, index,
+                                           wraparound=False)
+        byte_pointer, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        function = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [byte_pointer, i32, i32, i32]),
+            "llvm.prefetch.p0")
+        builder.call(function, [builder.bitcast(pointer, byte_pointer), ir.Constant(i32, 0),
+                                ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+    return types.void(array, i, j, k), codegen
+
+
+@njit(cache=True, inline="always")
+def prefetch_cell(values, ix, iy, ip, ip1):
+    """Prefetch the cache lines of a cell's eight corners of ``values[nx, ny, npsi]``.
+
+    A pair's lookup misses the cache (consecutive steps move its relative state to new cells,
+    81 KB apart in ``x``): locating a team's cells first and prefetching them all lets the misses
+    overlap instead of each stalling its own lookup."""
+    for cx in range(2):
+        for cy in range(2):
+            _prefetch(values, ix + cx, iy + cy, ip)
+            _prefetch(values, ix + cx, iy + cy, ip1)
 
 
 @njit(cache=True)

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from safeinit.core.mismatch import TURN_MODELS
-from safeinit.reach.dynamics import relative_state
+from safeinit.reach.dynamics import relative_state, wrap_to_pi
 from safeinit.reach.pair_system import control_switch
 from safeinit.reach.value_grid import interpolate
 from safeinit.sim.controller import axes_spec_of
@@ -97,7 +97,7 @@ def observe(seed, dist, step, state, observed):
         observed[i, 0] = state[i, 0] + dist.sigma_xy * normal(seed, SENSE_X, step, i)
         observed[i, 1] = state[i, 1] + dist.sigma_xy * normal(seed, SENSE_Y, step, i)
         heading = state[i, 2] + dist.sigma_heading * normal(seed, SENSE_HEADING, step, i)
-        observed[i, 2] = (heading + np.pi) % (2.0 * np.pi) - np.pi
+        observed[i, 2] = wrap_to_pi(heading)
 
 
 @njit(cache=True)

@@ -41,10 +41,10 @@ from safeinit.core.mismatch import Disturbance
 from safeinit.core.seeding import disturbance_seeds
 from safeinit.sim import mismatch
 from safeinit.sim.assignment import NONE, OBJECTIVE_ORDERS
-from safeinit.sim.controller import (CONTROLLERS, ControlWork, compute_controls,
+from safeinit.sim.controller import (CONTROLLERS, compute_controls,
                                      compute_controls_seen, conflict_radius, control_work,
                                      controller_params)
-from safeinit.reach.dynamics import dubins_step
+from safeinit.reach.dynamics import dubins_step, dubins_step_cs
 from safeinit.reach.value_grid import AxesSpec
 from safeinit.core.specs import SimulationSpec
 
@@ -219,20 +219,37 @@ def _mark_arrivals(state, goals, flying, arrived, arrival_time, goal_radius, t):
     return n_flying
 
 
+# A pair whose squared distance exceeds ``bound^2 (1 + _HYPOT_MARGIN)`` is farther than
+# ``bound`` by far more than the rounding of either (a few 1e-16 relative): its ``hypot`` can
+# neither be a violation nor a new minimum, so it is not computed (the same bits, fewer calls)
+_HYPOT_MARGIN = 1e-6
+
+
 @njit(cache=True)
 def _count_violations(state, flying, danger_radius):
-    """``(violations, min distance)`` over unordered pairs of flying vehicles at one instant."""
+    """``(violations, min distance)`` over unordered pairs of flying vehicles at one instant;
+    distances ``math.hypot`` (m), computed only for the pairs that can be a violation or the
+    minimum (:data:`_HYPOT_MARGIN`)."""
     n = state.shape[0]
     count = 0
     closest = np.inf
+    danger_sq = danger_radius * danger_radius * (1.0 + _HYPOT_MARGIN)
+    closest_sq = np.inf
     for i in range(n):
         if not flying[i]:
             continue
         for j in range(i + 1, n):
             if not flying[j]:
                 continue
-            d = math.hypot(state[j, 0] - state[i, 0], state[j, 1] - state[i, 1])
-            closest = min(closest, d)
+            dx = state[j, 0] - state[i, 0]
+            dy = state[j, 1] - state[i, 1]
+            d_sq = dx * dx + dy * dy
+            if d_sq > danger_sq and d_sq > closest_sq:
+                continue
+            d = math.hypot(dx, dy)
+            if d < closest:
+                closest = d
+                closest_sq = d * d * (1.0 + _HYPOT_MARGIN)
             if d <= danger_radius:
                 count += 1
     return count, closest
@@ -243,8 +260,7 @@ def _start_run(initial, arrived, arrival_time):
     """A run's start: ``(state, flying, previous partners, ControlWork)``; clears the run's
     ``arrived`` and ``arrival_time`` rows."""
     n = initial.shape[0]
-    work = ControlWork(np.empty((n, n)), np.empty((n, n)), np.zeros(n),
-                       np.full(n, NONE, dtype=np.int64))
+    work = control_work(n)
     arrived[:] = False
     arrival_time[:] = np.nan
     return initial.copy(), np.ones(n, dtype=np.bool_), np.full(n, NONE, dtype=np.int64), work
@@ -278,8 +294,9 @@ def _run_one(initial, goals, control, run, arrived, arrival_time, recording):
         previous[:] = partners
         for i in range(n):
             if flying[i]:
-                state[i, 0], state[i, 1], state[i, 2] = dubins_step(
-                    state[i, 0], state[i, 1], state[i, 2], controls[i], speed, dt)
+                state[i, 0], state[i, 1], state[i, 2] = dubins_step_cs(
+                    state[i, 0], state[i, 1], state[i, 2], work.cos_heading[i],
+                    work.sin_heading[i], controls[i], speed, dt)
         vehicle_steps += n_flying
         steps += 1
         if record:
@@ -354,8 +371,9 @@ def _run_one_disturbed(initial, goals, control, run, dist, r, outputs, recording
                 if steps >= k_delay:
                     applied[i] = history[(steps - k_delay) % (k_delay + 1), i]
                 applied[i] += turn_noise[i]
-                state[i, 0], state[i, 1], state[i, 2] = dubins_step(
-                    state[i, 0], state[i, 1], state[i, 2], applied[i], speeds[i], dt)
+                state[i, 0], state[i, 1], state[i, 2] = dubins_step_cs(
+                    state[i, 0], state[i, 1], state[i, 2], work.cos_heading[i],
+                    work.sin_heading[i], applied[i], speeds[i], dt)
         vehicle_steps += n_flying
         steps += 1
         if run.record:
@@ -495,12 +513,12 @@ def kernel_params(grid, params, record=False):
     """``(ControllerParams, RunParams)`` of ``params`` and ``grid``, shared by the kernel and the
     reference path."""
     if grid is None or params.controller == "goal_only":
-        table, axes_spec, lookup_radius = _NO_GRID_TABLE, _NO_GRID_AXES, 0.0
+        table, values, axes_spec, lookup_radius = _NO_GRID_TABLE, None, _NO_GRID_AXES, 0.0
     else:
         # pairs farther apart cannot conflict: skipping their lookup changes no decision
-        table, axes_spec = grid.table, grid.axes_spec
+        table, values, axes_spec = grid.table, grid.values, grid.axes_spec
         lookup_radius = conflict_radius(grid, params.thresholds)
-    return (controller_params(params, table, axes_spec, lookup_radius),
+    return (controller_params(params, table, axes_spec, lookup_radius, values),
             RunParams(params.danger_radius, params.goal_radius, params.dt, params.n_steps,
                       bool(record)))
 
