@@ -164,10 +164,7 @@ def pair_values(states, flying, params, values, turns):
     pair_values_seen(states, states, flying, params, values, work)
     for i in range(n):
         for j in range(n):
-            turns[i, j] = 0.0
-            if values[i, j] < np.inf:
-                turns[i, j] = avoidance_turn_seen(states, states, params, i, j,
-                                                  work.cos_heading, work.sin_heading)
+            turns[i, j] = avoidance_turn_seen(states, states, params, values, i, j, work)
 
 
 @njit(cache=True)
@@ -245,12 +242,15 @@ def pair_values_seen(states, observed, flying, params, values, work):
 
 
 @njit(cache=True, inline="always")
-def avoidance_turn_seen(states, observed, params, i, j, cos_heading, sin_heading):
+def avoidance_turn_seen(states, observed, params, values, i, j, work):
     """``w*_ij`` (rad/s): the pair system's :func:`~safeinit.reach.pair_system.optimal_control`
-    at the interpolated gradient, for a pair with ``V_ij < inf`` (:func:`pair_values_seen`'s
-    views and relative state)."""
+    at the interpolated gradient (:func:`pair_values_seen`'s views, ``values`` and ``work``);
+    0 for a pair whose ``V_ij`` is ``+inf`` (beyond the lookup radius or off the grid: no
+    gradient), which an avoider can be when its partner's ``V_ji`` is low."""
+    if not values[i, j] < np.inf:
+        return 0.0
     x, y, psi = relative_state_cs(
-        states[i, 0], states[i, 1], states[i, 2], cos_heading[i], sin_heading[i],
+        states[i, 0], states[i, 1], states[i, 2], work.cos_heading[i], work.sin_heading[i],
         observed[j, 0], observed[j, 1], observed[j, 2]
     )
     _, p1, p2, p3 = interpolate(params.table, axes_spec_of(params), x, y, psi)
@@ -285,11 +285,8 @@ def compute_controls_seen(params, states, observed, goals, flying, previous, wor
             controls[i] = 0.0
             partners[i] = NONE
         elif partners[i] >= 0:
-            # an avoider whose own V is +inf (beyond the lookup radius or off the grid, while
-            # its partner's V is low) has no gradient: turn 0, as pair_values says
-            j = partners[i]
-            controls[i] = 0.0 if not values[i, j] < np.inf else avoidance_turn_seen(
-                states, observed, params, i, j, cos_heading, sin_heading)
+            controls[i] = avoidance_turn_seen(states, observed, params, values, i,
+                                              partners[i], work)
         else:
             controls[i] = goal_turn_cs(
                 states[i, 0], states[i, 1], states[i, 2], cos_heading[i], sin_heading[i],
