@@ -9,16 +9,17 @@ AVX-512 one. :class:`FixedOrderLinear` holds the same parameters as ``nn.Linear`
 every output is one sum in index order, in float32:
 
 - forward ``y[r, o] = b[o] + x[r, 0] w[o, 0] + x[r, 1] w[o, 1] + ...`` (the bias first, then the
-  inputs ``f = 0, 1, ...``; the order of :func:`safeinit.models.set_scoring._accumulate`);
+  inputs ``f = 0, 1, ...``; :func:`safeinit.models.dense_kernels.accumulate_feature_major`);
 - backward ``dx[r, f] = sum_o dy[r, o] w[o, f]`` (outputs in order), ``dw[o, f] = sum_r
   dy[r, o] x[r, f]`` and ``db[o] = sum_r dy[r, o]`` (rows in order).
 
 The innermost loop of each kernel runs over independent outputs, so it vectorises (AVX2,
 AVX-512, or none) without reordering any sum; numba compiles without fast-math, so no
 multiply-add is fused. :func:`fixed_order_linear_relu` applies a ReLU in the same kernels (a
-comparison: it rounds nothing, so its bits are torch's). Everything else in training (pooling,
-losses, Adam) runs in torch's ATen kernels, pinned to the portable ``default`` capability by
-:mod:`safeinit.core.portable`. No MKL or oneDNN routine is called while a safeinit network trains or
+comparison: it rounds nothing, so its bits are torch's). The set network's edge inputs and
+pooling run in numba too, with torch's own operations (:mod:`safeinit.models.set_pooling`);
+everything else in training (the readout's pooling, losses, Adam) runs in torch's ATen kernels,
+pinned to the portable ``default`` capability by :mod:`safeinit.core.portable`. No MKL or oneDNN routine is called while a safeinit network trains or
 predicts (``tests/core/test_portable.py`` checks both with their verbose logs).
 """
 
@@ -29,40 +30,36 @@ import torch
 from numba import njit
 from torch import nn
 
+from safeinit.models.dense_kernels import accumulate_feature_major
+
 
 #: rows per tile of :func:`_forward` (its transposed tile, ``in x 256`` floats, stays in L1)
 _TILE = 256
 
 
 @njit(cache=True)
-def _forward(x, w, b, y):
-    """``y[n, m] = x[n, k] w[m, k]^T + b[m]``, each output summed bias first, then ``f`` in
-    order (float32). The rows go in tiles of :data:`_TILE`: per output and input the innermost
-    loop runs over the tile's rows, each row its own sum (a long loop of independent outputs,
-    which vectorises; no sum is reordered). Terms with a zero factor are added like any other:
-    a zero term can change only the sign of a zero sum."""
+def _forward(x, w, b, y, relu=False):
+    """``y[n, m] = x[n, k] w[m, k]^T + b[m]`` (then ``max(., 0)`` if ``relu``), each output
+    summed bias first, then ``f`` in order (float32). The rows go in tiles of :data:`_TILE`,
+    transposed to feature-major, through
+    :func:`~safeinit.models.dense_kernels.accumulate_feature_major` (four outputs x four inputs
+    per pass, vectorised across the tile's rows; no sum is reordered). Terms with a zero factor
+    are added like any other: a zero term can change only the sign of a zero sum."""
     n, k = x.shape
     m = w.shape[0]
     tile = np.empty((k, _TILE), dtype=np.float32)      # the tile's rows, transposed
-    acc = np.empty(_TILE, dtype=np.float32)
+    out = np.empty((m, _TILE), dtype=np.float32)       # their outputs, transposed
     for r0 in range(0, n, _TILE):
         t = min(_TILE, n - r0)
         for q in range(t):
             xr = x[r0 + q]
             for f in range(k):
                 tile[f, q] = xr[f]
-        for o in range(m):
-            bo = b[o]
-            for q in range(t):
-                acc[q] = bo
-            wo = w[o]
-            for f in range(k):
-                wf = wo[f]
-                xf = tile[f]
-                for q in range(t):
-                    acc[q] += xf[q] * wf
-            for q in range(t):
-                y[r0 + q, o] = acc[q]
+        accumulate_feature_major(w, b, tile, out, t, relu)
+        for q in range(t):
+            yr = y[r0 + q]
+            for o in range(m):
+                yr[o] = out[o, q]
 
 
 @njit(cache=True)
@@ -102,15 +99,6 @@ def _backward_weights(g, x, gw, gb):
 
 
 @njit(cache=True)
-def _relu_inplace(y):
-    """``y = max(y, 0)`` entry by entry (a comparison: no sum, no rounding)."""
-    flat = y.reshape(-1)
-    for i in range(flat.shape[0]):
-        if flat[i] < 0.0:
-            flat[i] = 0.0
-
-
-@njit(cache=True)
 def _relu_backward(g, y, out):
     """``out = g`` where the ReLU's output ``y > 0``, else 0 (torch's ``threshold_backward``)."""
     n, m = g.shape
@@ -124,13 +112,14 @@ def _rows(tensor: torch.Tensor, width: int) -> np.ndarray:
     return np.ascontiguousarray(tensor.detach().reshape(-1, width).numpy(), dtype=np.float32)
 
 
-def _linear_forward(x, weight, bias):
-    """``y [rows, out]`` of :func:`fixed_order_linear`'s forward pass (numpy)."""
+def _linear_forward(x, weight, bias, relu=False):
+    """``y [rows, out]`` of :func:`fixed_order_linear`'s forward pass (numpy; its ReLU with
+    ``relu``)."""
     k, m = weight.shape[1], weight.shape[0]
     rows = _rows(x, k)
     y = np.empty((rows.shape[0], m), dtype=np.float32)
     _forward(rows, _rows(weight, k), np.ascontiguousarray(bias.detach().numpy(), dtype=np.float32),
-             y)
+             y, relu)
     return y
 
 
@@ -172,8 +161,7 @@ class _FixedOrderLinearReluFunction(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x, weight, bias):
-        y = _linear_forward(x, weight, bias)
-        _relu_inplace(y)
+        y = _linear_forward(x, weight, bias, relu=True)
         out = torch.from_numpy(y)
         ctx.save_for_backward(x, weight, out)
         return out.reshape(*x.shape[:-1], weight.shape[0])

@@ -52,6 +52,7 @@ from safeinit.features.set_features import (PAIR_FEATURES, VEHICLE_FEATURES, Set
                                             n_vehicles_of_width, split_feature_matrix)
 from safeinit.models.base import ModelFileError, _check_random_state, check_int_params
 from safeinit.models.fixed_order import FixedOrderLinear
+from safeinit.models.set_pooling import edge_inputs, fused_pooling_supported, pool_partners
 from safeinit.models.set_scoring import (compile_set_network, row_scores, scene_scores,
                                          success_probability)  # noqa: F401 (re-exported)
 from safeinit.models.set_scoring import probabilities as _probabilities
@@ -93,28 +94,55 @@ class SetScorer(nn.Module):
         edge = (self.edge1, self.edge2) if self.edge_layers == 2 else (self.edge1,)
         return edge + (self.node1, self.node2, self.out1, self.out2)
 
-    def forward(self, vehicle, pair):
-        b, n = vehicle.shape[:2]
+    def message_width(self) -> int:
+        """``H``, the width of the edge messages pooled over partners."""
+        return (self.edge2 if self.edge_layers == 2 else self.edge1).out_features
+
+    def forward(self, vehicle, pair, rows=None):
+        """Scores ``[B]`` of the scenes ``rows`` (an index tensor; None: all) of ``vehicle
+        [M, N, Fv]`` and ``pair [M, N, N, Fe]``."""
+        n = vehicle.shape[1]
         if n < 2:
             raise ValueError(f"the set network scores scenes of N >= 2 vehicles, got N = {n}")
+        if (fused_pooling_supported(n, self.message_width()) and not vehicle.requires_grad
+                and not pair.requires_grad and vehicle.dtype == pair.dtype == torch.float32):
+            # the edge inputs and the pooling in numba, the same bits (safeinit.models.set_pooling)
+            rows = torch.arange(vehicle.shape[0]) if rows is None else rows
+            x, v = edge_inputs(vehicle, pair, rows, self.vehicle_mean, self.vehicle_std,
+                               self.pair_mean, self.pair_std)
+            node_in = pool_partners(self._messages(x), v, n)
+        else:
+            if rows is not None:
+                vehicle, pair = vehicle[rows], pair[rows]
+            node_in = self._pooled_in_torch(vehicle, pair)
+        h = self.node2.relu(self.node1.relu(node_in))
+        g = torch.cat([h.mean(dim=1), h.amax(dim=1)], dim=-1)
+        return self.out2(self.out1.relu(g)).squeeze(-1)
+
+    def _messages(self, edge_in):
+        """The edge MLP's messages (``>= 0``) of its inputs ``[..., Fe + 2 Fv]``; the ReLUs run
+        inside the linear layers' kernels."""
+        e = self.edge1.relu(edge_in)
+        return self.edge2.relu(e) if self.edge_layers == 2 else e
+
+    def _pooled_in_torch(self, vehicle, pair):
+        """``[B, N, Fv + 2 H]``, ``[v_i, mean_j m_ij, max_j m_ij]``, in torch's operations (the
+        reference of :func:`~safeinit.models.set_pooling.pool_partners`)."""
+        b, n = vehicle.shape[:2]
         # Only the N (N - 1) pairs i != j go through the edge MLP: a self-pair's message would be
         # zeroed before pooling (and so would its gradient), so leaving it out changes no bit
-        # and saves 1/N of the edge work. The ReLUs run inside the linear layers' kernels.
+        # and saves 1/N of the edge work.
         i, j = _off_diagonal(n)
         v = (vehicle - self.vehicle_mean) / self.vehicle_std
         p = (pair[:, i, j] - self.pair_mean) / self.pair_std           # [B, N(N-1), Fe]
-        e = self.edge1.relu(torch.cat([p, v[:, i], v[:, j]], dim=-1))
-        if self.edge_layers == 2:
-            e = self.edge2.relu(e)
+        e = self._messages(torch.cat([p, v[:, i], v[:, j]], dim=-1))
         # back into [B, N, N, H] with zero self-pairs: torch's sum over j then adds in the order it
         # always did (over N - 1 terms it adds in another order, and rounds otherwise)
         m = e.shape[-1]
         e = torch.zeros(b, n * n, m, dtype=e.dtype).index_copy(1, i * n + j, e).reshape(b, n, n, m)
         mean_e = e.sum(dim=2) / (n - 1)
         max_e = e.amax(dim=2)         # e >= 0 (ReLU): the zero self-pairs never raise the max
-        h = self.node2.relu(self.node1.relu(torch.cat([v, mean_e, max_e], dim=-1)))
-        g = torch.cat([h.mean(dim=1), h.amax(dim=1)], dim=-1)
-        return self.out2(self.out1.relu(g)).squeeze(-1)
+        return torch.cat([v, mean_e, max_e], dim=-1)
 
 
 def _off_diagonal(n: int):
@@ -325,7 +353,7 @@ class SetNetworkRanker(ClassifierMixin, BaseEstimator):
     def _batch_loss(self, net, vehicle, pair, targets, idx):
         valid = idx >= 0
         rows = idx[valid]
-        scores = net(vehicle[rows], pair[rows])
+        scores = net(vehicle, pair, rows)
         padded = torch.zeros(idx.shape, dtype=scores.dtype).masked_scatter(valid, scores)
         labels = torch.zeros(idx.shape, dtype=scores.dtype).masked_scatter(valid, targets[rows])
         loss = scores.sum() * 0.0

@@ -37,6 +37,7 @@ from numba import njit
 from safeinit.features.set_features import (CHUNK_SCENES, _chunk_pair, _grid_record, _trig,
                                             check_scenes, chunk_buffers, chunk_features,
                                             feature_record)
+from safeinit.models.dense_kernels import accumulate_feature_major
 
 CompiledSetNetwork = namedtuple("CompiledSetNetwork", [
     "vehicle_mean", "vehicle_std", "pair_mean", "pair_std",          # float32 [Fv], [Fe]
@@ -87,131 +88,10 @@ def success_probability(model, states, goals, grid, params, threads: int = 1) ->
 # the network on a chunk (feature-major columns)
 # --------------------------------------------------------------------------------------------
 @njit(cache=True)
-def _accumulate(w, b, x, y, cols, relu):
-    """``y[o, :cols] = (b[o] or y[o, :cols]) + sum_f w[o, f] x[f, :cols]`` in float32, then
-    ``max(., 0)`` if ``relu``: the bias (when ``b`` has entries; else what ``y`` holds) and then
-    the inputs added one by one in the order ``f = 0, 1, ...`` for every output, whatever the
-    blocking. Blocks of four outputs x four inputs share their loads (register blocking); the
-    last one to three inputs (``n_in`` not a multiple of four) take one more pass, and the ReLU
-    is applied in the last pass."""
-    n_out, n_in = w.shape
-    zero = np.float32(0.0)
-    full = n_in - n_in % 4       # inputs in blocks of four
-    rem = n_in - full
-    o = 0
-    while o + 4 <= n_out:
-        r0, r1, r2, r3 = y[o], y[o + 1], y[o + 2], y[o + 3]
-        if b.shape[0] > 0:
-            e0, e1, e2, e3 = b[o], b[o + 1], b[o + 2], b[o + 3]
-            for c in range(cols):
-                r0[c] = e0
-                r1[c] = e1
-                r2[c] = e2
-                r3[c] = e3
-        f = 0
-        while f < full:
-            a0, a1, a2, a3 = w[o, f], w[o, f + 1], w[o, f + 2], w[o, f + 3]
-            b0, b1, b2, b3 = w[o + 1, f], w[o + 1, f + 1], w[o + 1, f + 2], w[o + 1, f + 3]
-            c0, c1, c2, c3 = w[o + 2, f], w[o + 2, f + 1], w[o + 2, f + 2], w[o + 2, f + 3]
-            d0, d1, d2, d3 = w[o + 3, f], w[o + 3, f + 1], w[o + 3, f + 2], w[o + 3, f + 3]
-            x0, x1, x2, x3 = x[f], x[f + 1], x[f + 2], x[f + 3]
-            if relu and rem == 0 and f + 4 == n_in:
-                for c in range(cols):
-                    v0, v1, v2, v3 = x0[c], x1[c], x2[c], x3[c]
-                    t0 = r0[c] + a0 * v0 + a1 * v1 + a2 * v2 + a3 * v3
-                    t1 = r1[c] + b0 * v0 + b1 * v1 + b2 * v2 + b3 * v3
-                    t2 = r2[c] + c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3
-                    t3 = r3[c] + d0 * v0 + d1 * v1 + d2 * v2 + d3 * v3
-                    r0[c] = zero if t0 < zero else t0
-                    r1[c] = zero if t1 < zero else t1
-                    r2[c] = zero if t2 < zero else t2
-                    r3[c] = zero if t3 < zero else t3
-            else:
-                for c in range(cols):
-                    v0, v1, v2, v3 = x0[c], x1[c], x2[c], x3[c]
-                    r0[c] = r0[c] + a0 * v0 + a1 * v1 + a2 * v2 + a3 * v3
-                    r1[c] = r1[c] + b0 * v0 + b1 * v1 + b2 * v2 + b3 * v3
-                    r2[c] = r2[c] + c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3
-                    r3[c] = r3[c] + d0 * v0 + d1 * v1 + d2 * v2 + d3 * v3
-            f += 4
-        if rem > 0:
-            # the last one to three inputs in one pass, in order, the ReLU on the way out
-            a0, b0, c0, d0 = w[o, f], w[o + 1, f], w[o + 2, f], w[o + 3, f]
-            x0 = x[f]
-            g = f + 1 if rem > 1 else f
-            h = f + 2 if rem > 2 else f
-            a1, b1, c1, d1 = w[o, g], w[o + 1, g], w[o + 2, g], w[o + 3, g]
-            a2, b2, c2, d2 = w[o, h], w[o + 1, h], w[o + 2, h], w[o + 3, h]
-            x1, x2 = x[g], x[h]
-            if rem == 1:
-                for c in range(cols):
-                    v0 = x0[c]
-                    t0 = r0[c] + a0 * v0
-                    t1 = r1[c] + b0 * v0
-                    t2 = r2[c] + c0 * v0
-                    t3 = r3[c] + d0 * v0
-                    if relu:
-                        t0 = zero if t0 < zero else t0
-                        t1 = zero if t1 < zero else t1
-                        t2 = zero if t2 < zero else t2
-                        t3 = zero if t3 < zero else t3
-                    r0[c] = t0
-                    r1[c] = t1
-                    r2[c] = t2
-                    r3[c] = t3
-            elif rem == 2:
-                for c in range(cols):
-                    v0, v1 = x0[c], x1[c]
-                    t0 = r0[c] + a0 * v0 + a1 * v1
-                    t1 = r1[c] + b0 * v0 + b1 * v1
-                    t2 = r2[c] + c0 * v0 + c1 * v1
-                    t3 = r3[c] + d0 * v0 + d1 * v1
-                    if relu:
-                        t0 = zero if t0 < zero else t0
-                        t1 = zero if t1 < zero else t1
-                        t2 = zero if t2 < zero else t2
-                        t3 = zero if t3 < zero else t3
-                    r0[c] = t0
-                    r1[c] = t1
-                    r2[c] = t2
-                    r3[c] = t3
-            else:
-                for c in range(cols):
-                    v0, v1, v2 = x0[c], x1[c], x2[c]
-                    t0 = r0[c] + a0 * v0 + a1 * v1 + a2 * v2
-                    t1 = r1[c] + b0 * v0 + b1 * v1 + b2 * v2
-                    t2 = r2[c] + c0 * v0 + c1 * v1 + c2 * v2
-                    t3 = r3[c] + d0 * v0 + d1 * v1 + d2 * v2
-                    if relu:
-                        t0 = zero if t0 < zero else t0
-                        t1 = zero if t1 < zero else t1
-                        t2 = zero if t2 < zero else t2
-                        t3 = zero if t3 < zero else t3
-                    r0[c] = t0
-                    r1[c] = t1
-                    r2[c] = t2
-                    r3[c] = t3
-        o += 4
-    while o < n_out:
-        row = y[o]
-        if b.shape[0] > 0:
-            for c in range(cols):
-                row[c] = b[o]
-        for f in range(n_in):
-            wf = w[o, f]
-            xf = x[f]
-            for c in range(cols):
-                row[c] += wf * xf[c]
-        if relu:
-            for c in range(cols):
-                row[c] = zero if row[c] < zero else row[c]
-        o += 1
-
-
-@njit(cache=True)
 def _dense(w, b, x, y, cols):
-    """``y[:, :cols] = relu(w @ x[:, :cols] + b)`` (float32; :func:`_accumulate`'s order)."""
-    _accumulate(w, b, x, y, cols, True)
+    """``y[:, :cols] = relu(w @ x[:, :cols] + b)`` (float32, in the order of
+    :func:`~safeinit.models.dense_kernels.accumulate_feature_major`)."""
+    accumulate_feature_major(w, b, x, y, cols, True)
 
 
 @njit(cache=True)
@@ -277,8 +157,8 @@ def _network_chunk(net, work, n, scenes, out, start):
     for o in range(w1.shape[0]):
         for c in range(vehicles):
             other[o, c] = 0.0
-    _accumulate(w1[:, fe:fe + fv], net.edge1_b, vehicle_in, own, vehicles, False)
-    _accumulate(w1[:, fe + fv:], none, vehicle_in, other, vehicles, False)
+    accumulate_feature_major(w1[:, fe:fe + fv], net.edge1_b, vehicle_in, own, vehicles, False)
+    accumulate_feature_major(w1[:, fe + fv:], none, vehicle_in, other, vehicles, False)
     # a_i + b_j of every pair column, then the pair part added input by input
     for o in range(w1.shape[0]):
         for q in range(n - 1):
@@ -291,7 +171,7 @@ def _network_chunk(net, work, n, scenes, out, start):
                 b = other[o, j * scenes:(j + 1) * scenes]
                 for c in range(scenes):
                     row[c] = a[c] + b[c]
-    _accumulate(w1[:, :fe], none, pair_in, hidden, pairs, True)
+    accumulate_feature_major(w1[:, :fe], none, pair_in, hidden, pairs, True)
     message = hidden
     if net.edge2_w.shape[0] > 0:
         _dense(net.edge2_w, net.edge2_b, hidden, edges, pairs)
