@@ -44,10 +44,11 @@ def fused_pooling_supported(n_vehicles: int, width: int) -> bool:
 
 
 @njit(cache=True)
-def _edge_inputs(vehicle, pair, rows, vm, vs, pm, ps, x, v):
+def _edge_inputs(vehicle, pair, rows, stats, x, v):
     """``v[b, i] = (vehicle[rows[b], i] - vm) / vs`` and, for the ordered pairs ``p`` of
     ``i != j`` (``i`` major), ``x[b, p] = [(pair[rows[b], i, j] - pm) / ps, v[b, i], v[b, j]]``,
-    float32."""
+    float32; ``stats`` is ``(vm, vs, pm, ps)``, the standardisation's means and deviations."""
+    vm, vs, pm, ps = stats
     n, fv = vehicle.shape[1], vehicle.shape[2]
     fe = pair.shape[3]
     for b in range(rows.shape[0]):
@@ -79,8 +80,8 @@ def edge_inputs(vehicle: torch.Tensor, pair: torch.Tensor, rows: torch.Tensor, v
     b = rows.shape[0]
     x = np.empty((b, n * (n - 1), fe + 2 * fv), dtype=np.float32)
     v = np.empty((b, n, fv), dtype=np.float32)
-    _edge_inputs(vehicle.numpy(), pair.numpy(), rows.numpy(), vehicle_mean.numpy(),
-                 vehicle_std.numpy(), pair_mean.numpy(), pair_std.numpy(), x, v)
+    stats = (vehicle_mean.numpy(), vehicle_std.numpy(), pair_mean.numpy(), pair_std.numpy())
+    _edge_inputs(vehicle.numpy(), pair.numpy(), rows.numpy(), stats, x, v)
     return torch.from_numpy(x), torch.from_numpy(v)
 
 
