@@ -90,10 +90,14 @@ def start_ou(seed, dist, latent):
 
 
 @njit(cache=True)
-def observe(seed, dist, step, state, observed):
-    """The controller's view ``observed[N, 3]`` at ``step``: ``state`` plus Gaussian noise of
-    ``sigma_xy`` (each coordinate) and ``sigma_heading`` (heading wrapped)."""
+def observe(seed, dist, step, state, flying, observed):
+    """The controller's view ``observed[N, 3]`` at ``step`` of the flying vehicles: ``state``
+    plus Gaussian noise of ``sigma_xy`` (each coordinate) and ``sigma_heading`` (heading
+    wrapped). An arrived vehicle's row is left as it was: no pair reads it, and every draw is
+    keyed by its own (step, vehicle), so skipping it changes no other."""
     for i in range(state.shape[0]):
+        if not flying[i]:
+            continue
         observed[i, 0] = state[i, 0] + dist.sigma_xy * normal(seed, SENSE_X, step, i)
         observed[i, 1] = state[i, 1] + dist.sigma_xy * normal(seed, SENSE_Y, step, i)
         heading = state[i, 2] + dist.sigma_heading * normal(seed, SENSE_HEADING, step, i)
@@ -125,13 +129,17 @@ def adversarial_turn(control, dist, state, flying, i):
 
 @njit(cache=True)
 def turn_disturbance(seed, dist, control, step, state, flying, latent, out):
-    """Fill ``out[N]`` with each vehicle's turn disturbance ``d`` (rad/s) at ``step`` and advance
-    the OU process ``latent[N]`` one step: the adversary's worst case, a uniform draw on
-    ``[-d_max, d_max]``, or the OU value clipped to ``d_max``."""
+    """Fill ``out[N]`` with each flying vehicle's turn disturbance ``d`` (rad/s) at ``step`` and
+    advance its OU process ``latent[N]`` one step: the adversary's worst case, a uniform draw on
+    ``[-d_max, d_max]``, or the OU value clipped to ``d_max``; 0 for an arrived vehicle."""
     d_max = dist.d_max
     for i in range(state.shape[0]):
-        if dist.adversarial:
-            out[i] = adversarial_turn(control, dist, state, flying, i) if flying[i] else 0.0
+        if not flying[i]:
+            # no turn to disturb, and an arrived vehicle's OU value is never read again: its
+            # draws (keyed by step and vehicle) are skipped without changing any other
+            out[i] = 0.0
+        elif dist.adversarial:
+            out[i] = adversarial_turn(control, dist, state, flying, i)
         elif dist.turn_model == TURN_UNIFORM:
             out[i] = d_max * (2.0 * uniform(seed, TURN, step, i) - 1.0)
         elif dist.turn_model == TURN_OU:

@@ -358,7 +358,8 @@ def _run_one_disturbed(initial, goals, control, run, dist, r, outputs, recording
     vehicle_steps = 0
     while steps < n_steps and n_flying > 0:
         if sensing:
-            mismatch.observe(seed, dist, steps, state, observed)
+            if n_flying > 1:  # a lone vehicle reads no pair, so no view
+                mismatch.observe(seed, dist, steps, state, flying, observed)
         else:
             observed[:] = state
         compute_controls_seen(control, state, observed, goals, flying, previous, work)
@@ -648,7 +649,10 @@ def _reference_runs(states0, goals_all, grid, params, record, seeds):
         while step < n_steps and flying.any():
             observed = state.copy()
             if sensing:
-                mismatch.observe.py_func(seed, dist, step, state, observed)
+                # every vehicle's view, every step: the kernel skips the arrived vehicles
+                # and a lone flyer, which must change nothing
+                mismatch.observe.py_func(seed, dist, step, state, np.ones(n, dtype=bool),
+                                         observed)
             compute_controls_seen.py_func(control, state, observed, goal, flying, previous, work)
             previous = work.partners.copy()
             commands.append(work.controls.copy())
