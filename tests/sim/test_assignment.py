@@ -9,7 +9,9 @@ from safeinit.sim.assignment import (
     NONE,
     assign_avoiders,
     assign_avoiders_milp,
+    assign_avoiders_into,
     assign_avoiders_nb,
+    assignment_work,
     is_feasible,
     objective_tuple,
 )
@@ -158,6 +160,24 @@ def test_large_team_is_exact_and_numba_callable():
     partner = assign_avoiders_nb(values, np.array([THRESHOLD]), np.full(12, NONE, np.int64),
                                  True, False)
     assert np.all(partner != NONE) and is_feasible(values, partner)
+
+
+@pytest.mark.parametrize("n", [2, 5, 9])
+def test_one_workspace_serves_every_step_with_the_fresh_answer(n):
+    """The simulator keeps one AssignmentWork per run: reused over instances of every kind
+    (conflicts, none, one component or several, either objective order), it must give what a
+    fresh call gives, so every array it reads is reset."""
+    rng = np.random.default_rng(n)
+    work = assignment_work(n)
+    for k in range(300):
+        values, levels, previous = random_instance(rng, n)
+        if k % 7 == 0:
+            values[:] = np.inf                       # a step without conflicts
+        levels = np.asarray(levels)
+        keep_first, prefer_positive = bool(k % 2), bool(k % 3 == 0)
+        assign_avoiders_into(values, levels, previous, keep_first, prefer_positive, work)
+        want = assign_avoiders_nb(values, levels, previous, keep_first, prefer_positive)
+        np.testing.assert_array_equal(work.partner, want)
 
 
 def test_invalid_inputs_are_rejected():

@@ -47,11 +47,35 @@ smallest vector of the whole problem is the concatenation of the components' sma
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
 
 NONE = -1  # partner index meaning "avoids nobody"
 OBJECTIVE_ORDERS = ("keep_first", "value_first")
+
+AssignmentWork = namedtuple("AssignmentWork", [
+    "partner", "danger", "option_partner", "option_gain", "n_options", "component", "members",
+    "stack", "suffix_bound", "choice", "partial", "best_choice"])
+AssignmentWork.__doc__ = """The work arrays of :func:`assign_avoiders_into` for a team of ``N``
+(int64; :func:`assignment_work`): ``partner[N]`` (the result), ``danger``, ``option_partner``,
+``option_gain`` ``[N, N]``, ``n_options``, ``component``, ``members``, ``stack`` ``[N]``, and
+the branch-and-bound's ``suffix_bound``, ``partial`` ``[N + 1]``, ``choice``, ``best_choice``
+``[N]``. The simulator keeps one per run, so a step allocates nothing; every call resets what
+it reads."""
+
+
+@njit(cache=True)
+def assignment_work(n) -> AssignmentWork:
+    """Fresh :class:`AssignmentWork` arrays for a team of ``n`` vehicles."""
+    i64 = np.int64
+    return AssignmentWork(np.full(n, NONE, dtype=i64), np.zeros((n, n), dtype=i64),
+                          np.empty((n, n), dtype=i64), np.zeros((n, n), dtype=i64),
+                          np.zeros(n, dtype=i64), np.full(n, -1, dtype=i64),
+                          np.empty(n, dtype=i64), np.empty(n, dtype=i64),
+                          np.zeros(n + 1, dtype=i64), np.full(n, -1, dtype=i64),
+                          np.zeros(n + 1, dtype=i64), np.full(n, -1, dtype=i64))
 
 
 # --------------------------------------------------------------------------------------------
@@ -73,12 +97,20 @@ def conflict_matrix(values, levels):
     """``danger[N, N]`` (int64, symmetric, zero diagonal): danger level of every pair, 0 = none."""
     n = values.shape[0]
     danger = np.zeros((n, n), dtype=np.int64)
+    _fill_conflict_matrix(values, levels, danger)
+    return danger
+
+
+@njit(cache=True)
+def _fill_conflict_matrix(values, levels, danger):
+    """:func:`conflict_matrix` into ``danger[N, N]``, diagonal zeroed."""
+    n = values.shape[0]
     for i in range(n):
+        danger[i, i] = 0
         for j in range(i + 1, n):
             d = danger_level(values[i, j], values[j, i], levels)
             danger[i, j] = d
             danger[j, i] = d
-    return danger
 
 
 @njit(cache=True)
@@ -134,17 +166,19 @@ def _pair_terms(values, danger, previous, i, j):
 # Exact branch-and-bound search
 # --------------------------------------------------------------------------------------------
 @njit(cache=True)
-def _solve_component(members, n_members, option_partner, option_gain, n_options, partner):
+def _solve_component(members, n_members, option_partner, option_gain, n_options, partner, work):
     """Depth-first branch-and-bound over one connected component of the conflict graph.
 
     ``members[:n_members]`` are the component's vehicles in increasing index;
     ``option_partner[v, :n_options[v]]`` their conflict partners in increasing index with the
     scalar gains ``option_gain``; "none" (gain 0) is tried last.  Writes the optimum into
-    ``partner`` (lexicographically smallest among the optima, see the module docstring).
+    ``partner`` (lexicographically smallest among the optima, see the module docstring); the
+    search's arrays are those of ``work`` (an :class:`AssignmentWork`), reset here.
     """
     UNDECIDED = -2
     # suffix_bound[k]: the most that positions k.. can still add (each vehicle's best option)
-    suffix_bound = np.zeros(n_members + 1, dtype=np.int64)
+    suffix_bound = work.suffix_bound
+    suffix_bound[n_members] = 0
     for k in range(n_members - 1, -1, -1):
         v = members[k]
         best_v = 0
@@ -152,9 +186,14 @@ def _solve_component(members, n_members, option_partner, option_gain, n_options,
             best_v = max(best_v, option_gain[v, c])
         suffix_bound[k] = suffix_bound[k + 1] + best_v
 
-    choice = np.full(n_members, -1, dtype=np.int64)  # option index tried at each depth
-    partial = np.zeros(n_members + 1, dtype=np.int64)  # score of depths < k
-    best_choice = np.full(n_members, -1, dtype=np.int64)
+    choice = work.choice  # option index tried at each depth
+    partial = work.partial  # score of depths < k
+    best_choice = work.best_choice
+    for k in range(n_members):
+        choice[k] = -1
+        best_choice[k] = -1
+    for k in range(n_members + 1):
+        partial[k] = 0
     best_score = np.int64(-1)
     for k in range(n_members):
         partner[members[k]] = UNDECIDED
@@ -164,7 +203,7 @@ def _solve_component(members, n_members, option_partner, option_gain, n_options,
         if k == n_members:  # a complete assignment
             if partial[k] > best_score:
                 best_score = partial[k]
-                best_choice[:] = choice
+                best_choice[:n_members] = choice[:n_members]
             k -= 1
             continue
         v = members[k]
@@ -213,19 +252,29 @@ def assign_avoiders_nb(values, levels, previous, keep_first, prefer_positive):
     int64[N]
         Partner of every vehicle (the vehicle it avoids), ``-1`` for none.
     """
+    work = assignment_work(values.shape[0])
+    assign_avoiders_into(values, levels, previous, keep_first, prefer_positive, work)
+    return work.partner
+
+
+@njit(cache=True, inline="always")
+def assign_avoiders_into(values, levels, previous, keep_first, prefer_positive, work):
+    """:func:`assign_avoiders_nb` into ``work.partner``, with the work arrays of ``work`` (an
+    :class:`AssignmentWork` of the team's size): the same partners, and nothing allocated."""
     n = values.shape[0]
-    partner = np.full(n, NONE, dtype=np.int64)
+    partner = work.partner
+    partner[:] = NONE
     if not _any_conflict(values, levels):
-        return partner  # the common case in a simulation step: nothing to solve
-    danger = conflict_matrix(values, levels)
+        return  # the common case in a simulation step: nothing to solve
+    danger = work.danger
+    _fill_conflict_matrix(values, levels, danger)
     w_cover, w_positive, w_keep, w_lowdir = _term_weights(
         n, levels.shape[0], keep_first, prefer_positive
     )
 
     # options of every vehicle: its conflict partners in increasing index, with scalar gains
-    option_partner = np.empty((n, n), dtype=np.int64)
-    option_gain = np.zeros((n, n), dtype=np.int64)
-    n_options = np.zeros(n, dtype=np.int64)
+    option_partner, option_gain, n_options = work.option_partner, work.option_gain, work.n_options
+    n_options[:] = 0
     for i in range(n):
         for j in range(n):
             if j != i and danger[i, j] > 0:
@@ -238,9 +287,8 @@ def assign_avoiders_nb(values, levels, previous, keep_first, prefer_positive):
                 n_options[i] = c + 1
 
     # connected components of the conflict graph (labels by flood fill from the lowest index)
-    component = np.full(n, -1, dtype=np.int64)
-    members = np.empty(n, dtype=np.int64)
-    stack = np.empty(n, dtype=np.int64)
+    component, members, stack = work.component, work.members, work.stack
+    component[:] = -1
     for root in range(n):
         if component[root] >= 0 or n_options[root] == 0:
             continue
@@ -259,9 +307,22 @@ def assign_avoiders_nb(values, levels, previous, keep_first, prefer_positive):
                     component[u] = root
                     stack[top] = u
                     top += 1
-        members[:n_members] = np.sort(members[:n_members])
-        _solve_component(members, n_members, option_partner, option_gain, n_options, partner)
-    return partner
+        _sort_in_place(members, n_members)
+        _solve_component(members, n_members, option_partner, option_gain, n_options, partner,
+                         work)
+
+
+@njit(cache=True)
+def _sort_in_place(a, n):
+    """Sort ``a[:n]`` (distinct integers, a handful) ascending in place: insertion sort, the
+    order ``np.sort`` gives, without its copy."""
+    for k in range(1, n):
+        x = a[k]
+        m = k - 1
+        while m >= 0 and a[m] > x:
+            a[m + 1] = a[m]
+            m -= 1
+        a[m + 1] = x
 
 
 @njit(cache=True)

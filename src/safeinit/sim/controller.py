@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from safeinit.reach import pair_system, value_grid
-from safeinit.sim.assignment import NONE, assign_avoiders_nb
+from safeinit.sim.assignment import NONE, assign_avoiders_into, assignment_work
 from safeinit.reach.dynamics import relative_state_cs, wrap_to_pi
 from safeinit.reach.pair_system import optimal_control
 from safeinit.reach.value_grid import interpolate, locate_cell, prefetch_cell, value_in_cell
@@ -53,13 +53,14 @@ Flat on purpose: numba's parallel loop (the simulator kernel) takes a record of 
 arrays, but not one that holds another record."""
 
 ControlWork = namedtuple("ControlWork", ["values", "controls", "partners", "cos_heading",
-                                         "sin_heading", "cells", "fractions"])
+                                         "sin_heading", "cells", "fractions", "assignment"])
 ControlWork.__doc__ = """Work and output arrays of one team's step: ``values[N, N]`` (filled with
 ``V_ij``), ``controls[N]`` (rad/s), ``partners[N]`` (int64, -1 none), ``cos_heading[N]`` and
 ``sin_heading[N]`` (of each flying vehicle's own heading this step, :func:`heading_trig`; the
 simulator's Dubins step reuses them), ``cells[N * N, 6]`` (int64) and ``fractions[N * N, 3]``:
 the grid cells of the pairs to look up, ``(i, j, ix, iy, ip, ip1)`` and ``(tx, ty, tp)``
-(:func:`pair_values_seen`)."""
+(:func:`pair_values_seen`), and ``assignment``, the integer program's work arrays
+(:class:`~safeinit.sim.assignment.AssignmentWork`: a step allocates nothing)."""
 
 
 def controller_code(name: str) -> int:
@@ -274,9 +275,9 @@ def compute_controls_seen(params, states, observed, goals, flying, previous, wor
     else:
         pair_values_seen(states, observed, flying, params, values, work)
         if controller == ASSIGNMENT:
-            assigned = assign_avoiders_nb(values, levels, previous, params.keep_first,
-                                          params.prefer_positive)
-            partners[:] = assigned
+            assign_avoiders_into(values, levels, previous, params.keep_first,
+                                 params.prefer_positive, work.assignment)
+            partners[:] = work.assignment.partner
         else:
             lowest_value_partners(values, levels.max(), partners)
     car = (params.speed, params.max_turn_rate, params.heading_gain)
@@ -319,7 +320,7 @@ def control_work(n) -> ControlWork:
     """Fresh :class:`ControlWork` arrays for a team of ``n`` vehicles."""
     return ControlWork(np.empty((n, n)), np.zeros(n), np.full(n, NONE, dtype=np.int64),
                        np.empty(n), np.empty(n), np.empty((n * n, 6), dtype=np.int64),
-                       np.empty((n * n, 3)))
+                       np.empty((n * n, 3)), assignment_work(n))
 
 
 def team_controls(states, goals, grid, params, previous=None, flying=None, shortcut=False):
