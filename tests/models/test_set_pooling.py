@@ -78,6 +78,9 @@ def test_edge_inputs_are_torchs_gather_and_standardisation():
     want_x = torch.cat([(pair[rows][:, i, j] - pm) / ps, want_v[:, i], want_v[:, j]], dim=-1)
     assert v.numpy().tobytes() == want_v.numpy().tobytes()
     assert x.numpy().tobytes() == want_x.numpy().tobytes()
+    for bad in ([12], [-1]):                        # numba would read past the block
+        with pytest.raises(IndexError, match="rows must lie in"):
+            edge_inputs(vehicle, pair, torch.as_tensor(bad), vm, vs, pm, ps)
 
 
 @pytest.mark.parametrize("edge_units", [16, 32])      # fused, and torch's operations

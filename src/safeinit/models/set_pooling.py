@@ -78,6 +78,9 @@ def edge_inputs(vehicle: torch.Tensor, pair: torch.Tensor, rows: torch.Tensor, v
     concatenated with ``v[:, i]`` and ``v[:, j]``)."""
     n, fv, fe = vehicle.shape[1], vehicle.shape[2], pair.shape[3]
     b = rows.shape[0]
+    if b and (int(rows.min()) < 0 or int(rows.max()) >= vehicle.shape[0]):
+        raise IndexError(f"edge_inputs: rows must lie in [0, {vehicle.shape[0]}), got "
+                         f"{int(rows.min())}..{int(rows.max())}")
     x = np.empty((b, n * (n - 1), fe + 2 * fv), dtype=np.float32)
     v = np.empty((b, n, fv), dtype=np.float32)
     stats = (vehicle_mean.numpy(), vehicle_std.numpy(), pair_mean.numpy(), pair_std.numpy())
