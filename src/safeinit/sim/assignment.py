@@ -295,34 +295,22 @@ def assign_avoiders_into(values, levels, previous, keep_first, prefer_positive, 
         component[root] = root
         stack[0] = root
         top = 1
-        n_members = 0
         while top > 0:
             top -= 1
             v = stack[top]
-            members[n_members] = v
-            n_members += 1
             for c in range(n_options[v]):
                 u = option_partner[v, c]
                 if component[u] < 0:
                     component[u] = root
                     stack[top] = u
                     top += 1
-        _sort_in_place(members, n_members)
+        n_members = 0  # the component's vehicles, in increasing index
+        for v in range(n):
+            if component[v] == root:
+                members[n_members] = v
+                n_members += 1
         _solve_component(members, n_members, option_partner, option_gain, n_options, partner,
                          work)
-
-
-@njit(cache=True)
-def _sort_in_place(a, n):
-    """Sort ``a[:n]`` (distinct integers, a handful) ascending in place: insertion sort, the
-    order ``np.sort`` gives, without its copy."""
-    for k in range(1, n):
-        x = a[k]
-        m = k - 1
-        while m >= 0 and a[m] > x:
-            a[m + 1] = a[m]
-            m -= 1
-        a[m + 1] = x
 
 
 @njit(cache=True)
