@@ -19,8 +19,9 @@ multiply-add is fused. :func:`fixed_order_linear_relu` applies a ReLU in the sam
 comparison: it rounds nothing, so its bits are torch's). The set network's edge inputs and
 pooling run in numba too, with torch's own operations (:mod:`safeinit.models.set_pooling`);
 everything else in training (the readout's pooling, losses, Adam) runs in torch's ATen kernels,
-pinned to the portable ``default`` capability by :mod:`safeinit.core.portable`. No MKL or oneDNN routine is called while a safeinit network trains or
-predicts (``tests/core/test_portable.py`` checks both with their verbose logs).
+pinned to the portable ``default`` capability by :mod:`safeinit.core.portable`. No MKL or
+oneDNN routine is called while a safeinit network trains or predicts
+(``tests/core/test_portable.py`` checks both with their verbose logs).
 """
 
 from __future__ import annotations

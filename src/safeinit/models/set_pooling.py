@@ -120,6 +120,7 @@ def _pool_forward(e, v, n, out):
             for f in range(fv):
                 o[f] = v[b, i, f]
             for c in range(h):
+                # torch adds the reduction into its zero-filled output: ``0 + total``
                 o[fv + c] = (zero + (((acc[0, c] + acc[1, c]) + acc[2, c]) + acc[3, c])) / div
                 o[fv + h + c] = top[c]
 
