@@ -169,12 +169,12 @@ def _scene_dict(n, count, cand, seed):
 def test_training_rows_are_the_scene_candidates_then_the_runs_then_their_mirror_images():
     from safeinit.datasets.augmentation import mirror
     from safeinit.datasets.scene_shards import scene_rows
-    from safeinit.selection.scene_training import any_n_training_rows
+    from safeinit.selection.scene_training import set_training_rows
 
     scenes = _scene_dict(4, 3, 5, seed=2)
     r_states, r_goals = _scenes(4, 12, seed=3)
     r_labels = np.arange(12) % 2
-    states, goals, y, groups = any_n_training_rows(scenes, (r_states, r_goals, r_labels),
+    states, goals, y, groups = set_training_rows(scenes, (r_states, r_goals, r_labels),
                                                    ["mirror"])
     s_states, s_goals, s_y, s_groups = scene_rows(scenes)
     rows = 15 + 12
@@ -194,7 +194,7 @@ def test_training_rows_are_the_scene_candidates_then_the_runs_then_their_mirror_
     assert set(groups[rows:]).isdisjoint(groups[:rows])
     assert len(np.unique(groups)) == 2 * len(np.unique(groups[:rows]))
     # nothing added: the scene rows as they are
-    plain = any_n_training_rows(scenes)
+    plain = set_training_rows(scenes)
     for got, want in zip(plain, (s_states, s_goals, s_y, s_groups)):
         np.testing.assert_array_equal(got, want)
 
@@ -258,3 +258,40 @@ def test_the_table_pools_per_n_over_the_evaluated_n_and_over_the_zero_shot_n():
     assert closure.loc["rollout"].tolist() == pytest.approx([1.0, 1.0, 1.0])
     assert closure.loc["set_net_any", "6"] > 0.5 > abs(closure.loc["set_net", "3"])
     assert pd.isna(closure.loc["set_net", "6"])
+
+
+def test_the_per_n_set_net_learns_from_the_runs_and_images_only_when_asked(small_value_grid):
+    """``fit_set_selector``: with the training runs and the mirror its report counts the rows it
+    learned from; without them it is the scene-only network, report and weights unchanged by the
+    new keys; runs with a ranking loss are refused."""
+    import torch
+
+    from safeinit.features.set_features import SetFeatureParams
+    from safeinit.selection.scene_training import fit_set_selector, make_set_selector
+
+    section = {"hidden_units": 8, "edge_units": 8, "edge_layers": 2, "loss": "pointwise",
+               "bce_weight": 1.0, "learning_rate": 0.003, "weight_decay": 0.0, "epochs": 1,
+               "batch_scenes": 8}
+    features = SetFeatureParams.from_config({"value_clip": 30.0, "heading_horizon": 3.0}, 6.0, 4.0)
+
+    def fitted(**kwargs):
+        selector = make_set_selector(section, features, small_value_grid, 3)
+        return selector, fit_set_selector(selector, train, val, **kwargs)
+
+    train, val = _scene_dict(3, 6, 4, seed=5), _scene_dict(3, 3, 4, seed=6)
+    runs = (*_scenes(3, 10, seed=7), np.arange(10) % 2)
+    plain, plain_report = fitted()
+    assert "training_runs" not in plain_report["dataset"] and "augment" not in plain_report
+    again, _ = fitted(runs=None, augment=())
+    for a, b in zip(plain.model.network_.state_dict().values(),
+                    again.model.network_.state_dict().values()):
+        assert torch.equal(a, b)
+    more, report = fitted(runs=runs, augment=["mirror"])
+    assert report["dataset"]["training_runs"] == 10
+    assert report["dataset"]["train_rows"] == 2 * (6 * 4 + 10)
+    assert report["augment"] == ["mirror"]
+    assert not all(torch.equal(a, b) for a, b in zip(plain.model.network_.state_dict().values(),
+                                                     more.model.network_.state_dict().values()))
+    section["loss"] = "pairwise"
+    with pytest.raises(ValueError, match="set_net: training runs .* pointwise loss, not 'pairwise'"):
+        fitted(runs=runs)

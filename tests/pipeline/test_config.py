@@ -110,6 +110,11 @@ BAD = [
     ("any-N training runs with a ranking loss", _set(["selectors", "set_net", "loss"], "listwise"),
      "any_n.training_runs"),
     ("any-N unknown augmentation", _set(["any_n", "augment"], ["flip"]), "any_n.augment[0]"),
+    ("set_net training runs with a ranking loss",
+     lambda c: c["selectors"]["set_net"].update(training_runs=True, loss="pairwise"),
+     "selectors.set_net.training_runs"),
+    ("set_net unknown augmentation", _set(["selectors", "set_net", "augment"], ["flip"]),
+     "selectors.set_net.augment[0]"),
 ]
 
 

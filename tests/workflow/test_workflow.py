@@ -547,6 +547,30 @@ def test_a_selector_added_to_the_config_is_scored_and_nothing_else_reruns(tiny_r
     pd.testing.assert_frame_equal(same, before.reset_index(drop=True))
 
 
+def test_set_net_with_the_training_runs_retrains_only_itself_on_the_shards(tiny_run, tmp_path):
+    """selectors.set_net.training_runs and augment: only the per-N set_net (and what scores it)
+    is planned, nothing simulated; its job reads the N's training shards and its report counts
+    the runs and the mirror images it learned from."""
+    shutil.copytree(tiny_run, tmp_path, symlinks=True, dirs_exist_ok=True,
+                    ignore=shutil.ignore_patterns("locks", "incomplete", "shadow"))
+    config = tiny_config()
+    config["selectors"]["set_net"].update(training_runs=True, augment=["mirror"])
+    write_config(tmp_path, config)
+    plan = planned(tmp_path)
+    trained = {f for rule, f in plan if rule.startswith("train")}
+    assert trained == {f"results/selectors/v6_r4/N{n}/set_net{suffix}"
+                       for n in config["n_vehicles"] for suffix in (".pt", ".json")}, trained
+    assert not {rule for rule, _ in plan if rule.startswith(("value_grid", "data_shard",
+                                                             "scene_shard", "evaluate_cells"))}
+    snakemake(tmp_path, "results/selectors/v6_r4/N4/set_net.json")
+    report = json.loads((tmp_path / "results/selectors/v6_r4/N4/set_net.json").read_text())
+    runs = config["data"]["runs"]["4"]
+    assert report["dataset"]["training_runs"] == runs
+    assert report["dataset"]["train_rows"] == 2 * (
+        report["dataset"]["train_scenes"] * report["dataset"]["candidates_per_scene"] + runs)
+    assert report["augment"] == ["mirror"]
+
+
 def test_set_net_any_is_trained_once_and_scored_on_every_cell_and_zero_shot(tiny_run):
     """config/ci.yaml's any_n: one set_net_any trained on the scenes of N = 3 and 4, scored on
     their evaluation cells beside the per-N selectors and on zero-shot cells of N = 5 (simulated

@@ -24,7 +24,7 @@ rule train_set_net_any:
         setting=lambda w: setting_params(w.setting),
         grid=lambda w: grid_params(w.setting),
         any_n=canonical(ANY_N),
-        selectors=canonical({k: SELECTORS[k] for k in ANY_N_SECTIONS}),
+        selectors=canonical(any_n_sections(SELECTORS)),
         validation_fraction=config["training"]["validation_fraction"],
         code=script_code("train_set_net_any.py"),
     threads: config["training"]["mlp"]["torch_threads"]
@@ -130,7 +130,7 @@ rule track_set_net_any:
         logged=lambda w: canonical({"setting": w.setting, "selector": "set_net_any",
                                     "seed": config["seed"], **setting_params(w.setting),
                                     "any_n": ANY_N,
-                                    "selectors": {k: SELECTORS[k] for k in ANY_N_SECTIONS}}),
+                                    "selectors": any_n_sections(SELECTORS)}),
         code=script_code("track_set_net_any.py"),
     conda:
         CONDA_ENV

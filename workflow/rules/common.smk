@@ -376,7 +376,7 @@ def robust_targets():
 
 # any_n.smk: set_net_any, one set network per setting for any N (safeinit.evaluation.any_n); null
 # (the default): its rules are not defined (Snakefile)
-from safeinit.selection.scene_training import ANY_N_SECTIONS
+from safeinit.selection.scene_training import any_n_sections
 
 ANY_N = config.get("any_n")
 ANY_N_ON = ANY_N is not None

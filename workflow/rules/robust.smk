@@ -82,8 +82,8 @@ for _name in ROBUST_LEARNED:
         name:
             f"robust_train_selector_{_name}"
         input:
-            shards=lambda w, name=_name: [] if selector_kind(name).data == "scenes"
-            else robust_shard_files(w.level, w.setting, w.n),
+            shards=lambda w, name=_name: robust_shard_files(w.level, w.setting, w.n)
+            if selector_kind(name).trains_on_runs(SELECTORS) else [],
             scenes=lambda w: robust_scene_files(w.level, w.setting, w.n),
             grid=f"{OUT}/value_grids/{{setting}}.npz",
         output:

@@ -37,8 +37,8 @@ for _name in TRAINED_SELECTORS:
         name:
             f"train_selector_{_name}"
         input:
-            shards=lambda w, name=_name: [] if selector_kind(name).data == "scenes"
-            else shard_files(w.setting, w.n),
+            shards=lambda w, name=_name: shard_files(w.setting, w.n)
+            if selector_kind(name).trains_on_runs(SELECTORS) else [],
             # every trained selector is judged on the held-out scenes; a scene selector trains on
             # the rest
             scenes=lambda w: scene_files(w.setting, w.n),

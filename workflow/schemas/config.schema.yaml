@@ -620,6 +620,23 @@ properties:
             minimum: 1
             default: 32
             description: scenes per mini-batch (all candidates of a scene are in one batch)
+          training_runs:
+            type: boolean
+            default: false
+            description: >-
+              also train the per-N set_net on every run of its N's training shards (data.runs):
+              single labelled candidates from the distribution of the region candidates
+              (docs/method.md "Scene data and the set network"); needs loss pointwise; false:
+              the scenes alone (set_net_any has its own key, any_n.training_runs)
+          augment:
+            type: array
+            uniqueItems: true
+            items: {enum: [rotate, rotate_exact, mirror]}
+            default: []
+            description: >-
+              symmetry augmentation of the per-N set_net's training rows (scenes and runs;
+              safeinit.datasets.augmentation): mirror adds the mirror image of every row; the
+              held-out scenes stay as drawn; [] off (set_net_any: any_n.augment)
       hybrid_base:
         enum: [paper_mlp, mlp, logistic, gbm, interaction_gbm, set_net]
         default: set_net

@@ -38,9 +38,17 @@ def main(logger):
         setting=p.setting, conflict_level=p.conflict_level, torch_threads=snakemake.threads))
     if entry.data == "scenes":  # trained on the scenes, the held-out ones its validation set
         train, val = held_out_scenes(w, p, spec, n)
-        logger.info("training selector %s for %s N=%d on %d scenes, %d held out", p.selector,
-                    w.setting, n, len(train["scene_index"]), len(val["scene_index"]))
-        report = entry.fit(selector, train, val)
+        runs = None
+        if entry.trains_on_runs(selectors):  # + every run of the training shards
+            df = read_dataset(snakemake.input.shards, n)
+            runs = (*states_and_goals(df, n), df["label"].to_numpy())
+        section = selectors.get(p.selector, {})
+        logger.info("training selector %s for %s N=%d on %d scenes, %d held out%s%s", p.selector,
+                    w.setting, n, len(train["scene_index"]), len(val["scene_index"]),
+                    "" if runs is None else f", with {len(runs[2])} training runs",
+                    f", with their {' and '.join(section['augment'])} images"
+                    if section.get("augment") else "")
+        report = entry.fit(selector, train, val, runs=runs, augment=section.get("augment", ()))
     else:
         df = read_dataset(snakemake.input.shards, n)
         states, goals = states_and_goals(df, n)

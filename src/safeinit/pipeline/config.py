@@ -258,6 +258,12 @@ def _check_selectors(config):
         raise ConfigError(f"config key 'selectors.scenes.runs' has no entry for N = {no_scenes} "
                           f"(one per n_vehicles); add one, or write the variant with "
                           f"`python -m safeinit.pipeline.config --n-vehicles ...`")
+    set_net = selectors["set_net"]
+    if set_net["training_runs"] and set_net["loss"] != "pointwise":
+        raise ConfigError(f"config key 'selectors.set_net.training_runs': the training shards' "
+                          f"runs are single candidates with no scene to rank in, so they need "
+                          f"selectors.set_net.loss: pointwise (it is {set_net['loss']!r}); set "
+                          f"selectors.set_net.training_runs: false")
 
 
 def _check_robust(config):

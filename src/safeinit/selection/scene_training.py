@@ -82,8 +82,9 @@ def _scene_blocks(selector, scenes_by_n):
     return blocks
 
 
-def any_n_training_rows(scenes, runs=None, augment=()):
-    """The training rows of one N of ``set_net_any``: ``(states, goals, labels, groups)``.
+def set_training_rows(scenes, runs=None, augment=()):
+    """The training rows of a set network for one N (``set_net`` of that N, or that N's part of
+    ``set_net_any``): ``(states, goals, labels, groups)``.
 
     Every candidate of the training ``scenes`` (grouped by scene), then the ``runs`` of the
     training shards (``(states[R, N, 3], goals[R, N, 2], labels[R])`` or None): a shard run is one
@@ -119,23 +120,27 @@ def _dataset_size(train_scenes, val_scenes) -> dict:
             "candidate_success_rate": float(np.mean(train_scenes["success"]))}
 
 
+def _check_runs_loss(selector, with_runs: bool) -> None:
+    if with_runs and selector.model.loss != "pointwise":
+        raise ValueError(f"{selector.name}: training runs are single candidates without a scene "
+                         f"to rank in; they need the pointwise loss, not {selector.model.loss!r}")
+
+
 def fit_any_n_selector(selector, train_by_n: Mapping[int, Mapping], val_by_n: Mapping[int, Mapping],
                        runs_by_n: Mapping[int, Any] | None = None, augment=(),
                        progress=None) -> dict:
     """Fit ``set_net_any`` on the training scenes of every N (``{N: scenes}``; one network,
     :meth:`~safeinit.models.set_network.SetNetworkRanker.fit_blocks`), with the training shards'
     runs of ``runs_by_n`` (``{N: (states, goals, labels)}``, pointwise loss only) and the images
-    under ``augment`` (:func:`any_n_training_rows`); the held-out scenes of every N (as drawn) are
+    under ``augment`` (:func:`set_training_rows`); the held-out scenes of every N (as drawn) are
     its validation set. Its report: within-scene metrics per N of the held-out scenes, data sizes
     per N, training time (s)."""
     runs_by_n = dict(runs_by_n or {})
     augment = [str(t) for t in (augment or ())]
-    if runs_by_n and selector.model.loss != "pointwise":
-        raise ValueError(f"set_net_any: training runs are single candidates without a scene to "
-                         f"rank in; they need the pointwise loss, not {selector.model.loss!r}")
+    _check_runs_loss(selector, bool(runs_by_n))
     blocks, rows = [], {}
     for n in sorted(train_by_n):
-        states, goals, y, groups = any_n_training_rows(train_by_n[n], runs_by_n.get(n), augment)
+        states, goals, y, groups = set_training_rows(train_by_n[n], runs_by_n.get(n), augment)
         blocks.append((selector.features(states, goals), y, groups))
         rows[n] = len(y)
     validation = _scene_blocks(selector, val_by_n)
@@ -163,11 +168,15 @@ def fit_any_n_selector(selector, train_by_n: Mapping[int, Mapping], val_by_n: Ma
             "per_n": per_n, "history": selector.model.history_, "train_time_s": train_time}
 
 
-def fit_set_selector(selector, train_scenes, val_scenes) -> dict:
+def fit_set_selector(selector, train_scenes, val_scenes, runs=None, augment=()) -> dict:
     """Fit a ``set_net`` selector on the training scenes (rows grouped by scene), with the
-    held-out scenes as its validation set; return its report: pointwise validation metrics of the
-    held-out candidates and their ROC curve, within-scene metrics, data sizes and training time (s)."""
-    states, goals, y, groups = scene_rows(train_scenes)
+    held-out scenes as its validation set, and with the training shards' ``runs``
+    (``(states, goals, labels)`` or None; pointwise loss only) and the images under ``augment``
+    (:func:`set_training_rows`); return its report: pointwise validation metrics of the held-out
+    candidates and their ROC curve, within-scene metrics, data sizes and training time (s)."""
+    augment = [str(t) for t in (augment or ())]
+    _check_runs_loss(selector, runs is not None)
+    states, goals, y, groups = set_training_rows(train_scenes, runs, augment)
     v_states, v_goals, v_y, v_groups = scene_rows(val_scenes)
     X, X_val = selector.features(states, goals), selector.features(v_states, v_goals)
     started = time.perf_counter()
@@ -176,15 +185,20 @@ def fit_set_selector(selector, train_scenes, val_scenes) -> dict:
     p_val = selector.model.predict_proba(X_val)[:, 1]
     from safeinit.models.training import roc_points  # lazy: the online path never trains
 
+    # recorded only when used, so the reports of scene-only networks stay what they were
+    extra = ({} if runs is None and not augment else
+             {"training_runs": 0 if runs is None else int(len(runs[2])), "train_rows": int(len(y))})
+    images = {"augment": augment} if augment else {}
+
     return {"selector": selector.name, "feature_map": selector.feature_map,
             "n_features": int(X.shape[1]), "random_state": int(selector.model.random_state),
             "model": selector.model.params(),
             "validation": classification_metrics(v_y, p_val),
             "within_scene": within_scene_metrics(p_val.reshape(val_scenes["success"].shape),
                                                  val_scenes["success"]),
-            "dataset": _dataset_size(train_scenes, val_scenes),
+            "dataset": {**_dataset_size(train_scenes, val_scenes), **extra},
             "history": selector.model.history_, "train_time_s": train_time,
-            "validation_roc": roc_points(v_y, p_val)}
+            "validation_roc": roc_points(v_y, p_val), **images}
 
 
 #: the seed index of ``set_net_any`` (``(seed, training stage, setting, 0, 100 + it)``: N = 0, one
@@ -199,6 +213,18 @@ def any_n_seed(seed: int, setting: str) -> int:
 
 #: the ``selectors`` sections that shape ``set_net_any`` (its network and its features)
 ANY_N_SECTIONS = ("interaction", "set_net")
+#: keys of ``selectors.set_net`` that shape only the per-N ``set_net`` (its training rows;
+#: ``set_net_any`` has its own, ``any_n.training_runs`` and ``any_n.augment``)
+PER_N_SET_NET_KEYS = ("training_runs", "augment")
+
+
+def any_n_sections(selectors: Mapping[str, Any]) -> dict:
+    """The sections :data:`ANY_N_SECTIONS` of a filled ``selectors`` config without the per-N
+    keys :data:`PER_N_SET_NET_KEYS`: what shapes ``set_net_any`` (its rule's params)."""
+    sections = {k: dict(selectors[k]) for k in ANY_N_SECTIONS}
+    for key in PER_N_SET_NET_KEYS:
+        sections["set_net"].pop(key, None)
+    return sections
 
 
 def make_any_n_selector(selectors: Mapping[str, Any], epochs: int, setting: Mapping[str, Any],

@@ -60,3 +60,11 @@ class SelectorKind:
     def trained(self) -> bool:
         """Whether the rule ``train_selector_<name>`` fits it."""
         return self.data in ("runs", "scenes")
+
+    def trains_on_runs(self, selectors: Mapping[str, Any]) -> bool:
+        """Whether its training reads the training shards (``data.runs``): a ``"runs"`` selector
+        always, a ``"scenes"`` one when its section ``selectors.<name>.training_runs`` is on."""
+        if self.data == "runs":
+            return True
+        return self.data == "scenes" and bool((selectors.get(self.name) or {})
+                                              .get("training_runs", False))
