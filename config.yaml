@@ -112,8 +112,8 @@ selectors:                      # other choices among the stored candidates (doc
     weight_decay: 0.0
     epochs: 15
     batch_scenes: 32
-    training_runs: false        # + every run of the N's training shards (data.runs; pointwise loss)
-    augment: []                 # + the images of every training row: [mirror] (docs/method.md 12b)
+    training_runs: true         # + every run of the N's training shards (data.runs; pointwise loss)
+    augment: [mirror]           # + the mirror image of every training row (docs/method.md 12b)
   hybrid_base: set_net          # hybrid_k: top k of this selector (the best learned one), then rollout of those k
   hybrid_k: [2, 3]
   timing_runs: 5                # runs per cell re-simulated to time rollout

@@ -20,6 +20,8 @@ learning_curve:
   n_vehicles: [4]
   max_multiple: {set_net: 10}
   cells: results                # the default experiment's evaluation cells
+selectors:                      # set_net's curve is over its scenes alone (the x axis counts scenes)
+  set_net: {training_runs: false, augment: []}
 mlflow:
   tracking_uri: sqlite:///results/learning_curve/mlflow/mlflow.db
   experiment: safeinit-learning-curve

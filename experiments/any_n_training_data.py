@@ -61,13 +61,19 @@ def closure(selector, path) -> float:
     return float((chosen - expected) / (oracle - expected)) if oracle > expected else float("nan")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def variant_parser(description: str, variants) -> argparse.ArgumentParser:
+    """The options every training-data experiment shares: ``--results`` (a finished run),
+    ``--config``, ``--settings`` and ``--variants`` (``<data>:<epochs>``, default ``variants``)."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--results", default="results", type=Path)
     parser.add_argument("--config", default="config.yaml")
     parser.add_argument("--settings", nargs="+", default=["v6_r4", "v5_r5"])
-    parser.add_argument("--variants", nargs="+", type=parse_variant,
-                        default=[("scenes", 8), ("runs+mirror", 16)])
+    parser.add_argument("--variants", nargs="+", type=parse_variant, default=list(variants))
+    return parser
+
+
+def main() -> None:
+    parser = variant_parser(__doc__.splitlines()[0], [("scenes", 8), ("runs+mirror", 16)])
     parser.add_argument("--cell-ns", nargs="*", type=int, default=None,
                         help="N of the evaluation cells (default: the config's n_vehicles)")
     parser.add_argument("--zero-shot-ns", nargs="*", type=int, default=None,

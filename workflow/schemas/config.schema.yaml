@@ -622,7 +622,7 @@ properties:
             description: scenes per mini-batch (all candidates of a scene are in one batch)
           training_runs:
             type: boolean
-            default: false
+            default: true
             description: >-
               also train the per-N set_net on every run of its N's training shards (data.runs):
               single labelled candidates from the distribution of the region candidates
@@ -632,7 +632,7 @@ properties:
             type: array
             uniqueItems: true
             items: {enum: [rotate, rotate_exact, mirror]}
-            default: []
+            default: [mirror]
             description: >-
               symmetry augmentation of the per-N set_net's training rows (scenes and runs;
               safeinit.datasets.augmentation): mirror adds the mirror image of every row; the
