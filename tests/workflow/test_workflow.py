@@ -547,14 +547,22 @@ def test_a_selector_added_to_the_config_is_scored_and_nothing_else_reruns(tiny_r
     pd.testing.assert_frame_equal(same, before.reset_index(drop=True))
 
 
-def test_set_net_with_the_training_runs_retrains_only_itself_on_the_shards(tiny_run, tmp_path):
-    """selectors.set_net.training_runs and augment: only the per-N set_net (and what scores it)
-    is planned, nothing simulated; its job reads the N's training shards and its report counts
-    the runs and the mirror images it learned from."""
+def test_set_net_learns_from_the_shards_and_off_retrains_only_itself(tiny_run, tmp_path):
+    """selectors.set_net.training_runs and augment (on by default): the per-N set_net's job
+    reads its N's training shards, and its report counts the runs and the mirror images it
+    learned from; turned off, only the per-N set_net (and what scores it) is planned, nothing is
+    simulated, and it learns from its scenes alone."""
+    config = tiny_config()
+    runs = config["data"]["runs"]["4"]
+    report = json.loads((tiny_run / "results/selectors/v6_r4/N4/set_net.json").read_text())
+    assert report["dataset"]["training_runs"] == runs
+    assert report["dataset"]["train_rows"] == 2 * (
+        report["dataset"]["train_scenes"] * report["dataset"]["candidates_per_scene"] + runs)
+    assert report["augment"] == ["mirror"]
+
     shutil.copytree(tiny_run, tmp_path, symlinks=True, dirs_exist_ok=True,
                     ignore=shutil.ignore_patterns("locks", "incomplete", "shadow"))
-    config = tiny_config()
-    config["selectors"]["set_net"].update(training_runs=True, augment=["mirror"])
+    config["selectors"]["set_net"].update(training_runs=False, augment=[])
     write_config(tmp_path, config)
     plan = planned(tmp_path)
     trained = {f for rule, f in plan if rule.startswith("train")}
@@ -563,12 +571,9 @@ def test_set_net_with_the_training_runs_retrains_only_itself_on_the_shards(tiny_
     assert not {rule for rule, _ in plan if rule.startswith(("value_grid", "data_shard",
                                                              "scene_shard", "evaluate_cells"))}
     snakemake(tmp_path, "results/selectors/v6_r4/N4/set_net.json")
-    report = json.loads((tmp_path / "results/selectors/v6_r4/N4/set_net.json").read_text())
-    runs = config["data"]["runs"]["4"]
-    assert report["dataset"]["training_runs"] == runs
-    assert report["dataset"]["train_rows"] == 2 * (
-        report["dataset"]["train_scenes"] * report["dataset"]["candidates_per_scene"] + runs)
-    assert report["augment"] == ["mirror"]
+    alone = json.loads((tmp_path / "results/selectors/v6_r4/N4/set_net.json").read_text())
+    assert "training_runs" not in alone["dataset"] and "augment" not in alone
+    assert alone["dataset"]["train_scenes"] == report["dataset"]["train_scenes"]
 
 
 def test_set_net_any_is_trained_once_and_scored_on_every_cell_and_zero_shot(tiny_run):
