@@ -27,7 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
+from safeinit.datasets.run_shards import labelled_runs  # noqa: E402
 from safeinit.datasets.scene_shards import read_scenes  # noqa: E402
 from safeinit.features.set_features import SetFeatureParams  # noqa: E402
 from safeinit.pipeline.config import load_config  # noqa: E402
@@ -63,11 +63,9 @@ def main() -> None:
                 train_idx, val_idx = split_scenes(len(scenes["scene_index"]),
                                                   config["training"]["validation_fraction"],
                                                   config["seed"], setting, n)
-                runs = None
-                if "runs" in data:
-                    df = read_dataset(sorted((args.results / "data" / setting / f"N{n}")
+                runs = (labelled_runs(sorted((args.results / "data" / setting / f"N{n}")
                                              .glob("shard*.parquet")), n)
-                    runs = (*states_and_goals(df, n), df["label"].to_numpy())
+                        if "runs" in data else None)
                 report = fit_set_selector(selector, take_scenes(scenes, train_idx),
                                           take_scenes(scenes, val_idx), runs=runs,
                                           augment=["mirror"] if "mirror" in data else ())

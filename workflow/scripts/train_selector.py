@@ -9,7 +9,7 @@ sys.path.insert(0, str(Path(snakemake.scriptdir)))
 from _common import run_logged  # noqa: E402
 
 from safeinit.core.specs import GridSpec  # noqa: E402
-from safeinit.datasets.run_shards import read_dataset, states_and_goals  # noqa: E402
+from safeinit.datasets.run_shards import labelled_runs, read_dataset, states_and_goals  # noqa: E402
 from safeinit.datasets.scene_shards import read_scenes  # noqa: E402
 from safeinit.reach.value_grid import load_value_grid  # noqa: E402
 from safeinit.selection.registry import SelectorContext, SelectorSpec, kind, selector_seed  # noqa: E402
@@ -36,27 +36,23 @@ def main(logger):
     selector = entry.build(SelectorContext(
         n=n, random_state=seed, training=spec.training, selectors=selectors, grid=grid,
         setting=p.setting, conflict_level=p.conflict_level, torch_threads=snakemake.threads))
+    augment = list(selectors.get(p.selector, {}).get("augment", []))
     if entry.data == "scenes":  # trained on the scenes, the held-out ones its validation set
         train, val = held_out_scenes(w, p, spec, n)
-        runs = None
-        if entry.trains_on_runs(selectors):  # + every run of the training shards
-            df = read_dataset(snakemake.input.shards, n)
-            runs = (*states_and_goals(df, n), df["label"].to_numpy())
-        section = selectors.get(p.selector, {})
+        # + every run of the training shards
+        runs = labelled_runs(snakemake.input.shards, n) if entry.trains_on_runs(selectors) else None
         logger.info("training selector %s for %s N=%d on %d scenes, %d held out%s%s", p.selector,
                     w.setting, n, len(train["scene_index"]), len(val["scene_index"]),
                     "" if runs is None else f", with {len(runs[2])} training runs",
-                    f", with their {' and '.join(section['augment'])} images"
-                    if section.get("augment") else "")
-        report = entry.fit(selector, train, val, runs=runs, augment=section.get("augment", ()))
+                    f", with their {' and '.join(augment)} images" if augment else "")
+        report = entry.fit(selector, train, val, runs=runs, augment=augment)
     else:
         df = read_dataset(snakemake.input.shards, n)
         states, goals = states_and_goals(df, n)
         logger.info("training selector %s for %s N=%d on %d runs", p.selector, w.setting, n,
                     len(df))
         report = fit_selector(selector, states, goals, df["label"].to_numpy(),
-                              spec.training["validation_fraction"], seed,
-                              augment=selectors.get(p.selector, {}).get("augment", []))
+                              spec.training["validation_fraction"], seed, augment=augment)
         if snakemake.input.scenes:  # judged on the held-out scenes the scene selectors leave out
             report["within_scene"] = within_scene_report(selector, held_out_scenes(w, p, spec, n)[1])
     report.update(setting=w.setting, n_vehicles=n)

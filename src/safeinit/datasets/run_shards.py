@@ -172,3 +172,10 @@ def states_and_goals(df, n):
     cols = state_columns(n)
     flat = df[cols].to_numpy(dtype=np.float64)
     return flat[:, :3 * n].reshape(-1, n, 3), flat[:, 3 * n:].reshape(-1, n, 2)
+
+
+def labelled_runs(paths, n):
+    """``(states[R, N, 3], goals[R, N, 2], labels[R])`` of every run of the shards ``paths`` of
+    one (setting, N) (:func:`read_dataset`): the training runs a set network learns from."""
+    df = read_dataset(paths, n)
+    return (*states_and_goals(df, n), df["label"].to_numpy())

@@ -15,7 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from safeinit.datasets.augmentation import augment as augment_rows
-from safeinit.datasets.run_shards import read_dataset, states_and_goals
+from safeinit.datasets.run_shards import labelled_runs
 from safeinit.datasets.scene_shards import read_scenes, scene_rows, within_scene_metrics
 from safeinit.core.seeding import STAGE_SCENES, STAGE_TRAINING, integer_seed
 from safeinit.core.specs import ANY_N_MAX_FACTOR, SELECTOR_SEED_OFFSET
@@ -262,10 +262,9 @@ def train_any_n_selector(scene_paths: Mapping[int, Any], selector, validation_fr
         if int(n) not in train:
             raise ValueError(f"set_net_any: training runs of N = {n}, which has no scenes "
                              f"(scene N: {sorted(train)})")
-        data = read_dataset(paths, int(n))
-        runs[int(n)] = (*states_and_goals(data, int(n)), data["label"].to_numpy())
+        runs[int(n)] = labelled_runs(paths, int(n))
         if progress is not None:
-            progress(f"N={n}: {len(data)} training runs")
+            progress(f"N={n}: {len(runs[int(n)][2])} training runs")
     report = fit_any_n_selector(selector, train, val, runs, augment, progress=progress)
     report["setting"] = setting
     return report
